@@ -1,0 +1,9 @@
+//! sandhom: numerical homogenization of sand from grain-level simulations.
+//!
+//! The stages of DESIGN.md, each a module that depends only on the stages before it:
+//! [`grain`] (shapes and exact mass properties) is the first; the periodic DEM, the RVE lab,
+//! the fit, the MPM solver and the viewers follow.
+
+pub mod grain;
+pub mod math;
+pub mod output;

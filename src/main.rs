@@ -1,0 +1,44 @@
+//! The `sandhom` command line. Each subcommand lives in `cli/`; this file parses arguments,
+//! runs the command and maps errors to exit codes: 2 for bad input (a file, a field, a value),
+//! 1 for anything else.
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "sandhom",
+    version,
+    about = "From a grain shape to a continuum sand material"
+)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the pipeline on built-in defaults (today: the four built-in grains and their mass
+    /// properties, written to out/demo/).
+    Demo(cli::demo::DemoArgs),
+    /// Mass properties of a grain: volume, centroid, inertia, principal moments.
+    Mass(cli::mass::MassArgs),
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let result = match args.command {
+        Command::Demo(a) => cli::demo::run(a),
+        Command::Mass(a) => cli::mass::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(cli::exit_code(&err))
+        }
+    }
+}

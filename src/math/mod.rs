@@ -1,0 +1,128 @@
+//! Small tensor helpers on glam `f64` types.
+//!
+//! Owns the linear algebra every stage shares: outer products, symmetric parts and the
+//! eigen-decomposition of symmetric 3x3 matrices (cyclic Jacobi, accurate to round-off for
+//! the well-conditioned tensors we meet: inertia, stress, stretch). Later stages add the polar
+//! decomposition, log/exp of SPD matrices and the Lode angle here.
+
+use glam::{DMat3, DVec3};
+
+/// Outer product `a ⊗ b` (the matrix whose (i, j) entry is `a_i b_j`).
+pub fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+/// Symmetric part `(m + mᵀ) / 2`.
+pub fn sym(m: DMat3) -> DMat3 {
+    (m + m.transpose()) * 0.5
+}
+
+/// Frobenius norm `sqrt(m : m)`.
+pub fn frobenius(m: DMat3) -> f64 {
+    (m.x_axis.length_squared() + m.y_axis.length_squared() + m.z_axis.length_squared()).sqrt()
+}
+
+/// Eigen-decomposition of a symmetric matrix: `m = Q diag(values) Qᵀ`.
+///
+/// Values are sorted in ascending order; column `k` of `Q` is the unit eigenvector of
+/// `values[k]`, and `Q` is a proper rotation (det +1). Only the upper triangle of `m` is read.
+pub fn sym_eigen(m: DMat3) -> ([f64; 3], DMat3) {
+    let mut a = [[0.0f64; 3]; 3];
+    for (i, row) in a.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            let (r, c) = if i <= j { (i, j) } else { (j, i) };
+            *v = m.col(c)[r];
+        }
+    }
+    let mut q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let scale = a.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
+    if scale > 0.0 {
+        for _sweep in 0..50 {
+            let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+            if off <= 1e-17 * scale {
+                break;
+            }
+            for (p, r) in [(0, 1), (0, 2), (1, 2)] {
+                if a[p][r].abs() <= 1e-300 {
+                    continue;
+                }
+                // Rotation in the (p, r) plane that zeroes a[p][r] (Golub & Van Loan 8.5.2).
+                let theta = (a[r][r] - a[p][p]) / (2.0 * a[p][r]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for row in a.iter_mut() {
+                    let (akp, akr) = (row[p], row[r]);
+                    row[p] = c * akp - s * akr;
+                    row[r] = s * akp + c * akr;
+                }
+                let (row_p, row_r) = (a[p], a[r]);
+                a[p] = std::array::from_fn(|k| c * row_p[k] - s * row_r[k]);
+                a[r] = std::array::from_fn(|k| s * row_p[k] + c * row_r[k]);
+                for row in q.iter_mut() {
+                    let qp = row[p];
+                    let qr = row[r];
+                    row[p] = c * qp - s * qr;
+                    row[r] = s * qp + c * qr;
+                }
+            }
+        }
+    }
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let values = order.map(|k| a[k][k]);
+    let col = |k: usize| DVec3::new(q[0][k], q[1][k], q[2][k]);
+    let mut vectors = DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
+    if vectors.determinant() < 0.0 {
+        vectors.z_axis = -vectors.z_axis;
+    }
+    (values, vectors)
+}
+
+/// The matrix as rows of plain arrays, row-major (for JSON and CSV output).
+pub fn rows(m: DMat3) -> [[f64; 3]; 3] {
+    let r = m.transpose();
+    [
+        r.x_axis.to_array(),
+        r.y_axis.to_array(),
+        r.z_axis.to_array(),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigen_reconstructs_a_symmetric_matrix() {
+        let m = DMat3::from_cols(
+            DVec3::new(4.0, 1.0, -2.0),
+            DVec3::new(1.0, 3.0, 0.5),
+            DVec3::new(-2.0, 0.5, 7.0),
+        );
+        let (w, q) = sym_eigen(m);
+        assert!(w[0] <= w[1] && w[1] <= w[2]);
+        let back = q * DMat3::from_diagonal(DVec3::from_array(w)) * q.transpose();
+        assert!(frobenius(back - m) < 1e-13 * frobenius(m));
+        assert!(frobenius(q.transpose() * q - DMat3::IDENTITY) < 1e-14);
+        assert!((q.determinant() - 1.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn eigen_of_diagonal_and_degenerate_matrices() {
+        let (w, _) = sym_eigen(DMat3::from_diagonal(DVec3::new(3.0, 1.0, 2.0)));
+        assert_eq!(w, [1.0, 2.0, 3.0]);
+        let (w, q) = sym_eigen(DMat3::IDENTITY * 5.0);
+        assert_eq!(w, [5.0; 3]);
+        assert!(frobenius(q - DMat3::IDENTITY) < 1e-15);
+        let (w, _) = sym_eigen(DMat3::ZERO);
+        assert_eq!(w, [0.0; 3]);
+    }
+
+    #[test]
+    fn rows_are_row_major() {
+        let m = DMat3::from_cols(DVec3::X, DVec3::new(2.0, 0.0, 0.0), DVec3::ZERO);
+        assert_eq!(rows(m)[0], [1.0, 2.0, 0.0]);
+    }
+}
