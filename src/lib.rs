@@ -4,6 +4,7 @@
 //! [`grain`] (shapes and exact mass properties) is the first; the periodic DEM, the RVE lab,
 //! the fit, the MPM solver and the viewers follow.
 
+pub mod dem;
 pub mod grain;
 pub mod math;
 pub mod output;

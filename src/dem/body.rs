@@ -1,0 +1,176 @@
+//! Bodies: the state of each grain and the per-shape data shared by grains of one kind.
+//!
+//! A [`GrainKind`] is built from a `grain::Grain`: its contact geometry is moved to the
+//! body frame (origin at the centroid, axes along the principal axes of inertia), so the
+//! inertia tensor is diagonal there. A [`Body`] holds position (the centroid, m), orientation
+//! (body frame to world), the *fluctuating* translational velocity `v'` (the velocity minus the
+//! affine field `L x`, m/s), the world angular velocity (rad/s) and the body-frame angular
+//! momentum it comes from.
+
+use glam::{DMat3, DQuat, DVec3};
+
+use crate::grain::{Capsule, Grain, Shape};
+use parry3d_f64::shape::ConvexPolyhedron;
+
+/// Contact geometry in the body frame.
+#[derive(Debug, Clone)]
+pub enum BodyShape {
+    Sphere {
+        radius_m: f64,
+    },
+    Capsules(Vec<Capsule>),
+    /// Convex pieces of a mesh grain (for contact) with the radius of curvature used by
+    /// Hertz contacts between them (the equivalent-sphere radius of the grain).
+    Convex(Vec<ConvexPolyhedron>),
+}
+
+/// Everything grains of one shape share.
+#[derive(Debug, Clone)]
+pub struct GrainKind {
+    pub name: String,
+    pub shape: BodyShape,
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Principal moments of inertia (body frame), kg m2.
+    pub inertia_kgm2: DVec3,
+    /// Radius of the smallest sphere about the centroid that holds the grain, m.
+    pub bounding_radius_m: f64,
+    /// Equivalent-sphere radius (volume), m: the length scale of the grain.
+    pub equivalent_radius_m: f64,
+    /// Volume, m3.
+    pub volume_m3: f64,
+    /// Render mesh in the body frame (vertices, triangles).
+    pub mesh: crate::grain::TriMesh,
+}
+
+impl GrainKind {
+    /// The body-frame version of `grain` (module doc). Mesh grains are decomposed into convex
+    /// pieces here (parry's VHACD).
+    pub fn from_grain(grain: &Grain) -> Self {
+        let (moments, axes) = grain.mass.principal();
+        let c = grain.mass.centroid_m;
+        let to_body = |p: DVec3| axes.transpose() * (p - c);
+        let shape = match &grain.shape {
+            Shape::Sphere { radius_m } => BodyShape::Sphere {
+                radius_m: *radius_m,
+            },
+            Shape::Rods { capsules, .. } => BodyShape::Capsules(
+                capsules
+                    .capsules
+                    .iter()
+                    .map(|k| Capsule {
+                        a_m: to_body(k.a_m),
+                        b_m: to_body(k.b_m),
+                        radius_m: k.radius_m,
+                    })
+                    .collect(),
+            ),
+            Shape::Mesh { mesh, .. } => {
+                let pieces = crate::grain::decompose::convex_decomposition(
+                    &mesh.map_vertices(to_body),
+                    &Default::default(),
+                );
+                BodyShape::Convex(
+                    pieces
+                        .iter()
+                        .filter_map(|p| ConvexPolyhedron::from_convex_hull(&p.vertices))
+                        .collect(),
+                )
+            }
+        };
+        let mesh = grain.render_mesh().map_vertices(to_body);
+        let bounding = mesh.vertices.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let bounding = match &shape {
+            BodyShape::Sphere { radius_m } => *radius_m,
+            BodyShape::Capsules(caps) => caps
+                .iter()
+                .map(|k| k.a_m.length().max(k.b_m.length()) + k.radius_m)
+                .fold(0.0, f64::max),
+            BodyShape::Convex(_) => bounding,
+        };
+        Self {
+            name: grain.name(),
+            shape,
+            mass_kg: grain.mass.mass_kg(),
+            inertia_kgm2: DVec3::from_array(moments),
+            bounding_radius_m: bounding,
+            equivalent_radius_m: grain.mass.equivalent_radius_m(),
+            volume_m3: grain.mass.volume_m3,
+            mesh,
+        }
+    }
+
+    /// World-frame axis-aligned half extents of the grain at orientation `q`, m.
+    pub fn half_extents(&self, q: DQuat) -> DVec3 {
+        match &self.shape {
+            BodyShape::Sphere { radius_m } => DVec3::splat(*radius_m),
+            BodyShape::Capsules(caps) => caps.iter().fold(DVec3::ZERO, |e, k| {
+                let (a, b) = (q * k.a_m, q * k.b_m);
+                e.max(a.abs().max(b.abs()) + DVec3::splat(k.radius_m))
+            }),
+            BodyShape::Convex(_) => DVec3::splat(self.bounding_radius_m),
+        }
+    }
+}
+
+/// The state of one grain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// Index into the world's grain kinds.
+    pub kind: u32,
+    /// Centroid, m.
+    pub position_m: DVec3,
+    /// Rotation from the body frame to the world.
+    pub orientation: DQuat,
+    /// Fluctuating velocity v' = v - L x, m/s.
+    pub velocity_ms: DVec3,
+    /// Angular momentum in the world frame, kg m2/s.
+    pub angular_momentum: DVec3,
+}
+
+impl Body {
+    pub fn at_rest(kind: u32, position_m: DVec3, orientation: DQuat) -> Self {
+        Self {
+            kind,
+            position_m,
+            orientation,
+            velocity_ms: DVec3::ZERO,
+            angular_momentum: DVec3::ZERO,
+        }
+    }
+
+    /// World angular velocity ω = R I⁻¹ Rᵀ L, rad/s.
+    pub fn angular_velocity(&self, inertia: DVec3) -> DVec3 {
+        let body = self.orientation.inverse() * self.angular_momentum;
+        self.orientation * (body / inertia)
+    }
+
+    /// Set the angular velocity (world), rad/s.
+    pub fn set_angular_velocity(&mut self, omega: DVec3, inertia: DVec3) {
+        let body = self.orientation.inverse() * omega;
+        self.angular_momentum = self.orientation * (body * inertia);
+    }
+
+    /// The world inertia tensor R I Rᵀ, kg m2.
+    pub fn world_inertia(&self, inertia: DVec3) -> DMat3 {
+        let r = DMat3::from_quat(self.orientation);
+        r * DMat3::from_diagonal(inertia) * r.transpose()
+    }
+}
+
+/// Exact rotation of a free rigid body over `dt` by the symmetric splitting of Dullweber,
+/// Leimkuhler and McLachlan (1997): rotations about the principal axes 1, 2 (half steps),
+/// 3 (full step), 2, 1. Each sub-rotation is an exact flow of part of the kinetic energy, so
+/// the world angular momentum is conserved exactly and the energy error stays bounded.
+pub fn rotate_free(orientation: DQuat, angular_momentum: DVec3, inertia: DVec3, dt: f64) -> DQuat {
+    let mut q = orientation;
+    let mut pi = q.inverse() * angular_momentum; // body-frame angular momentum
+    for (axis, h) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
+        let e = [DVec3::X, DVec3::Y, DVec3::Z][axis];
+        let angle = pi[axis] / inertia[axis] * dt * h;
+        let r = DQuat::from_axis_angle(e, angle);
+        q = (q * r).normalize();
+        pi = r.inverse() * pi;
+    }
+    q
+}

@@ -1,0 +1,268 @@
+//! Contact geometry (the narrow phase): what touches, where, how deep.
+//!
+//! For a candidate pair (grain i, grain j seen through the periodic image n) this lists every
+//! touching pair of sub-shapes as a [`Touch`]: contact point, unit normal from i to j, overlap
+//! (m, positive when interpenetrating), the radius of curvature R* that Hertz contact needs,
+//! and the ids of the two sub-shapes (capsule or convex piece), which key the contact's
+//! history. Spheres and capsules are analytic (closest points between segments, Ericson,
+//! Real-Time Collision Detection, 5.1.9); convex pieces go through parry's `contact` query.
+//! A non-convex grain touches a neighbour at as many points as its sub-shapes overlap.
+
+use glam::{DQuat, DVec3};
+use parry3d_f64::math::Pose;
+use parry3d_f64::shape::{Ball, Capsule as ParryCapsule, Shape};
+
+use crate::dem::body::BodyShape;
+
+/// One touching pair of sub-shapes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Touch {
+    /// Contact point (middle of the overlap), world, m.
+    pub point: DVec3,
+    /// Unit normal from i to j.
+    pub normal: DVec3,
+    /// Overlap, m (> 0).
+    pub overlap_m: f64,
+    /// Effective radius of curvature R* = R_i R_j / (R_i + R_j), m.
+    pub radius_m: f64,
+    /// Sub-shape ids on i and on j.
+    pub feature: (u16, u16),
+}
+
+/// A grain placed in the world: its shape, centroid and orientation.
+#[derive(Clone, Copy)]
+pub struct Placed<'a> {
+    pub shape: &'a BodyShape,
+    pub position: DVec3,
+    pub orientation: DQuat,
+    /// Radius of curvature for convex pieces, m.
+    pub curvature_radius_m: f64,
+}
+
+/// Closest points between segments p1-q1 and p2-q2: parameters (s, t) in [0, 1].
+pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64) {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.dot(d1);
+    let e = d2.dot(d2);
+    let f = d2.dot(r);
+    let eps = 1e-30;
+    if a <= eps && e <= eps {
+        return (0.0, 0.0);
+    }
+    if a <= eps {
+        return (0.0, (f / e).clamp(0.0, 1.0));
+    }
+    let c = d1.dot(r);
+    if e <= eps {
+        return ((-c / a).clamp(0.0, 1.0), 0.0);
+    }
+    let b = d1.dot(d2);
+    let denom = a * e - b * b;
+    let mut s = if denom > 1e-12 * a * e {
+        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+    } else {
+        // Parallel: take the middle of the overlapping stretch, so the contact point sits
+        // where the line contact's resultant does.
+        let t0 = (-c / a).clamp(0.0, 1.0);
+        let t1 = ((b - c) / a).clamp(0.0, 1.0);
+        0.5 * (t0 + t1)
+    };
+    let mut t = (b * s + f) / e;
+    if t < 0.0 {
+        t = 0.0;
+        s = (-c / a).clamp(0.0, 1.0);
+    } else if t > 1.0 {
+        t = 1.0;
+        s = ((b - c) / a).clamp(0.0, 1.0);
+    }
+    (s, t)
+}
+
+/// Two spheres (segments of zero length are spheres too): centres, radii.
+fn sphere_pair(ci: DVec3, ri: f64, cj: DVec3, rj: f64, feature: (u16, u16)) -> Option<Touch> {
+    let d = cj - ci;
+    let dist2 = d.length_squared();
+    let reach = ri + rj;
+    if dist2 >= reach * reach {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let normal = if dist > 1e-300 { d / dist } else { DVec3::Z };
+    let overlap = reach - dist;
+    Some(Touch {
+        point: ci + normal * (ri - 0.5 * overlap),
+        normal,
+        overlap_m: overlap,
+        radius_m: ri * rj / reach,
+        feature,
+    })
+}
+
+fn capsule_world(k: &crate::grain::Capsule, x: DVec3, q: DQuat) -> (DVec3, DVec3) {
+    (x + q * k.a_m, x + q * k.b_m)
+}
+
+/// Every touch between `i` and `j`, appended to `out`.
+pub fn touches(i: Placed, j: Placed, out: &mut Vec<Touch>) {
+    use BodyShape::*;
+    match (i.shape, j.shape) {
+        (Sphere { radius_m: ri }, Sphere { radius_m: rj }) => {
+            out.extend(sphere_pair(i.position, *ri, j.position, *rj, (0, 0)));
+        }
+        (Capsules(ci), Capsules(cj)) => {
+            for (a, ka) in ci.iter().enumerate() {
+                let (p1, q1) = capsule_world(ka, i.position, i.orientation);
+                for (b, kb) in cj.iter().enumerate() {
+                    let (p2, q2) = capsule_world(kb, j.position, j.orientation);
+                    let (s, t) = segment_closest(p1, q1, p2, q2);
+                    let (x1, x2) = (p1.lerp(q1, s), p2.lerp(q2, t));
+                    out.extend(sphere_pair(
+                        x1,
+                        ka.radius_m,
+                        x2,
+                        kb.radius_m,
+                        (a as u16, b as u16),
+                    ));
+                }
+            }
+        }
+        (Sphere { radius_m }, Capsules(cj)) => {
+            for (b, kb) in cj.iter().enumerate() {
+                let (p2, q2) = capsule_world(kb, j.position, j.orientation);
+                let (_, t) = segment_closest(i.position, i.position, p2, q2);
+                out.extend(sphere_pair(
+                    i.position,
+                    *radius_m,
+                    p2.lerp(q2, t),
+                    kb.radius_m,
+                    (0, b as u16),
+                ));
+            }
+        }
+        (Capsules(_), Sphere { .. }) => {
+            let start = out.len();
+            touches(j, i, out);
+            for t in &mut out[start..] {
+                t.normal = -t.normal;
+                t.feature = (t.feature.1, t.feature.0);
+            }
+        }
+        _ => convex_touches(i, j, out),
+    }
+}
+
+/// Sub-shapes of a grain as parry shapes in the body frame.
+fn parry_parts(shape: &BodyShape) -> Vec<(Box<dyn Shape>, Pose)> {
+    match shape {
+        BodyShape::Sphere { radius_m } => vec![(Box::new(Ball::new(*radius_m)), Pose::IDENTITY)],
+        BodyShape::Capsules(caps) => caps
+            .iter()
+            .map(|k| {
+                let s: Box<dyn Shape> = Box::new(ParryCapsule::new(k.a_m, k.b_m, k.radius_m));
+                (s, Pose::IDENTITY)
+            })
+            .collect(),
+        BodyShape::Convex(pieces) => pieces
+            .iter()
+            .map(|p| (Box::new(p.clone()) as Box<dyn Shape>, Pose::IDENTITY))
+            .collect(),
+    }
+}
+
+/// Pairs that involve convex pieces: one deepest point per pair of pieces (parry).
+fn convex_touches(i: Placed, j: Placed, out: &mut Vec<Touch>) {
+    let pose_i = Pose::from_parts(i.position, i.orientation);
+    let pose_j = Pose::from_parts(j.position, j.orientation);
+    let radius = |p: &Placed| match p.shape {
+        BodyShape::Sphere { radius_m } => *radius_m,
+        BodyShape::Capsules(c) => c[0].radius_m,
+        BodyShape::Convex(_) => p.curvature_radius_m,
+    };
+    let (ri, rj) = (radius(&i), radius(&j));
+    for (a, (sa, pa)) in parry_parts(i.shape).iter().enumerate() {
+        for (b, (sb, pb)) in parry_parts(j.shape).iter().enumerate() {
+            let c = parry3d_f64::query::contact(
+                &(pose_i * *pa),
+                sa.as_ref(),
+                &(pose_j * *pb),
+                sb.as_ref(),
+                0.0,
+            );
+            if let Ok(Some(c)) = c
+                && c.dist < 0.0
+            {
+                out.push(Touch {
+                    point: 0.5 * (c.point1 + c.point2),
+                    normal: c.normal1,
+                    overlap_m: -c.dist,
+                    radius_m: ri * rj / (ri + rj),
+                    feature: (a as u16, b as u16),
+                });
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crossing_segments() {
+        let (s, t) = segment_closest(
+            DVec3::new(-1.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.5, -1.0, 0.3),
+            DVec3::new(0.5, 1.0, 0.3),
+        );
+        assert!((s - 0.75).abs() < 1e-12 && (t - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn parallel_segments_meet_in_the_middle_of_the_overlap() {
+        let (s, t) = segment_closest(
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.1, 0.0),
+            DVec3::new(3.0, 0.1, 0.0),
+        );
+        assert!((s - 0.75).abs() < 1e-12, "{s}");
+        assert!((t - 0.25).abs() < 1e-12, "{t}");
+    }
+
+    #[test]
+    fn capsule_and_convex_paths_agree() {
+        // Two crossed capsules through the analytic path and through parry.
+        let k = |a: DVec3, b: DVec3| crate::grain::Capsule {
+            a_m: a,
+            b_m: b,
+            radius_m: 0.2,
+        };
+        let si = BodyShape::Capsules(vec![k(-DVec3::X, DVec3::X)]);
+        let sj = BodyShape::Capsules(vec![k(-DVec3::Y, DVec3::Y)]);
+        let pi = Placed {
+            shape: &si,
+            position: DVec3::ZERO,
+            orientation: DQuat::IDENTITY,
+            curvature_radius_m: 0.2,
+        };
+        let pj = Placed {
+            shape: &sj,
+            position: DVec3::new(0.3, 0.1, 0.35),
+            orientation: DQuat::IDENTITY,
+            curvature_radius_m: 0.2,
+        };
+        let mut a = Vec::new();
+        touches(pi, pj, &mut a);
+        let mut b = Vec::new();
+        convex_touches(pi, pj, &mut b);
+        assert_eq!(a.len(), 1);
+        assert_eq!(b.len(), 1);
+        assert!((a[0].overlap_m - 0.05).abs() < 1e-12);
+        assert!((a[0].overlap_m - b[0].overlap_m).abs() < 1e-9);
+        assert!((a[0].normal - b[0].normal).length() < 1e-9);
+        assert!((a[0].point - b[0].point).length() < 1e-9);
+    }
+}

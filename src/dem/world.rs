@@ -1,0 +1,652 @@
+//! The DEM world and its time step (DESIGN.md, "The DEM").
+//!
+//! ```text
+//!  step():  kick ½ ── drift ─────────────── [rebuild pairs?] ── forces ── kick ½ ── ledger
+//!           v', L_w    x ← (I+L dt) x + (I+L dt/2) v' dt   broad (Rapier)   narrow + law
+//!                      H ← (I+L dt) H           wrap, flip cell     Σ f⊗l, energies
+//!                      q ← free rotation (DLM)
+//! ```
+//!
+//! Equations of motion (SLLOD, Evans & Morriss): with `v'` the fluctuation about the affine
+//! field `L x`, `m dv'/dt = F − m L v'` and `dx/dt = v' + L x`; rotations use the absolute
+//! angular velocity and the full body-frame inertia, `dL_w/dt = τ`. The `−m L v'` term is the
+//! cell's motion felt by the grains: without it a free grain in a shearing cell would not keep
+//! its absolute velocity. The remaining Newtonian term `−m (dL/dt + L²) x` is the macroscopic
+//! acceleration of the affine field, which first-order homogenization leaves to the continuum
+//! (it is not periodic: it would accelerate a grain and its image differently).
+//!
+//! Integration is velocity Verlet (kick–drift–kick). Forces at a step use the positions after
+//! the drift and, for the dashpot and the tangential spring increments, the half-step
+//! velocities that carried the drift, so each tangential increment is exactly the relative
+//! displacement of the step. Contact forces are pairwise, so the mean fluctuation momentum
+//! stays zero (supplement A.3.1); local damping is not pairwise, and the mean it would create
+//! is removed each step, its (tiny) kinetic energy booked as numerical dissipation.
+//!
+//! The time step is a fraction of `sqrt(m_eff / k_max)`, with `m_eff` the lightest grain's
+//! mass (or rotational inertia over squared bounding radius, if smaller) and `k_max` the
+//! stiffest contact: the linear stiffness, or the Hertz stiffness at an overlap of 1% of the
+//! smallest grain radius, raised if a stiffer contact appears.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use glam::{DMat3, DVec3, I64Vec3};
+use rayon::prelude::*;
+
+use super::body::{Body, GrainKind, rotate_free};
+use super::broad::{self, PairKey};
+use super::cell::{self, PeriodicCell};
+use super::contact::geometry::{Placed, touches};
+use super::contact::{ContactModel, Touch};
+use super::stress::Ledger;
+use crate::math::outer;
+
+/// Why a world cannot be built or stepped.
+#[derive(Debug, thiserror::Error)]
+pub enum DemError {
+    #[error(
+        "the cell is too small: its smallest height {height_m:e} m must exceed {needed_m:e} m \
+         (twice the largest grain extent plus the margin) so a grain meets each neighbour \
+         through one image only; use more grains or a lower solid fraction"
+    )]
+    CellTooSmall { height_m: f64, needed_m: f64 },
+    #[error("{0}")]
+    Invalid(String),
+    #[error(
+        "the simulation blew up at step {step} (t = {time_s:e} s): grain {body} has {what}; \
+         hint: lower the time-step fraction (now {dt_fraction}) or the contact stiffness"
+    )]
+    BlowUp {
+        step: u64,
+        time_s: f64,
+        body: usize,
+        what: String,
+        dt_fraction: f64,
+    },
+}
+
+/// One contact point's memory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointState {
+    pub feature: (u16, u16),
+    /// Stored tangential force on j, N.
+    pub tangential_n: DVec3,
+    /// The touch as of the last force computation.
+    pub touch: Touch,
+    /// Force on j at the last computation, N.
+    pub force_n: DVec3,
+}
+
+/// A candidate pair with the contact points it currently has.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pair {
+    pub key: PairKey,
+    pub points: Vec<PointState>,
+}
+
+/// Wall-clock time per stage, seconds, cumulated.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Timers {
+    pub broad_s: f64,
+    pub forces_s: f64,
+    pub integrate_s: f64,
+    pub rebuilds: u64,
+}
+
+/// Parameters of the integrator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Integrator {
+    /// Time step as a fraction of sqrt(m_eff / k_max).
+    pub dt_fraction: f64,
+    /// YADE-style local (non-viscous) damping coefficient, 0 = off.
+    pub local_damping: f64,
+    /// Verlet margin as a fraction of the smallest grain's equivalent radius.
+    pub margin_fraction: f64,
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Self {
+            dt_fraction: 0.2,
+            local_damping: 0.0,
+            margin_fraction: 0.2,
+        }
+    }
+}
+
+/// Grains in a periodic cell, their contacts, and the energy ledger.
+pub struct World {
+    pub cell: PeriodicCell,
+    pub kinds: Vec<GrainKind>,
+    pub bodies: Vec<Body>,
+    pub model: ContactModel,
+    pub integrator: Integrator,
+    /// Time step, s.
+    pub dt: f64,
+    pub time_s: f64,
+    pub step: u64,
+    pub ledger: Ledger,
+    pub timers: Timers,
+    pairs: Vec<Pair>,
+    force: Vec<DVec3>,
+    torque: Vec<DVec3>,
+    /// Σ f ⊗ l over contact points, N m.
+    fabric_sum: DMat3,
+    /// |Ω| σ : L at the last force computation, W.
+    stress_power: f64,
+    margin: f64,
+    k_max: f64,
+    /// Since the last rebuild: fluctuation displacement bound and rotation per body.
+    moved: Vec<f64>,
+    h_at_rebuild: DMat3,
+    stiffness_radius: f64,
+}
+
+impl World {
+    /// A world of `bodies` in `cell`. Bodies must be at rest or moving as they are; their
+    /// positions need not be wrapped.
+    pub fn new(
+        cell: PeriodicCell,
+        kinds: Vec<GrainKind>,
+        bodies: Vec<Body>,
+        model: ContactModel,
+        integrator: Integrator,
+    ) -> Result<Self, DemError> {
+        if kinds.is_empty() || bodies.iter().any(|b| b.kind as usize >= kinds.len()) {
+            return Err(DemError::Invalid("every body needs a grain kind".into()));
+        }
+        if !(model.friction >= 0.0 && model.restitution > 0.0 && model.restitution <= 1.0) {
+            return Err(DemError::Invalid(format!(
+                "friction must be >= 0 and restitution in (0, 1]: got {} and {}",
+                model.friction, model.restitution
+            )));
+        }
+        let r_min = kinds
+            .iter()
+            .map(|k| k.equivalent_radius_m)
+            .fold(f64::INFINITY, f64::min);
+        let margin = integrator.margin_fraction * r_min;
+        let n = bodies.len();
+        let mut w = Self {
+            h_at_rebuild: cell.h(),
+            cell,
+            kinds,
+            bodies,
+            model,
+            integrator,
+            dt: 0.0,
+            time_s: 0.0,
+            step: 0,
+            ledger: Ledger::default(),
+            timers: Timers::default(),
+            pairs: Vec::new(),
+            force: vec![DVec3::ZERO; n],
+            torque: vec![DVec3::ZERO; n],
+            fabric_sum: DMat3::ZERO,
+            stress_power: 0.0,
+            margin,
+            k_max: 0.0,
+            moved: vec![f64::INFINITY; n],
+            stiffness_radius: r_min,
+        };
+        w.check_cell()?;
+        w.k_max = w.model.max_stiffness(0.01 * r_min, 0.5 * r_min);
+        w.update_dt();
+        w.rebuild();
+        w.compute_forces(0.0);
+        w.ledger.start(w.kinetic_energy(), w.elastic_energy());
+        Ok(w)
+    }
+
+    fn check_cell(&self) -> Result<(), DemError> {
+        let extent = self
+            .kinds
+            .iter()
+            .map(|k| k.bounding_radius_m)
+            .fold(0.0, f64::max);
+        let needed = 4.0 * extent + 2.0 * self.margin;
+        let height = self.cell.heights_m().min_element();
+        if height <= needed {
+            return Err(DemError::CellTooSmall {
+                height_m: height,
+                needed_m: needed,
+            });
+        }
+        Ok(())
+    }
+
+    fn update_dt(&mut self) {
+        let m_eff = self
+            .kinds
+            .iter()
+            .map(|k| {
+                k.mass_kg
+                    .min(k.inertia_kgm2.min_element() / k.bounding_radius_m.powi(2))
+            })
+            .fold(f64::INFINITY, f64::min);
+        self.dt = self.integrator.dt_fraction * (m_eff / self.k_max).sqrt();
+    }
+
+    /// The current contact pairs (candidates with their touching points).
+    pub fn pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// Net contact force (N) and torque (N m) on each body at the last force computation.
+    pub fn forces(&self) -> (&[DVec3], &[DVec3]) {
+        (&self.force, &self.torque)
+    }
+
+    /// Σ over contact points of f ⊗ l (N m): f the force on j, l = x_j + H n − x_i.
+    pub fn fabric_sum(&self) -> DMat3 {
+        self.fabric_sum
+    }
+
+    /// Change the friction of every contact from the next step on, re-capping the stored
+    /// tangential springs (the energy released is booked as friction dissipation).
+    pub fn set_friction(&mut self, mu: f64) {
+        self.model.friction = mu.max(0.0);
+        let model = self.model;
+        let mut released = 0.0;
+        for pair in &mut self.pairs {
+            for p in &mut pair.points {
+                released += model.recap(&p.touch, &mut p.tangential_n);
+            }
+        }
+        self.ledger.dissipated_friction_j += released;
+    }
+
+    /// Rebuild the pair list: reduce the cell, wrap positions, find candidates, carry over
+    /// the contact histories to the new image indices.
+    fn rebuild(&mut self) {
+        let t0 = Instant::now();
+        let basis = self.cell.reduce();
+        let mut old: HashMap<PairKey, Vec<PointState>> = HashMap::with_capacity(self.pairs.len());
+        let mut wrapped_by = vec![I64Vec3::ZERO; self.bodies.len()];
+        for (b, k) in self.bodies.iter_mut().zip(wrapped_by.iter_mut()) {
+            let (x, shift) = self.cell.wrap(b.position_m);
+            b.position_m = x;
+            *k = shift;
+        }
+        for pair in self.pairs.drain(..) {
+            if pair.points.is_empty() {
+                continue;
+            }
+            let mut n = pair.key.n.vec();
+            if let Some(m) = &basis {
+                n = cell::basis_inverse_apply(m, n);
+            }
+            // x_i ← x_i − H k_i keeps l = x_j + H n − x_i when n ← n + k_j − k_i.
+            let (i, j) = (pair.key.i, pair.key.j);
+            n += wrapped_by[j as usize] - wrapped_by[i as usize];
+            old.insert(PairKey::canonical(i, j, n), pair.points);
+        }
+        let centres: Vec<DVec3> = self.bodies.iter().map(|b| b.position_m).collect();
+        let extents: Vec<DVec3> = self
+            .bodies
+            .iter()
+            .map(|b| self.kinds[b.kind as usize].half_extents(b.orientation))
+            .collect();
+        let keys = broad::candidate_pairs(&self.cell, &centres, &extents, self.margin);
+        self.pairs = keys
+            .into_iter()
+            .map(|key| Pair {
+                points: old.remove(&key).unwrap_or_default(),
+                key,
+            })
+            .collect();
+        // Histories of pairs the broad phase no longer lists: their springs are released.
+        for points in old.values() {
+            for p in points {
+                let (_, _, kt, _) = self.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                self.ledger.dissipated_friction_j += p.tangential_n.length_squared() / (2.0 * kt);
+            }
+        }
+        self.moved.iter_mut().for_each(|m| *m = 0.0);
+        self.h_at_rebuild = self.cell.h();
+        self.timers.rebuilds += 1;
+        self.timers.broad_s += t0.elapsed().as_secs_f64();
+    }
+
+    fn needs_rebuild(&self) -> bool {
+        let strain = (self.cell.h() * self.h_at_rebuild.inverse() - DMat3::IDENTITY)
+            .abs()
+            .to_cols_array()
+            .iter()
+            .fold(0.0f64, |m, v| m.max(*v));
+        let reach = 2.0
+            * self
+                .kinds
+                .iter()
+                .map(|k| k.bounding_radius_m)
+                .fold(0.0, f64::max)
+            + self.margin;
+        let worst = self.moved.iter().fold(0.0f64, |m, v| m.max(*v));
+        2.0 * worst + 3.0 * strain * reach >= self.margin
+    }
+
+    /// Compute contact forces at the current positions; `dt` is the span of the increments
+    /// (0 for a pure evaluation: no spring loading, no dissipation booked).
+    fn compute_forces(&mut self, dt: f64) {
+        let t0 = Instant::now();
+        let cell = &self.cell;
+        let l = cell.velocity_gradient;
+        let kinds = &self.kinds;
+        let bodies = &self.bodies;
+        let model = &self.model;
+        let omega: Vec<DVec3> = bodies
+            .iter()
+            .map(|b| b.angular_velocity(kinds[b.kind as usize].inertia_kgm2))
+            .collect();
+        struct Out {
+            i: usize,
+            j: usize,
+            fi: DVec3,
+            ti: DVec3,
+            fj: DVec3,
+            tj: DVec3,
+            fabric: DMat3,
+            slip: f64,
+            damping: f64,
+        }
+        let outs: Vec<Out> = self
+            .pairs
+            .par_iter_mut()
+            .with_min_len(256)
+            .map(|pair| {
+                let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+                let (bi, bj) = (&bodies[i], &bodies[j]);
+                let (ki, kj) = (&kinds[bi.kind as usize], &kinds[bj.kind as usize]);
+                let xi = bi.position_m;
+                let xj = bj.position_m + cell.shift(pair.key.n.vec());
+                let mut found = Vec::new();
+                touches(place(ki, bi, xi), place(kj, bj, xj), &mut found);
+                let mut out = Out {
+                    i,
+                    j,
+                    fi: DVec3::ZERO,
+                    ti: DVec3::ZERO,
+                    fj: DVec3::ZERO,
+                    tj: DVec3::ZERO,
+                    fabric: DMat3::ZERO,
+                    slip: 0.0,
+                    damping: 0.0,
+                };
+                let m_eff = ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg);
+                let mut next = Vec::with_capacity(found.len());
+                for t in found {
+                    let mut ft = pair
+                        .points
+                        .iter()
+                        .find(|p| p.feature == t.feature)
+                        .map_or(DVec3::ZERO, |p| p.tangential_n);
+                    let vi = bi.velocity_ms + l * xi + omega[i].cross(t.point - xi);
+                    let vj = bj.velocity_ms + l * xj + omega[j].cross(t.point - xj);
+                    let pf = model.force(&t, vj - vi, m_eff, dt, &mut ft);
+                    let f = pf.force_n;
+                    out.fj += f;
+                    out.tj += (t.point - xj).cross(f);
+                    out.fi -= f;
+                    out.ti -= (t.point - xi).cross(f);
+                    out.fabric += outer(f, xj - xi);
+                    out.slip += pf.slip_j;
+                    out.damping += pf.damping_j;
+                    next.push(PointState {
+                        feature: t.feature,
+                        tangential_n: ft,
+                        touch: t,
+                        force_n: f,
+                    });
+                }
+                // Points that stopped touching release their tangential springs.
+                for p in &pair.points {
+                    if !next.iter().any(|q| q.feature == p.feature) {
+                        let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                        out.slip += p.tangential_n.length_squared() / (2.0 * kt);
+                    }
+                }
+                pair.points = next;
+                out
+            })
+            .collect();
+        self.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
+        self.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
+        let mut fabric = DMat3::ZERO;
+        for o in &outs {
+            self.force[o.i] += o.fi;
+            self.torque[o.i] += o.ti;
+            self.force[o.j] += o.fj;
+            self.torque[o.j] += o.tj;
+            fabric += o.fabric;
+            self.ledger.dissipated_friction_j += o.slip;
+            self.ledger.dissipated_damping_j += o.damping;
+        }
+        self.fabric_sum = fabric;
+        self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
+        self.timers.forces_s += t0.elapsed().as_secs_f64();
+    }
+
+    /// The homogenized Cauchy stress (tension positive, Pa, not symmetrized):
+    /// σ = −(1/|Ω|) [Σ_c f_c ⊗ l_c + Σ_p m_p v'_p ⊗ v'_p].
+    pub fn stress(&self) -> DMat3 {
+        let (contact, kinetic) = self.stress_parts();
+        contact + kinetic
+    }
+
+    /// The contact and kinetic parts of the stress, Pa.
+    pub fn stress_parts(&self) -> (DMat3, DMat3) {
+        let v = self.cell.volume_m3();
+        let mut kin = DMat3::ZERO;
+        for b in &self.bodies {
+            kin += outer(b.velocity_ms, b.velocity_ms) * self.kinds[b.kind as usize].mass_kg;
+        }
+        (self.fabric_sum * (-1.0 / v), kin * (-1.0 / v))
+    }
+
+    /// Kinetic energy of the fluctuations and of rotation, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.bodies
+            .iter()
+            .map(|b| {
+                let k = &self.kinds[b.kind as usize];
+                let w = b.angular_velocity(k.inertia_kgm2);
+                0.5 * k.mass_kg * b.velocity_ms.length_squared() + 0.5 * w.dot(b.angular_momentum)
+            })
+            .sum()
+    }
+
+    /// Elastic energy stored in the contacts, J.
+    pub fn elastic_energy(&self) -> f64 {
+        self.pairs
+            .iter()
+            .flat_map(|p| &p.points)
+            .map(|p| {
+                let (_, _, kt, e_n) = self.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                e_n + p.tangential_n.length_squared() / (2.0 * kt)
+            })
+            .sum()
+    }
+
+    /// Momentum of the fluctuations Σ m v', kg m/s.
+    pub fn fluctuation_momentum(&self) -> DVec3 {
+        self.bodies
+            .iter()
+            .map(|b| b.velocity_ms * self.kinds[b.kind as usize].mass_kg)
+            .sum()
+    }
+
+    /// Half kick: v' += (F/m − L v') dt/2, L_w += τ dt/2, with local damping.
+    fn kick(&mut self, dt_half: f64) {
+        let l = self.cell.velocity_gradient;
+        let alpha = self.integrator.local_damping;
+        let mut local = 0.0;
+        for (idx, b) in self.bodies.iter_mut().enumerate() {
+            let k = &self.kinds[b.kind as usize];
+            let mut f = self.force[idx];
+            let mut tq = self.torque[idx];
+            if alpha > 0.0 {
+                let w = b.angular_velocity(k.inertia_kgm2);
+                let fd = -alpha * f.abs() * b.velocity_ms.signum_or_zero();
+                let td = -alpha * tq.abs() * w.signum_or_zero();
+                f += fd;
+                tq += td;
+                // Exact energy the damping takes out in this kick: F · mean velocity · dt/2.
+                let v_after = b.velocity_ms + f / k.mass_kg * dt_half - l * b.velocity_ms * dt_half;
+                local -= fd.dot(0.5 * (b.velocity_ms + v_after)) * dt_half;
+                let lw_after = b.angular_momentum + tq * dt_half;
+                let w_after = {
+                    let body = b.orientation.inverse() * lw_after;
+                    b.orientation * (body / k.inertia_kgm2)
+                };
+                local -= td.dot(0.5 * (w + w_after)) * dt_half;
+            }
+            b.velocity_ms += (f / k.mass_kg - l * b.velocity_ms) * dt_half;
+            b.angular_momentum += tq * dt_half;
+        }
+        self.ledger.dissipated_local_j += local;
+        if alpha > 0.0 {
+            self.remove_mean_momentum();
+        }
+    }
+
+    /// Keep Σ m v' = 0 (supplement A.3.1), booking the kinetic energy removed.
+    fn remove_mean_momentum(&mut self) {
+        let mass: f64 = self
+            .bodies
+            .iter()
+            .map(|b| self.kinds[b.kind as usize].mass_kg)
+            .sum();
+        let u = self.fluctuation_momentum() / mass;
+        if u == DVec3::ZERO {
+            return;
+        }
+        for b in &mut self.bodies {
+            b.velocity_ms -= u;
+        }
+        self.ledger.dissipated_numerical_j += 0.5 * mass * u.length_squared();
+    }
+
+    /// One time step (module doc).
+    pub fn step(&mut self) -> Result<(), DemError> {
+        let dt = self.dt;
+        let power_before = self.stress_power;
+        let t0 = Instant::now();
+        self.kick(0.5 * dt);
+        // Drift.
+        let l = self.cell.velocity_gradient;
+        let affine = DMat3::IDENTITY + l * dt;
+        let convect = DMat3::IDENTITY + l * (0.5 * dt);
+        for (idx, b) in self.bodies.iter_mut().enumerate() {
+            let k = &self.kinds[b.kind as usize];
+            // The fluctuation is carried by the mid-step deformation: with the affine part
+            // this makes x(t + dt) second-order accurate (free grains move straight).
+            b.position_m = affine * b.position_m + convect * b.velocity_ms * dt;
+            let w = b.angular_velocity(k.inertia_kgm2);
+            b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
+            self.moved[idx] += b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m;
+        }
+        self.cell.advance(dt);
+        self.timers.integrate_s += t0.elapsed().as_secs_f64();
+        if self.needs_rebuild() {
+            self.rebuild();
+        }
+        self.compute_forces(dt);
+        let t1 = Instant::now();
+        self.kick(0.5 * dt);
+        self.timers.integrate_s += t1.elapsed().as_secs_f64();
+        // The kinetic stress changed with the kick: evaluate the power at the step's end.
+        self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
+        self.ledger.work_j += 0.5 * (power_before + self.stress_power) * dt;
+        self.time_s += dt;
+        self.step += 1;
+        self.check_finite()?;
+        Ok(())
+    }
+
+    /// Run `steps` steps.
+    pub fn run(&mut self, steps: u64) -> Result<(), DemError> {
+        for _ in 0..steps {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Change the imposed velocity gradient (1/s), keeping the stress power consistent.
+    pub fn set_velocity_gradient(&mut self, l: DMat3) {
+        self.cell.velocity_gradient = l;
+        self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
+    }
+
+    fn check_finite(&self) -> Result<(), DemError> {
+        let speed_limit = 1e3 * (self.k_max / self.kinds[0].mass_kg).sqrt() * self.stiffness_radius;
+        for (i, b) in self.bodies.iter().enumerate() {
+            let bad = if !b.position_m.is_finite() || !b.velocity_ms.is_finite() {
+                Some("a non-finite position or velocity".to_string())
+            } else if b.velocity_ms.length() > speed_limit {
+                Some(format!("a speed of {:e} m/s", b.velocity_ms.length()))
+            } else {
+                None
+            };
+            if let Some(what) = bad {
+                return Err(DemError::BlowUp {
+                    step: self.step,
+                    time_s: self.time_s,
+                    body: i,
+                    what,
+                    dt_fraction: self.integrator.dt_fraction,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Re-derive the time step if a contact got stiffer than the one it was chosen for.
+    pub fn refresh_time_step(&mut self) {
+        let k = self
+            .pairs
+            .iter()
+            .flat_map(|p| &p.points)
+            .map(|p| {
+                self.model
+                    .max_stiffness(p.touch.overlap_m, p.touch.radius_m)
+            })
+            .fold(self.k_max, f64::max);
+        if k > self.k_max {
+            self.k_max = k;
+            self.update_dt();
+        }
+    }
+}
+
+fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
+    Placed {
+        shape: &k.shape,
+        position: x,
+        orientation: b.orientation,
+        curvature_radius_m: k.equivalent_radius_m,
+    }
+}
+
+/// The double contraction A : B.
+pub fn mat_dot(a: DMat3, b: DMat3) -> f64 {
+    a.x_axis.dot(b.x_axis) + a.y_axis.dot(b.y_axis) + a.z_axis.dot(b.z_axis)
+}
+
+trait SignumOrZero {
+    fn signum_or_zero(self) -> Self;
+}
+
+impl SignumOrZero for DVec3 {
+    fn signum_or_zero(self) -> Self {
+        let s = |v: f64| {
+            if v > 0.0 {
+                1.0
+            } else if v < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        };
+        DVec3::new(s(self.x), s(self.y), s(self.z))
+    }
+}

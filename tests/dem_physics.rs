@@ -1,0 +1,559 @@
+//! The DEM checked against physics (issue: periodic DEM): contact laws against their
+//! formulas, impacts against impulse theory, the periodic cell against invariances, the stress
+//! against a lattice with a known answer, the ledger against conservation of energy.
+
+use glam::{DMat3, DQuat, DVec3, I64Vec3};
+use sandhom::dem::pack::{compact, random_loose};
+use sandhom::dem::{Body, ContactModel, GrainKind, Integrator, Law, PeriodicCell, World};
+use sandhom::grain::{Grain, RodShape};
+
+const R: f64 = 1e-3;
+const RHO: f64 = 2650.0;
+
+fn sphere_kind() -> GrainKind {
+    GrainKind::from_grain(&Grain::sphere(R, RHO).unwrap())
+}
+
+fn linear(mu: f64, e: f64) -> ContactModel {
+    ContactModel::new(
+        Law::Linear {
+            kn_npm: 1e5,
+            kt_npm: 3e4,
+        },
+        mu,
+        e,
+    )
+}
+
+fn hertz(mu: f64, e: f64) -> ContactModel {
+    ContactModel::new(
+        Law::Hertz {
+            youngs_pa: 7e10,
+            poisson: 0.3,
+        },
+        mu,
+        e,
+    )
+}
+
+fn quiet() -> Integrator {
+    Integrator {
+        dt_fraction: 0.02,
+        ..Integrator::default()
+    }
+}
+
+fn two_spheres(gap_m: f64, v_rel: DVec3, model: ContactModel) -> World {
+    let side = 20.0 * R;
+    let c = DVec3::splat(side / 2.0);
+    let d = 2.0 * R + gap_m;
+    let mut a = Body::at_rest(0, c - DVec3::X * d / 2.0, DQuat::IDENTITY);
+    let mut b = Body::at_rest(0, c + DVec3::X * d / 2.0, DQuat::IDENTITY);
+    a.velocity_ms = -v_rel / 2.0;
+    b.velocity_ms = v_rel / 2.0;
+    World::new(
+        PeriodicCell::cube(side),
+        vec![sphere_kind()],
+        vec![a, b],
+        model,
+        quiet(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn hertz_force_follows_the_formula() {
+    let (e, nu) = (7e10, 0.3);
+    let e_star = e / (2.0 * (1.0 - nu * nu));
+    for delta in [1e-7, 1e-6, 1e-5] {
+        let w = two_spheres(-delta, DVec3::ZERO, hertz(0.0, 1.0));
+        let f = w.forces().0[1].length();
+        let expect = 4.0 / 3.0 * e_star * (R / 2.0).sqrt() * delta.powf(1.5);
+        assert!(
+            (f - expect).abs() < 1e-9 * expect,
+            "δ {delta}: {f} vs {expect}"
+        );
+    }
+}
+
+/// Run a two-sphere collision to separation; returns the world after it.
+fn collide(mut w: World) -> World {
+    let mut touched = false;
+    for _ in 0..200_000 {
+        w.step().unwrap();
+        let touching = w.pairs().iter().any(|p| !p.points.is_empty());
+        touched |= touching;
+        if touched && !touching {
+            return w;
+        }
+    }
+    panic!("the collision did not end");
+}
+
+#[test]
+fn head_on_collision_returns_the_set_restitution() {
+    for model in [
+        linear(0.0, 0.5),
+        linear(0.0, 0.9),
+        hertz(0.0, 0.5),
+        hertz(0.0, 0.9),
+    ] {
+        let v0 = 0.1;
+        let w = collide(two_spheres(1e-6, DVec3::X * -v0, model));
+        let v1 = (w.bodies[1].velocity_ms - w.bodies[0].velocity_ms).x;
+        let e = v1 / v0;
+        assert!(
+            (e - model.restitution).abs() < 5e-3 * model.restitution,
+            "{:?}: e = {e}, set {}",
+            model.law,
+            model.restitution
+        );
+    }
+}
+
+/// Relative tangential velocity of the contact points of sphere 1 and sphere 0 (normal x).
+fn contact_slip(w: &World) -> DVec3 {
+    let k = &w.kinds[0];
+    let (a, b) = (&w.bodies[0], &w.bodies[1]);
+    let wa = a.angular_velocity(k.inertia_kgm2);
+    let wb = b.angular_velocity(k.inertia_kgm2);
+    let n = DVec3::X;
+    let v = (b.velocity_ms + wb.cross(-n * R)) - (a.velocity_ms + wa.cross(n * R));
+    v - n * v.dot(n)
+}
+
+#[test]
+fn oblique_impact_slides_and_sticks_where_impulse_theory_says() {
+    // Two equal spheres: a tangential impulse J changes the contact slip by 7 J / m; the
+    // normal impulse is m (1 + e) v_n / 2. Sliding throughout when v_t > 3.5 μ (1 + e) v_n.
+    let (mu, e, vn) = (0.3, 0.7, 0.1);
+    let threshold = 3.5 * mu * (1.0 + e) * vn;
+    let m = sphere_kind().mass_kg;
+    // Impulse theory holds the normal fixed during the impact; the real line of centres turns
+    // by v_t t_c / 2R while the grains slide past each other (4e-3 rad at kn = 1e5 N/m, a 1.7%
+    // change of the tangential impulse). Stiff springs make the contact short enough
+    // (t_c ~ 2e-6 s) to compare with the theory to 1%.
+    let stiff_tangent = ContactModel::new(
+        Law::Linear {
+            kn_npm: 1e7,
+            kt_npm: 1e7,
+        },
+        mu,
+        e,
+    );
+
+    // Gross sliding: the slip drops by exactly the threshold.
+    let vt = 2.0 * threshold;
+    let w = collide(two_spheres(1e-6, DVec3::new(-vn, vt, 0.0), stiff_tangent));
+    let slip = contact_slip(&w).y;
+    let expect = vt - threshold;
+    assert!(
+        (slip - expect).abs() < 0.01 * expect,
+        "slip {slip} vs {expect}"
+    );
+
+    // Below the threshold the slip falls as v_t - 7 J_t / m while sliding, and sliding stops
+    // when it reaches zero (the tangential spring ends it at the slip's first reversal),
+    // before the normal impulse is complete.
+    let vt = 0.5 * threshold;
+    let mut w = two_spheres(1e-6, DVec3::new(-vn, vt, 0.0), stiff_tangent);
+    let mut impulse = 0.0;
+    let mut tangential = 0.0;
+    let mut stopped_at = None;
+    let mut has_slid = false;
+    let mut worst: f64 = 0.0;
+    for _ in 0..100_000 {
+        w.step().unwrap();
+        let Some(p) = w.pairs().iter().flat_map(|p| &p.points).next() else {
+            if impulse > 0.0 {
+                break;
+            }
+            continue;
+        };
+        let fn_ = p.force_n.dot(p.touch.normal);
+        impulse += fn_ * w.dt;
+        tangential += p.tangential_n.length() * w.dt;
+        // (The dashpot can make the very first steps stick; the stop that counts comes after
+        // sliding has set in.)
+        let sliding = p.tangential_n.length() >= mu * fn_ * (1.0 - 1e-9);
+        has_slid |= sliding;
+        let slip = contact_slip(&w).y;
+        if sliding && stopped_at.is_none() {
+            worst = worst.max((slip - (vt - 7.0 * tangential / m)).abs());
+        }
+        if !sliding && has_slid && stopped_at.is_none() {
+            stopped_at = Some((impulse, slip));
+        }
+    }
+    let (jn, slip) = stopped_at.expect("sliding must stop below the threshold");
+    assert!(
+        worst < 0.01 * vt,
+        "slip off impulse theory by {worst:e} m/s"
+    );
+    // The stop comes as the slip reverses: the spring, at the cap until then, overshoots a
+    // little (a few % of v_t at kt = kn) before it sticks.
+    assert!(
+        slip <= 0.0 && slip > -0.1 * vt,
+        "sliding stopped with slip {slip} (v_t {vt})"
+    );
+    assert!(jn < 0.9 * m * (1.0 + e) * vn / 2.0);
+}
+
+fn dense_spheres(count: usize, mu: f64, seed: u64) -> World {
+    let kind = sphere_kind();
+    let (cell, bodies) = random_loose(&kind, count, 0.3, seed).unwrap();
+    // Frictionless compaction gives a dense packing; the test friction comes after.
+    let integ = Integrator {
+        dt_fraction: 0.2,
+        local_damping: 0.3,
+        ..Integrator::default()
+    };
+    let mut w = World::new(cell, vec![kind], bodies, linear(0.0, 0.5), integ).unwrap();
+    compact(&mut w, 5e4, 20.0, 400_000, |_| {}).unwrap();
+    w.set_friction(mu);
+    w
+}
+
+#[test]
+fn simple_cubic_lattice_has_the_analytic_stress() {
+    for model in [linear(0.3, 0.5), hertz(0.3, 0.5)] {
+        let delta = 2e-6;
+        let a = 2.0 * R - delta;
+        let n = 4;
+        let mut bodies = Vec::new();
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a;
+                    bodies.push(Body::at_rest(0, x, DQuat::IDENTITY));
+                }
+            }
+        }
+        let cell = PeriodicCell::cube(n as f64 * a);
+        let w = World::new(cell, vec![sphere_kind()], bodies, model, quiet()).unwrap();
+        let (f_el, ..) = model.stiffness(delta, R / 2.0);
+        let expect = -f_el / (a * a);
+        let m = w.measure();
+        for k in 0..3 {
+            let s = m.stress_pa.col(k)[k];
+            assert!(
+                (s - expect).abs() < 1e-10 * expect.abs(),
+                "{:?}: {s} vs {expect}",
+                model.law
+            );
+        }
+        assert!(m.stress_pa.x_axis.y.abs() < 1e-10 * expect.abs());
+        assert_eq!(m.contacts, 3 * n * n * n);
+        assert!((m.coordination - 6.0).abs() < 1e-12);
+        assert!((m.invariants.p_pa + expect).abs() < 1e-10 * expect.abs());
+    }
+}
+
+#[test]
+fn lattice_translation_changes_nothing() {
+    let w = dense_spheres(150, 0.5, 7);
+    let shifted: Vec<Body> = w
+        .bodies
+        .iter()
+        .map(|b| Body {
+            position_m: b.position_m + w.cell.shift(I64Vec3::new(1, -2, 3)),
+            ..*b
+        })
+        .collect();
+    let cell = PeriodicCell::new(w.cell.h());
+    let w2 = World::new(cell, w.kinds.clone(), shifted, w.model, w.integrator).unwrap();
+    let w1 = World::new(
+        PeriodicCell::new(w.cell.h()),
+        w.kinds.clone(),
+        w.bodies.clone(),
+        w.model,
+        w.integrator,
+    )
+    .unwrap();
+    let (m1, m2) = (w1.measure(), w2.measure());
+    assert_eq!(m1.contacts, m2.contacts);
+    assert!(m1.contacts > 100);
+    let diff = sandhom::math::frobenius(m1.stress_pa - m2.stress_pa);
+    assert!(diff < 1e-9 * m1.invariants.p_pa, "{diff}");
+}
+
+/// Two spheres colliding along x with a rub in z, the pair centred `x_mid` (m).
+fn rubbing_pair(x_mid: f64) -> World {
+    let side = 20.0 * R;
+    let y = side / 2.0;
+    let mut a = Body::at_rest(0, DVec3::new(x_mid - R, y, y), DQuat::IDENTITY);
+    let mut b = Body::at_rest(0, DVec3::new(x_mid + R + 1e-9, y, y), DQuat::IDENTITY);
+    a.velocity_ms = DVec3::new(20.0 + 0.005, 0.0, 0.002);
+    b.velocity_ms = DVec3::new(20.0 - 0.005, 0.0, -0.002);
+    let model = ContactModel::new(
+        Law::Linear {
+            kn_npm: 1e5,
+            kt_npm: 3e4,
+        },
+        10.0,
+        0.8,
+    );
+    World::new(
+        PeriodicCell::cube(side),
+        vec![sphere_kind()],
+        vec![a, b],
+        model,
+        quiet(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn crossing_a_face_keeps_force_and_history() {
+    // The same collision twice: once in the middle of the cell, once with sphere 0 crossing
+    // the x face during the contact (the pair goes from image n = (1,0,0) to n = 0). Forces
+    // and the tangential history must not notice.
+    let side = 20.0 * R;
+    let mut inside = rubbing_pair(side / 2.0);
+    let mut across = rubbing_pair(side + 0.8 * R);
+    let mut images = std::collections::BTreeSet::new();
+    let mut fmax = 0.0f64;
+    let mut worst = 0.0f64;
+    let mut tmax = 0.0f64;
+    for _ in 0..400 {
+        inside.step().unwrap();
+        across.step().unwrap();
+        let (fa, fb) = (inside.forces().0[1], across.forces().0[1]);
+        fmax = fmax.max(fa.length());
+        worst = worst.max((fa - fb).length());
+        for p in across.pairs() {
+            if !p.points.is_empty() {
+                images.insert(p.key.n.0);
+                tmax = tmax.max(p.points[0].tangential_n.length());
+            }
+        }
+    }
+    assert!(
+        images.len() >= 2,
+        "the contact must change image during the run: {images:?}"
+    );
+    assert!(
+        fmax > 0.0 && tmax > 0.01 * fmax,
+        "a real contact with a real rub"
+    );
+    assert!(
+        worst < 1e-9 * fmax,
+        "forces differ by {worst:e} of {fmax:e}"
+    );
+}
+
+#[test]
+fn newton_third_law_holds() {
+    // A compressed clump of hexapods in the middle of a big cell: no images involved.
+    let hex = GrainKind::from_grain(&Grain::rods(RodShape::Hexapod, 4e-3, 0.2, RHO, 40).unwrap());
+    let side = 60e-3;
+    let c = DVec3::splat(side / 2.0);
+    let mut rng_state = 1u64;
+    let mut next = || {
+        rng_state = rng_state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng_state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut bodies = Vec::new();
+    for k in 0..27 {
+        let ijk = DVec3::new((k % 3) as f64, ((k / 3) % 3) as f64, (k / 9) as f64) - 1.0;
+        let q = DQuat::from_euler(
+            glam::EulerRot::XYZ,
+            next() * 6.0,
+            next() * 6.0,
+            next() * 6.0,
+        );
+        bodies.push(Body::at_rest(0, c + ijk * 2.6e-3, q));
+    }
+    let w = World::new(
+        PeriodicCell::cube(side),
+        vec![hex],
+        bodies,
+        hertz(0.5, 0.5),
+        quiet(),
+    )
+    .unwrap();
+    let (f, t) = w.forces();
+    let points: usize = w.pairs().iter().map(|p| p.points.len()).sum();
+    assert!(points > 20, "the clump must be in contact: {points} points");
+    let fmax = f.iter().fold(0.0f64, |m, v| m.max(v.length()));
+    let total: DVec3 = f.iter().sum();
+    let torque: DVec3 = w
+        .bodies
+        .iter()
+        .zip(f.iter().zip(t))
+        .map(|(b, (f, t))| (b.position_m - c).cross(*f) + *t)
+        .sum();
+    assert!(total.length() < 1e-12 * fmax, "{total}");
+    assert!(torque.length() < 1e-12 * fmax * side, "{torque}");
+
+    // In a periodic packing: Σ F = 0 and Σ τ + Σ l × f = 0 (torque balance across images).
+    let w = dense_spheres(150, 0.5, 3);
+    let (f, t) = w.forces();
+    let fmax = f.iter().fold(0.0f64, |m, v| m.max(v.length()));
+    assert!(f.iter().sum::<DVec3>().length() < 1e-12 * fmax * 150.0);
+    let mut lf = DVec3::ZERO;
+    for p in w.pairs() {
+        let l = w.bodies[p.key.j as usize].position_m + w.cell.shift(p.key.n.vec())
+            - w.bodies[p.key.i as usize].position_m;
+        for q in &p.points {
+            lf += l.cross(q.force_n);
+        }
+    }
+    let spin: DVec3 = t.iter().sum();
+    assert!(
+        (spin + lf).length() < 1e-12 * fmax * R * 150.0,
+        "{spin} {lf}"
+    );
+}
+
+fn simple_shear(rate: f64) -> DMat3 {
+    DMat3::from_cols(DVec3::ZERO, DVec3::X * rate, DVec3::ZERO)
+}
+
+#[test]
+fn mean_fluctuation_momentum_stays_zero_under_shear() {
+    let mut w = dense_spheres(200, 0.5, 11);
+    w.set_velocity_gradient(simple_shear(5.0));
+    let mut worst = 0.0f64;
+    for _ in 0..3000 {
+        w.step().unwrap();
+        let p = w.fluctuation_momentum().length();
+        let scale: f64 = w
+            .bodies
+            .iter()
+            .map(|b| w.kinds[0].mass_kg * b.velocity_ms.length())
+            .sum();
+        worst = worst.max(p / scale);
+    }
+    assert!(worst < 1e-12, "{worst:e}");
+}
+
+#[test]
+fn energy_ledger_closes_under_frictional_shear() {
+    let mut w = dense_spheres(200, 0.5, 5);
+    w.integrator.local_damping = 0.0;
+    w.ledger.start(w.kinetic_energy(), w.elastic_energy());
+    w.set_velocity_gradient(simple_shear(2.0));
+    let steps = (0.1 / 2.0 / w.dt) as u64; // 10% shear
+    w.run(steps).unwrap();
+    let m = w.measure();
+    let l = m.ledger;
+    assert!(
+        l.work_j > 0.0 && l.dissipated_friction_j > 0.1 * l.work_j,
+        "{l:?}"
+    );
+    let rel = m.imbalance_j.abs() / l.work_j;
+    println!(
+        "ledger: work {:.4e} J, imbalance {:.2e} of the work",
+        l.work_j, rel
+    );
+    assert!(rel < 1e-3, "imbalance {rel:e} of the work: {m:?}");
+}
+
+#[test]
+fn free_rod_grains_tumble_conserving_momentum_and_energy() {
+    for kind in [RodShape::Hexapod, RodShape::Dolos] {
+        let g = GrainKind::from_grain(&Grain::rods(kind, 4e-3, 0.2, RHO, 40).unwrap());
+        let mut b = Body::at_rest(0, DVec3::splat(10e-3), DQuat::from_rotation_x(0.3));
+        b.set_angular_velocity(DVec3::new(300.0, -120.0, 55.0), g.inertia_kgm2);
+        let mut w = World::new(
+            PeriodicCell::cube(30e-3),
+            vec![g],
+            vec![b],
+            linear(0.3, 0.5),
+            Integrator::default(),
+        )
+        .unwrap();
+        let l0 = w.bodies[0].angular_momentum;
+        let e0 = w.kinetic_energy();
+        let mut worst_e = 0.0f64;
+        let mut turned = 0.0f64;
+        for _ in 0..20_000 {
+            w.step().unwrap();
+            worst_e = worst_e.max((w.kinetic_energy() - e0).abs() / e0);
+            let axis = w.bodies[0].orientation * DVec3::X;
+            turned = turned.max((axis - DQuat::from_rotation_x(0.3) * DVec3::X).length());
+        }
+        let l1 = w.bodies[0].angular_momentum;
+        assert!((l1 - l0).length() < 1e-12 * l0.length(), "{kind:?}");
+        assert!(worst_e < 1e-6, "{kind:?}: energy drift {worst_e:e}");
+        assert!(turned > 0.3, "{kind:?}: it must really tumble ({turned})");
+    }
+}
+
+#[test]
+fn a_free_grain_keeps_its_absolute_velocity_in_a_shearing_cell() {
+    // SLLOD's −L v' term is the cell's motion felt by the grain (Radjai & Dubois ch. 7).
+    let side = 20.0 * R;
+    let mut b = Body::at_rest(0, DVec3::splat(side / 2.0), DQuat::IDENTITY);
+    b.velocity_ms = DVec3::new(0.0, 1.5, 0.0);
+    let mut w = World::new(
+        PeriodicCell::cube(side),
+        vec![sphere_kind()],
+        vec![b],
+        linear(0.3, 0.5),
+        Integrator::default(),
+    )
+    .unwrap();
+    let l = simple_shear(40.0);
+    w.set_velocity_gradient(l);
+    let absolute = |w: &World| {
+        let b = &w.bodies[0];
+        // Unwrapped position: the grain may have been wrapped, but L x + v' is what moves.
+        b.velocity_ms + l * b.position_m
+    };
+    let v0 = absolute(&w);
+    let x0 = w.bodies[0].position_m;
+    // Follow the grain through wraps: its true position is x + H(t) k, k the images crossed.
+    let mut k = DVec3::ZERO;
+    let mut prev = w.cell.reduced(x0);
+    for _ in 0..8000 {
+        w.step().unwrap();
+        let s = w.cell.reduced(w.bodies[0].position_m);
+        k -= (s - prev).round();
+        prev = s;
+    }
+    assert!(k != DVec3::ZERO, "the grain must cross a face");
+    let x_unwrapped = w.bodies[0].position_m + w.cell.h() * k;
+    let v_abs = w.bodies[0].velocity_ms + l * x_unwrapped;
+    assert!(
+        (v_abs - v0).length() < 1e-9 * v0.length(),
+        "{v0} -> {v_abs}"
+    );
+    let travelled = x_unwrapped - x0;
+    assert!((travelled - v0 * w.time_s).length() < 1e-9 * travelled.length());
+}
+
+#[test]
+fn kinetic_stress_is_counted() {
+    let side = 20.0 * R;
+    let mut bodies = Vec::new();
+    for (k, v) in [DVec3::new(0.1, 0.2, 0.0), DVec3::new(-0.1, -0.2, 0.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let mut b = Body::at_rest(
+            0,
+            DVec3::new(3e-3 + 8e-3 * k as f64, 5e-3, 5e-3),
+            DQuat::IDENTITY,
+        );
+        b.velocity_ms = v;
+        bodies.push(b);
+    }
+    let w = World::new(
+        PeriodicCell::cube(side),
+        vec![sphere_kind()],
+        bodies,
+        linear(0.3, 0.5),
+        quiet(),
+    )
+    .unwrap();
+    let m = w.measure();
+    let mass = w.kinds[0].mass_kg;
+    let v = side.powi(3);
+    let expect_xy = -(2.0 * mass * 0.1 * 0.2) / v;
+    assert!((m.stress_pa.x_axis.y - expect_xy).abs() < 1e-12 * expect_xy.abs());
+    assert_eq!(m.contacts, 0);
+}
