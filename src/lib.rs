@@ -8,3 +8,5 @@ pub mod dem;
 pub mod grain;
 pub mod math;
 pub mod output;
+pub mod scene;
+pub mod viz;

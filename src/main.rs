@@ -26,6 +26,10 @@ enum Command {
     Demo(cli::demo::DemoArgs),
     /// Mass properties of a grain: volume, centroid, inertia, principal moments.
     Mass(cli::mass::MassArgs),
+    /// A periodic packing under an imposed velocity gradient: series.csv, summary.json.
+    Dem(cli::dem::DemArgs),
+    /// Throughput benchmarks (one JSON line).
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +37,8 @@ fn main() -> ExitCode {
     let result = match args.command {
         Command::Demo(a) => cli::demo::run(a),
         Command::Mass(a) => cli::mass::run(a),
+        Command::Dem(a) => cli::dem::run(a),
+        Command::Bench(a) => cli::bench::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -30,6 +30,40 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result
     write_atomic(path, text.as_bytes())
 }
 
+/// A CSV file written a row at a time: the header first, each row flushed as it is written,
+/// so a crash keeps every row measured so far.
+pub struct CsvWriter {
+    file: std::io::BufWriter<std::fs::File>,
+    columns: usize,
+}
+
+impl CsvWriter {
+    /// Create (or truncate) `path` and write the header.
+    pub fn create(path: &Path, header: &[&str]) -> std::io::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let mut w = Self {
+            file: std::io::BufWriter::new(std::fs::File::create(path)?),
+            columns: header.len(),
+        };
+        w.line(&header.join(","))?;
+        Ok(w)
+    }
+
+    fn line(&mut self, text: &str) -> std::io::Result<()> {
+        use std::io::Write;
+        writeln!(self.file, "{text}")?;
+        self.file.flush()
+    }
+
+    /// Write a row of cells (already formatted); the count must match the header.
+    pub fn row(&mut self, cells: &[String]) -> std::io::Result<()> {
+        assert_eq!(cells.len(), self.columns, "CSV row width");
+        self.line(&cells.join(","))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

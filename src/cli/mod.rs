@@ -1,20 +1,27 @@
 //! Subcommands of the `sandhom` binary, one file each.
 
+pub mod bench;
+pub mod dem;
 pub mod demo;
 pub mod mass;
 
+use sandhom::dem::DemError;
 use sandhom::grain::GrainError;
+use sandhom::scene::SceneError;
 
-/// 2 for an error caused by the user's input, 1 otherwise.
+/// 2 for an error caused by the user's input (a file, a field, a value), 1 otherwise (a
+/// simulation that blew up, a disk that filled).
 pub fn exit_code(err: &anyhow::Error) -> u8 {
-    if err
-        .chain()
-        .any(|e| e.is::<GrainError>() || e.is::<InputError>())
-    {
-        2
-    } else {
-        1
-    }
+    let input = |e: &(dyn std::error::Error + 'static)| {
+        e.is::<GrainError>()
+            || e.is::<InputError>()
+            || e.is::<SceneError>()
+            || matches!(
+                e.downcast_ref::<DemError>(),
+                Some(DemError::Invalid(_) | DemError::CellTooSmall { .. })
+            )
+    };
+    if err.chain().any(input) { 2 } else { 1 }
 }
 
 /// A fault in the command line itself that clap cannot see (a flag that does not apply).

@@ -41,6 +41,8 @@ pub struct GrainKind {
     pub volume_m3: f64,
     /// Render mesh in the body frame (vertices, triangles).
     pub mesh: crate::grain::TriMesh,
+    /// All principal moments equal (a sphere): rotation needs no splitting.
+    pub isotropic: bool,
 }
 
 impl GrainKind {
@@ -48,6 +50,7 @@ impl GrainKind {
     /// pieces here (parry's VHACD).
     pub fn from_grain(grain: &Grain) -> Self {
         let (moments, axes) = grain.mass.principal();
+        let isotropic = matches!(grain.shape, Shape::Sphere { .. });
         let c = grain.mass.centroid_m;
         let to_body = |p: DVec3| axes.transpose() * (p - c);
         let shape = match &grain.shape {
@@ -96,6 +99,7 @@ impl GrainKind {
             bounding_radius_m: bounding,
             equivalent_radius_m: grain.mass.equivalent_radius_m(),
             volume_m3: grain.mass.volume_m3,
+            isotropic,
             mesh,
         }
     }

@@ -112,7 +112,21 @@ pub fn random_loose(
             )));
         }
     }
+    // Number the grains along a Morton curve, so neighbours sit close in memory.
+    bodies.sort_by_cached_key(|b| morton(cell.reduced(b.position_m)));
     Ok((cell, bodies))
+}
+
+/// Morton (Z-order) code of reduced coordinates in [0, 1)³, 10 bits per axis.
+fn morton(s: DVec3) -> u32 {
+    let spread = |v: f64| -> u32 {
+        let mut x = ((v.clamp(0.0, 0.999_999) * 1024.0) as u32) & 0x3ff;
+        x = (x | (x << 16)) & 0x030000ff;
+        x = (x | (x << 8)) & 0x0300f00f;
+        x = (x | (x << 4)) & 0x030c30c3;
+        (x | (x << 2)) & 0x09249249
+    };
+    spread(s.x) | (spread(s.y) << 1) | (spread(s.z) << 2)
 }
 
 /// Compact isotropically to the mean pressure `pressure_pa`: the strain rate follows the

@@ -201,3 +201,84 @@ fn coordination(n: usize, edges: &[(usize, usize)], degree: &[usize]) -> (f64, f
     };
     (z_all, z_mech, n - kept)
 }
+
+impl Measurement {
+    /// Columns of `series.csv` (SI units; stress tension positive; energies cumulative).
+    pub const CSV_HEADER: [&'static str; 31] = [
+        "phase",
+        "step",
+        "time_s",
+        "exx",
+        "eyy",
+        "ezz",
+        "exy",
+        "exz",
+        "eyz",
+        "sxx_pa",
+        "syy_pa",
+        "szz_pa",
+        "sxy_pa",
+        "sxz_pa",
+        "syz_pa",
+        "p_pa",
+        "q_pa",
+        "lode_deg",
+        "antisymmetric_pa",
+        "solid_fraction",
+        "coordination",
+        "coordination_no_rattlers",
+        "contacts",
+        "work_j",
+        "kinetic_j",
+        "elastic_j",
+        "dissipated_friction_j",
+        "dissipated_damping_j",
+        "dissipated_local_j",
+        "dissipated_numerical_j",
+        "imbalance_j",
+    ];
+
+    /// One `series.csv` row, `phase` first.
+    pub fn csv_row(&self, phase: &str) -> Vec<String> {
+        let e = self.strain;
+        let s = self.stress_pa;
+        let l = &self.ledger;
+        let mut row = vec![phase.to_string(), self.step.to_string()];
+        row.extend(
+            [
+                self.time_s,
+                e.x_axis.x,
+                e.y_axis.y,
+                e.z_axis.z,
+                e.y_axis.x,
+                e.z_axis.x,
+                e.z_axis.y,
+                s.x_axis.x,
+                s.y_axis.y,
+                s.z_axis.z,
+                s.y_axis.x,
+                s.z_axis.x,
+                s.z_axis.y,
+                self.invariants.p_pa,
+                self.invariants.q_pa,
+                self.invariants.lode_deg,
+                self.antisymmetric_pa,
+                self.solid_fraction,
+                self.coordination,
+                self.coordination_no_rattlers,
+                self.contacts as f64,
+                l.work_j,
+                self.kinetic_j,
+                self.elastic_j,
+                l.dissipated_friction_j,
+                l.dissipated_damping_j,
+                l.dissipated_local_j,
+                l.dissipated_numerical_j,
+                self.imbalance_j,
+            ]
+            .iter()
+            .map(|v| format!("{v:.9e}")),
+        );
+        row
+    }
+}

@@ -30,8 +30,9 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use glam::{DMat3, DVec3, I64Vec3};
+use glam::{DMat3, DQuat, DVec3, I64Vec3};
 use rayon::prelude::*;
+use smallvec::SmallVec;
 
 use super::body::{Body, GrainKind, rotate_free};
 use super::broad::{self, PairKey};
@@ -77,11 +78,12 @@ pub struct PointState {
     pub force_n: DVec3,
 }
 
-/// A candidate pair with the contact points it currently has.
+/// A candidate pair with the contact points it currently has (one inline: spheres never
+/// need the heap).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pair {
     pub key: PairKey,
-    pub points: Vec<PointState>,
+    pub points: SmallVec<[PointState; 1]>,
 }
 
 /// Wall-clock time per stage, seconds, cumulated.
@@ -140,6 +142,21 @@ pub struct World {
     moved: Vec<f64>,
     h_at_rebuild: DMat3,
     stiffness_radius: f64,
+    /// Scratch: angular velocities and per-pair results of the last force computation.
+    omega: Vec<DVec3>,
+    pair_out: Vec<PairOut>,
+}
+
+/// What one pair contributes to the sums.
+#[derive(Debug, Clone, Copy)]
+struct PairOut {
+    /// Total force on j (−on i), N; torques on i and j, N m; branch vector l, m.
+    f: DVec3,
+    ti: DVec3,
+    tj: DVec3,
+    l: DVec3,
+    slip: f64,
+    damping: f64,
 }
 
 impl World {
@@ -188,6 +205,8 @@ impl World {
             k_max: 0.0,
             moved: vec![f64::INFINITY; n],
             stiffness_radius: r_min,
+            omega: Vec::with_capacity(n),
+            pair_out: Vec::new(),
         };
         w.check_cell()?;
         w.k_max = w.model.max_stiffness(0.01 * r_min, 0.5 * r_min);
@@ -261,7 +280,8 @@ impl World {
     fn rebuild(&mut self) {
         let t0 = Instant::now();
         let basis = self.cell.reduce();
-        let mut old: HashMap<PairKey, Vec<PointState>> = HashMap::with_capacity(self.pairs.len());
+        let mut old: HashMap<PairKey, SmallVec<[PointState; 1]>> =
+            HashMap::with_capacity(self.pairs.len());
         let mut wrapped_by = vec![I64Vec3::ZERO; self.bodies.len()];
         for (b, k) in self.bodies.iter_mut().zip(wrapped_by.iter_mut()) {
             let (x, shift) = self.cell.wrap(b.position_m);
@@ -287,7 +307,17 @@ impl World {
             .iter()
             .map(|b| self.kinds[b.kind as usize].half_extents(b.orientation))
             .collect();
-        let keys = broad::candidate_pairs(&self.cell, &centres, &extents, self.margin);
+        let mut keys = broad::candidate_pairs(&self.cell, &centres, &extents, self.margin);
+        // Boxes overlap more often than bounding spheres: keep pairs that can touch within
+        // the margin (half the candidates of a dense sphere packing).
+        keys.retain(|k| {
+            let (bi, bj) = (&self.bodies[k.i as usize], &self.bodies[k.j as usize]);
+            let reach = self.kinds[bi.kind as usize].bounding_radius_m
+                + self.kinds[bj.kind as usize].bounding_radius_m
+                + self.margin;
+            let l = bj.position_m + self.cell.shift(k.n.vec()) - bi.position_m;
+            l.length_squared() < reach * reach
+        });
         self.pairs = keys
             .into_iter()
             .map(|key| Pair {
@@ -327,6 +357,10 @@ impl World {
 
     /// Compute contact forces at the current positions; `dt` is the span of the increments
     /// (0 for a pure evaluation: no spring loading, no dissipation booked).
+    ///
+    /// Pairs are processed in parallel, each writing only its own history and its own slot of
+    /// `pair_out`; the per-body sums are then accumulated in pair order, so the result does not
+    /// depend on the number of threads.
     fn compute_forces(&mut self, dt: f64) {
         let t0 = Instant::now();
         let cell = &self.cell;
@@ -334,90 +368,51 @@ impl World {
         let kinds = &self.kinds;
         let bodies = &self.bodies;
         let model = &self.model;
-        let omega: Vec<DVec3> = bodies
-            .iter()
-            .map(|b| b.angular_velocity(kinds[b.kind as usize].inertia_kgm2))
-            .collect();
-        struct Out {
-            i: usize,
-            j: usize,
-            fi: DVec3,
-            ti: DVec3,
-            fj: DVec3,
-            tj: DVec3,
-            fabric: DMat3,
-            slip: f64,
-            damping: f64,
+        self.omega.clear();
+        self.omega.extend(bodies.iter().map(|b| {
+            let k = &kinds[b.kind as usize];
+            if k.isotropic {
+                b.angular_momentum / k.inertia_kgm2.x
+            } else {
+                b.angular_velocity(k.inertia_kgm2)
+            }
+        }));
+        let omega = &self.omega;
+        self.pair_out.resize(self.pairs.len(), PairOut::default());
+        let ctx = PairContext {
+            cell,
+            l,
+            kinds,
+            bodies,
+            model,
+            omega,
+            dt,
+        };
+        if rayon::current_num_threads() == 1 {
+            // One thread: skip the pool's hand-offs (a few % of a step).
+            let mut scratch = Scratch::default();
+            for (pair, out) in self.pairs.iter_mut().zip(self.pair_out.iter_mut()) {
+                ctx.pair_forces(&mut scratch, pair, out);
+            }
+        } else {
+            self.pairs
+                .par_iter_mut()
+                .zip(self.pair_out.par_iter_mut())
+                .with_min_len(512)
+                .for_each_init(Scratch::default, |scratch, (pair, out)| {
+                    ctx.pair_forces(scratch, pair, out)
+                });
         }
-        let outs: Vec<Out> = self
-            .pairs
-            .par_iter_mut()
-            .with_min_len(256)
-            .map(|pair| {
-                let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-                let (bi, bj) = (&bodies[i], &bodies[j]);
-                let (ki, kj) = (&kinds[bi.kind as usize], &kinds[bj.kind as usize]);
-                let xi = bi.position_m;
-                let xj = bj.position_m + cell.shift(pair.key.n.vec());
-                let mut found = Vec::new();
-                touches(place(ki, bi, xi), place(kj, bj, xj), &mut found);
-                let mut out = Out {
-                    i,
-                    j,
-                    fi: DVec3::ZERO,
-                    ti: DVec3::ZERO,
-                    fj: DVec3::ZERO,
-                    tj: DVec3::ZERO,
-                    fabric: DMat3::ZERO,
-                    slip: 0.0,
-                    damping: 0.0,
-                };
-                let m_eff = ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg);
-                let mut next = Vec::with_capacity(found.len());
-                for t in found {
-                    let mut ft = pair
-                        .points
-                        .iter()
-                        .find(|p| p.feature == t.feature)
-                        .map_or(DVec3::ZERO, |p| p.tangential_n);
-                    let vi = bi.velocity_ms + l * xi + omega[i].cross(t.point - xi);
-                    let vj = bj.velocity_ms + l * xj + omega[j].cross(t.point - xj);
-                    let pf = model.force(&t, vj - vi, m_eff, dt, &mut ft);
-                    let f = pf.force_n;
-                    out.fj += f;
-                    out.tj += (t.point - xj).cross(f);
-                    out.fi -= f;
-                    out.ti -= (t.point - xi).cross(f);
-                    out.fabric += outer(f, xj - xi);
-                    out.slip += pf.slip_j;
-                    out.damping += pf.damping_j;
-                    next.push(PointState {
-                        feature: t.feature,
-                        tangential_n: ft,
-                        touch: t,
-                        force_n: f,
-                    });
-                }
-                // Points that stopped touching release their tangential springs.
-                for p in &pair.points {
-                    if !next.iter().any(|q| q.feature == p.feature) {
-                        let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
-                        out.slip += p.tangential_n.length_squared() / (2.0 * kt);
-                    }
-                }
-                pair.points = next;
-                out
-            })
-            .collect();
         self.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
         self.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
         let mut fabric = DMat3::ZERO;
-        for o in &outs {
-            self.force[o.i] += o.fi;
-            self.torque[o.i] += o.ti;
-            self.force[o.j] += o.fj;
-            self.torque[o.j] += o.tj;
-            fabric += o.fabric;
+        for (pair, o) in self.pairs.iter().zip(&self.pair_out) {
+            let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+            self.force[i] -= o.f;
+            self.torque[i] += o.ti;
+            self.force[j] += o.f;
+            self.torque[j] += o.tj;
+            fabric += outer(o.f, o.l);
             self.ledger.dissipated_friction_j += o.slip;
             self.ledger.dissipated_damping_j += o.damping;
         }
@@ -541,8 +536,20 @@ impl World {
             // The fluctuation is carried by the mid-step deformation: with the affine part
             // this makes x(t + dt) second-order accurate (free grains move straight).
             b.position_m = affine * b.position_m + convect * b.velocity_ms * dt;
-            let w = b.angular_velocity(k.inertia_kgm2);
-            b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
+            let w = if k.isotropic {
+                // Isotropic inertia: ω is constant in a free flight, one exact rotation.
+                let w = b.angular_momentum / k.inertia_kgm2.x;
+                let angle = w.length() * dt;
+                if angle > 0.0 {
+                    b.orientation =
+                        (DQuat::from_axis_angle(w / w.length(), angle) * b.orientation).normalize();
+                }
+                w
+            } else {
+                let w = b.angular_velocity(k.inertia_kgm2);
+                b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
+                w
+            };
             self.moved[idx] += b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m;
         }
         self.cell.advance(dt);
@@ -618,12 +625,105 @@ impl World {
     }
 }
 
+/// What the per-pair force computation reads.
+struct PairContext<'a> {
+    cell: &'a PeriodicCell,
+    l: DMat3,
+    kinds: &'a [GrainKind],
+    bodies: &'a [Body],
+    model: &'a ContactModel,
+    omega: &'a [DVec3],
+    dt: f64,
+}
+
+/// Per-thread scratch space of the force computation.
+#[derive(Default)]
+struct Scratch {
+    found: Vec<Touch>,
+    next: Vec<PointState>,
+}
+
+impl PairContext<'_> {
+    /// Narrow phase and force law for one pair: update its points, fill its `out`.
+    fn pair_forces(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
+        let PairContext {
+            cell,
+            l,
+            kinds,
+            bodies,
+            model,
+            omega,
+            dt,
+        } = *self;
+        let Scratch { found, next } = scratch;
+        *out = PairOut::default();
+        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+        let (bi, bj) = (&bodies[i], &bodies[j]);
+        let (ki, kj) = (&kinds[bi.kind as usize], &kinds[bj.kind as usize]);
+        let xi = bi.position_m;
+        let xj = bj.position_m + cell.shift(pair.key.n.vec());
+        found.clear();
+        out.l = xj - xi;
+        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
+        if (xj - xi).length_squared() < reach * reach {
+            touches(place(ki, bi, xi), place(kj, bj, xj), found);
+        }
+        let m_eff = ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg);
+        next.clear();
+        for t in found.iter() {
+            let mut ft = pair
+                .points
+                .iter()
+                .find(|p| p.feature == t.feature)
+                .map_or(DVec3::ZERO, |p| p.tangential_n);
+            let vi = bi.velocity_ms + l * xi + omega[i].cross(t.point - xi);
+            let vj = bj.velocity_ms + l * xj + omega[j].cross(t.point - xj);
+            let pf = model.force(t, vj - vi, m_eff, dt, &mut ft);
+            let f = pf.force_n;
+            out.f += f;
+            out.tj += (t.point - xj).cross(f);
+            out.ti -= (t.point - xi).cross(f);
+            out.slip += pf.slip_j;
+            out.damping += pf.damping_j;
+            next.push(PointState {
+                feature: t.feature,
+                tangential_n: ft,
+                touch: *t,
+                force_n: f,
+            });
+        }
+        // Points that stopped touching release their tangential springs.
+        for p in &pair.points {
+            if !next.iter().any(|q| q.feature == p.feature) {
+                let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                out.slip += p.tangential_n.length_squared() / (2.0 * kt);
+            }
+        }
+        pair.points.clear();
+        pair.points.extend_from_slice(next);
+    }
+}
+
 fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
     Placed {
         shape: &k.shape,
         position: x,
         orientation: b.orientation,
         curvature_radius_m: k.equivalent_radius_m,
+    }
+}
+
+impl Default for PairOut {
+    // Not derived: glam's `DMat3::default()` is the identity.
+    fn default() -> Self {
+        Self {
+            f: DVec3::ZERO,
+            ti: DVec3::ZERO,
+            tj: DVec3::ZERO,
+            l: DVec3::ZERO,
+            slip: 0.0,
+            damping: 0.0,
+        }
     }
 }
 

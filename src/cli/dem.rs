@@ -1,0 +1,216 @@
+//! `sandhom dem`: a packing under an imposed velocity gradient, measured as it deforms.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use sandhom::dem::{Measurement, World};
+use sandhom::output::{CsvWriter, write_json};
+use sandhom::scene::dem::DemScene;
+use sandhom::viz::Recorder;
+use serde_json::json;
+
+#[derive(Args)]
+pub struct DemArgs {
+    /// Scene file (TOML, see scenes/README.md).
+    #[arg(long)]
+    scene: PathBuf,
+    /// Override a scene value: key=value with a dotted key (contact.friction=0.3) or an alias
+    /// (friction, grains, seed, pressure_pa, shape, contact_law, restitution, strain).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Output folder for series.csv and summary.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Record a Rerun recording to this .rrd file.
+    #[arg(long)]
+    rrd: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// A progress bar on a terminal, nothing otherwise.
+pub fn progress(len: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:12} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// Set the rayon pool size once per process.
+pub fn init_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(super::InputError("--threads must be at least 1".into()).into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .ok();
+    }
+    Ok(())
+}
+
+pub fn run(a: DemArgs) -> Result<()> {
+    init_threads(a.threads)?;
+    let scene = DemScene::load(&a.scene, &a.sets)?;
+    let base = a.scene.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let series_path = a.out.join("series.csv");
+    let mut series = CsvWriter::create(&series_path, &Measurement::CSV_HEADER)
+        .with_context(|| format!("writing {}", series_path.display()))?;
+    let mut recorder = match &a.rrd {
+        Some(path) => {
+            Some(Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?)
+        }
+        None => None,
+    };
+    let started = Instant::now();
+    let interval = scene.loading.output_interval_steps;
+    let rerun_interval = scene.loading.rerun_interval_steps;
+
+    // Compaction, logged like the rest.
+    let bar = progress(0, "compaction");
+    let mut failure: Option<anyhow::Error> = None;
+    let mut count = 0u64;
+    let world = scene.prepare(base, |w: &World| {
+        count += 1;
+        bar.tick();
+        if count.is_multiple_of(interval) {
+            let m = w.measure();
+            if let Err(e) = series.row(&m.csv_row("compaction")) {
+                failure.get_or_insert(e.into());
+            }
+            if let Some(r) = recorder
+                .as_mut()
+                .filter(|_| count.is_multiple_of(rerun_interval))
+                && let Err(e) = r.log_rve(w, &m)
+            {
+                failure.get_or_insert(e);
+            }
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(e) = failure {
+        return Err(e.context("writing the compaction series"));
+    }
+    let mut world = world?;
+    let compaction_steps = world.step;
+    let prepared = world.measure();
+    series.row(&prepared.csv_row("loading"))?;
+
+    // Loading.
+    let l = scene.loading.velocity_gradient();
+    world.set_velocity_gradient(l);
+    let lmax = l.to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let duration = scene.loading.strain / lmax;
+    let steps = (duration / world.dt).ceil() as u64;
+    let bar = progress(steps, "loading");
+    let load_started = Instant::now();
+    let mut outcome = Ok(());
+    for s in 1..=steps {
+        if let Err(e) = world.step() {
+            outcome = Err(e);
+            break;
+        }
+        if s % interval == 0 || s == steps {
+            let m = world.measure();
+            series.row(&m.csv_row("loading"))?;
+            bar.set_position(s);
+            if let Some(r) = recorder
+                .as_mut()
+                .filter(|_| s % rerun_interval == 0 || s == steps)
+            {
+                r.log_rve(&world, &m)?;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let load_wall = load_started.elapsed().as_secs_f64();
+    let last = world.measure();
+    let loading_steps = world.step - compaction_steps;
+    let summary = json!({
+        "scene": a.scene,
+        "sets": a.sets,
+        "seed": scene.packing.seed,
+        "grains": world.bodies.len(),
+        "shape": world.kinds[0].name,
+        "contact_law": scene.contact.law,
+        "friction": world.model.friction,
+        "restitution": world.model.restitution,
+        "damping_ratio": world.model.damping_ratio(),
+        "dt_s": world.dt,
+        "compaction_steps": compaction_steps,
+        "loading_steps": loading_steps,
+        "velocity_gradient_per_s": scene.loading.velocity_gradient_per_s,
+        "prepared": measurement_json(&prepared),
+        "final": measurement_json(&last),
+        "ledger": {
+            "work_j": last.ledger.work_j,
+            "stored_change_j": last.kinetic_j + last.elastic_j - last.ledger.stored_start_j,
+            "dissipated_j": last.ledger.dissipated_j(),
+            "imbalance_j": last.imbalance_j,
+            "imbalance_relative_to_work": last.imbalance_j / last.ledger.work_j.abs().max(1e-300),
+        },
+        "timers_s": world.timers,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "loading_grain_steps_per_s": (world.bodies.len() as f64 * loading_steps as f64) / load_wall.max(1e-9),
+        "threads": rayon::current_num_threads(),
+        "error": outcome.as_ref().err().map(|e| e.to_string()),
+        "units": "SI; stress tension positive (p, q and principal values compression positive)",
+    });
+    let summary_path = a.out.join("summary.json");
+    write_json(&summary_path, &summary)
+        .with_context(|| format!("writing {}", summary_path.display()))?;
+    if let Some(r) = &recorder {
+        r.finish()?;
+    }
+    eprintln!(
+        "dem: {} grains, {} + {} steps, p {:.4e} Pa, q/p {:.3}, solid fraction {:.4}, Z {:.2}; wrote {}",
+        world.bodies.len(),
+        compaction_steps,
+        loading_steps,
+        last.invariants.p_pa,
+        last.invariants.q_pa / last.invariants.p_pa.max(1e-300),
+        last.solid_fraction,
+        last.coordination,
+        a.out.display()
+    );
+    outcome.map_err(anyhow::Error::from)
+}
+
+/// The headline numbers of a measurement, for summary.json.
+pub fn measurement_json(m: &Measurement) -> serde_json::Value {
+    json!({
+        "time_s": m.time_s,
+        "step": m.step,
+        "p_pa": m.invariants.p_pa,
+        "q_pa": m.invariants.q_pa,
+        "lode_deg": m.invariants.lode_deg,
+        "principal_compression_pa": m.invariants.principal_pa,
+        "stress_pa": sandhom::math::rows(m.stress_pa),
+        "strain": sandhom::math::rows(m.strain),
+        "antisymmetric_pa": m.antisymmetric_pa,
+        "solid_fraction": m.solid_fraction,
+        "coordination": m.coordination,
+        "coordination_no_rattlers": m.coordination_no_rattlers,
+        "rattler_fraction": m.rattler_fraction,
+        "contacts": m.contacts,
+        "contact_points": m.contact_points,
+        "kinetic_j": m.kinetic_j,
+        "elastic_j": m.elastic_j,
+    })
+}

@@ -1,0 +1,371 @@
+//! The DEM scene: a packing under an imposed velocity gradient (`sandhom dem`).
+
+use std::path::Path;
+
+use glam::DMat3;
+use serde::{Deserialize, Serialize};
+
+use super::{SceneError, deserialize, read_table};
+use crate::dem::{ContactModel, Integrator, Law};
+use crate::grain::{self, Grain, RodShape};
+
+/// `[grain]`: the shape of every grain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrainSpec {
+    /// sphere | hexapod | dolos | dodecafang | path to a .obj mesh (relative to the scene).
+    pub shape: String,
+    #[serde(default)]
+    pub radius_m: Option<f64>,
+    #[serde(default)]
+    pub size_m: Option<f64>,
+    #[serde(default)]
+    pub aspect: Option<f64>,
+    #[serde(default = "default_density")]
+    pub density_kgm3: f64,
+}
+
+fn default_density() -> f64 {
+    grain::DEFAULT_DENSITY_KGM3
+}
+
+impl GrainSpec {
+    /// Build the grain (mesh paths are relative to `base`).
+    pub fn build(&self, base: &Path) -> Result<Grain, grain::GrainError> {
+        let rho = self.density_kgm3;
+        let rods = |k| {
+            Grain::rods(
+                k,
+                self.size_m.unwrap_or(grain::DEFAULT_SIZE_M),
+                self.aspect.unwrap_or(grain::DEFAULT_ASPECT),
+                rho,
+                grain::DEFAULT_MASS_CELLS,
+            )
+        };
+        match self.shape.as_str() {
+            "sphere" => Grain::sphere(self.radius_m.unwrap_or(grain::DEFAULT_RADIUS_M), rho),
+            "hexapod" => rods(RodShape::Hexapod),
+            "dolos" => rods(RodShape::Dolos),
+            "dodecafang" => rods(RodShape::Dodecafang),
+            path => Grain::from_obj(&base.join(path), rho, self.size_m),
+        }
+    }
+}
+
+/// `[packing]`: how the initial packing is made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingSpec {
+    pub grains: usize,
+    #[serde(default)]
+    pub seed: u64,
+    /// Solid fraction of the random insertion.
+    #[serde(default = "default_initial_fraction")]
+    pub initial_solid_fraction: f64,
+    /// Isotropic compaction target, Pa.
+    pub pressure_pa: f64,
+    /// Friction during compaction (0 gives a dense packing).
+    #[serde(default)]
+    pub compaction_friction: f64,
+    /// Largest compaction strain rate, 1/s.
+    #[serde(default = "default_compaction_rate")]
+    pub max_compaction_rate_per_s: f64,
+    /// Local damping during compaction.
+    #[serde(default = "default_compaction_damping")]
+    pub compaction_local_damping: f64,
+}
+
+fn default_initial_fraction() -> f64 {
+    0.3
+}
+fn default_compaction_rate() -> f64 {
+    20.0
+}
+fn default_compaction_damping() -> f64 {
+    0.3
+}
+
+/// `[contact]`: the contact law and its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    /// linear | hertz
+    pub law: String,
+    /// Linear: normal stiffness, N/m (or give youngs_pa: kn = E R_eq).
+    #[serde(default)]
+    pub kn_npm: Option<f64>,
+    /// Linear: tangential stiffness, N/m (default kt_over_kn kn).
+    #[serde(default)]
+    pub kt_npm: Option<f64>,
+    #[serde(default = "default_kt_ratio")]
+    pub kt_over_kn: f64,
+    /// Hertz: Young's modulus of the grains, Pa; linear: kn = E R_eq when kn_npm is absent.
+    #[serde(default)]
+    pub youngs_pa: Option<f64>,
+    #[serde(default = "default_poisson")]
+    pub poisson: f64,
+    pub friction: f64,
+    #[serde(default = "default_restitution")]
+    pub restitution: f64,
+}
+
+fn default_kt_ratio() -> f64 {
+    0.3
+}
+fn default_poisson() -> f64 {
+    0.25
+}
+fn default_restitution() -> f64 {
+    0.5
+}
+
+impl ContactSpec {
+    /// The contact model for grains of equivalent radius `r_eq` (m).
+    pub fn model(&self, r_eq: f64) -> Result<ContactModel, String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(format!("contact.{name} must be positive, got {v}"))
+            }
+        };
+        let law = match self.law.as_str() {
+            "linear" => {
+                let kn = match (self.kn_npm, self.youngs_pa) {
+                    (Some(k), _) => positive("kn_npm", k)?,
+                    (None, Some(e)) => positive("youngs_pa", e)? * r_eq,
+                    (None, None) => return Err("a linear contact needs kn_npm or youngs_pa".into()),
+                };
+                let kt = match self.kt_npm {
+                    Some(k) => positive("kt_npm", k)?,
+                    None => positive("kt_over_kn", self.kt_over_kn)? * kn,
+                };
+                Law::Linear {
+                    kn_npm: kn,
+                    kt_npm: kt,
+                }
+            }
+            "hertz" => {
+                let e = self.youngs_pa.ok_or("a hertz contact needs youngs_pa")?;
+                if !(self.poisson > -1.0 && self.poisson < 0.5) {
+                    return Err(format!(
+                        "contact.poisson must be in (-1, 0.5), got {}",
+                        self.poisson
+                    ));
+                }
+                Law::Hertz {
+                    youngs_pa: positive("youngs_pa", e)?,
+                    poisson: self.poisson,
+                }
+            }
+            other => {
+                return Err(format!(
+                    "contact.law must be linear or hertz, got {other:?}"
+                ));
+            }
+        };
+        if !(self.friction >= 0.0 && self.friction.is_finite()) {
+            return Err(format!(
+                "contact.friction must be >= 0, got {}",
+                self.friction
+            ));
+        }
+        if !(self.restitution > 0.0 && self.restitution <= 1.0) {
+            return Err(format!(
+                "contact.restitution must be in (0, 1], got {}",
+                self.restitution
+            ));
+        }
+        Ok(ContactModel::new(law, self.friction, self.restitution))
+    }
+}
+
+/// `[integrator]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSpec {
+    #[serde(default = "default_dt_fraction")]
+    pub dt_fraction: f64,
+    #[serde(default)]
+    pub local_damping: f64,
+    #[serde(default = "default_margin")]
+    pub margin_fraction: f64,
+}
+
+fn default_dt_fraction() -> f64 {
+    0.2
+}
+fn default_margin() -> f64 {
+    0.2
+}
+
+impl Default for IntegratorSpec {
+    fn default() -> Self {
+        Self {
+            dt_fraction: default_dt_fraction(),
+            local_damping: 0.0,
+            margin_fraction: default_margin(),
+        }
+    }
+}
+
+/// `[loading]`: the imposed velocity gradient and when to stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadingSpec {
+    /// L, 1/s, row-major: `velocity_gradient_per_s[i][j] = ∂v_i/∂x_j`.
+    pub velocity_gradient_per_s: [[f64; 3]; 3],
+    /// The run ends when the largest component of ∫ L dt reaches this (engineering shear
+    /// for simple shear, axial strain for compression).
+    pub strain: f64,
+    /// Steps between rows of series.csv.
+    #[serde(default = "default_output_interval")]
+    pub output_interval_steps: u64,
+    /// Steps between Rerun frames (with --rrd).
+    #[serde(default = "default_rerun_interval")]
+    pub rerun_interval_steps: u64,
+}
+
+fn default_output_interval() -> u64 {
+    200
+}
+fn default_rerun_interval() -> u64 {
+    1000
+}
+
+impl LoadingSpec {
+    pub fn velocity_gradient(&self) -> DMat3 {
+        DMat3::from_cols_array_2d(&self.velocity_gradient_per_s).transpose()
+    }
+}
+
+/// A whole DEM scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemScene {
+    #[serde(default)]
+    pub description: String,
+    pub grain: GrainSpec,
+    pub packing: PackingSpec,
+    pub contact: ContactSpec,
+    #[serde(default)]
+    pub integrator: IntegratorSpec,
+    pub loading: LoadingSpec,
+}
+
+impl DemScene {
+    /// Read `path` with `--set` overrides and check the values.
+    pub fn load(path: &Path, sets: &[String]) -> Result<Self, SceneError> {
+        let (table, text) = read_table(path, sets)?;
+        let scene: Self = deserialize(path, table, &text)?;
+        scene.check().map_err(|message| SceneError::Invalid {
+            path: path.to_owned(),
+            message,
+        })?;
+        Ok(scene)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let p = &self.packing;
+        if p.grains < 2 {
+            return Err(format!(
+                "packing.grains must be at least 2, got {}",
+                p.grains
+            ));
+        }
+        if !(p.pressure_pa > 0.0 && p.pressure_pa.is_finite()) {
+            return Err(format!(
+                "packing.pressure_pa must be positive, got {}",
+                p.pressure_pa
+            ));
+        }
+        if !(p.initial_solid_fraction > 0.0 && p.initial_solid_fraction < 0.5) {
+            return Err(format!(
+                "packing.initial_solid_fraction must be in (0, 0.5), got {}",
+                p.initial_solid_fraction
+            ));
+        }
+        self.contact.model(1.0)?;
+        let i = &self.integrator;
+        if !(i.dt_fraction > 0.0 && i.dt_fraction <= 0.5) {
+            return Err(format!(
+                "integrator.dt_fraction must be in (0, 0.5], got {}",
+                i.dt_fraction
+            ));
+        }
+        if !(0.0..1.0).contains(&i.local_damping) {
+            return Err(format!(
+                "integrator.local_damping must be in [0, 1), got {}",
+                i.local_damping
+            ));
+        }
+        let l = &self.loading;
+        if !(l.strain > 0.0 && l.strain.is_finite()) {
+            return Err(format!("loading.strain must be positive, got {}", l.strain));
+        }
+        if l.velocity_gradient()
+            .to_cols_array()
+            .iter()
+            .all(|v| *v == 0.0)
+        {
+            return Err("loading.velocity_gradient_per_s is all zero: nothing would happen".into());
+        }
+        if l.output_interval_steps == 0 || l.rerun_interval_steps == 0 {
+            return Err("loading intervals must be at least 1 step".into());
+        }
+        Ok(())
+    }
+
+    pub fn integrator(&self) -> Integrator {
+        Integrator {
+            dt_fraction: self.integrator.dt_fraction,
+            local_damping: self.integrator.local_damping,
+            margin_fraction: self.integrator.margin_fraction,
+        }
+    }
+}
+
+impl DemScene {
+    /// Make the initial packing: insert at random, then compact isotropically to
+    /// `packing.pressure_pa` at `packing.compaction_friction` with the compaction damping.
+    /// The world comes back at rest with the scene's friction and integrator, and its ledger
+    /// restarted. `on_step` sees every compaction step.
+    pub fn prepare(
+        &self,
+        base: &Path,
+        on_step: impl FnMut(&crate::dem::World),
+    ) -> anyhow::Result<crate::dem::World> {
+        use anyhow::Context;
+        let grain = self.grain.build(base)?;
+        let kind = crate::dem::GrainKind::from_grain(&grain);
+        let p = &self.packing;
+        let (cell, bodies) =
+            crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
+        let mut model = self
+            .contact
+            .model(kind.equivalent_radius_m)
+            .map_err(anyhow::Error::msg)?;
+        let friction = model.friction;
+        model.friction = p.compaction_friction;
+        let integrator = crate::dem::Integrator {
+            local_damping: p.compaction_local_damping,
+            ..self.integrator()
+        };
+        let mut world = crate::dem::World::new(cell, vec![kind], bodies, model, integrator)?;
+        let max_steps = 2_000_000;
+        crate::dem::pack::compact(
+            &mut world,
+            p.pressure_pa,
+            p.max_compaction_rate_per_s,
+            max_steps,
+            on_step,
+        )
+        .context("compacting the packing")?;
+        world.set_friction(friction);
+        world.integrator = self.integrator();
+        world
+            .ledger
+            .start(world.kinetic_energy(), world.elastic_energy());
+        Ok(world)
+    }
+}

@@ -1,0 +1,110 @@
+//! Scene files (TOML) -> simulation setups (DESIGN.md layout: `scene/`).
+//!
+//! Owns reading a scene: the TOML text, `--set key=value` overrides applied to it by dotted
+//! path (with short aliases such as `friction` for `contact.friction`), and deserialization
+//! into typed, validated setups. Unknown keys are rejected, and every fault names the file,
+//! and where TOML can tell, the line and column. The fields are documented in
+//! `scenes/README.md`.
+
+pub mod dem;
+
+use std::path::{Path, PathBuf};
+
+/// A scene that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{path}: cannot read the scene: {cause}")]
+    Io {
+        path: PathBuf,
+        cause: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("--set {assignment}: {message}")]
+    BadSet { assignment: String, message: String },
+}
+
+/// Short names accepted by `--set` for the keys people change most.
+const ALIASES: &[(&str, &str)] = &[
+    ("friction", "contact.friction"),
+    ("contact_law", "contact.law"),
+    ("restitution", "contact.restitution"),
+    ("grains", "packing.grains"),
+    ("seed", "packing.seed"),
+    ("pressure_pa", "packing.pressure_pa"),
+    ("shape", "grain.shape"),
+    ("strain", "loading.strain"),
+];
+
+/// Read a scene file as a TOML table and apply `--set` overrides.
+pub fn read_table(path: &Path, sets: &[String]) -> Result<(toml::Table, String), SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|cause| SceneError::Io {
+        path: path.to_owned(),
+        cause,
+    })?;
+    let mut table: toml::Table =
+        text.parse()
+            .map_err(|e: toml::de::Error| SceneError::Invalid {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
+    for assignment in sets {
+        apply_set(&mut table, assignment)?;
+    }
+    Ok((table, text))
+}
+
+/// Apply one `key=value` (dotted key path; the value parsed as a TOML value, else a string).
+pub fn apply_set(table: &mut toml::Table, assignment: &str) -> Result<(), SceneError> {
+    let bad = |message: String| SceneError::BadSet {
+        assignment: assignment.to_owned(),
+        message,
+    };
+    let (key, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| bad("expected key=value".into()))?;
+    let key = key.trim();
+    let key = ALIASES
+        .iter()
+        .find(|(alias, _)| *alias == key)
+        .map_or(key, |(_, full)| full);
+    let value = value.trim();
+    let parsed: toml::Value = format!("v = {value}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_owned()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let (last, parents) = parts.split_last().ok_or_else(|| bad("empty key".into()))?;
+    let mut at = table;
+    for p in parents {
+        at = at
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| bad(format!("{p} is not a table")))?;
+    }
+    at.insert(last.to_string(), parsed);
+    Ok(())
+}
+
+/// Deserialize a table into `T`, naming the file on error. Line numbers come from re-parsing
+/// the original text when the fault is in the file rather than in a `--set`.
+pub fn deserialize<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    table: toml::Table,
+    text: &str,
+) -> Result<T, SceneError> {
+    let invalid = |message: String| SceneError::Invalid {
+        path: path.to_owned(),
+        message,
+    };
+    match T::deserialize(table) {
+        Ok(v) => Ok(v),
+        Err(e) => {
+            // The file alone may locate the fault (the span is lost once overrides applied).
+            let located = toml::from_str::<T>(text).err().map(|e| e.to_string());
+            Err(invalid(located.unwrap_or_else(|| e.to_string())))
+        }
+    }
+}

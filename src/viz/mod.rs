@@ -1,0 +1,189 @@
+//! Rerun logging: the one place that knows entity paths (STYLE.md, "Rerun").
+//!
+//! | entity path | archetype | what | when |
+//! |---|---|---|---|
+//! | `rve/grains/<kind>` | Mesh3D (static) + InstancePoses3D | each grain kind's mesh, one instance per grain | mesh once, poses per frame |
+//! | `rve/cell` | LineStrips3D | the 12 edges of the periodic cell | per frame |
+//! | `rve/contacts` | LineStrips3D | centre-to-centre segments, radius ∝ contact force | per frame |
+//! | `rve/stress` | Ellipsoids3D | at the cell centre: principal axes, half-sizes ∝ compression-positive principal stress | per frame |
+//! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, energies (J) | per frame |
+//!
+//! Timelines: `step` (sequence) and `sim_time` (seconds of simulated time).
+//! Positions are SI metres (sent as f32, plenty for display).
+
+use std::path::Path;
+
+use glam::{DMat3, DQuat, DVec3};
+use re_sdk::{RecordingStream, RecordingStreamBuilder};
+use re_sdk_types::archetypes::{Ellipsoids3D, InstancePoses3D, LineStrips3D, Mesh3D, Scalars};
+use re_sdk_types::components::RotationQuat;
+use re_sdk_types::datatypes::Quaternion;
+
+use crate::dem::{Measurement, World};
+use crate::math::sym_eigen;
+
+/// Entity paths (see the module table).
+pub mod paths {
+    pub const GRAINS: &str = "rve/grains";
+    pub const CELL: &str = "rve/cell";
+    pub const CONTACTS: &str = "rve/contacts";
+    pub const STRESS: &str = "rve/stress";
+    pub const SCALARS: &str = "rve/scalars";
+}
+
+/// Application id of every recording.
+pub const APP_ID: &str = "sandhom";
+
+/// A Rerun recording (to a file or a spawned viewer).
+pub struct Recorder {
+    rec: RecordingStream,
+    meshes_logged: bool,
+}
+
+fn v3(v: DVec3) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+fn quat(q: DQuat) -> RotationQuat {
+    RotationQuat(Quaternion::from_xyzw([
+        q.x as f32, q.y as f32, q.z as f32, q.w as f32,
+    ]))
+}
+
+impl Recorder {
+    /// Record to an `.rrd` file.
+    pub fn to_file(path: &Path) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let rec = RecordingStreamBuilder::new(APP_ID).save(path)?;
+        Ok(Self {
+            rec,
+            meshes_logged: false,
+        })
+    }
+
+    /// Spawn the `rerun` viewer (must be on PATH) and stream to it.
+    pub fn spawn() -> anyhow::Result<Self> {
+        let rec = RecordingStreamBuilder::new(APP_ID).spawn()?;
+        Ok(Self {
+            rec,
+            meshes_logged: false,
+        })
+    }
+
+    pub fn stream(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    /// Log one frame of an RVE: grains, cell, contacts, stress ellipsoid, scalars.
+    pub fn log_rve(&mut self, world: &World, m: &Measurement) -> anyhow::Result<()> {
+        let rec = &self.rec;
+        rec.set_time_sequence("step", m.step as i64);
+        rec.set_duration_secs("sim_time", m.time_s);
+        if !self.meshes_logged {
+            for kind in &world.kinds {
+                let mesh = &kind.mesh;
+                rec.log_static(
+                    format!("{}/{}", paths::GRAINS, kind.name),
+                    &Mesh3D::new(mesh.vertices.iter().map(|v| v3(*v)))
+                        .with_triangle_indices(mesh.triangles.iter().map(|t| (t[0], t[1], t[2]))),
+                )?;
+            }
+            self.meshes_logged = true;
+        }
+        for (k, kind) in world.kinds.iter().enumerate() {
+            let mine = world.bodies.iter().filter(|b| b.kind as usize == k);
+            rec.log(
+                format!("{}/{}", paths::GRAINS, kind.name),
+                &InstancePoses3D::new()
+                    .with_translations(mine.clone().map(|b| v3(b.position_m)))
+                    .with_quaternions(mine.map(|b| quat(b.orientation))),
+            )?;
+        }
+        rec.log(paths::CELL, &LineStrips3D::new(cell_edges(world.cell.h())))?;
+        let (segments, radii) = contact_segments(world);
+        rec.log(
+            paths::CONTACTS,
+            &LineStrips3D::new(segments).with_radii(radii),
+        )?;
+        let (half, rot) = stress_ellipsoid(m.stress_pa, world.cell.heights_m().min_element() / 4.0);
+        let centre = world.cell.h() * DVec3::splat(0.5);
+        rec.log(
+            paths::STRESS,
+            &Ellipsoids3D::from_centers_and_half_sizes([v3(centre)], [v3(half)])
+                .with_quaternions([quat(rot)]),
+        )?;
+        let i = &m.invariants;
+        let scalars = [
+            ("p_pa", i.p_pa),
+            ("q_pa", i.q_pa),
+            ("q_over_p", if i.p_pa > 0.0 { i.q_pa / i.p_pa } else { 0.0 }),
+            ("solid_fraction", m.solid_fraction),
+            ("coordination", m.coordination),
+            ("energy/work_j", m.ledger.work_j),
+            ("energy/kinetic_j", m.kinetic_j),
+            ("energy/elastic_j", m.elastic_j),
+            ("energy/dissipated_j", m.ledger.dissipated_j()),
+        ];
+        for (name, v) in scalars {
+            rec.log(format!("{}/{name}", paths::SCALARS), &Scalars::new([v]))?;
+        }
+        Ok(())
+    }
+
+    /// Flush everything to the sink.
+    pub fn finish(&self) -> anyhow::Result<()> {
+        self.rec.flush_blocking()?;
+        Ok(())
+    }
+}
+
+/// The 12 edges of the cell spanned by the columns of `h`, from the origin.
+pub fn cell_edges(h: DMat3) -> Vec<Vec<[f32; 3]>> {
+    let corner =
+        |i: u32| h * DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64);
+    let mut edges = Vec::new();
+    for i in 0..8u32 {
+        for bit in [1u32, 2, 4] {
+            if i & bit == 0 {
+                edges.push(vec![v3(corner(i)), v3(corner(i | bit))]);
+            }
+        }
+    }
+    edges
+}
+
+/// Centre-to-centre segments of touching pairs and radii scaled by force (thickest = 0.3 of
+/// the smallest grain radius).
+pub fn contact_segments(world: &World) -> (Vec<Vec<[f32; 3]>>, Vec<f32>) {
+    let mut forces = Vec::new();
+    let mut segments = Vec::new();
+    for p in world.pairs() {
+        if p.points.is_empty() {
+            continue;
+        }
+        let f: f64 = p.points.iter().map(|q| q.force_n.length()).sum();
+        let xi = world.bodies[p.key.i as usize].position_m;
+        let xj = world.bodies[p.key.j as usize].position_m + world.cell.shift(p.key.n.vec());
+        segments.push(vec![v3(xi), v3(xj)]);
+        forces.push(f);
+    }
+    let fmax = forces.iter().fold(0.0f64, |m, f| m.max(*f)).max(1e-300);
+    let r = world
+        .kinds
+        .iter()
+        .map(|k| k.equivalent_radius_m)
+        .fold(f64::INFINITY, f64::min);
+    let radii = forces.iter().map(|f| (0.3 * r * f / fmax) as f32).collect();
+    (segments, radii)
+}
+
+/// Half sizes (∝ compression-positive principal stresses, the largest = `scale`) and the
+/// rotation of the principal axes.
+pub fn stress_ellipsoid(sigma: DMat3, scale: f64) -> (DVec3, DQuat) {
+    let (w, axes) = sym_eigen(sigma);
+    let s = DVec3::new(-w[0], -w[1], -w[2]).abs();
+    let max = s.max_element().max(1e-300);
+    (s / max * scale, DQuat::from_mat3(&axes))
+}
