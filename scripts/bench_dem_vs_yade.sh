@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Side-by-side DEM throughput: sandhom against YADE 2023 (Debian package `yade`) on the same
+# periodic packing of monodisperse spheres (R = 1 mm, linear kn = E R, E = 1e8 Pa,
+# kt/kn = 0.3, compaction at mu = 0 to 100 kPa, then triaxial loading at mu = 0.5), same
+# thread count, in one run. Prints each JSON line and the ratios. Not part of CI.
+#   scripts/bench_dem_vs_yade.sh [GRAINS] [THREADS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N="${1:-1000}"
+T="${2:-1}"
+PEERS="${PEERS:-../shared/peers}"
+OUT="${OUT:-out/bench_vs_yade}"
+mkdir -p "$OUT"
+
+if ! command -v yade >/dev/null; then
+  echo "installing yade (apt)" >&2
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq yade >/dev/null
+fi
+cargo build --release --quiet
+
+echo "== sandhom, $N spheres, $T thread(s)"
+./target/release/sandhom bench dem --grains "$N" --threads "$T" --steps 5000 | tee "$OUT/sandhom.json"
+
+echo "== yade, $N spheres, $T thread(s) (triaxial to 1% axial strain)"
+OMP_NUM_THREADS="$T" yade -n -j"$T" -x "$PEERS/yade_rve_triax.py" N="$N" mu=0.5 epsmax=0.01 out="$OUT/yade" > "$OUT/yade.log" 2>&1
+YJSON=$(ls -t "$OUT"/yade/triax_*.json | head -n 1)
+cat "$YJSON"
+
+python3 - "$OUT/sandhom.json" "$YJSON" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1])); y = json.load(open(sys.argv[2]))
+print(json.dumps({
+    "grains": s["grains"], "threads": s["threads"],
+    "sandhom_grain_steps_per_s": s["grain_steps_per_s"],
+    "yade_particle_steps_per_s": y["particle_steps_per_s"],
+    "ratio": s["grain_steps_per_s"] / y["particle_steps_per_s"],
+    "sandhom_contacts_per_s": s["contacts_per_s"], "yade_contact_steps_per_s": y["contact_steps_per_s"],
+    "sandhom_dt_s": s["dt_s"], "yade_dt_s": y["dt"],
+}))
+PY
