@@ -9,8 +9,18 @@ use sandhom::grain::Grain;
 fn packing() -> World {
     let kind = GrainKind::from_grain(&Grain::sphere(1e-3, 2650.0).unwrap());
     let (cell, bodies) = random_loose(&kind, 500, 0.3, 1).unwrap();
-    let model = ContactModel::new(Law::Linear { kn_npm: 1e5, kt_npm: 3e4 }, 0.0, 0.5);
-    let integ = Integrator { local_damping: 0.3, ..Integrator::default() };
+    let model = ContactModel::new(
+        Law::Linear {
+            kn_npm: 1e5,
+            kt_npm: 3e4,
+        },
+        0.0,
+        0.5,
+    );
+    let integ = Integrator {
+        local_damping: 0.3,
+        ..Integrator::default()
+    };
     let mut w = World::new(cell, vec![kind], bodies, model, integ).unwrap();
     compact(&mut w, 1e5, 20.0, 1_000_000, |_| {}).unwrap();
     w.set_friction(0.5);

@@ -20,11 +20,17 @@ fn scratch(name: &str) -> PathBuf {
 
 /// The Rerun CLI installed by scripts/setup.sh.
 fn rerun() -> PathBuf {
-    let venv = std::env::var_os("SANDHOM_RERUN_VENV").map(PathBuf::from).unwrap_or_else(|| {
-        PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
-    });
+    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
+        });
     let exe = venv.join("bin/rerun");
-    assert!(exe.exists(), "{} is missing: run scripts/setup.sh first", exe.display());
+    assert!(
+        exe.exists(),
+        "{} is missing: run scripts/setup.sh first",
+        exe.display()
+    );
     exe
 }
 
@@ -52,30 +58,73 @@ fn a_short_shear_run_writes_series_summary_and_a_valid_recording() {
     let series = std::fs::read_to_string(out.join("series.csv")).unwrap();
     let header: Vec<&str> = series.lines().next().unwrap().split(',').collect();
     for col in [
-        "time_s", "exx", "eyy", "ezz", "exy", "exz", "eyz", "sxx_pa", "syy_pa", "szz_pa", "sxy_pa",
-        "sxz_pa", "syz_pa", "p_pa", "q_pa", "solid_fraction", "coordination", "work_j",
-        "kinetic_j", "elastic_j", "dissipated_friction_j", "dissipated_damping_j",
+        "time_s",
+        "exx",
+        "eyy",
+        "ezz",
+        "exy",
+        "exz",
+        "eyz",
+        "sxx_pa",
+        "syy_pa",
+        "szz_pa",
+        "sxy_pa",
+        "sxz_pa",
+        "syz_pa",
+        "p_pa",
+        "q_pa",
+        "solid_fraction",
+        "coordination",
+        "work_j",
+        "kinetic_j",
+        "elastic_j",
+        "dissipated_friction_j",
+        "dissipated_damping_j",
         "dissipated_local_j",
     ] {
         assert!(header.contains(&col), "series.csv lacks {col}");
     }
-    let rows: Vec<Vec<&str>> = series.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = series
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     assert!(rows.iter().any(|r| r[0] == "loading") && rows.len() > 10);
     assert!(rows.iter().all(|r| r.len() == header.len()));
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["grains"], 150);
     assert_eq!(summary["seed"], 1);
-    let rel = summary["ledger"]["imbalance_relative_to_work"].as_f64().unwrap();
+    let rel = summary["ledger"]["imbalance_relative_to_work"]
+        .as_f64()
+        .unwrap();
     assert!(rel.abs() < 1e-3, "ledger off by {rel:e} of the work");
     assert!(summary["final"]["solid_fraction"].as_f64().unwrap() > 0.6);
 
     // The real Rerun CLI accepts the file and sees the documented entity paths.
-    let verify = Command::new(rerun()).args(["rrd", "verify"]).arg(&rrd).output().unwrap();
-    assert!(verify.status.success(), "{}", String::from_utf8_lossy(&verify.stderr));
-    let print = Command::new(rerun()).args(["rrd", "print"]).arg(&rrd).output().unwrap();
+    let verify = Command::new(rerun())
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = Command::new(rerun())
+        .args(["rrd", "print"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
     let listing = String::from_utf8_lossy(&print.stdout);
-    for path in ["rve/grains/sphere", "rve/cell", "rve/contacts", "rve/stress", "rve/scalars/p_pa"] {
+    for path in [
+        "rve/grains/sphere",
+        "rve/cell",
+        "rve/contacts",
+        "rve/stress",
+        "rve/scalars/p_pa",
+    ] {
         assert!(listing.contains(path), "{path} missing from the recording");
     }
     std::fs::remove_dir_all(dir).unwrap();
@@ -97,12 +146,27 @@ fn bad_scenes_exit_2_with_file_and_line() {
     let typo = dir.join("typo.toml");
     std::fs::write(&typo, scene.replace("friction = 0.5", "frction = 0.5")).unwrap();
     expect_exit_2(
-        &["dem", "--scene", typo.to_str().unwrap(), "--out", dir.to_str().unwrap()],
+        &[
+            "dem",
+            "--scene",
+            typo.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ],
         &["typo.toml", "frction", "line"],
     );
     let out = dir.to_str().unwrap();
-    expect_exit_2(&["dem", "--scene", "no/such.toml", "--out", out], &["no/such.toml"]);
-    let base = ["dem", "--scene", "scenes/rve_shear_spheres.toml", "--out", out];
+    expect_exit_2(
+        &["dem", "--scene", "no/such.toml", "--out", out],
+        &["no/such.toml"],
+    );
+    let base = [
+        "dem",
+        "--scene",
+        "scenes/rve_shear_spheres.toml",
+        "--out",
+        out,
+    ];
     for (set, needle) in [
         ("friction=-1", "friction"),
         ("contact_law=plastic", "linear or hertz"),

@@ -557,3 +557,96 @@ fn kinetic_stress_is_counted() {
     assert!((m.stress_pa.x_axis.y - expect_xy).abs() < 1e-12 * expect_xy.abs());
     assert_eq!(m.contacts, 0);
 }
+
+#[test]
+fn mesh_grains_collide_through_their_convex_pieces() {
+    // The shipped dolos mesh at 4 mm: decomposed into convex pieces for contact.
+    let g = Grain::from_obj(std::path::Path::new("assets/dolos.obj"), RHO, Some(4e-3)).unwrap();
+    let kind = GrainKind::from_grain(&g);
+    let sandhom::dem::BodyShape::Convex(pieces) = &kind.shape else {
+        panic!("a mesh grain collides through convex pieces");
+    };
+    assert!(
+        pieces.len() >= 3,
+        "a dolos is not convex: {} pieces",
+        pieces.len()
+    );
+    let side = 40e-3;
+    let c = DVec3::splat(side / 2.0);
+    let mut a = Body::at_rest(0, c - DVec3::X * 2.05e-3, DQuat::IDENTITY);
+    let mut b = Body::at_rest(0, c + DVec3::X * 2.05e-3, DQuat::from_rotation_z(0.7));
+    a.velocity_ms = DVec3::X * 0.2;
+    b.velocity_ms = -DVec3::X * 0.2;
+    let integ = Integrator {
+        dt_fraction: 0.1,
+        ..Integrator::default()
+    };
+    let model = linear(0.5, 0.5);
+    let mut w = World::new(
+        PeriodicCell::cube(side),
+        vec![kind],
+        vec![a, b],
+        model,
+        integ,
+    )
+    .unwrap();
+    let p0 = w.fluctuation_momentum();
+    let l0: DVec3 = w
+        .bodies
+        .iter()
+        .map(|b| b.angular_momentum + b.position_m.cross(b.velocity_ms * w.kinds[0].mass_kg))
+        .sum();
+    let mut touched = false;
+    for _ in 0..20_000 {
+        w.step().unwrap();
+        touched |= w.pairs().iter().any(|p| !p.points.is_empty());
+    }
+    println!("dolos pair: {} steps of {:.2e} s", w.step, w.dt);
+    assert!(touched, "the two dolosse must meet");
+    // They bounced: approaching at 0.4 m/s, now separating or slowed.
+    let rel = (w.bodies[1].velocity_ms - w.bodies[0].velocity_ms).x;
+    assert!(rel > -0.4 * 0.99, "relative velocity {rel}");
+    // Pairwise forces: momentum and angular momentum (about the origin, no images involved)
+    // are conserved.
+    let m = w.kinds[0].mass_kg;
+    assert!((w.fluctuation_momentum() - p0).length() < 1e-12 * m);
+    let l1: DVec3 = w
+        .bodies
+        .iter()
+        .map(|b| b.angular_momentum + b.position_m.cross(b.velocity_ms * m))
+        .sum();
+    assert!((l1 - l0).length() < 1e-9 * m * 0.2 * side, "{l0} -> {l1}");
+}
+
+#[test]
+fn large_shear_flips_the_cell_without_a_jump() {
+    // Engineering shear past 1: the cell is flipped (Lees–Edwards) when it leans by half a
+    // side; contacts, histories and the stress carry on as if nothing happened.
+    let mut w = dense_spheres(150, 0.5, 9);
+    let rate = 50.0;
+    w.set_velocity_gradient(simple_shear(rate));
+    let steps = (1.2 / rate / w.dt) as u64;
+    let mut flips = 0;
+    let mut prev = (w.cell.h(), w.measure());
+    for _ in 0..steps {
+        w.step().unwrap();
+        let h = w.cell.h();
+        if (h.y_axis - prev.0.y_axis).length() > 0.1 * h.y_axis.length() {
+            flips += 1;
+            let (before, after) = (&prev.1, w.measure());
+            let dp = (after.invariants.p_pa - before.invariants.p_pa).abs();
+            assert!(
+                dp < 0.01 * before.invariants.p_pa,
+                "pressure jumped {dp} at a flip"
+            );
+            assert!(
+                after.contacts.abs_diff(before.contacts) <= 2,
+                "contacts jumped at a flip"
+            );
+        }
+        prev = (h, w.measure());
+    }
+    assert!(flips >= 1, "a shear of 1.2 must flip the cell");
+    assert!((2.0 * w.cell.strain.y_axis.x - 1.2).abs() < 1e-3);
+    assert!(w.measure().contacts > 200);
+}

@@ -34,7 +34,7 @@ use glam::{DMat3, DQuat, DVec3, I64Vec3};
 use rayon::prelude::*;
 use smallvec::SmallVec;
 
-use super::body::{Body, GrainKind, rotate_free};
+use super::body::{Body, BodyShape, GrainKind, rotate_free};
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
 use super::contact::geometry::{Placed, touches};
@@ -91,6 +91,8 @@ pub struct Pair {
 pub struct Timers {
     pub broad_s: f64,
     pub forces_s: f64,
+    /// The part of `forces_s` spent in the narrow phase and force laws (the parallel loop).
+    pub pairs_s: f64,
     pub integrate_s: f64,
     pub rebuilds: u64,
 }
@@ -142,9 +144,21 @@ pub struct World {
     moved: Vec<f64>,
     h_at_rebuild: DMat3,
     stiffness_radius: f64,
-    /// Scratch: angular velocities and per-pair results of the last force computation.
-    omega: Vec<DVec3>,
+    /// Scratch: each body's motion and the per-pair results of the last force computation.
+    motion: Vec<Motion>,
     pair_out: Vec<PairOut>,
+}
+
+/// A body's position and the absolute velocity field of its material, packed for the force
+/// loop (one cache line per random access).
+#[derive(Debug, Clone, Copy)]
+struct Motion {
+    /// Centroid, m.
+    x: DVec3,
+    /// Absolute velocity of the centroid v' + L x, m/s.
+    v: DVec3,
+    /// Angular velocity, rad/s.
+    w: DVec3,
 }
 
 /// What one pair contributes to the sums.
@@ -205,7 +219,7 @@ impl World {
             k_max: 0.0,
             moved: vec![f64::INFINITY; n],
             stiffness_radius: r_min,
-            omega: Vec::with_capacity(n),
+            motion: Vec::with_capacity(n),
             pair_out: Vec::new(),
         };
         w.check_cell()?;
@@ -328,8 +342,7 @@ impl World {
         // Histories of pairs the broad phase no longer lists: their springs are released.
         for points in old.values() {
             for p in points {
-                let (_, _, kt, _) = self.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
-                self.ledger.dissipated_friction_j += p.tangential_n.length_squared() / (2.0 * kt);
+                self.ledger.dissipated_friction_j += released_energy(&self.model, p);
             }
         }
         self.moved.iter_mut().for_each(|m| *m = 0.0);
@@ -368,33 +381,59 @@ impl World {
         let kinds = &self.kinds;
         let bodies = &self.bodies;
         let model = &self.model;
-        self.omega.clear();
-        self.omega.extend(bodies.iter().map(|b| {
+        let motion_of = |b: &Body| {
             let k = &kinds[b.kind as usize];
-            if k.isotropic {
+            let w = if k.isotropic {
                 b.angular_momentum / k.inertia_kgm2.x
             } else {
                 b.angular_velocity(k.inertia_kgm2)
+            };
+            Motion {
+                x: b.position_m,
+                v: b.velocity_ms + l * b.position_m,
+                w,
             }
-        }));
-        let omega = &self.omega;
-        self.pair_out.resize(self.pairs.len(), PairOut::default());
+        };
+        if !parallel(bodies.len(), PARALLEL_BODIES) {
+            self.motion.clear();
+            self.motion.extend(bodies.iter().map(motion_of));
+        } else {
+            bodies
+                .par_iter()
+                .with_min_len(1024)
+                .map(motion_of)
+                .collect_into_vec(&mut self.motion);
+        }
+        let motion = &self.motion;
         let ctx = PairContext {
             cell,
             l,
             kinds,
             bodies,
             model,
-            omega,
+            motion,
             dt,
         };
-        if rayon::current_num_threads() == 1 {
-            // One thread: skip the pool's hand-offs (a few % of a step).
+        let mut sums = Sums {
+            force: &mut self.force,
+            torque: &mut self.torque,
+            fabric: DMat3::ZERO,
+            slip: 0.0,
+            damping: 0.0,
+        };
+        sums.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
+        sums.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
+        let t_pairs = Instant::now();
+        if !parallel(self.pairs.len(), PARALLEL_PAIRS) {
+            // Small or single-threaded: no pool hand-offs, each pair added as it is done.
             let mut scratch = Scratch::default();
-            for (pair, out) in self.pairs.iter_mut().zip(self.pair_out.iter_mut()) {
-                ctx.pair_forces(&mut scratch, pair, out);
+            for pair in self.pairs.iter_mut() {
+                let mut out = PairOut::default();
+                ctx.pair_forces(&mut scratch, pair, &mut out);
+                sums.add(&pair.key, &out);
             }
         } else {
+            self.pair_out.resize(self.pairs.len(), PairOut::default());
             self.pairs
                 .par_iter_mut()
                 .zip(self.pair_out.par_iter_mut())
@@ -402,20 +441,15 @@ impl World {
                 .for_each_init(Scratch::default, |scratch, (pair, out)| {
                     ctx.pair_forces(scratch, pair, out)
                 });
+            // Summed in pair order: the same result for any number of threads.
+            for (pair, o) in self.pairs.iter().zip(&self.pair_out) {
+                sums.add(&pair.key, o);
+            }
         }
-        self.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
-        self.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
-        let mut fabric = DMat3::ZERO;
-        for (pair, o) in self.pairs.iter().zip(&self.pair_out) {
-            let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-            self.force[i] -= o.f;
-            self.torque[i] += o.ti;
-            self.force[j] += o.f;
-            self.torque[j] += o.tj;
-            fabric += outer(o.f, o.l);
-            self.ledger.dissipated_friction_j += o.slip;
-            self.ledger.dissipated_damping_j += o.damping;
-        }
+        self.timers.pairs_s += t_pairs.elapsed().as_secs_f64();
+        let fabric = sums.fabric;
+        self.ledger.dissipated_friction_j += sums.slip;
+        self.ledger.dissipated_damping_j += sums.damping;
         self.fabric_sum = fabric;
         self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
         self.timers.forces_s += t0.elapsed().as_secs_f64();
@@ -474,11 +508,13 @@ impl World {
     fn kick(&mut self, dt_half: f64) {
         let l = self.cell.velocity_gradient;
         let alpha = self.integrator.local_damping;
-        let mut local = 0.0;
-        for (idx, b) in self.bodies.iter_mut().enumerate() {
-            let k = &self.kinds[b.kind as usize];
-            let mut f = self.force[idx];
-            let mut tq = self.torque[idx];
+        let kinds = &self.kinds;
+        let (force, torque) = (&self.force, &self.torque);
+        let local = for_each_body(&mut self.bodies, |idx, b| {
+            let k = &kinds[b.kind as usize];
+            let mut f = force[idx];
+            let mut tq = torque[idx];
+            let mut local = 0.0;
             if alpha > 0.0 {
                 let w = b.angular_velocity(k.inertia_kgm2);
                 let fd = -alpha * f.abs() * b.velocity_ms.signum_or_zero();
@@ -497,7 +533,8 @@ impl World {
             }
             b.velocity_ms += (f / k.mass_kg - l * b.velocity_ms) * dt_half;
             b.angular_momentum += tq * dt_half;
-        }
+            local
+        });
         self.ledger.dissipated_local_j += local;
         if alpha > 0.0 {
             self.remove_mean_momentum();
@@ -531,8 +568,9 @@ impl World {
         let l = self.cell.velocity_gradient;
         let affine = DMat3::IDENTITY + l * dt;
         let convect = DMat3::IDENTITY + l * (0.5 * dt);
-        for (idx, b) in self.bodies.iter_mut().enumerate() {
-            let k = &self.kinds[b.kind as usize];
+        let kinds = &self.kinds;
+        let step_moves = for_each_body_collect(&mut self.bodies, |_, b| {
+            let k = &kinds[b.kind as usize];
             // The fluctuation is carried by the mid-step deformation: with the affine part
             // this makes x(t + dt) second-order accurate (free grains move straight).
             b.position_m = affine * b.position_m + convect * b.velocity_ms * dt;
@@ -550,7 +588,10 @@ impl World {
                 b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
                 w
             };
-            self.moved[idx] += b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m;
+            b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m
+        });
+        for (m, d) in self.moved.iter_mut().zip(step_moves) {
+            *m += d;
         }
         self.cell.advance(dt);
         self.timers.integrate_s += t0.elapsed().as_secs_f64();
@@ -632,8 +673,30 @@ struct PairContext<'a> {
     kinds: &'a [GrainKind],
     bodies: &'a [Body],
     model: &'a ContactModel,
-    omega: &'a [DVec3],
+    motion: &'a [Motion],
     dt: f64,
+}
+
+/// The per-body and global sums the pairs feed.
+struct Sums<'a> {
+    force: &'a mut [DVec3],
+    torque: &'a mut [DVec3],
+    fabric: DMat3,
+    slip: f64,
+    damping: f64,
+}
+
+impl Sums<'_> {
+    fn add(&mut self, key: &PairKey, o: &PairOut) {
+        let (i, j) = (key.i as usize, key.j as usize);
+        self.force[i] -= o.f;
+        self.torque[i] += o.ti;
+        self.force[j] += o.f;
+        self.torque[j] += o.tj;
+        self.fabric += outer(o.f, o.l);
+        self.slip += o.slip;
+        self.damping += o.damping;
+    }
 }
 
 /// Per-thread scratch space of the force computation.
@@ -652,23 +715,77 @@ impl PairContext<'_> {
             kinds,
             bodies,
             model,
-            omega,
+            motion,
             dt,
         } = *self;
-        let Scratch { found, next } = scratch;
         *out = PairOut::default();
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-        let (bi, bj) = (&bodies[i], &bodies[j]);
-        let (ki, kj) = (&kinds[bi.kind as usize], &kinds[bj.kind as usize]);
-        let xi = bi.position_m;
-        let xj = bj.position_m + cell.shift(pair.key.n.vec());
-        found.clear();
+        let (mi, mj) = (&motion[i], &motion[j]);
+        let shift = cell.shift(pair.key.n.vec());
+        let xi = mi.x;
+        let xj = mj.x + shift;
+        // The image's material moves with the affine field at its own place.
+        let vj0 = mj.v + l * shift;
         out.l = xj - xi;
-        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
-        if (xj - xi).length_squared() < reach * reach {
-            touches(place(ki, bi, xi), place(kj, bj, xj), found);
-        }
+        let (ki, kj) = (
+            &kinds[bodies[i].kind as usize],
+            &kinds[bodies[j].kind as usize],
+        );
         let m_eff = ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg);
+        let apply = |t: &Touch, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
+            let vi = mi.v + mi.w.cross(t.point - xi);
+            let vj = vj0 + mj.w.cross(t.point - xj);
+            let pf = model.force(t, vj - vi, m_eff, dt, ft);
+            let f = pf.force_n;
+            out.f += f;
+            out.tj += (t.point - xj).cross(f);
+            out.ti -= (t.point - xi).cross(f);
+            out.slip += pf.slip_j;
+            out.damping += pf.damping_j;
+            f
+        };
+        if let (BodyShape::Sphere { radius_m: ri }, BodyShape::Sphere { radius_m: rj }) =
+            (&ki.shape, &kj.shape)
+        {
+            // Sphere pairs: one point, updated in place.
+            let d = xj - xi;
+            let reach = ri + rj;
+            let dist2 = d.length_squared();
+            if dist2 >= reach * reach {
+                if let Some(p) = pair.points.pop() {
+                    out.slip += released_energy(model, &p);
+                }
+                return;
+            }
+            let dist = dist2.sqrt();
+            let normal = if dist > 0.0 { d / dist } else { DVec3::Z };
+            let overlap = reach - dist;
+            let t = Touch {
+                point: xi + normal * (ri - 0.5 * overlap),
+                normal,
+                overlap_m: overlap,
+                radius_m: ri * rj / reach,
+                feature: (0, 0),
+            };
+            if pair.points.is_empty() {
+                pair.points.push(PointState {
+                    feature: (0, 0),
+                    tangential_n: DVec3::ZERO,
+                    touch: t,
+                    force_n: DVec3::ZERO,
+                });
+            }
+            let p = &mut pair.points[0];
+            p.force_n = apply(&t, &mut p.tangential_n, out);
+            p.touch = t;
+            return;
+        }
+        let Scratch { found, next } = scratch;
+        found.clear();
+        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
+        if out.l.length_squared() < reach * reach {
+            touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found);
+        }
         next.clear();
         for t in found.iter() {
             let mut ft = pair
@@ -676,15 +793,7 @@ impl PairContext<'_> {
                 .iter()
                 .find(|p| p.feature == t.feature)
                 .map_or(DVec3::ZERO, |p| p.tangential_n);
-            let vi = bi.velocity_ms + l * xi + omega[i].cross(t.point - xi);
-            let vj = bj.velocity_ms + l * xj + omega[j].cross(t.point - xj);
-            let pf = model.force(t, vj - vi, m_eff, dt, &mut ft);
-            let f = pf.force_n;
-            out.f += f;
-            out.tj += (t.point - xj).cross(f);
-            out.ti -= (t.point - xi).cross(f);
-            out.slip += pf.slip_j;
-            out.damping += pf.damping_j;
+            let f = apply(t, &mut ft, out);
             next.push(PointState {
                 feature: t.feature,
                 tangential_n: ft,
@@ -695,13 +804,18 @@ impl PairContext<'_> {
         // Points that stopped touching release their tangential springs.
         for p in &pair.points {
             if !next.iter().any(|q| q.feature == p.feature) {
-                let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
-                out.slip += p.tangential_n.length_squared() / (2.0 * kt);
+                out.slip += released_energy(model, p);
             }
         }
         pair.points.clear();
         pair.points.extend_from_slice(next);
     }
+}
+
+/// The energy of a contact point's tangential spring, released when the point opens.
+fn released_energy(model: &ContactModel, p: &PointState) -> f64 {
+    let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+    p.tangential_n.length_squared() / (2.0 * kt)
 }
 
 fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
@@ -724,6 +838,54 @@ impl Default for PairOut {
             slip: 0.0,
             damping: 0.0,
         }
+    }
+}
+
+/// Below these sizes a fork–join of the pool costs more than the work it shares (measured:
+/// 1000 spheres run slower on 2 threads than on 1 when every loop forks).
+const PARALLEL_BODIES: usize = 16_384;
+const PARALLEL_PAIRS: usize = 8_192;
+
+/// Whether a loop over `n` items is worth the pool.
+fn parallel(n: usize, threshold: usize) -> bool {
+    n >= threshold && rayon::current_num_threads() > 1
+}
+
+/// Bodies at once: parallel chunks when the pool has more than one thread. Returns the sum
+/// of what `f` returns (in a thread-count-dependent order when parallel).
+fn for_each_body(bodies: &mut [Body], f: impl Fn(usize, &mut Body) -> f64 + Sync) -> f64 {
+    if !parallel(bodies.len(), PARALLEL_BODIES) {
+        bodies.iter_mut().enumerate().map(|(i, b)| f(i, b)).sum()
+    } else {
+        bodies
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(1024)
+            .map(|(i, b)| f(i, b))
+            .sum()
+    }
+}
+
+/// Like [`for_each_body`], keeping each body's value.
+fn for_each_body_collect(
+    bodies: &mut [Body],
+    f: impl Fn(usize, &mut Body) -> f64 + Sync,
+) -> Vec<f64> {
+    if !parallel(bodies.len(), PARALLEL_BODIES) {
+        bodies
+            .iter_mut()
+            .enumerate()
+            .map(|(i, b)| f(i, b))
+            .collect()
+    } else {
+        let mut out = Vec::with_capacity(bodies.len());
+        bodies
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(1024)
+            .map(|(i, b)| f(i, b))
+            .collect_into_vec(&mut out);
+        out
     }
 }
 
