@@ -8,5 +8,6 @@ pub mod dem;
 pub mod grain;
 pub mod math;
 pub mod output;
+pub mod rve;
 pub mod scene;
 pub mod viz;

@@ -28,6 +28,8 @@ enum Command {
     Mass(cli::mass::MassArgs),
     /// A periodic packing under an imposed velocity gradient: series.csv, summary.json.
     Dem(cli::dem::DemArgs),
+    /// One RVE test: packing, loading path, yield points (series.csv, summary.json).
+    Rve(cli::rve::RveArgs),
     /// Throughput benchmarks (one JSON line).
     Bench(cli::bench::BenchArgs),
 }
@@ -39,6 +41,7 @@ fn main() -> ExitCode {
         Command::Mass(a) => cli::mass::run(a),
         Command::Dem(a) => cli::dem::run(a),
         Command::Bench(a) => cli::bench::run(a),
+        Command::Rve(a) => cli::rve::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

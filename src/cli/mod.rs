@@ -4,6 +4,7 @@ pub mod bench;
 pub mod dem;
 pub mod demo;
 pub mod mass;
+pub mod rve;
 
 use sandhom::dem::DemError;
 use sandhom::grain::GrainError;

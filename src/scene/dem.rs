@@ -239,6 +239,46 @@ impl LoadingSpec {
     }
 }
 
+/// Checks shared by every scene that makes a packing.
+pub fn check_setup(
+    p: &PackingSpec,
+    contact: &ContactSpec,
+    i: &IntegratorSpec,
+) -> Result<(), String> {
+    if p.grains < 2 {
+        return Err(format!(
+            "packing.grains must be at least 2, got {}",
+            p.grains
+        ));
+    }
+    if !(p.pressure_pa > 0.0 && p.pressure_pa.is_finite()) {
+        return Err(format!(
+            "packing.pressure_pa must be positive, got {}",
+            p.pressure_pa
+        ));
+    }
+    if !(p.initial_solid_fraction > 0.0 && p.initial_solid_fraction < 0.5) {
+        return Err(format!(
+            "packing.initial_solid_fraction must be in (0, 0.5), got {}",
+            p.initial_solid_fraction
+        ));
+    }
+    contact.model(1.0)?;
+    if !(i.dt_fraction > 0.0 && i.dt_fraction <= 0.5) {
+        return Err(format!(
+            "integrator.dt_fraction must be in (0, 0.5], got {}",
+            i.dt_fraction
+        ));
+    }
+    if !(0.0..1.0).contains(&i.local_damping) {
+        return Err(format!(
+            "integrator.local_damping must be in [0, 1), got {}",
+            i.local_damping
+        ));
+    }
+    Ok(())
+}
+
 /// A whole DEM scene.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -266,39 +306,7 @@ impl DemScene {
     }
 
     fn check(&self) -> Result<(), String> {
-        let p = &self.packing;
-        if p.grains < 2 {
-            return Err(format!(
-                "packing.grains must be at least 2, got {}",
-                p.grains
-            ));
-        }
-        if !(p.pressure_pa > 0.0 && p.pressure_pa.is_finite()) {
-            return Err(format!(
-                "packing.pressure_pa must be positive, got {}",
-                p.pressure_pa
-            ));
-        }
-        if !(p.initial_solid_fraction > 0.0 && p.initial_solid_fraction < 0.5) {
-            return Err(format!(
-                "packing.initial_solid_fraction must be in (0, 0.5), got {}",
-                p.initial_solid_fraction
-            ));
-        }
-        self.contact.model(1.0)?;
-        let i = &self.integrator;
-        if !(i.dt_fraction > 0.0 && i.dt_fraction <= 0.5) {
-            return Err(format!(
-                "integrator.dt_fraction must be in (0, 0.5], got {}",
-                i.dt_fraction
-            ));
-        }
-        if !(0.0..1.0).contains(&i.local_damping) {
-            return Err(format!(
-                "integrator.local_damping must be in [0, 1), got {}",
-                i.local_damping
-            ));
-        }
+        check_setup(&self.packing, &self.contact, &self.integrator)?;
         let l = &self.loading;
         if !(l.strain > 0.0 && l.strain.is_finite()) {
             return Err(format!("loading.strain must be positive, got {}", l.strain));
@@ -317,55 +325,80 @@ impl DemScene {
     }
 
     pub fn integrator(&self) -> Integrator {
+        self.integrator.integrator()
+    }
+}
+
+impl IntegratorSpec {
+    pub fn integrator(&self) -> Integrator {
         Integrator {
-            dt_fraction: self.integrator.dt_fraction,
-            local_damping: self.integrator.local_damping,
-            margin_fraction: self.integrator.margin_fraction,
+            dt_fraction: self.dt_fraction,
+            local_damping: self.local_damping,
+            margin_fraction: self.margin_fraction,
         }
     }
 }
 
 impl DemScene {
-    /// Make the initial packing: insert at random, then compact isotropically to
-    /// `packing.pressure_pa` at `packing.compaction_friction` with the compaction damping.
-    /// The world comes back at rest with the scene's friction and integrator, and its ledger
-    /// restarted. `on_step` sees every compaction step.
+    /// Make the initial packing (see [`prepare_packing`]).
     pub fn prepare(
         &self,
         base: &Path,
         on_step: impl FnMut(&crate::dem::World),
     ) -> anyhow::Result<crate::dem::World> {
-        use anyhow::Context;
-        let grain = self.grain.build(base)?;
-        let kind = crate::dem::GrainKind::from_grain(&grain);
-        let p = &self.packing;
-        let (cell, bodies) =
-            crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
-        let mut model = self
-            .contact
-            .model(kind.equivalent_radius_m)
-            .map_err(anyhow::Error::msg)?;
-        let friction = model.friction;
-        model.friction = p.compaction_friction;
-        let integrator = crate::dem::Integrator {
-            local_damping: p.compaction_local_damping,
-            ..self.integrator()
-        };
-        let mut world = crate::dem::World::new(cell, vec![kind], bodies, model, integrator)?;
-        let max_steps = 2_000_000;
-        crate::dem::pack::compact(
-            &mut world,
-            p.pressure_pa,
-            p.max_compaction_rate_per_s,
-            max_steps,
+        prepare_packing(
+            &self.grain,
+            &self.packing,
+            &self.contact,
+            &self.integrator,
+            base,
             on_step,
         )
-        .context("compacting the packing")?;
-        world.set_friction(friction);
-        world.integrator = self.integrator();
-        world
-            .ledger
-            .start(world.kinetic_energy(), world.elastic_energy());
-        Ok(world)
     }
+}
+
+/// Make an initial packing: insert at random, then compact isotropically to
+/// `packing.pressure_pa` at `packing.compaction_friction` with the compaction damping. The
+/// world comes back at rest with the contact friction and the integrator of the scene, and
+/// its ledger restarted. `on_step` sees every compaction step.
+pub fn prepare_packing(
+    grain: &GrainSpec,
+    packing: &PackingSpec,
+    contact: &ContactSpec,
+    integrator: &IntegratorSpec,
+    base: &Path,
+    on_step: impl FnMut(&crate::dem::World),
+) -> anyhow::Result<crate::dem::World> {
+    use anyhow::Context;
+    let grain = grain.build(base)?;
+    let kind = crate::dem::GrainKind::from_grain(&grain);
+    let p = packing;
+    let (cell, bodies) =
+        crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
+    let mut model = contact
+        .model(kind.equivalent_radius_m)
+        .map_err(anyhow::Error::msg)?;
+    let friction = model.friction;
+    model.friction = p.compaction_friction;
+    let integ = integrator.integrator();
+    let compaction = crate::dem::Integrator {
+        local_damping: p.compaction_local_damping,
+        ..integ
+    };
+    let mut world = crate::dem::World::new(cell, vec![kind], bodies, model, compaction)?;
+    let max_steps = 2_000_000;
+    crate::dem::pack::compact(
+        &mut world,
+        p.pressure_pa,
+        p.max_compaction_rate_per_s,
+        max_steps,
+        on_step,
+    )
+    .context("compacting the packing")?;
+    world.set_friction(friction);
+    world.integrator = integ;
+    world
+        .ledger
+        .start(world.kinetic_energy(), world.elastic_energy());
+    Ok(world)
 }

@@ -7,6 +7,7 @@
 //! `scenes/README.md`.
 
 pub mod dem;
+pub mod rve;
 
 use std::path::{Path, PathBuf};
 
@@ -34,6 +35,8 @@ const ALIASES: &[(&str, &str)] = &[
     ("pressure_pa", "packing.pressure_pa"),
     ("shape", "grain.shape"),
     ("strain", "loading.strain"),
+    ("inertial_number", "test.inertial_number"),
+    ("max_strain", "test.max_strain"),
 ];
 
 /// Read a scene file as a TOML table and apply `--set` overrides.
