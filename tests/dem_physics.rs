@@ -3,7 +3,7 @@
 //! against a lattice with a known answer, the ledger against conservation of energy.
 
 use glam::{DMat3, DQuat, DVec3, I64Vec3};
-use sandhom::dem::pack::{compact, random_loose};
+use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{Body, ContactModel, GrainKind, Integrator, Law, PeriodicCell, World};
 use sandhom::grain::{Grain, RodShape};
 
@@ -200,18 +200,15 @@ fn oblique_impact_slides_and_sticks_where_impulse_theory_says() {
 }
 
 fn dense_spheres(count: usize, mu: f64, seed: u64) -> World {
-    let kind = sphere_kind();
-    let (cell, bodies) = random_loose(&kind, count, 0.3, seed).unwrap();
-    // Frictionless compaction gives a dense packing; the test friction comes after.
-    let integ = Integrator {
-        dt_fraction: 0.2,
-        local_damping: 0.3,
-        ..Integrator::default()
-    };
-    let mut w = World::new(cell, vec![kind], bodies, linear(0.0, 0.5), integ).unwrap();
-    compact(&mut w, 5e4, 20.0, 400_000, |_| {}).unwrap();
-    w.set_friction(mu);
-    w
+    dense_packing(
+        sphere_kind(),
+        count,
+        5e4,
+        linear(mu, 0.5),
+        Integrator::default(),
+        seed,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -415,6 +412,8 @@ fn simple_shear(rate: f64) -> DMat3 {
 #[test]
 fn mean_fluctuation_momentum_stays_zero_under_shear() {
     let mut w = dense_spheres(200, 0.5, 11);
+    // Local damping is the one force that is not pairwise: the mean it creates is removed.
+    w.integrator.local_damping = 0.3;
     w.set_velocity_gradient(simple_shear(5.0));
     let mut worst = 0.0f64;
     for _ in 0..3000 {
@@ -433,8 +432,6 @@ fn mean_fluctuation_momentum_stays_zero_under_shear() {
 #[test]
 fn energy_ledger_closes_under_frictional_shear() {
     let mut w = dense_spheres(200, 0.5, 5);
-    w.integrator.local_damping = 0.0;
-    w.ledger.start(w.kinetic_energy(), w.elastic_energy());
     w.set_velocity_gradient(simple_shear(2.0));
     let steps = (0.1 / 2.0 / w.dt) as u64; // 10% shear
     w.run(steps).unwrap();

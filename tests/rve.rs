@@ -1,30 +1,21 @@
 //! The RVE lab: the servo holds its stress targets.
 
-use sandhom::dem::pack::{compact, random_loose};
+use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{ContactModel, GrainKind, Integrator, Law, World};
 use sandhom::grain::Grain;
 use sandhom::rve::Triaxial;
 
 fn dense_spheres(count: usize, pressure_pa: f64, mu: f64) -> World {
     let kind = GrainKind::from_grain(&Grain::sphere(1e-3, 2650.0).unwrap());
-    let (cell, bodies) = random_loose(&kind, count, 0.3, 2).unwrap();
     let model = ContactModel::new(
         Law::Linear {
             kn_npm: 1e5,
             kt_npm: 3e4,
         },
-        0.0,
+        mu,
         0.5,
     );
-    let integ = Integrator {
-        local_damping: 0.3,
-        ..Integrator::default()
-    };
-    let mut w = World::new(cell, vec![kind], bodies, model, integ).unwrap();
-    compact(&mut w, pressure_pa, 20.0, 1_000_000, |_| {}).unwrap();
-    w.set_friction(mu);
-    w.integrator.local_damping = 0.0;
-    w
+    dense_packing(kind, count, pressure_pa, model, Integrator::default(), 2).unwrap()
 }
 
 #[test]

@@ -13,24 +13,32 @@ use sandhom::scene::dem::DemScene;
 use sandhom::viz::Recorder;
 use serde_json::json;
 
+/// The flags every simulating command takes.
 #[derive(Args)]
-pub struct DemArgs {
+pub struct RunArgs {
     /// Scene file (TOML, see scenes/README.md).
     #[arg(long)]
-    scene: PathBuf,
+    pub scene: PathBuf,
     /// Override a scene value: key=value with a dotted key (contact.friction=0.3) or an alias
-    /// (friction, grains, seed, pressure_pa, shape, contact_law, restitution, strain).
+    /// (friction, grains, seed, pressure_pa, shape, contact_law, restitution, strain,
+    /// inertial_number, max_strain).
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    pub sets: Vec<String>,
     /// Output folder for series.csv and summary.json.
     #[arg(long)]
-    out: PathBuf,
+    pub out: PathBuf,
     /// Record a Rerun recording to this .rrd file.
     #[arg(long)]
-    rrd: Option<PathBuf>,
+    pub rrd: Option<PathBuf>,
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
-    threads: Option<usize>,
+    pub threads: Option<usize>,
+}
+
+#[derive(Args)]
+pub struct DemArgs {
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 /// A progress bar on a terminal, nothing otherwise.
@@ -65,6 +73,7 @@ pub fn init_threads(threads: Option<usize>) -> Result<()> {
 }
 
 pub fn run(a: DemArgs) -> Result<()> {
+    let a = a.run;
     init_threads(a.threads)?;
     let scene = DemScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));

@@ -1,7 +1,7 @@
 //! `sandhom rve`: one test of the RVE lab — make the packing, run the loading path, find the
 //! peak, critical and dissipation yield points.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -15,29 +15,16 @@ use sandhom::scene::rve::RveScene;
 use sandhom::viz::Recorder;
 use serde_json::json;
 
-use super::dem::{init_threads, measurement_json, progress};
+use super::dem::{RunArgs, init_threads, measurement_json, progress};
 
 #[derive(Args)]
 pub struct RveArgs {
-    /// Scene file (TOML, see scenes/README.md).
-    #[arg(long)]
-    scene: PathBuf,
-    /// Override a scene value: key=value, dotted or an alias (friction, grains, pressure_pa,
-    /// seed, shape, contact_law, inertial_number, max_strain).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
-    /// Output folder for series.csv and summary.json.
-    #[arg(long)]
-    out: PathBuf,
-    /// Record a Rerun recording to this .rrd file.
-    #[arg(long)]
-    rrd: Option<PathBuf>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
 }
 
 pub fn run(a: RveArgs) -> Result<()> {
+    let a = a.run;
     init_threads(a.threads)?;
     let scene = RveScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));

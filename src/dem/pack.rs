@@ -170,3 +170,30 @@ pub fn compact(
         pressure(world)
     )))
 }
+
+/// A dense, quasi-static packing: `count` grains of `kind` inserted at solid fraction 0.3
+/// (seeded), compacted frictionless with local damping 0.3 to `pressure_pa`, then given the
+/// friction of `model` and the undamped `integrator`. What tests and benches start from.
+pub fn dense_packing(
+    kind: GrainKind,
+    count: usize,
+    pressure_pa: f64,
+    model: super::contact::ContactModel,
+    integrator: super::world::Integrator,
+    seed: u64,
+) -> Result<World, DemError> {
+    let (cell, bodies) = random_loose(&kind, count, 0.3, seed)?;
+    let friction = model.friction;
+    let mut compaction = model;
+    compaction.friction = 0.0;
+    let damped = super::world::Integrator {
+        local_damping: 0.3,
+        ..integrator
+    };
+    let mut w = World::new(cell, vec![kind], bodies, compaction, damped)?;
+    compact(&mut w, pressure_pa, 20.0, 2_000_000, |_| {})?;
+    w.set_friction(friction);
+    w.integrator = integrator;
+    w.ledger.start(w.kinetic_energy(), w.elastic_energy());
+    Ok(w)
+}
