@@ -647,3 +647,55 @@ fn large_shear_flips_the_cell_without_a_jump() {
     assert!((2.0 * w.cell.strain.y_axis.x - 1.2).abs() < 1e-3);
     assert!(w.measure().contacts > 200);
 }
+
+#[test]
+fn two_threads_give_the_one_thread_answer() {
+    // 4096 jittered lattice spheres: enough pairs (> 8192) for the parallel force path.
+    let n = 16;
+    let a = 2.0 * R - 2e-6;
+    let mut state = 7u64;
+    let mut jitter = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2e-6
+    };
+    let mut bodies = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a
+                    + DVec3::new(jitter(), jitter(), jitter());
+                bodies.push(Body::at_rest(0, x, DQuat::IDENTITY));
+            }
+        }
+    }
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let cell = PeriodicCell::cube(n as f64 * a);
+            let mut w = World::new(
+                cell,
+                vec![sphere_kind()],
+                bodies.clone(),
+                linear(0.5, 0.5),
+                quiet(),
+            )
+            .unwrap();
+            assert!(w.pairs().len() > 8192);
+            w.set_velocity_gradient(simple_shear(5.0));
+            w.run(50).unwrap();
+            w
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    for (b1, b2) in one.bodies.iter().zip(&two.bodies) {
+        assert_eq!(b1.position_m, b2.position_m);
+        assert_eq!(b1.velocity_ms, b2.velocity_ms);
+    }
+    let (s1, s2) = (one.measure().stress_pa, two.measure().stress_pa);
+    assert!(sandhom::math::frobenius(s1 - s2) < 1e-12 * sandhom::math::frobenius(s1));
+}

@@ -147,6 +147,10 @@ pub struct World {
     /// Scratch: each body's motion and the per-pair results of the last force computation.
     motion: Vec<Motion>,
     pair_out: Vec<PairOut>,
+    /// For each body, the pairs it is in (CSR: `adjacency_start[b]..adjacency_start[b + 1]`
+    /// into `adjacency`), each with whether the body is the pair's j: the parallel gather.
+    adjacency_start: Vec<u32>,
+    adjacency: Vec<(u32, bool)>,
 }
 
 /// A body's position and the absolute velocity field of its material, packed for the force
@@ -221,6 +225,8 @@ impl World {
             stiffness_radius: r_min,
             motion: Vec::with_capacity(n),
             pair_out: Vec::new(),
+            adjacency_start: Vec::new(),
+            adjacency: Vec::new(),
         };
         w.check_cell()?;
         w.k_max = w.model.max_stiffness(0.01 * r_min, 0.5 * r_min);
@@ -339,6 +345,7 @@ impl World {
                 key,
             })
             .collect();
+        self.build_adjacency();
         // Histories of pairs the broad phase no longer lists: their springs are released.
         for points in old.values() {
             for p in points {
@@ -349,6 +356,29 @@ impl World {
         self.h_at_rebuild = self.cell.h();
         self.timers.rebuilds += 1;
         self.timers.broad_s += t0.elapsed().as_secs_f64();
+    }
+
+    /// The per-body pair lists of the parallel force gather, in pair order.
+    fn build_adjacency(&mut self) {
+        let n = self.bodies.len();
+        let mut count = vec![0u32; n + 1];
+        for p in &self.pairs {
+            count[p.key.i as usize + 1] += 1;
+            count[p.key.j as usize + 1] += 1;
+        }
+        for b in 0..n {
+            count[b + 1] += count[b];
+        }
+        let mut fill = count.clone();
+        self.adjacency = vec![(0, false); 2 * self.pairs.len()];
+        for (k, p) in self.pairs.iter().enumerate() {
+            for (body, is_j) in [(p.key.i, false), (p.key.j, true)] {
+                let at = &mut fill[body as usize];
+                self.adjacency[*at as usize] = (k as u32, is_j);
+                *at += 1;
+            }
+        }
+        self.adjacency_start = count;
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -441,9 +471,38 @@ impl World {
                 .for_each_init(Scratch::default, |scratch, (pair, out)| {
                     ctx.pair_forces(scratch, pair, out)
                 });
-            // Summed in pair order: the same result for any number of threads.
-            for (pair, o) in self.pairs.iter().zip(&self.pair_out) {
-                sums.add(&pair.key, o);
+            // Gathered per body and reduced in fixed chunks: the same result for any number
+            // of threads, and no serial pass over the pairs.
+            let (outs, start, adj) = (&self.pair_out, &self.adjacency_start, &self.adjacency);
+            sums.force
+                .par_iter_mut()
+                .zip(sums.torque.par_iter_mut())
+                .enumerate()
+                .with_min_len(1024)
+                .for_each(|(b, (f, t))| {
+                    for &(k, is_j) in &adj[start[b] as usize..start[b + 1] as usize] {
+                        let o = &outs[k as usize];
+                        if is_j {
+                            *f += o.f;
+                            *t += o.tj;
+                        } else {
+                            *f -= o.f;
+                            *t += o.ti;
+                        }
+                    }
+                });
+            let partial: Vec<(DMat3, f64, f64)> = outs
+                .par_chunks(2048)
+                .map(|chunk| {
+                    chunk.iter().fold((DMat3::ZERO, 0.0, 0.0), |(m, s, d), o| {
+                        (m + outer(o.f, o.l), s + o.slip, d + o.damping)
+                    })
+                })
+                .collect();
+            for (m, slip, damping) in partial {
+                sums.fabric += m;
+                sums.slip += slip;
+                sums.damping += damping;
             }
         }
         self.timers.pairs_s += t_pairs.elapsed().as_secs_f64();
