@@ -35,6 +35,25 @@ pub struct RunArgs {
     pub threads: Option<usize>,
 }
 
+impl RunArgs {
+    /// Create the output folder, `series.csv` with its header, and the recording if asked.
+    /// (Called after the scene has been read, so a bad scene leaves nothing behind.)
+    pub fn open_outputs(&self) -> Result<(CsvWriter, Option<Recorder>)> {
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("creating {}", self.out.display()))?;
+        let series_path = self.out.join("series.csv");
+        let series = CsvWriter::create(&series_path, &Measurement::CSV_HEADER)
+            .with_context(|| format!("writing {}", series_path.display()))?;
+        let recorder = match &self.rrd {
+            Some(path) => Some(
+                Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?,
+            ),
+            None => None,
+        };
+        Ok((series, recorder))
+    }
+}
+
 #[derive(Args)]
 pub struct DemArgs {
     #[command(flatten)]
@@ -77,16 +96,7 @@ pub fn run(a: DemArgs) -> Result<()> {
     init_threads(a.threads)?;
     let scene = DemScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let series_path = a.out.join("series.csv");
-    let mut series = CsvWriter::create(&series_path, &Measurement::CSV_HEADER)
-        .with_context(|| format!("writing {}", series_path.display()))?;
-    let mut recorder = match &a.rrd {
-        Some(path) => {
-            Some(Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?)
-        }
-        None => None,
-    };
+    let (mut series, mut recorder) = a.open_outputs()?;
     let started = Instant::now();
     let interval = scene.loading.output_interval_steps;
     let rerun_interval = scene.loading.rerun_interval_steps;

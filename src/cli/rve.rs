@@ -6,13 +6,12 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use sandhom::dem::{Measurement, World};
-use sandhom::output::{CsvWriter, write_json};
+use sandhom::dem::World;
+use sandhom::output::write_json;
 use sandhom::rve::yield_point::{friction_angle_deg, yield_points};
 use sandhom::rve::{Triaxial, protocol::strain_rate_for};
 use sandhom::scene::dem::prepare_packing;
 use sandhom::scene::rve::RveScene;
-use sandhom::viz::Recorder;
 use serde_json::json;
 
 use super::dem::{RunArgs, init_threads, measurement_json, progress};
@@ -28,16 +27,7 @@ pub fn run(a: RveArgs) -> Result<()> {
     init_threads(a.threads)?;
     let scene = RveScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let series_path = a.out.join("series.csv");
-    let mut series = CsvWriter::create(&series_path, &Measurement::CSV_HEADER)
-        .with_context(|| format!("writing {}", series_path.display()))?;
-    let mut recorder = match &a.rrd {
-        Some(path) => {
-            Some(Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?)
-        }
-        None => None,
-    };
+    let (mut series, mut recorder) = a.open_outputs()?;
     let started = Instant::now();
     let t = &scene.test;
 
