@@ -30,6 +30,8 @@ enum Command {
     Dem(cli::dem::DemArgs),
     /// One RVE test: packing, loading path, yield points (series.csv, summary.json).
     Rve(cli::rve::RveArgs),
+    /// A grid of RVE tests in parallel, resumable: yield_points.csv, elastic.csv.
+    Sweep(cli::sweep::SweepArgs),
     /// Throughput benchmarks (one JSON line).
     Bench(cli::bench::BenchArgs),
 }
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Dem(a) => cli::dem::run(a),
         Command::Bench(a) => cli::bench::run(a),
         Command::Rve(a) => cli::rve::run(a),
+        Command::Sweep(a) => cli::sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,42 +1,145 @@
-//! The RVE lab: the servo holds its stress targets.
+//! The RVE lab: preparation, the servo, loading paths, probes, dilatancy.
 
 use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{ContactModel, GrainKind, Integrator, Law, World};
 use sandhom::grain::Grain;
-use sandhom::rve::Triaxial;
+use sandhom::rve::prepare::{Compaction, PackingFile, QuasiStatic, compact};
+use sandhom::rve::protocol::b_value;
+use sandhom::rve::yield_point::{friction_angle_deg, yield_points};
+use sandhom::rve::{LoadPath, Probes, Test};
 
-fn dense_spheres(count: usize, pressure_pa: f64, mu: f64) -> World {
-    let kind = GrainKind::from_grain(&Grain::sphere(1e-3, 2650.0).unwrap());
-    let model = ContactModel::new(
+fn sphere_kind() -> GrainKind {
+    GrainKind::from_grain(&Grain::sphere(1e-3, 2650.0).unwrap())
+}
+
+fn linear(mu: f64) -> ContactModel {
+    ContactModel::new(
         Law::Linear {
             kn_npm: 1e5,
             kt_npm: 3e4,
         },
         mu,
         0.5,
+    )
+}
+
+fn dense_spheres(count: usize, pressure_pa: f64, mu: f64) -> World {
+    dense_packing(
+        sphere_kind(),
+        count,
+        pressure_pa,
+        linear(mu),
+        Integrator::default(),
+        2,
+    )
+    .unwrap()
+}
+
+fn test(path: LoadPath, max_strain: f64) -> Test {
+    Test {
+        path,
+        pressure_pa: 1e5,
+        inertial_number: 2.5e-4,
+        max_strain,
+        sample_steps: 500,
+        probes: Probes::default(),
+    }
+}
+
+#[test]
+fn servo_compaction_ends_quasi_static_and_the_packing_file_restores_it_exactly() {
+    let kind = sphere_kind();
+    let (cell, bodies) = sandhom::dem::pack::random_loose(&kind, 250, 0.3, 5).unwrap();
+    let damped = Integrator {
+        local_damping: 0.3,
+        ..Integrator::default()
+    };
+    let mut w = World::new(cell, vec![kind.clone()], bodies, linear(0.3), damped).unwrap();
+    let criteria = QuasiStatic::default();
+    let c = Compaction {
+        pressure_pa: 1e5,
+        max_rate_per_s: 20.0,
+        response_steps: 200.0,
+        criteria,
+        max_steps: 1_000_000,
+    };
+    let report = compact(&mut w, &c, |_| {}).unwrap();
+    println!("{report:?}");
+    for s in report.normal_stress_pa {
+        assert!((s / 1e5 - 1.0).abs() < 0.01, "normal stress {s}");
+    }
+    assert!(report.unbalanced_force_ratio < criteria.max_unbalanced);
+    assert!(report.kinetic_over_elastic < criteria.max_kinetic_over_elastic);
+    assert!(report.settled(1e5));
+    // Compacted with friction: the tangential springs are loaded and must survive the file.
+    let springs = w
+        .contact_histories()
+        .iter()
+        .flat_map(|c| c.points.iter())
+        .filter(|(_, t)| t.length() > 0.0)
+        .count();
+    assert!(springs > 100, "only {springs} loaded tangential springs");
+    let saved = PackingFile::capture(&w, serde_json::json!({"test": 1}), report);
+    let path = std::env::temp_dir().join(format!("sandhom-packing-{}.json", std::process::id()));
+    saved.save(&path).unwrap();
+    let loaded = PackingFile::load(&path).unwrap();
+    assert!(loaded == saved, "the file round-trips exactly");
+    assert!(
+        loaded
+            .check_provenance(&path, &serde_json::json!({"test": 2}))
+            .is_err()
     );
-    dense_packing(kind, count, pressure_pa, model, Integrator::default(), 2).unwrap()
+    let mut a = saved
+        .world(vec![kind.clone()], linear(0.3), Integrator::default())
+        .unwrap();
+    let mut b = loaded
+        .world(vec![kind], linear(0.3), Integrator::default())
+        .unwrap();
+    // The restored world carries the springs: its stored energy is the compacted one, and its
+    // stress too, but for the dashpots, evaluated from the saved velocities rather than the
+    // half-step ones of the last step (and sliding springs are capped by μ times that force).
+    let (ea, ew) = (a.elastic_energy(), w.elastic_energy());
+    println!("restored elastic energy differs by {:e}", (ea - ew) / ew);
+    assert!(
+        ((ea - ew) / ew).abs() < 1e-6,
+        "restored elastic energy {ea:e} J, compacted {ew:e} J"
+    );
+    let (sa, sw) = (a.stress(), w.stress());
+    let rel = sandhom::math::frobenius(sa - sw) / sandhom::math::frobenius(sw);
+    println!("restored stress differs by {rel:e} (dashpots)");
+    assert!(rel < 1e-3, "restored stress differs by {rel:e}");
+    let l = glam::DMat3::from_diagonal(glam::DVec3::new(0.0, 0.0, -1.0));
+    a.set_velocity_gradient(l);
+    b.set_velocity_gradient(l);
+    a.run(300).unwrap();
+    b.run(300).unwrap();
+    assert_eq!(
+        a.stress(),
+        b.stress(),
+        "saved and loaded runs are bit-identical"
+    );
+    // A file of another version is refused with a clear error.
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.replacen("\"version\": 1", "\"version\": 99", 1)).unwrap();
+    let err = PackingFile::load(&path).unwrap_err().to_string();
+    assert!(err.contains("version 99"), "{err}");
+    std::fs::remove_file(path).unwrap();
 }
 
 #[test]
 fn triaxial_servo_holds_the_lateral_stress_within_one_percent() {
     let p0 = 1e5;
     let mut w = dense_spheres(300, p0, 0.5);
-    let test = Triaxial {
-        pressure_pa: p0,
-        inertial_number: 2.5e-4,
-        max_strain: 0.03,
-        extension: false,
-        sample_steps: 500,
-    };
-    let samples = test.run(&mut w, |_, _| {}).unwrap();
+    let record = test(LoadPath::Triaxial { extension: false }, 0.03)
+        .run(&mut w, |_, _| {})
+        .unwrap();
     let mut worst = 0.0f64;
     let mut q_over_p = 0.0f64;
-    for m in &samples {
-        let ezz = m.strain.z_axis.z - samples[0].strain.z_axis.z;
-        if ezz.abs() < 0.005 {
+    for s in &record.samples {
+        if s.strain < 0.005 {
             continue; // the servo's transient
         }
+        let m = &s.m;
         for s in [m.stress_pa.x_axis.x, m.stress_pa.y_axis.y] {
             worst = worst.max((s + p0).abs() / p0);
         }
@@ -45,13 +148,159 @@ fn triaxial_servo_holds_the_lateral_stress_within_one_percent() {
     println!(
         "worst lateral error {:.3}%, peak q/p {q_over_p:.3}, {} samples",
         100.0 * worst,
-        samples.len()
+        record.samples.len()
     );
     assert!(worst < 0.01, "lateral stress off by {:.2}%", 100.0 * worst);
     assert!(
         q_over_p > 0.3,
         "frictional spheres carry deviatoric stress: q/p {q_over_p}"
     );
+}
+
+#[test]
+fn true_triaxial_holds_p_and_the_b_value_and_simple_shear_the_normal_stress() {
+    let p0 = 1e5;
+    let base = dense_spheres(300, p0, 0.5);
+    for lode in [-30.0, 0.0, 30.0] {
+        let mut w = base.clone();
+        let record = test(LoadPath::TrueTriaxial { lode_deg: lode }, 0.04)
+            .run(&mut w, |_, _| {})
+            .unwrap();
+        let b = b_value(lode);
+        let (mut worst_p, mut worst_axis, mut sum_axis, mut sum_b, mut n) =
+            (0.0f64, 0.0f64, 0.0, 0.0, 0.0);
+        for s in record.samples.iter().filter(|s| s.strain > 0.01) {
+            let sg = s.m.stress_pa;
+            let (sx, sy, sz) = (-sg.x_axis.x, -sg.y_axis.y, -sg.z_axis.z);
+            worst_p = worst_p.max((s.m.invariants.p_pa / p0 - 1.0).abs());
+            // The servo's own targets from the current axial stress.
+            let (tx, ty) = if b <= 0.5 {
+                let s3 = (3.0 * p0 - (1.0 + b) * sz) / (2.0 - b);
+                (3.0 * p0 - sz - s3, s3)
+            } else {
+                let d = 3.0 * (p0 - sz) / (1.0 + b);
+                (sz + d, sz + b * d)
+            };
+            let e = ((sx - tx) / p0).abs().max(((sy - ty) / p0).abs());
+            worst_axis = worst_axis.max(e);
+            sum_axis += e;
+            // b from the axes the servo assigns (sorted principal values would bias it).
+            sum_b += if b <= 0.5 {
+                (sx - sy) / (sz - sy)
+            } else {
+                (sy - sz) / (sx - sz)
+            };
+            n += 1.0;
+        }
+        let (mean_axis, mean_b) = (sum_axis / n, sum_b / n);
+        println!(
+            "lode {lode}: worst p error {worst_p:.4}, axis error worst {worst_axis:.4} mean {mean_axis:.4} (of p0), mean b {mean_b:.3} (target {b:.3})"
+        );
+        assert!(worst_p < 0.01, "lode {lode}: p off by {worst_p}");
+        // The targets follow the noisy axial stress, so single samples can sit past 1%.
+        assert!(
+            mean_axis < 0.01,
+            "lode {lode}: servoed axes off by {mean_axis} p0 on average"
+        );
+        assert!((mean_b - b).abs() < 0.05, "lode {lode}: b {mean_b} for {b}");
+    }
+    let mut w = base.clone();
+    let record = test(LoadPath::SimpleShear, 0.08)
+        .run(&mut w, |_, _| {})
+        .unwrap();
+    let worst = record
+        .samples
+        .iter()
+        .filter(|s| s.strain > 0.01)
+        .map(|s| (s.m.stress_pa.z_axis.z + p0).abs() / p0)
+        .fold(0.0, f64::max);
+    let tau = record.samples.last().unwrap().m.stress_pa.z_axis.x.abs();
+    println!(
+        "simple shear: worst normal stress error {worst:.4}, final |tau|/p0 {:.3}",
+        tau / p0
+    );
+    assert!(worst < 0.01, "normal stress off by {worst}");
+    assert!(
+        tau / p0 > 0.2,
+        "frictional spheres resist simple shear: tau/p {}",
+        tau / p0
+    );
+}
+
+#[test]
+fn an_elastic_shear_probe_is_reversible_within_two_percent() {
+    let mut w = dense_spheres(300, 1e5, 0.5);
+    let mut t = test(LoadPath::Triaxial { extension: false }, 0.0005);
+    t.probes.pre_strains = vec![0.0];
+    let record = t.run(&mut w, |_, _| {}).unwrap();
+    let probe = record.probes[0];
+    println!("{probe:?}");
+    assert!(
+        probe.irreversible_fraction < 0.02,
+        "the probe left {:.2}% of its stress change",
+        100.0 * probe.irreversible_fraction
+    );
+    // The shear modulus of a dense linear packing is of order kn / d (here 5e7 Pa) times a
+    // fraction set by the coordination: positive and well below kn / d.
+    let g = probe.tangent_modulus_pa;
+    assert!(g > 1e6 && g < 5e7, "tangent shear modulus {g:e} Pa");
+}
+
+#[test]
+fn frictionless_spheres_shear_without_dilatancy_and_frictional_ones_dilate() {
+    let p0 = 1e5;
+    let mut results = Vec::new();
+    for mu in [0.0, 0.5] {
+        let mut w = dense_spheres(300, p0, mu);
+        let phi0 = w.measure().solid_fraction;
+        let record = test(LoadPath::Triaxial { extension: false }, 0.15)
+            .run(&mut w, |_, _| {})
+            .unwrap();
+        let (points, _) = yield_points(&record.samples, 0.5);
+        let crit = points.iter().find(|p| p.kind == "critical").unwrap();
+        let angle = friction_angle_deg(crit.s1_pa, crit.s3_pa);
+        println!(
+            "mu {mu}: compacted {phi0:.4}, critical {:.4}, critical angle {angle:.2} deg",
+            crit.solid_fraction
+        );
+        results.push((phi0, crit.solid_fraction, angle));
+    }
+    let (phi0, phic, angle) = results[0];
+    assert!((phic - phi0).abs() < 0.01, "frictionless: {phi0} -> {phic}");
+    assert!(angle > 2.0 && angle < 15.0, "frictionless angle {angle}");
+    let (phi0, phic, angle) = results[1];
+    assert!(
+        phi0 - phic > 0.02,
+        "frictional spheres dilate: {phi0} -> {phic}"
+    );
+    assert!(
+        angle > results[0].2 + 5.0,
+        "friction raises the angle: {angle}"
+    );
+}
+
+/// Slow (two 1000-sphere tests to 20%): `cargo test --release --test rve -- --ignored`.
+#[test]
+#[ignore]
+fn halving_the_inertial_number_changes_the_critical_angle_by_under_one_degree() {
+    let base = dense_spheres(1000, 1e5, 0.5);
+    let mut angles = Vec::new();
+    for i in [2.5e-4, 1.25e-4] {
+        let mut w = base.clone();
+        let mut t = test(LoadPath::Triaxial { extension: false }, 0.2);
+        t.inertial_number = i;
+        t.sample_steps = (500.0 * 2.5e-4 / i) as u64;
+        let record = t.run(&mut w, |_, _| {}).unwrap();
+        let (points, _) = yield_points(&record.samples, 0.5);
+        let crit = points.iter().find(|p| p.kind == "critical").unwrap();
+        let angle = friction_angle_deg(crit.s1_pa, crit.s3_pa);
+        println!(
+            "I = {i:e}: critical angle {angle:.3} deg, solid fraction {:.4}",
+            crit.solid_fraction
+        );
+        angles.push(angle);
+    }
+    assert!((angles[0] - angles[1]).abs() < 1.0, "{angles:?}");
 }
 
 #[test]

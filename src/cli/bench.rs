@@ -78,6 +78,10 @@ fn dem(b: DemBench) -> Result<()> {
             compaction_friction: 0.0,
             max_compaction_rate_per_s: 20.0,
             compaction_local_damping: 0.3,
+            axis_tolerance: 0.01,
+            max_unbalanced: 1e-2,
+            max_kinetic_over_elastic: 1e-4,
+            max_compaction_steps: 2_000_000,
         },
         contact: ContactSpec {
             law: "linear".into(),
@@ -98,7 +102,7 @@ fn dem(b: DemBench) -> Result<()> {
         },
     };
     let prep = Instant::now();
-    let mut world = scene.prepare(std::path::Path::new("."), |_| {})?;
+    let mut world = scene.prepare(std::path::Path::new("."), |_| {})?.world;
     let prepare_s = prep.elapsed().as_secs_f64();
     world.set_velocity_gradient(DMat3::from_diagonal(glam::DVec3::new(0.0, 0.0, -rate)));
     world.timers = Default::default();

@@ -126,7 +126,9 @@ pub fn run(a: DemArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e.context("writing the compaction series"));
     }
-    let mut world = world?;
+    let prepared_packing = world?;
+    let preparation = prepared_packing.report;
+    let mut world = prepared_packing.world;
     let compaction_steps = world.step;
     let prepared = world.measure();
     series.row(&prepared.csv_row("loading"))?;
@@ -176,6 +178,7 @@ pub fn run(a: DemArgs) -> Result<()> {
         "loading_steps": loading_steps,
         "velocity_gradient_per_s": scene.loading.velocity_gradient_per_s,
         "prepared": measurement_json(&prepared),
+        "preparation": preparation,
         "final": measurement_json(&last),
         "ledger": {
             "work_j": last.ledger.work_j,

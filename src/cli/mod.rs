@@ -5,9 +5,11 @@ pub mod dem;
 pub mod demo;
 pub mod mass;
 pub mod rve;
+pub mod sweep;
 
 use sandhom::dem::DemError;
 use sandhom::grain::GrainError;
+use sandhom::rve::prepare::PackingError;
 use sandhom::scene::SceneError;
 
 /// 2 for an error caused by the user's input (a file, a field, a value), 1 otherwise (a
@@ -17,6 +19,7 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
         e.is::<GrainError>()
             || e.is::<InputError>()
             || e.is::<SceneError>()
+            || e.is::<PackingError>()
             || matches!(
                 e.downcast_ref::<DemError>(),
                 Some(DemError::Invalid(_) | DemError::CellTooSmall { .. })

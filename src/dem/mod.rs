@@ -26,7 +26,7 @@ pub use body::{Body, BodyShape, GrainKind};
 pub use cell::PeriodicCell;
 pub use contact::{ContactModel, Law};
 pub use stress::{Ledger, Measurement, invariants};
-pub use world::{DemError, Integrator, World};
+pub use world::{ContactHistory, DemError, Integrator, World};
 
 /// What bounds the grains. Walls given as signed distance fields (planes, boxes, cylinders,
 /// moving and rotating) join this enum with the drum and slope scenes.

@@ -78,6 +78,16 @@ pub struct PointState {
     pub force_n: DVec3,
 }
 
+/// What a contact remembers between steps, in a form that can be saved: grain i, grain j
+/// through image n, and per point its sub-shape features and stored tangential force on j (N).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ContactHistory {
+    pub i: u32,
+    pub j: u32,
+    pub n: [i64; 3],
+    pub points: Vec<((u16, u16), DVec3)>,
+}
+
 /// A candidate pair with the contact points it currently has (one inline: spheres never
 /// need the heap).
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +129,7 @@ impl Default for Integrator {
 }
 
 /// Grains in a periodic cell, their contacts, and the energy ledger.
+#[derive(Clone)]
 pub struct World {
     pub cell: PeriodicCell,
     pub kinds: Vec<GrainKind>,
@@ -187,6 +198,19 @@ impl World {
         model: ContactModel,
         integrator: Integrator,
     ) -> Result<Self, DemError> {
+        Self::with_histories(cell, kinds, bodies, model, integrator, Vec::new())
+    }
+
+    /// A world as [`World::new`], with the tangential springs of `contacts` (from
+    /// [`World::contact_histories`] of an earlier world) carried into its first contacts.
+    pub fn with_histories(
+        cell: PeriodicCell,
+        kinds: Vec<GrainKind>,
+        bodies: Vec<Body>,
+        model: ContactModel,
+        integrator: Integrator,
+        contacts: Vec<ContactHistory>,
+    ) -> Result<Self, DemError> {
         if kinds.is_empty() || bodies.iter().any(|b| b.kind as usize >= kinds.len()) {
             return Err(DemError::Invalid("every body needs a grain kind".into()));
         }
@@ -231,6 +255,35 @@ impl World {
         w.check_cell()?;
         w.k_max = w.model.max_stiffness(0.01 * r_min, 0.5 * r_min);
         w.update_dt();
+        let n_bodies = w.bodies.len() as u32;
+        for c in contacts {
+            if c.i >= n_bodies || c.j >= n_bodies || c.points.is_empty() {
+                return Err(DemError::Invalid(format!(
+                    "a saved contact names grains {} and {} of {n_bodies} or has no points",
+                    c.i, c.j
+                )));
+            }
+            let points = c
+                .points
+                .iter()
+                .map(|&(feature, tangential_n)| PointState {
+                    feature,
+                    tangential_n,
+                    touch: Touch {
+                        point: DVec3::ZERO,
+                        normal: DVec3::Z,
+                        overlap_m: 0.0,
+                        radius_m: r_min,
+                        feature,
+                    },
+                    force_n: DVec3::ZERO,
+                })
+                .collect();
+            w.pairs.push(Pair {
+                key: PairKey::canonical(c.i, c.j, I64Vec3::from_array(c.n)),
+                points,
+            });
+        }
         w.rebuild();
         w.compute_forces(0.0);
         w.ledger.start(w.kinetic_energy(), w.elastic_energy());
@@ -269,6 +322,25 @@ impl World {
     /// The current contact pairs (candidates with their touching points).
     pub fn pairs(&self) -> &[Pair] {
         &self.pairs
+    }
+
+    /// The contacts' memories (features and stored tangential springs), to restore a world
+    /// with [`World::with_histories`].
+    pub fn contact_histories(&self) -> Vec<ContactHistory> {
+        self.pairs
+            .iter()
+            .filter(|p| !p.points.is_empty())
+            .map(|p| ContactHistory {
+                i: p.key.i,
+                j: p.key.j,
+                n: p.key.n.0,
+                points: p
+                    .points
+                    .iter()
+                    .map(|q| (q.feature, q.tangential_n))
+                    .collect(),
+            })
+            .collect()
     }
 
     /// Net contact force (N) and torque (N m) on each body at the last force computation.
@@ -543,6 +615,27 @@ impl World {
             .sum()
     }
 
+    /// Kinetic energy (as [`World::kinetic_energy`]) of the grains that touch another: a
+    /// rattler flying free in its cage carries no stress, and local damping (proportional to
+    /// the force) cannot slow it.
+    pub fn kinetic_energy_in_contact(&self) -> f64 {
+        let mut touching = vec![false; self.bodies.len()];
+        for p in self.pairs.iter().filter(|p| !p.points.is_empty()) {
+            touching[p.key.i as usize] = true;
+            touching[p.key.j as usize] = true;
+        }
+        self.bodies
+            .iter()
+            .zip(touching)
+            .filter(|(_, t)| *t)
+            .map(|(b, _)| {
+                let k = &self.kinds[b.kind as usize];
+                let w = b.angular_velocity(k.inertia_kgm2);
+                0.5 * k.mass_kg * b.velocity_ms.length_squared() + 0.5 * w.dot(b.angular_momentum)
+            })
+            .sum()
+    }
+
     /// Elastic energy stored in the contacts, J.
     pub fn elastic_energy(&self) -> f64 {
         self.pairs
@@ -553,6 +646,21 @@ impl World {
                 e_n + p.tangential_n.length_squared() / (2.0 * kt)
             })
             .sum()
+    }
+
+    /// Unbalanced-force ratio: the mean net contact force on a grain over the mean force of a
+    /// contact point (YADE's `unbalancedForce`); 0 in static equilibrium, 0 without contacts.
+    pub fn unbalanced_force_ratio(&self) -> f64 {
+        let (sum, count) = self
+            .pairs
+            .iter()
+            .flat_map(|p| &p.points)
+            .fold((0.0, 0usize), |(s, c), p| (s + p.force_n.length(), c + 1));
+        if count == 0 || sum == 0.0 {
+            return 0.0;
+        }
+        let net = self.force.iter().map(|f| f.length()).sum::<f64>() / self.force.len() as f64;
+        net / (sum / count as f64)
     }
 
     /// Momentum of the fluctuations Σ m v', kg m/s.

@@ -75,12 +75,16 @@ impl MixedControl {
                 Drive::Strain { rate_per_s } => rate_per_s,
                 Drive::Stress { target_pa } => {
                     let e = target_pa - sigma.col(b)[a];
-                    self.integral[c] += e * dt;
                     let k = stiffness[c].max(1e-3 * target_pa.abs().max(1.0));
                     let tau_i = 4.0 * self.response_s;
-                    let raw = (e + self.integral[c] / tau_i) / (k * self.response_s);
                     let scale = target_pa.abs().max(1e-300);
                     let cap = self.max_rate_per_s * (20.0 * e.abs() / scale).min(1.0);
+                    let raw = (e + (self.integral[c] + e * dt) / tau_i) / (k * self.response_s);
+                    // Conditional integration: while the rate is capped (a loose packing far
+                    // from its target) the integral does not wind up.
+                    if raw.abs() <= cap {
+                        self.integral[c] += e * dt;
+                    }
                     raw.clamp(-cap, cap)
                 }
             };

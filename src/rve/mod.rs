@@ -1,12 +1,14 @@
 //! The RVE lab: controlled loading of periodic packings (DESIGN.md stage 2; supplement A, D).
 //!
-//! [`control`] servo-controls any of the six deformation-rate components to a target stress;
-//! [`protocol`] runs loading paths with it. (Packing preparation, yield detection and sweeps
-//! join here.)
+//! [`prepare`] makes quasi-static packings and saves them; [`control`] servo-controls any of
+//! the six deformation-rate components to a target stress; [`protocol`] runs loading paths
+//! with it (and shear probes); [`yield_point`] finds peak, critical and dissipation yield
+//! points of a test.
 
 pub mod control;
+pub mod prepare;
 pub mod protocol;
 pub mod yield_point;
 
 pub use control::{Drive, MixedControl};
-pub use protocol::Triaxial;
+pub use protocol::{LoadPath, Probes, Sample, Test, TestRecord};

@@ -2,30 +2,166 @@
 //! set from a target inertial number `I = ε̇ d sqrt(ρ / p)` (d the grain's equivalent
 //! diameter, ρ the grain density, p the confining pressure).
 //!
-//! Today: drained triaxial compression and extension at constant lateral stress (axial
-//! strain rate imposed along z, the two lateral stresses held at −p by the servo of
-//! `control`, no shear).
+//! | path | imposed | servo-controlled | loading strain |
+//! |---|---|---|---|
+//! | isotropic | ε̇ = ∓rate on every axis (compress to `max_factor` p0, unload to `min_factor` p0) | — | −tr ε (volumetric, compression +) |
+//! | triaxial compression / extension | ε̇_zz = ∓rate | σ_xx = σ_yy = −p0 | \|ε_zz\| |
+//! | true triaxial | ε̇_zz = −rate (b ≤ ½) or +rate (b > ½) | σ_xx, σ_yy so that p = p0 and b = (s2−s3)/(s1−s3) is fixed | \|ε_zz\| |
+//! | simple shear | ∂v_x/∂z = rate, ε̇_xx = ε̇_yy = 0 | σ_zz = −p0 | γ = ∫ ∂v_x/∂z dt |
+//!
+//! All unlisted shear rates are zero. The true-triaxial path takes its b from the target Lode
+//! angle θ (−30° compression, +30° extension, as [`crate::dem::invariants`]):
+//! `b = (1 + √3 tan θ) / 2`. For b ≤ ½ the axis z is compressed and is the major one, s1 =
+//! −σ_zz, and the servo's targets are `s3 = (3 p0 − (1 + b) s1) / (2 − b)`, `s2 = 3 p0 − s1 −
+//! s3` (kept at or above 2% of p0: a cohesionless packing cannot be pulled). For b > ½, z is
+//! extended and is the minor one, s3 = −σ_zz, with `d = 3 (p0 − s3) / (1 + b)`, `s1 = s3 + d`,
+//! `s2 = s3 + b d`. Either way the two servoed stresses are equal at the ends (b = 0, b = 1),
+//! so triaxial compression and extension are reached exactly.
+//!
+//! **Shear probes** (the elastic shear stiffness): when the loading strain first reaches each
+//! listed pre-strain, the loading pauses and a pure shear `ε_xy` of amplitude `a` is applied
+//! and removed at `rate_fraction` of the loading rate, every other strain held. The tangent
+//! shear modulus is `Δσ_xy / (2a)`; the secant one at that pre-strain is
+//! `‖s − s₀‖ / (2 ‖e‖)` (deviatoric stress change over deviatoric strain from the start). The
+//! stress left after removing the probe, over the probe's stress change, measures how
+//! reversible (elastic) it was.
+
+use glam::DMat3;
+use serde::Serialize;
 
 use crate::dem::{DemError, Measurement, World};
 
 use super::control::{Drive, MixedControl};
 
-/// Parameters of a triaxial test.
+/// A loading path (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Triaxial {
-    /// Confining (lateral) pressure, Pa, compression positive.
-    pub pressure_pa: f64,
-    /// Target inertial number of the axial loading.
-    pub inertial_number: f64,
-    /// Axial strain at which the test ends (∫ L_zz dt, magnitude).
-    pub max_strain: f64,
-    /// Extension (the axial stress drops below the lateral) instead of compression.
-    pub extension: bool,
-    /// Steps between samples.
-    pub sample_steps: u64,
+pub enum LoadPath {
+    Isotropic { max_factor: f64, min_factor: f64 },
+    Triaxial { extension: bool },
+    TrueTriaxial { lode_deg: f64 },
+    SimpleShear,
 }
 
-/// The axial strain rate (1/s) that gives inertial number `i` at pressure `p`.
+/// The protocol names scenes use.
+pub const PROTOCOLS: [&str; 5] = [
+    "isotropic",
+    "triaxial_compression",
+    "triaxial_extension",
+    "true_triaxial",
+    "simple_shear",
+];
+
+impl LoadPath {
+    /// The path for a protocol name of [`PROTOCOLS`].
+    pub fn from_name(name: &str, lode_deg: f64) -> Option<Self> {
+        Some(match name {
+            "isotropic" => Self::Isotropic {
+                max_factor: 4.0,
+                min_factor: 0.05,
+            },
+            "triaxial_compression" => Self::Triaxial { extension: false },
+            "triaxial_extension" => Self::Triaxial { extension: true },
+            "true_triaxial" => Self::TrueTriaxial { lode_deg },
+            "simple_shear" => Self::SimpleShear,
+            _ => return None,
+        })
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Isotropic { .. } => "isotropic",
+            Self::Triaxial { extension: false } => "triaxial_compression",
+            Self::Triaxial { extension: true } => "triaxial_extension",
+            Self::TrueTriaxial { .. } => "true_triaxial",
+            Self::SimpleShear => "simple_shear",
+        }
+    }
+
+    /// Whether the path ends in failure (yield points make sense).
+    pub fn shears(&self) -> bool {
+        !matches!(self, Self::Isotropic { .. })
+    }
+}
+
+/// b-value `(s2 − s3) / (s1 − s3)` of a Lode angle in degrees (module doc).
+pub fn b_value(lode_deg: f64) -> f64 {
+    (1.0 + 3f64.sqrt() * lode_deg.to_radians().tan()) / 2.0
+}
+
+/// Shear probes along a path (module doc).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Probes {
+    /// Loading strains at which to probe, ascending.
+    pub pre_strains: Vec<f64>,
+    /// Probe amplitude (tensor shear strain ε_xy).
+    pub amplitude: f64,
+    /// Probe strain rate over the loading strain rate.
+    pub rate_fraction: f64,
+}
+
+impl Default for Probes {
+    fn default() -> Self {
+        Self {
+            pre_strains: Vec::new(),
+            amplitude: 1e-4,
+            rate_fraction: 0.1,
+        }
+    }
+}
+
+/// One test: a path at a confining pressure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Test {
+    pub path: LoadPath,
+    /// Confining pressure p0, Pa, compression positive.
+    pub pressure_pa: f64,
+    /// Target inertial number of the loading.
+    pub inertial_number: f64,
+    /// Loading strain at which the test ends (isotropic: a safety limit).
+    pub max_strain: f64,
+    /// Steps between samples.
+    pub sample_steps: u64,
+    pub probes: Probes,
+}
+
+/// A sample of a test: the measurement with the path's strains.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// The path's loading strain (module doc table).
+    pub strain: f64,
+    /// Norm of the deviatoric strain since the start, ‖dev(ε − ε₀)‖.
+    pub deviatoric_strain: f64,
+    pub m: Measurement,
+}
+
+/// The result of one shear probe.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ProbeResult {
+    pub pre_strain: f64,
+    pub deviatoric_strain: f64,
+    pub p_pa: f64,
+    pub q_pa: f64,
+    /// ‖s − s₀‖, Pa.
+    pub deviatoric_stress_pa: f64,
+    /// `‖s − s₀‖ / (2 ‖e‖)`, Pa (NaN at zero pre-strain).
+    pub secant_modulus_pa: f64,
+    /// `Δσ_xy / (2a)`, Pa.
+    pub tangent_modulus_pa: f64,
+    /// |σ_xy after − before| / |Δσ_xy|.
+    pub irreversible_fraction: f64,
+    pub amplitude: f64,
+}
+
+/// Everything a test measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TestRecord {
+    pub samples: Vec<Sample>,
+    pub probes: Vec<ProbeResult>,
+    /// The loading strain rate, 1/s.
+    pub strain_rate_per_s: f64,
+}
+
+/// The strain rate (1/s) that gives inertial number `i` at pressure `p`.
 pub fn strain_rate_for(world: &World, i: f64, pressure_pa: f64) -> f64 {
     let k = &world.kinds[0];
     let d = 2.0 * k.equivalent_radius_m;
@@ -33,46 +169,238 @@ pub fn strain_rate_for(world: &World, i: f64, pressure_pa: f64) -> f64 {
     i / (d * (rho / pressure_pa).sqrt())
 }
 
-impl Triaxial {
-    /// Run the test on `world`, calling `on_sample` every `sample_steps` steps; returns the
-    /// samples.
+fn deviatoric(e: DMat3) -> DMat3 {
+    let t = (e.x_axis.x + e.y_axis.y + e.z_axis.z) / 3.0;
+    e - DMat3::IDENTITY * t
+}
+
+impl Test {
+    /// The loading strain of the current state, from the start strain `e0`.
+    fn loading_strain(&self, strain: DMat3, e0: DMat3) -> f64 {
+        let e = strain - e0;
+        match self.path {
+            LoadPath::Isotropic { .. } => -(e.x_axis.x + e.y_axis.y + e.z_axis.z),
+            LoadPath::Triaxial { .. } | LoadPath::TrueTriaxial { .. } => e.z_axis.z.abs(),
+            LoadPath::SimpleShear => 2.0 * e.z_axis.x,
+        }
+    }
+
+    fn sample(&self, world: &World, e0: DMat3) -> Sample {
+        let m = world.measure();
+        Sample {
+            strain: self.loading_strain(m.strain, e0),
+            deviatoric_strain: crate::math::frobenius(deviatoric(m.strain - e0)),
+            m,
+        }
+    }
+
+    /// Run the test on `world`, calling `on_sample` with every sample.
     pub fn run(
         &self,
         world: &mut World,
-        mut on_sample: impl FnMut(&World, &Measurement),
-    ) -> Result<Vec<Measurement>, DemError> {
-        let rate = strain_rate_for(world, self.inertial_number, self.pressure_pa);
-        let axial = if self.extension { rate } else { -rate };
-        let lateral = Drive::Stress {
-            target_pa: -self.pressure_pa,
-        };
+        mut on_sample: impl FnMut(&World, &Sample),
+    ) -> Result<TestRecord, DemError> {
+        let p0 = self.pressure_pa;
+        let rate = strain_rate_for(world, self.inertial_number, p0);
+        let e0 = world.cell.strain;
+        let s0 = crate::math::sym(world.stress());
+        let stress = Drive::Stress { target_pa: -p0 };
         let none = Drive::Strain { rate_per_s: 0.0 };
-        let drives = [
-            lateral,
-            lateral,
-            Drive::Strain { rate_per_s: axial },
-            none,
-            none,
-            none,
-        ];
-        // Lateral rates may need to exceed the axial one (dilatancy): cap at 20x. The servo
+        let strain = |r| Drive::Strain { rate_per_s: r };
+        let drives = match self.path {
+            LoadPath::Isotropic { .. } => [none; 6],
+            LoadPath::Triaxial { extension } => {
+                let axial = if extension { rate } else { -rate };
+                [stress, stress, strain(axial), none, none, none]
+            }
+            LoadPath::TrueTriaxial { lode_deg } => {
+                let axial = if b_value(lode_deg) <= 0.5 {
+                    -rate
+                } else {
+                    rate
+                };
+                [stress, stress, strain(axial), none, none, none]
+            }
+            LoadPath::SimpleShear => [none, none, stress, none, none, none],
+        };
+        // Lateral rates may need to exceed the loading one (dilatancy): cap at 20x. The servo
         // answers within 200 steps.
         let mut servo = MixedControl::new(drives, 20.0 * rate, 200.0 * world.dt);
-        let start = world.cell.strain.z_axis.z;
-        let mut samples = vec![world.measure()];
+        let b = match self.path {
+            LoadPath::TrueTriaxial { lode_deg } => b_value(lode_deg),
+            _ => 0.0,
+        };
+        let mut unloading = false;
+        let mut record = TestRecord {
+            samples: vec![self.sample(world, e0)],
+            probes: Vec::new(),
+            strain_rate_per_s: rate,
+        };
+        on_sample(world, &record.samples[0]);
+        let mut next_probe = 0;
         let mut step = 0u64;
-        while (world.cell.strain.z_axis.z - start).abs() < self.max_strain {
-            let l = servo.velocity_gradient(world, world.dt);
+        loop {
+            let here = self.loading_strain(world.cell.strain, e0);
+            if let Some(&pre) = self.probes.pre_strains.get(next_probe)
+                && here >= pre
+            {
+                next_probe += 1;
+                let probe = self.probe(world, rate, pre, e0, s0)?;
+                record.probes.push(probe);
+            }
+            let l = match self.path {
+                LoadPath::Isotropic {
+                    max_factor,
+                    min_factor,
+                } => {
+                    let p = -world.stress().diagonal().element_sum() / 3.0;
+                    if !unloading && p >= max_factor * p0 {
+                        unloading = true;
+                    }
+                    if unloading && p <= min_factor * p0 {
+                        break;
+                    }
+                    DMat3::IDENTITY * if unloading { rate } else { -rate }
+                }
+                LoadPath::TrueTriaxial { .. } => {
+                    let sz = -world.stress().z_axis.z;
+                    let floor = 0.02 * p0;
+                    let (sx, sy) = if b <= 0.5 {
+                        // z is the major axis: s1 = sz.
+                        let s3 = ((3.0 * p0 - (1.0 + b) * sz) / (2.0 - b)).max(floor);
+                        ((3.0 * p0 - sz - s3).max(floor), s3)
+                    } else {
+                        // z is the minor axis: s3 = sz.
+                        let d = 3.0 * (p0 - sz) / (1.0 + b);
+                        (sz + d, sz + b * d)
+                    };
+                    servo.drives[0] = Drive::Stress { target_pa: -sx };
+                    servo.drives[1] = Drive::Stress { target_pa: -sy };
+                    servo.velocity_gradient(world, world.dt)
+                }
+                LoadPath::SimpleShear => {
+                    let mut l = servo.velocity_gradient(world, world.dt);
+                    l.col_mut(2)[0] += rate;
+                    l
+                }
+                LoadPath::Triaxial { .. } => servo.velocity_gradient(world, world.dt),
+            };
+            if here >= self.max_strain {
+                break;
+            }
             world.set_velocity_gradient(l);
             world.step()?;
             step += 1;
             if step.is_multiple_of(self.sample_steps) {
-                let m = world.measure();
-                on_sample(world, &m);
-                samples.push(m);
+                let s = self.sample(world, e0);
+                on_sample(world, &s);
+                record.samples.push(s);
             }
         }
-        world.set_velocity_gradient(glam::DMat3::ZERO);
-        Ok(samples)
+        world.set_velocity_gradient(DMat3::ZERO);
+        let last = self.sample(world, e0);
+        on_sample(world, &last);
+        record.samples.push(last);
+        Ok(record)
     }
+
+    /// One shear probe (module doc) at the current state.
+    fn probe(
+        &self,
+        world: &mut World,
+        rate: f64,
+        pre_strain: f64,
+        e0: DMat3,
+        s0: DMat3,
+    ) -> Result<ProbeResult, DemError> {
+        let a = self.probes.amplitude;
+        let r = rate * self.probes.rate_fraction;
+        let steps = (a / (r * world.dt)).ceil().max(1.0) as u64;
+        let r = a / (steps as f64 * world.dt);
+        let before = self.sample(world, e0);
+        let sigma0 = before.m.stress_pa;
+        let shear = |r: f64| {
+            let mut l = DMat3::ZERO;
+            l.col_mut(1)[0] = r;
+            l.col_mut(0)[1] = r;
+            l
+        };
+        world.set_velocity_gradient(shear(r));
+        world.run(steps)?;
+        let sigma1 = crate::math::sym(world.stress());
+        world.set_velocity_gradient(shear(-r));
+        world.run(steps)?;
+        world.set_velocity_gradient(DMat3::ZERO);
+        let sigma2 = crate::math::sym(world.stress());
+        let d1 = sigma1.y_axis.x - sigma0.y_axis.x;
+        let d2 = sigma2.y_axis.x - sigma0.y_axis.x;
+        let ds = crate::math::frobenius(deviatoric(sigma0 - s0));
+        let de = before.deviatoric_strain;
+        Ok(ProbeResult {
+            pre_strain,
+            deviatoric_strain: de,
+            p_pa: before.m.invariants.p_pa,
+            q_pa: before.m.invariants.q_pa,
+            deviatoric_stress_pa: ds,
+            secant_modulus_pa: if de > 1e-12 {
+                ds / (2.0 * de)
+            } else {
+                f64::NAN
+            },
+            tangent_modulus_pa: d1 / (2.0 * a),
+            irreversible_fraction: (d2 / d1).abs(),
+            amplitude: a,
+        })
+    }
+}
+
+/// One point of a bulk-modulus curve from an isotropic unloading branch.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BulkPoint {
+    /// Volumetric Hencky strain from the stress-free state, compression positive.
+    pub strain: f64,
+    pub p_pa: f64,
+    /// Tangent bulk modulus dp/dε_v, Pa.
+    pub modulus_pa: f64,
+}
+
+/// The bulk modulus along the unloading branch of an isotropic test: the samples after the
+/// largest pressure, their volumetric strain measured from the stress-free volume (the
+/// unloading branch extrapolated linearly to p = 0 from its last two samples), the modulus by
+/// central differences. The unloading branch is the elastic response: loading also compacts.
+pub fn bulk_curve(samples: &[Sample]) -> Vec<BulkPoint> {
+    let Some(top) = samples
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.m.invariants.p_pa.total_cmp(&b.1.m.invariants.p_pa))
+        .map(|(i, _)| i)
+    else {
+        return Vec::new();
+    };
+    let branch: Vec<(f64, f64)> = samples[top..]
+        .iter()
+        .map(|s| (s.strain, s.m.invariants.p_pa))
+        .collect();
+    let n = branch.len();
+    if n < 3 {
+        return Vec::new();
+    }
+    let (ea, pa) = branch[n - 2];
+    let (eb, pb) = branch[n - 1];
+    let e_free = if pa != pb {
+        eb - pb * (ea - eb) / (pa - pb)
+    } else {
+        eb
+    };
+    (1..n - 1)
+        .map(|i| {
+            let (e_m, p_m) = branch[i + 1];
+            let (e_p, p_p) = branch[i - 1];
+            BulkPoint {
+                strain: branch[i].0 - e_free,
+                p_pa: branch[i].1,
+                modulus_pa: (p_p - p_m) / (e_p - e_m),
+            }
+        })
+        .collect()
 }

@@ -12,6 +12,7 @@
 
 use serde::Serialize;
 
+use super::protocol::Sample;
 use crate::dem::Measurement;
 
 /// One yield point, compression-positive principal stresses s1 >= s2 >= s3.
@@ -26,7 +27,7 @@ pub struct YieldPoint {
     pub lode_deg: f64,
     pub solid_fraction: f64,
     pub coordination: f64,
-    /// Axial (zz) strain at this point.
+    /// The path's loading strain at this point (protocol module doc).
     pub strain: f64,
 }
 
@@ -35,7 +36,8 @@ pub fn friction_angle_deg(s1: f64, s3: f64) -> f64 {
     ((s1 - s3) / (s1 + s3)).clamp(-1.0, 1.0).asin().to_degrees()
 }
 
-fn point(kind: &'static str, m: &Measurement, strain0: f64) -> YieldPoint {
+fn point(kind: &'static str, s: &Sample) -> YieldPoint {
+    let m = &s.m;
     let i = &m.invariants;
     YieldPoint {
         kind,
@@ -47,12 +49,12 @@ fn point(kind: &'static str, m: &Measurement, strain0: f64) -> YieldPoint {
         lode_deg: i.lode_deg,
         solid_fraction: m.solid_fraction,
         coordination: m.coordination,
-        strain: m.strain.z_axis.z - strain0,
+        strain: s.strain,
     }
 }
 
-fn sin_phi(m: &Measurement) -> f64 {
-    let s = m.invariants.principal_pa;
+fn sin_phi(m: &Sample) -> f64 {
+    let s = m.m.invariants.principal_pa;
     (s[0] - s[2]) / (s[0] + s[2])
 }
 
@@ -71,23 +73,22 @@ pub struct CriticalWindow {
 
 /// Peak, critical and dissipation yield points of a test.
 pub fn yield_points(
-    samples: &[Measurement],
+    samples: &[Sample],
     dissipation_threshold: f64,
 ) -> (Vec<YieldPoint>, Option<CriticalWindow>) {
     let mut out = Vec::new();
     if samples.len() < 5 {
         return (out, None);
     }
-    let e0 = samples[0].strain.z_axis.z;
     let peak = samples
         .iter()
         .max_by(|a, b| sin_phi(a).total_cmp(&sin_phi(b)))
         .expect("samples");
-    out.push(point("peak", peak, e0));
+    out.push(point("peak", peak));
 
     // Critical: grow the tail window while the trend stays within the spread.
     let n = samples.len();
-    let stats = |w: &[Measurement]| {
+    let stats = |w: &[Sample]| {
         let k = w.len() as f64;
         let ys: Vec<f64> = w.iter().map(sin_phi).collect();
         let mean = ys.iter().sum::<f64>() / k;
@@ -114,8 +115,8 @@ pub fn yield_points(
     let window = &samples[start..];
     let (sd, trend) = stats(window);
     let k = window.len() as f64;
-    let mean = |f: &dyn Fn(&Measurement) -> f64| window.iter().map(f).sum::<f64>() / k;
-    let mut crit = point("critical", window.last().expect("window"), e0);
+    let mean = |f: &dyn Fn(&Measurement) -> f64| window.iter().map(|s| f(&s.m)).sum::<f64>() / k;
+    let mut crit = point("critical", window.last().expect("window"));
     crit.s1_pa = mean(&|m| m.invariants.principal_pa[0]);
     crit.s2_pa = mean(&|m| m.invariants.principal_pa[1]);
     crit.s3_pa = mean(&|m| m.invariants.principal_pa[2]);
@@ -135,10 +136,11 @@ pub fn yield_points(
 
     // Dissipation: first sample interval where ΔD / ΔW exceeds the threshold.
     for w in samples.windows(2) {
-        let dw = w[1].ledger.work_j - w[0].ledger.work_j;
-        let dd = w[1].ledger.dissipated_j() - w[0].ledger.dissipated_j();
+        let (a, b) = (&w[0].m.ledger, &w[1].m.ledger);
+        let dw = b.work_j - a.work_j;
+        let dd = b.dissipated_j() - a.dissipated_j();
         if dw > 0.0 && dd / dw > dissipation_threshold {
-            out.push(point("dissipation", &w[1], e0));
+            out.push(point("dissipation", &w[1]));
             break;
         }
     }

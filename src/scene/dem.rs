@@ -73,6 +73,32 @@ pub struct PackingSpec {
     /// Local damping during compaction.
     #[serde(default = "default_compaction_damping")]
     pub compaction_local_damping: f64,
+    /// Quasi-static criteria ending the compaction (`rve::prepare`): every normal stress
+    /// within this fraction of the target,
+    #[serde(default = "default_axis_tolerance")]
+    pub axis_tolerance: f64,
+    /// the unbalanced-force ratio below this,
+    #[serde(default = "default_unbalanced")]
+    pub max_unbalanced: f64,
+    /// and kinetic / elastic energy below this.
+    #[serde(default = "default_kinetic_ratio")]
+    pub max_kinetic_over_elastic: f64,
+    /// Give up compacting after this many steps.
+    #[serde(default = "default_compaction_steps")]
+    pub max_compaction_steps: u64,
+}
+
+fn default_axis_tolerance() -> f64 {
+    0.01
+}
+fn default_unbalanced() -> f64 {
+    1e-2
+}
+fn default_kinetic_ratio() -> f64 {
+    1e-4
+}
+fn default_compaction_steps() -> u64 {
+    2_000_000
 }
 
 fn default_initial_fraction() -> f64 {
@@ -263,6 +289,18 @@ pub fn check_setup(
             p.initial_solid_fraction
         ));
     }
+    if !(p.axis_tolerance > 0.0 && p.max_unbalanced > 0.0 && p.max_kinetic_over_elastic > 0.0) {
+        return Err(format!(
+            "packing.axis_tolerance, max_unbalanced and max_kinetic_over_elastic must be positive, got {}, {}, {}",
+            p.axis_tolerance, p.max_unbalanced, p.max_kinetic_over_elastic
+        ));
+    }
+    if !(p.compaction_friction >= 0.0 && p.max_compaction_rate_per_s > 0.0) {
+        return Err(format!(
+            "packing.compaction_friction must be >= 0 and max_compaction_rate_per_s > 0, got {} and {}",
+            p.compaction_friction, p.max_compaction_rate_per_s
+        ));
+    }
     contact.model(1.0)?;
     if !(i.dt_fraction > 0.0 && i.dt_fraction <= 0.5) {
         return Err(format!(
@@ -345,60 +383,121 @@ impl DemScene {
         &self,
         base: &Path,
         on_step: impl FnMut(&crate::dem::World),
-    ) -> anyhow::Result<crate::dem::World> {
+    ) -> anyhow::Result<Prepared> {
         prepare_packing(
             &self.grain,
             &self.packing,
             &self.contact,
             &self.integrator,
             base,
+            None,
             on_step,
         )
     }
 }
 
-/// Make an initial packing: insert at random, then compact isotropically to
-/// `packing.pressure_pa` at `packing.compaction_friction` with the compaction damping. The
-/// world comes back at rest with the contact friction and the integrator of the scene, and
-/// its ledger restarted. `on_step` sees every compaction step.
+/// A packing ready for a test.
+pub struct Prepared {
+    pub world: crate::dem::World,
+    pub report: crate::rve::prepare::PrepReport,
+    /// Read from a packing file rather than compacted now.
+    pub loaded: bool,
+}
+
+/// What a packing file must have been made with to be reused: every setting that shapes the
+/// packing (the test friction is not one, it is applied after loading).
+pub fn packing_provenance(
+    grain: &GrainSpec,
+    packing: &PackingSpec,
+    contact: &ContactSpec,
+    integrator: &IntegratorSpec,
+) -> serde_json::Value {
+    let mut contact = serde_json::to_value(contact).expect("contact spec serializes");
+    if let Some(c) = contact.as_object_mut() {
+        c.remove("friction");
+    }
+    serde_json::json!({
+        "grain": grain,
+        "packing": packing,
+        "contact": contact,
+        "integrator": integrator,
+    })
+}
+
+/// Make an initial packing: insert at random, then compact isotropically with the servo of
+/// `rve::prepare` to `packing.pressure_pa` at `packing.compaction_friction` with the
+/// compaction damping, until quasi-static. With `file`, a packing already there (made with the
+/// same settings) is loaded instead, and a new one is saved there. Either way the world comes
+/// from the saved form, so a test from a fresh packing and from its file are identical. The
+/// world comes back at rest with the contact friction and the integrator of the scene, its
+/// ledger restarted. `on_step` sees every compaction step.
 pub fn prepare_packing(
     grain: &GrainSpec,
     packing: &PackingSpec,
     contact: &ContactSpec,
     integrator: &IntegratorSpec,
     base: &Path,
+    file: Option<&Path>,
     on_step: impl FnMut(&crate::dem::World),
-) -> anyhow::Result<crate::dem::World> {
+) -> anyhow::Result<Prepared> {
+    use crate::rve::prepare::{Compaction, PackingFile, QuasiStatic, compact};
     use anyhow::Context;
-    let grain = grain.build(base)?;
-    let kind = crate::dem::GrainKind::from_grain(&grain);
+    let built = grain.build(base)?;
+    let kind = crate::dem::GrainKind::from_grain(&built);
     let p = packing;
-    let (cell, bodies) =
-        crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
-    let mut model = contact
+    let model = contact
         .model(kind.equivalent_radius_m)
         .map_err(anyhow::Error::msg)?;
-    let friction = model.friction;
-    model.friction = p.compaction_friction;
     let integ = integrator.integrator();
-    let compaction = crate::dem::Integrator {
+    let provenance = packing_provenance(grain, packing, contact, integrator);
+    if let Some(path) = file.filter(|f| f.exists()) {
+        let saved = PackingFile::load(path)?;
+        saved.check_provenance(path, &provenance)?;
+        let world = saved.world(vec![kind], model, integ)?;
+        return Ok(Prepared {
+            world,
+            report: saved.report,
+            loaded: true,
+        });
+    }
+    let (cell, bodies) =
+        crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
+    let mut compaction_model = model;
+    compaction_model.friction = p.compaction_friction;
+    let compaction_integ = crate::dem::Integrator {
         local_damping: p.compaction_local_damping,
         ..integ
     };
-    let mut world = crate::dem::World::new(cell, vec![kind], bodies, model, compaction)?;
-    let max_steps = 2_000_000;
-    crate::dem::pack::compact(
-        &mut world,
-        p.pressure_pa,
-        p.max_compaction_rate_per_s,
-        max_steps,
-        on_step,
-    )
-    .context("compacting the packing")?;
-    world.set_friction(friction);
-    world.integrator = integ;
-    world
-        .ledger
-        .start(world.kinetic_energy(), world.elastic_energy());
-    Ok(world)
+    let mut world = crate::dem::World::new(
+        cell,
+        vec![kind.clone()],
+        bodies,
+        compaction_model,
+        compaction_integ,
+    )?;
+    let c = Compaction {
+        pressure_pa: p.pressure_pa,
+        max_rate_per_s: p.max_compaction_rate_per_s,
+        response_steps: 200.0,
+        criteria: QuasiStatic {
+            axis_tolerance: p.axis_tolerance,
+            max_unbalanced: p.max_unbalanced,
+            max_kinetic_over_elastic: p.max_kinetic_over_elastic,
+            check_every_steps: 200,
+        },
+        max_steps: p.max_compaction_steps,
+    };
+    let report = compact(&mut world, &c, on_step).context("compacting the packing")?;
+    let saved = PackingFile::capture(&world, provenance, report);
+    if let Some(path) = file {
+        saved
+            .save(path)
+            .with_context(|| format!("writing the packing {}", path.display()))?;
+    }
+    let world = saved.world(vec![kind], model, integ)?;
+    Ok(Prepared {
+        world,
+        report,
+        loaded: false,
+    })
 }

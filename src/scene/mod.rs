@@ -37,6 +37,8 @@ const ALIASES: &[(&str, &str)] = &[
     ("strain", "loading.strain"),
     ("inertial_number", "test.inertial_number"),
     ("max_strain", "test.max_strain"),
+    ("protocol", "test.protocol"),
+    ("lode_deg", "test.lode_deg"),
 ];
 
 /// Read a scene file as a TOML table and apply `--set` overrides.

@@ -6,13 +6,32 @@ use serde::{Deserialize, Serialize};
 
 use super::dem::{ContactSpec, GrainSpec, IntegratorSpec, PackingSpec, check_setup};
 use super::{SceneError, deserialize, read_table};
+use crate::rve::protocol::{LoadPath, PROTOCOLS, Probes, Test};
 
 /// `[test]`: the loading path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TestSpec {
-    /// triaxial_compression | triaxial_extension
+    /// isotropic | triaxial_compression | triaxial_extension | true_triaxial | simple_shear
     pub protocol: String,
+    /// true_triaxial: the Lode angle of the stress path, degrees (−30 compression, 30
+    /// extension).
+    #[serde(default = "default_lode")]
+    pub lode_deg: f64,
+    /// isotropic: compress to this multiple of the pressure, then unload to `isotropic_min_factor`.
+    #[serde(default = "default_iso_max")]
+    pub isotropic_max_factor: f64,
+    #[serde(default = "default_iso_min")]
+    pub isotropic_min_factor: f64,
+    /// Loading strains at which to run a shear probe (ascending; empty: none).
+    #[serde(default)]
+    pub probe_strains: Vec<f64>,
+    /// Probe amplitude (tensor shear strain).
+    #[serde(default = "default_probe_amplitude")]
+    pub probe_amplitude: f64,
+    /// Probe strain rate as a fraction of the loading rate.
+    #[serde(default = "default_probe_rate")]
+    pub probe_rate_fraction: f64,
     /// Target inertial number of the loading, I = rate d sqrt(rho / p).
     #[serde(default = "default_inertial")]
     pub inertial_number: f64,
@@ -29,6 +48,21 @@ pub struct TestSpec {
     pub rerun_interval_steps: u64,
 }
 
+fn default_lode() -> f64 {
+    -30.0
+}
+fn default_iso_max() -> f64 {
+    4.0
+}
+fn default_iso_min() -> f64 {
+    0.05
+}
+fn default_probe_amplitude() -> f64 {
+    1e-4
+}
+fn default_probe_rate() -> f64 {
+    0.1
+}
 fn default_inertial() -> f64 {
     2.5e-4
 }
@@ -54,6 +88,33 @@ pub struct RveScene {
     #[serde(default)]
     pub integrator: IntegratorSpec,
     pub test: TestSpec,
+    /// The grid `sandhom sweep` runs (ignored by `sandhom rve`).
+    #[serde(default)]
+    pub sweep: Option<SweepSpec>,
+}
+
+/// `[sweep]`: a grid of tests, every combination of the lists (empty lists take the scene's
+/// single value).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    #[serde(default)]
+    pub shapes: Vec<String>,
+    #[serde(default)]
+    pub frictions: Vec<f64>,
+    #[serde(default)]
+    pub pressures_pa: Vec<f64>,
+    /// Lode angles of true-triaxial tests, degrees.
+    #[serde(default)]
+    pub lode_deg: Vec<f64>,
+    /// Also run an isotropic compression–unloading per shape, friction and pressure (the
+    /// bulk modulus for elastic.csv).
+    #[serde(default = "default_true")]
+    pub bulk: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl RveScene {
@@ -66,14 +127,59 @@ impl RveScene {
         };
         check_setup(&scene.packing, &scene.contact, &scene.integrator).map_err(invalid)?;
         let t = &scene.test;
-        if !matches!(
-            t.protocol.as_str(),
-            "triaxial_compression" | "triaxial_extension"
-        ) {
+        if t.path().is_none() {
             return Err(invalid(format!(
-                "test.protocol must be triaxial_compression or triaxial_extension, got {:?}",
+                "test.protocol must be one of {}, got {:?}",
+                PROTOCOLS.join(", "),
                 t.protocol
             )));
+        }
+        if !(t.lode_deg >= -30.0 && t.lode_deg <= 30.0) {
+            return Err(invalid(format!(
+                "test.lode_deg must be in [-30, 30], got {}",
+                t.lode_deg
+            )));
+        }
+        if !(t.isotropic_max_factor > 1.0
+            && t.isotropic_min_factor > 0.0
+            && t.isotropic_min_factor < 1.0)
+        {
+            return Err(invalid(format!(
+                "test.isotropic_max_factor must exceed 1 and isotropic_min_factor be in (0, 1), got {} and {}",
+                t.isotropic_max_factor, t.isotropic_min_factor
+            )));
+        }
+        if t.probe_strains.windows(2).any(|w| w[1] < w[0])
+            || !t.probe_strains.iter().all(|e| *e >= 0.0)
+        {
+            return Err(invalid(format!(
+                "test.probe_strains must be ascending and non-negative, got {:?}",
+                t.probe_strains
+            )));
+        }
+        let probe_ok = t.probe_amplitude > 0.0
+            && t.probe_amplitude < 0.01
+            && t.probe_rate_fraction > 0.0
+            && t.probe_rate_fraction <= 1.0;
+        if !probe_ok {
+            return Err(invalid(format!(
+                "test.probe_amplitude must be in (0, 0.01) and probe_rate_fraction in (0, 1], got {} and {}",
+                t.probe_amplitude, t.probe_rate_fraction
+            )));
+        }
+        if let Some(sw) = &scene.sweep {
+            if sw.lode_deg.iter().any(|l| !(*l >= -30.0 && *l <= 30.0)) {
+                return Err(invalid(format!(
+                    "sweep.lode_deg must lie in [-30, 30], got {:?}",
+                    sw.lode_deg
+                )));
+            }
+            if !sw.pressures_pa.iter().all(|p| *p > 0.0) || !sw.frictions.iter().all(|m| *m >= 0.0)
+            {
+                return Err(invalid(
+                    "sweep.pressures_pa must be positive and sweep.frictions >= 0".into(),
+                ));
+            }
         }
         if !(t.inertial_number > 0.0 && t.inertial_number < 0.1) {
             return Err(invalid(format!(
@@ -91,5 +197,37 @@ impl RveScene {
             return Err(invalid("test intervals must be at least 1 step".into()));
         }
         Ok(scene)
+    }
+}
+
+impl TestSpec {
+    /// The loading path this spec names.
+    pub fn path(&self) -> Option<LoadPath> {
+        let mut path = LoadPath::from_name(&self.protocol, self.lode_deg)?;
+        if let LoadPath::Isotropic {
+            max_factor,
+            min_factor,
+        } = &mut path
+        {
+            *max_factor = self.isotropic_max_factor;
+            *min_factor = self.isotropic_min_factor;
+        }
+        Some(path)
+    }
+
+    /// The test at confining pressure `pressure_pa`.
+    pub fn test(&self, pressure_pa: f64) -> Test {
+        Test {
+            path: self.path().expect("checked when loaded"),
+            pressure_pa,
+            inertial_number: self.inertial_number,
+            max_strain: self.max_strain,
+            sample_steps: self.sample_steps,
+            probes: Probes {
+                pre_strains: self.probe_strains.clone(),
+                amplitude: self.probe_amplitude,
+                rate_fraction: self.probe_rate_fraction,
+            },
+        }
     }
 }

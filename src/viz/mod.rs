@@ -7,6 +7,9 @@
 //! | `rve/contacts` | LineStrips3D | centre-to-centre segments, radius ∝ contact force | per frame |
 //! | `rve/stress` | Ellipsoids3D | at the cell centre: principal axes, half-sizes ∝ compression-positive principal stress | per frame |
 //! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, energies (J) | per frame |
+//! | `rve/path/pq` | LineStrips2D | the stress path in the meridian plane, (p, q) in kPa | per sample |
+//! | `rve/path/principal` | LineStrips3D | the stress path in compression-positive principal stress space (s1, s2, s3), kPa | per sample |
+//! | `rve/yield_points/pq`, `rve/yield_points/principal` | Points2D, Points3D | yield points (labelled peak, critical, dissipation), kPa | once found |
 //!
 //! Timelines: `step` (sequence) and `sim_time` (seconds of simulated time).
 //! Positions are SI metres (sent as f32, plenty for display).
@@ -15,7 +18,9 @@ use std::path::Path;
 
 use glam::{DMat3, DQuat, DVec3};
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
-use re_sdk_types::archetypes::{Ellipsoids3D, InstancePoses3D, LineStrips3D, Mesh3D, Scalars};
+use re_sdk_types::archetypes::{
+    Ellipsoids3D, InstancePoses3D, LineStrips2D, LineStrips3D, Mesh3D, Points2D, Points3D, Scalars,
+};
 use re_sdk_types::components::RotationQuat;
 use re_sdk_types::datatypes::Quaternion;
 
@@ -29,6 +34,20 @@ pub mod paths {
     pub const CONTACTS: &str = "rve/contacts";
     pub const STRESS: &str = "rve/stress";
     pub const SCALARS: &str = "rve/scalars";
+    pub const PATH_PQ: &str = "rve/path/pq";
+    pub const PATH_PRINCIPAL: &str = "rve/path/principal";
+    pub const YIELD_PQ: &str = "rve/yield_points/pq";
+    pub const YIELD_PRINCIPAL: &str = "rve/yield_points/principal";
+}
+
+/// A yield point to show: its label, compression-positive principal stresses s1 >= s2 >= s3,
+/// p and q (Pa).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledPoint {
+    pub label: String,
+    pub principal_pa: [f64; 3],
+    pub p_pa: f64,
+    pub q_pa: f64,
 }
 
 /// Application id of every recording.
@@ -38,6 +57,8 @@ pub const APP_ID: &str = "sandhom";
 pub struct Recorder {
     rec: RecordingStream,
     meshes_logged: bool,
+    path_pq: Vec<[f32; 2]>,
+    path_principal: Vec<[f32; 3]>,
 }
 
 fn v3(v: DVec3) -> [f32; 3] {
@@ -60,6 +81,8 @@ impl Recorder {
         Ok(Self {
             rec,
             meshes_logged: false,
+            path_pq: Vec::new(),
+            path_principal: Vec::new(),
         })
     }
 
@@ -69,6 +92,8 @@ impl Recorder {
         Ok(Self {
             rec,
             meshes_logged: false,
+            path_pq: Vec::new(),
+            path_principal: Vec::new(),
         })
     }
 
@@ -129,6 +154,40 @@ impl Recorder {
         for (name, v) in scalars {
             rec.log(format!("{}/{name}", paths::SCALARS), &Scalars::new([v]))?;
         }
+        Ok(())
+    }
+
+    /// Extend the stress path (meridian plane and principal space) by the state `m`.
+    pub fn log_stress_path(&mut self, m: &Measurement) -> anyhow::Result<()> {
+        let rec = &self.rec;
+        rec.set_time_sequence("step", m.step as i64);
+        rec.set_duration_secs("sim_time", m.time_s);
+        let i = &m.invariants;
+        let kpa = |v: f64| (v / 1e3) as f32;
+        self.path_pq.push([kpa(i.p_pa), kpa(i.q_pa)]);
+        let s = i.principal_pa;
+        self.path_principal.push([kpa(s[0]), kpa(s[1]), kpa(s[2])]);
+        rec.log(paths::PATH_PQ, &LineStrips2D::new([self.path_pq.clone()]))?;
+        rec.log(
+            paths::PATH_PRINCIPAL,
+            &LineStrips3D::new([self.path_principal.clone()]),
+        )?;
+        Ok(())
+    }
+
+    /// Log yield points with their labels.
+    pub fn log_yield_points(&mut self, points: &[LabelledPoint]) -> anyhow::Result<()> {
+        let kpa = |v: f64| (v / 1e3) as f32;
+        self.rec.log(
+            paths::YIELD_PQ,
+            &Points2D::new(points.iter().map(|y| [kpa(y.p_pa), kpa(y.q_pa)]))
+                .with_labels(points.iter().map(|y| y.label.clone())),
+        )?;
+        self.rec.log(
+            paths::YIELD_PRINCIPAL,
+            &Points3D::new(points.iter().map(|y| y.principal_pa.map(kpa)))
+                .with_labels(points.iter().map(|y| y.label.clone())),
+        )?;
         Ok(())
     }
 

@@ -1,0 +1,157 @@
+//! `sandhom sweep`: the grid's outputs, and a killed-then-resumed sweep gives the same files as
+//! an uninterrupted one.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const SCENE: &str = r#"
+[grain]
+shape = "sphere"
+radius_m = 1e-3
+
+[packing]
+grains = 200
+seed = 4
+pressure_pa = 1e5
+
+[contact]
+law = "linear"
+youngs_pa = 1e8
+friction = 0.5
+
+[test]
+protocol = "true_triaxial"
+max_strain = 0.03
+sample_steps = 250
+probe_strains = [0.0, 0.005]
+
+[sweep]
+lode_deg = [-30, 0, 30]
+"#;
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sandhom-sweep-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sweep(scene: &Path, out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_sandhom"));
+    c.args(["sweep", "--jobs", "1", "--scene"])
+        .arg(scene)
+        .arg("--out")
+        .arg(out);
+    c
+}
+
+fn summaries(out: &Path) -> usize {
+    std::fs::read_dir(out.join("points"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| e.path().join("summary.json").exists())
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
+    let base = dir("scene");
+    let scene = base.join("sweep.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+
+    let whole = dir("whole");
+    let o = sweep(&scene, &whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        summaries(&whole),
+        4,
+        "three Lode angles and one isotropic test"
+    );
+
+    // Kill the second run as soon as its first test is done.
+    let resumed = dir("resumed");
+    let mut child = sweep(&scene, &resumed)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while summaries(&resumed) == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "no test finished"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let finished_early = child.try_wait().unwrap().is_some();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let done_at_kill = summaries(&resumed);
+    assert!(
+        !finished_early && done_at_kill < 4,
+        "the sweep was not interrupted ({done_at_kill} done)"
+    );
+    let o = sweep(&scene, &resumed).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(resumed.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["skipped"].as_u64().unwrap() as usize,
+        done_at_kill,
+        "the finished tests are skipped: {report}"
+    );
+
+    for file in ["yield_points.csv", "elastic.csv"] {
+        let a = std::fs::read_to_string(whole.join(file)).unwrap();
+        let b = std::fs::read_to_string(resumed.join(file)).unwrap();
+        assert!(a == b, "{file} differs after resuming");
+    }
+
+    // The files have the documented columns and a yield point of each kind per shear test.
+    let yp = std::fs::read_to_string(whole.join("yield_points.csv")).unwrap();
+    let mut lines = yp.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "shape,friction,contact_law,pressure_pa,lode_target_deg,kind,s1_pa,s2_pa,s3_pa,p_pa,q_pa,lode_deg,solid_fraction"
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect();
+    for lode in ["-30.0", "0.0", "30.0"] {
+        for kind in ["peak", "critical"] {
+            assert!(
+                rows.iter().any(|r| r[4] == lode && r[5] == kind),
+                "no {kind} point at Lode {lode}:\n{yp}"
+            );
+        }
+    }
+    for r in &rows {
+        let v: Vec<f64> = r[6..9].iter().map(|x| x.parse().unwrap()).collect();
+        assert!(v[0] >= v[1] && v[1] >= v[2] && v[2] > 0.0, "{r:?}");
+    }
+    let el = std::fs::read_to_string(whole.join("elastic.csv")).unwrap();
+    assert!(
+        el.starts_with("shape,friction,contact_law,kind,strain,stress_pa,modulus_pa,p_pa\n"),
+        "{el}"
+    );
+    for kind in [",bulk,", ",shear_tangent,", ",shear_secant,"] {
+        assert!(el.contains(kind), "elastic.csv has no {kind} rows");
+    }
+    for d in [base, whole, resumed] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn sweep_without_a_grid_is_an_input_error() {
+    let base = dir("nogrid");
+    let scene = base.join("plain.toml");
+    std::fs::write(&scene, SCENE.split("[sweep]").next().unwrap()).unwrap();
+    let o = sweep(&scene, &base.join("out")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("[sweep]"), "{err}");
+    std::fs::remove_dir_all(base).unwrap();
+}
