@@ -5,6 +5,7 @@
 //! the fit, the MPM solver and the viewers follow.
 
 pub mod dem;
+pub mod fit;
 pub mod grain;
 pub mod math;
 pub mod output;

@@ -32,6 +32,8 @@ enum Command {
     Rve(cli::rve::RveArgs),
     /// A grid of RVE tests in parallel, resumable: yield_points.csv, elastic.csv.
     Sweep(cli::sweep::SweepArgs),
+    /// Fit a sweep's yield points and elastic moduli: a material card and plots.
+    Fit(cli::fit::FitArgs),
     /// Throughput benchmarks (one JSON line).
     Bench(cli::bench::BenchArgs),
 }
@@ -45,6 +47,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => cli::bench::run(a),
         Command::Rve(a) => cli::rve::run(a),
         Command::Sweep(a) => cli::sweep::run(a),
+        Command::Fit(a) => cli::fit::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

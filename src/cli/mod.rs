@@ -3,11 +3,13 @@
 pub mod bench;
 pub mod dem;
 pub mod demo;
+pub mod fit;
 pub mod mass;
 pub mod rve;
 pub mod sweep;
 
 use sandhom::dem::DemError;
+use sandhom::fit::material::CardError;
 use sandhom::grain::GrainError;
 use sandhom::rve::prepare::PackingError;
 use sandhom::scene::SceneError;
@@ -20,6 +22,7 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<InputError>()
             || e.is::<SceneError>()
             || e.is::<PackingError>()
+            || e.is::<CardError>()
             || matches!(
                 e.downcast_ref::<DemError>(),
                 Some(DemError::Invalid(_) | DemError::CellTooSmall { .. })

@@ -10,6 +10,8 @@
 //! | `rve/path/pq` | LineStrips2D | the stress path in the meridian plane, (p, q) in kPa | per sample |
 //! | `rve/path/principal` | LineStrips3D | the stress path in compression-positive principal stress space (s1, s2, s3), kPa | per sample |
 //! | `rve/yield_points/pq`, `rve/yield_points/principal` | Points2D, Points3D | yield points (labelled peak, critical, dissipation), kPa | once found |
+//! | `fit/yield_points` | Points3D | the fitted yield points in principal stress space (s1, s2, s3), kPa | static |
+//! | `fit/surfaces/<model>` | Mesh3D | each fitted surface (MC pyramid, DP cone, F) in the same space, kPa, up to the largest point's pressure | static |
 //!
 //! Timelines: `step` (sequence) and `sim_time` (seconds of simulated time).
 //! Positions are SI metres (sent as f32, plenty for display).
@@ -38,6 +40,8 @@ pub mod paths {
     pub const PATH_PRINCIPAL: &str = "rve/path/principal";
     pub const YIELD_PQ: &str = "rve/yield_points/pq";
     pub const YIELD_PRINCIPAL: &str = "rve/yield_points/principal";
+    pub const FIT_POINTS: &str = "fit/yield_points";
+    pub const FIT_SURFACES: &str = "fit/surfaces";
 }
 
 /// A yield point to show: its label, compression-positive principal stresses s1 >= s2 >= s3,
@@ -191,6 +195,32 @@ impl Recorder {
         Ok(())
     }
 
+    /// Log yield points (compression-positive principal stresses) and the fitted surfaces as
+    /// meshes, kPa.
+    pub fn log_fit(
+        &self,
+        points: &[crate::fit::Principal],
+        surfaces: &[crate::fit::Surface],
+    ) -> anyhow::Result<()> {
+        let kpa = |v: f64| (v / 1e3) as f32;
+        self.rec.log_static(
+            paths::FIT_POINTS,
+            &Points3D::new(points.iter().map(|p| [kpa(p.s1), kpa(p.s2), kpa(p.s3)])),
+        )?;
+        let pmax = points.iter().map(|p| p.p()).fold(0.0, f64::max) * 1.2;
+        for s in surfaces {
+            let (vertices, triangles) = surface_mesh(s, pmax, 24, 72);
+            if triangles.is_empty() {
+                continue;
+            }
+            self.rec.log_static(
+                format!("{}/{}", paths::FIT_SURFACES, s.name()),
+                &Mesh3D::new(vertices.iter().map(|v| v.map(kpa))).with_triangle_indices(triangles),
+            )?;
+        }
+        Ok(())
+    }
+
     /// Flush everything to the sink.
     pub fn finish(&self) -> anyhow::Result<()> {
         self.rec.flush_blocking()?;
@@ -245,4 +275,56 @@ pub fn stress_ellipsoid(sigma: DMat3, scale: f64) -> (DVec3, DQuat) {
     let s = DVec3::new(-w[0], -w[1], -w[2]).abs();
     let max = s.max_element().max(1e-300);
     (s / max * scale, DQuat::from_mat3(&axes))
+}
+
+/// Vertices (Pa) and triangles of a surface mesh.
+pub type SurfaceMesh = (Vec<[f64; 3]>, Vec<(u32, u32, u32)>);
+
+/// A yield surface as a triangle mesh in principal stress space (Pa): rings of its deviatoric
+/// section at `rings` pressures up to `p_max`, `around` vertices each.
+pub fn surface_mesh(
+    s: &crate::fit::Surface,
+    p_max: f64,
+    rings: usize,
+    around: usize,
+) -> SurfaceMesh {
+    // Unit vectors of the deviatoric plane: e1 toward s1, e2 toward s2 − s3.
+    let e1 = DVec3::new(2.0, -1.0, -1.0) / 6f64.sqrt();
+    let e2 = DVec3::new(0.0, 1.0, -1.0) / 2f64.sqrt();
+    let mut vertices = Vec::new();
+    let mut ring_rows: Vec<Option<u32>> = Vec::new();
+    for r in 0..=rings {
+        let p = p_max * r as f64 / rings as f64;
+        let radii: Option<Vec<f64>> = (0..around)
+            .map(|k| {
+                let alpha = 360.0 * k as f64 / around as f64;
+                let a = alpha.rem_euclid(120.0);
+                let lode = if a <= 60.0 { a } else { 120.0 - a } - 30.0;
+                s.deviatoric_radius(p, lode)
+            })
+            .collect();
+        match radii {
+            Some(radii) => {
+                ring_rows.push(Some(vertices.len() as u32));
+                for (k, rho) in radii.into_iter().enumerate() {
+                    let a = std::f64::consts::TAU * k as f64 / around as f64;
+                    let v = DVec3::splat(p) + (e1 * a.cos() + e2 * a.sin()) * rho;
+                    vertices.push(v.to_array());
+                }
+            }
+            None => ring_rows.push(None),
+        }
+    }
+    let n = around as u32;
+    let mut triangles = Vec::new();
+    for w in ring_rows.windows(2) {
+        if let [Some(a), Some(b)] = *w {
+            for k in 0..n {
+                let k1 = (k + 1) % n;
+                triangles.push((a + k, a + k1, b + k));
+                triangles.push((a + k1, b + k1, b + k));
+            }
+        }
+    }
+    (vertices, triangles)
 }

@@ -1,0 +1,473 @@
+//! `sandhom fit DIR`: a sweep's yield_points.csv and elastic.csv -> a material card with
+//! plots beside it, and a table of the models' fit quality.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use sandhom::fit::elasticity::{monotone_table, power_law};
+use sandhom::fit::material::{
+    DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
+    NonlinearMcCard, Provenance, SCHEMA_VERSION, YieldTable,
+};
+use sandhom::fit::plots::{self, ElasticPanel};
+use sandhom::fit::yield_surface::{self, Model, Principal, Surface};
+use sandhom::output::write_atomic;
+use sandhom::viz::Recorder;
+
+use super::InputError;
+
+#[derive(Args)]
+pub struct FitArgs {
+    /// A sweep's output folder (yield_points.csv, elastic.csv).
+    dir: PathBuf,
+    /// Which yield points to fit: peak, critical or dissipation.
+    #[arg(long, default_value = "critical")]
+    kind: String,
+    /// The material card to write (TOML); the plots go beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// The model the card names for the MPM (default: the lowest AIC).
+    #[arg(long)]
+    model: Option<String>,
+    /// Grain density, kg/m3 (default: the sweep's scene, else 2650).
+    #[arg(long)]
+    grain_density: Option<f64>,
+    /// Bootstrap resamples for the confidence intervals.
+    #[arg(long, default_value_t = 400)]
+    resamples: usize,
+    /// Record the points and fitted surfaces to this .rrd file.
+    #[arg(long)]
+    rrd: Option<PathBuf>,
+}
+
+/// A CSV file as header and rows, with the faults named by file and line.
+struct Table {
+    path: PathBuf,
+    header: Vec<String>,
+    rows: Vec<(usize, Vec<String>)>,
+}
+
+impl Table {
+    fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| InputError(format!("{}: cannot read: {e}", path.display())))?;
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
+        let header: Vec<String> = lines
+            .next()
+            .ok_or_else(|| InputError(format!("{}: empty file", path.display())))?
+            .1
+            .split(',')
+            .map(|s| s.trim().to_owned())
+            .collect();
+        let rows = lines
+            .map(|(i, l)| (i + 1, l.split(',').map(|s| s.trim().to_owned()).collect()))
+            .collect();
+        Ok(Self {
+            path: path.to_owned(),
+            header,
+            rows,
+        })
+    }
+
+    fn column(&self, name: &str) -> Result<usize> {
+        self.header.iter().position(|h| h == name).ok_or_else(|| {
+            InputError(format!(
+                "{}: missing column {name:?} (has {})",
+                self.path.display(),
+                self.header.join(",")
+            ))
+            .into()
+        })
+    }
+
+    fn text(&self, line: usize, row: &[String], col: usize) -> Result<String> {
+        row.get(col).cloned().ok_or_else(|| {
+            InputError(format!(
+                "{}:{line}: the row has {} fields, the header {}",
+                self.path.display(),
+                row.len(),
+                self.header.len()
+            ))
+            .into()
+        })
+    }
+
+    fn number(&self, line: usize, row: &[String], col: usize) -> Result<f64> {
+        let t = self.text(line, row, col)?;
+        let v: f64 = t.parse().map_err(|_| {
+            InputError(format!(
+                "{}:{line}: column {} is not a number: {t:?}",
+                self.path.display(),
+                self.header[col]
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(InputError(format!(
+                "{}:{line}: column {} is not finite: {t}",
+                self.path.display(),
+                self.header[col]
+            ))
+            .into());
+        }
+        Ok(v)
+    }
+}
+
+/// What the yield-point file says about its tests.
+struct YieldData {
+    points: Vec<Principal>,
+    solid_fraction: Vec<f64>,
+    pressures: Vec<f64>,
+    shapes: BTreeSet<String>,
+    frictions: Vec<f64>,
+    laws: BTreeSet<String>,
+}
+
+fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
+    let t = Table::read(path)?;
+    let c = |n: &str| t.column(n);
+    let (ck, c1, c2, c3) = (c("kind")?, c("s1_pa")?, c("s2_pa")?, c("s3_pa")?);
+    let (cphi, cp, cshape, cmu, claw) = (
+        c("solid_fraction")?,
+        c("pressure_pa")?,
+        c("shape")?,
+        c("friction")?,
+        c("contact_law")?,
+    );
+    let mut d = YieldData {
+        points: vec![],
+        solid_fraction: vec![],
+        pressures: vec![],
+        shapes: BTreeSet::new(),
+        frictions: vec![],
+        laws: BTreeSet::new(),
+    };
+    for (line, row) in &t.rows {
+        if t.text(*line, row, ck)? != kind {
+            continue;
+        }
+        let s = [
+            t.number(*line, row, c1)?,
+            t.number(*line, row, c2)?,
+            t.number(*line, row, c3)?,
+        ];
+        d.points.push(Principal::sorted(s));
+        d.solid_fraction.push(t.number(*line, row, cphi)?);
+        let p = t.number(*line, row, cp)?;
+        if !d.pressures.iter().any(|q| (q / p - 1.0).abs() < 1e-9) {
+            d.pressures.push(p);
+        }
+        d.shapes.insert(t.text(*line, row, cshape)?);
+        let mu = t.number(*line, row, cmu)?;
+        if !d.frictions.contains(&mu) {
+            d.frictions.push(mu);
+        }
+        d.laws.insert(t.text(*line, row, claw)?);
+    }
+    d.pressures.sort_by(f64::total_cmp);
+    Ok(d)
+}
+
+/// Elastic rows by kind: (strain, modulus, p).
+fn read_elastic(path: &Path) -> Result<Vec<(String, f64, f64, f64)>> {
+    let t = Table::read(path)?;
+    let (ck, ce, cm, cp) = (
+        t.column("kind")?,
+        t.column("strain")?,
+        t.column("modulus_pa")?,
+        t.column("p_pa")?,
+    );
+    let mut out = Vec::new();
+    for (line, row) in &t.rows {
+        out.push((
+            t.text(*line, row, ck)?,
+            t.number(*line, row, ce)?,
+            t.number(*line, row, cm)?,
+            t.number(*line, row, cp)?,
+        ));
+    }
+    Ok(out)
+}
+
+/// The grain density, grains and seeds from the sweep's own records, where present.
+fn sweep_records(dir: &Path) -> (Option<f64>, Vec<u64>, Vec<u64>) {
+    let mut density = None;
+    if let Ok(text) = std::fs::read_to_string(dir.join("sweep.json"))
+        && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Some(scene) = v["scene"].as_str()
+    {
+        let sets: Vec<String> = v["sets"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|s| s.as_str().map(str::to_owned))
+            .collect();
+        density = sandhom::scene::rve::RveScene::load(Path::new(scene), &sets)
+            .ok()
+            .map(|s| s.grain.density_kgm3);
+    }
+    let (mut grains, mut seeds) = (BTreeSet::new(), BTreeSet::new());
+    if let Ok(entries) = std::fs::read_dir(dir.join("points")) {
+        for e in entries.flatten() {
+            if let Ok(text) = std::fs::read_to_string(e.path().join("summary.json"))
+                && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
+            {
+                grains.extend(v["grains"].as_u64());
+                seeds.extend(v["seed"].as_u64());
+            }
+        }
+    }
+    (
+        density,
+        grains.into_iter().collect(),
+        seeds.into_iter().collect(),
+    )
+}
+
+pub fn run(a: FitArgs) -> Result<()> {
+    if !["peak", "critical", "dissipation"].contains(&a.kind.as_str()) {
+        return Err(InputError(format!(
+            "--kind must be peak, critical or dissipation, got {:?}",
+            a.kind
+        ))
+        .into());
+    }
+    let data = read_yield_points(&a.dir.join("yield_points.csv"), &a.kind)?;
+    let elastic = read_elastic(&a.dir.join("elastic.csv"))?;
+    let models = [Model::MohrCoulomb, Model::NonlinearMc, Model::DruckerPrager];
+    let mut fits = Vec::new();
+    for m in models {
+        let f = yield_surface::fit(m, &data.points, a.resamples, 1).map_err(|e| {
+            InputError(format!(
+                "{}: {e} of kind {:?}",
+                a.dir.join("yield_points.csv").display(),
+                a.kind
+            ))
+        })?;
+        fits.push((m, f));
+    }
+    let best = fits
+        .iter()
+        .min_by(|x, y| x.1.quality.aic.total_cmp(&y.1.quality.aic))
+        .map(|(m, _)| m.name())
+        .expect("three fits");
+    let chosen = match &a.model {
+        Some(m) if models.iter().any(|x| x.name() == m) => m.clone(),
+        Some(m) => {
+            return Err(InputError(format!(
+                "--model must be mohr_coulomb, nonlinear_mc or drucker_prager, got {m:?}"
+            ))
+            .into());
+        }
+        None => best.to_string(),
+    };
+
+    // Elasticity.
+    let rows = |kind: &str| -> Vec<(f64, f64, f64)> {
+        elastic
+            .iter()
+            .filter(|r| r.0 == kind)
+            .map(|r| (r.1, r.2, r.3))
+            .collect()
+    };
+    let bulk = rows("bulk");
+    let shear = rows("shear_tangent");
+    if bulk.is_empty() || shear.is_empty() {
+        return Err(InputError(format!(
+            "{}: needs bulk rows (isotropic tests) and shear_tangent rows (probes) for the elasticity; has {} and {}",
+            a.dir.join("elastic.csv").display(),
+            bulk.len(),
+            shear.len()
+        ))
+        .into());
+    }
+    let pairs = |r: &[(f64, f64, f64)]| r.iter().map(|v| (v.0, v.1)).collect::<Vec<_>>();
+    let bulk_curve = monotone_table(&pairs(&bulk), 12, true);
+    let shear_curve = monotone_table(&pairs(&shear), 8, false);
+    let by_p = |r: &[(f64, f64, f64)]| r.iter().map(|v| (v.2, v.1)).collect::<Vec<_>>();
+    let elasticity = Elasticity {
+        bulk_curve: Some(bulk_curve.clone()),
+        shear_curve: Some(shear_curve.clone()),
+        bulk_power_law: power_law(&by_p(&bulk)),
+        shear_power_law: power_law(&by_p(&shear)),
+        ..Default::default()
+    };
+
+    let (scene_density, grains, seeds) = sweep_records(&a.dir);
+    let grain_density = a.grain_density.or(scene_density).unwrap_or(2650.0);
+    let phi_c = data.solid_fraction.iter().sum::<f64>() / data.solid_fraction.len() as f64;
+    let surface_of = |m: Model| fits.iter().find(|f| f.0 == m).expect("fitted").1.surface;
+    let mut table = YieldTable {
+        model: chosen.clone(),
+        mohr_coulomb: None,
+        drucker_prager: None,
+        nonlinear_mc: None,
+    };
+    for (_, f) in &fits {
+        match f.surface {
+            Surface::MohrCoulomb {
+                friction_angle_deg,
+                cohesion_pa,
+            } => {
+                table.mohr_coulomb = Some(MohrCoulombCard {
+                    friction_angle_deg,
+                    cohesion_pa: cohesion_pa.max(0.0),
+                })
+            }
+            Surface::DruckerPrager { slope, cohesion_pa } => {
+                table.drucker_prager = Some(DruckerPragerCard {
+                    slope,
+                    cohesion_pa: cohesion_pa.max(0.0),
+                })
+            }
+            Surface::NonlinearMc {
+                a,
+                tension_pa,
+                exponent,
+            } => {
+                table.nonlinear_mc = Some(NonlinearMcCard {
+                    a,
+                    tension_pa,
+                    exponent,
+                })
+            }
+        }
+    }
+    let card = MaterialCard {
+        schema_version: SCHEMA_VERSION,
+        name: a
+            .out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        density_kgm3: grain_density * phi_c,
+        dilatancy_angle_deg: 0.0,
+        elasticity,
+        yield_surface: table,
+        fit: Some(FitReport {
+            kind: a.kind.clone(),
+            best_by_aic: best.into(),
+            bootstrap_resamples: a.resamples,
+            models: fits
+                .iter()
+                .map(|(m, f)| ModelFit {
+                    model: m.name().into(),
+                    parameters: f.parameters.clone(),
+                    quality: f.quality,
+                })
+                .collect(),
+        }),
+        provenance: Some(Provenance {
+            source: a.dir.display().to_string(),
+            shapes: data.shapes.iter().cloned().collect(),
+            frictions: data.frictions.clone(),
+            contact_laws: data.laws.iter().cloned().collect(),
+            grains,
+            seeds,
+            sandhom_version: env!("CARGO_PKG_VERSION").into(),
+            git_commit: option_env!("SANDHOM_GIT_COMMIT")
+                .unwrap_or("unknown")
+                .into(),
+        }),
+    };
+    // A cohesion clamped at zero or a chosen model must still give a valid card.
+    card.check()
+        .map_err(|m| anyhow::anyhow!("the fitted card is not valid: {m}"))?;
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let header = format!(
+        "# sandhom material card, fitted by `sandhom fit {} --kind {}` to {} yield points.\n\
+         # Yield stresses are compression-positive principal stresses; see src/fit/material.rs.\n",
+        a.dir.display(),
+        a.kind,
+        data.points.len()
+    );
+    write_atomic(&a.out, (header + &card.to_toml()).as_bytes())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+
+    // Plots beside the card.
+    let stem = a.out.with_extension("");
+    let png = |what: &str| PathBuf::from(format!("{}_{what}.png", stem.display()));
+    let surfaces = [
+        surface_of(Model::MohrCoulomb),
+        surface_of(Model::DruckerPrager),
+        surface_of(Model::NonlinearMc),
+    ];
+    let title = format!(
+        "{} yield points ({}), {}",
+        a.kind,
+        data.points.len(),
+        data.shapes.iter().cloned().collect::<Vec<_>>().join(", ")
+    );
+    plots::meridian(&png("meridian"), &data.points, &surfaces, &title)?;
+    let two: Vec<f64> = match data.pressures.len() {
+        0 => vec![],
+        1 => vec![data.pressures[0]],
+        n => vec![data.pressures[0], data.pressures[n - 1]],
+    };
+    plots::pi_plane(&png("pi_plane"), &data.points, &surfaces, &two, &title)?;
+    plots::mohr(&png("mohr"), &data.points, &surfaces, &title)?;
+    plots::elasticity(
+        &png("elasticity"),
+        &[
+            ElasticPanel {
+                title: "bulk modulus B",
+                x_desc: "volumetric Hencky strain from the stress-free state",
+                rows: pairs(&bulk),
+                curve: Some(&bulk_curve),
+            },
+            ElasticPanel {
+                title: "shear modulus μ_L (probes)",
+                x_desc: "deviatoric strain norm ‖e‖",
+                rows: pairs(&shear),
+                curve: Some(&shear_curve),
+            },
+        ],
+        "elasticity",
+    )?;
+    if let Some(path) = &a.rrd {
+        let r = Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?;
+        r.log_fit(&data.points, &surfaces)?;
+        r.finish()?;
+    }
+
+    println!(
+        "{:<16} {:>10} {:>10} {:>8} {:>10}  parameters (95% CI)",
+        "model", "rms_kPa", "rms_rel", "R2", "AIC"
+    );
+    for (m, f) in &fits {
+        let q = &f.quality;
+        let params: Vec<String> = f
+            .parameters
+            .iter()
+            .map(|p| {
+                format!(
+                    "{} {:.4} [{:.4}, {:.4}]",
+                    p.name, p.value, p.ci95[0], p.ci95[1]
+                )
+            })
+            .collect();
+        println!(
+            "{:<16} {:>10.3} {:>10.4} {:>8.4} {:>10.2}  {}",
+            m.name(),
+            q.rms_pa / 1e3,
+            q.rms_relative,
+            q.r_squared,
+            q.aic,
+            params.join("; ")
+        );
+    }
+    println!(
+        "best by AIC: {best}; the card uses {chosen}; density {:.1} kg/m3 (grain {grain_density} x critical solid fraction {phi_c:.4}); wrote {} and {}_*.png",
+        card.density_kgm3,
+        a.out.display(),
+        stem.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,287 @@
+//! Yield-surface fits, the surfaces' geometry, elasticity tables and the material card.
+
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sandhom::fit::elasticity::{Curve, monotone_table, power_law};
+use sandhom::fit::material::{CardError, MaterialCard};
+use sandhom::fit::yield_surface::{Model, Principal, Surface, fit};
+
+fn gauss(rng: &mut impl Rng) -> f64 {
+    let (u, v): (f64, f64) = (rng.random(), rng.random());
+    (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+/// Points on `s` at the given pressures and Lode angles, `repeats` times, with Gaussian noise
+/// of `noise_pa` on each principal stress.
+fn synthetic(s: &Surface, repeats: usize, noise_pa: f64, seed: u64) -> Vec<Principal> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::new();
+    for _ in 0..repeats {
+        for p in [5e4, 1e5, 2e5] {
+            for lode in [-30.0, -15.0, 0.0, 15.0, 30.0] {
+                let rho = s.deviatoric_radius(p, lode).unwrap();
+                let on = Principal::from_pq_lode(p, rho * 1.5f64.sqrt(), lode);
+                assert!(s.value(on).abs() < 1e-6 * p, "built on the surface");
+                out.push(Principal::sorted([
+                    on.s1 + noise_pa * gauss(&mut rng),
+                    on.s2 + noise_pa * gauss(&mut rng),
+                    on.s3 + noise_pa * gauss(&mut rng),
+                ]));
+            }
+        }
+    }
+    out
+}
+
+fn within(f: &sandhom::fit::Fit, name: &str, truth: f64) -> f64 {
+    let e = f.parameters.iter().find(|p| p.name == name).unwrap();
+    println!("{name}: {} in {:?} (true {truth})", e.value, e.ci95);
+    assert!(
+        e.ci95[0] <= truth && truth <= e.ci95[1],
+        "{name} = {truth} outside its interval {:?} (estimate {})",
+        e.ci95,
+        e.value
+    );
+    e.ci95[1] - e.ci95[0]
+}
+
+#[test]
+fn mohr_coulomb_parameters_are_recovered_and_their_intervals_shrink_with_more_points() {
+    let truth = Surface::MohrCoulomb {
+        friction_angle_deg: 30.0,
+        cohesion_pa: 5e3,
+    };
+    let few = fit(Model::MohrCoulomb, &synthetic(&truth, 1, 2e3, 1), 300, 7).unwrap();
+    let many = fit(Model::MohrCoulomb, &synthetic(&truth, 6, 2e3, 2), 300, 7).unwrap();
+    let (w_phi_few, w_c_few) = (
+        within(&few, "friction_angle_deg", 30.0),
+        within(&few, "cohesion_pa", 5e3),
+    );
+    let (w_phi_many, w_c_many) = (
+        within(&many, "friction_angle_deg", 30.0),
+        within(&many, "cohesion_pa", 5e3),
+    );
+    assert!(w_phi_many < 0.7 * w_phi_few, "{w_phi_many} vs {w_phi_few}");
+    assert!(w_c_many < 0.7 * w_c_few, "{w_c_many} vs {w_c_few}");
+    assert!(many.quality.r_squared > 0.99, "{:?}", many.quality);
+    // The residual is the noise: RMS of the normalised distance near sqrt(2/3)·... of 2 kPa.
+    assert!(
+        many.quality.rms_pa > 0.5e3 && many.quality.rms_pa < 3e3,
+        "{:?}",
+        many.quality
+    );
+}
+
+#[test]
+fn nonlinear_mc_parameters_are_recovered_within_their_intervals() {
+    let truth = Surface::NonlinearMc {
+        a: 19.4,
+        tension_pa: 2e4,
+        exponent: 0.7,
+    };
+    let points = synthetic(&truth, 4, 1e3, 3);
+    let f = fit(Model::NonlinearMc, &points, 200, 9).unwrap();
+    within(&f, "exponent", 0.7);
+    within(&f, "tension_pa", 2e4);
+    within(&f, "a", 19.4);
+    // On curved data the F surface beats the straight Mohr–Coulomb by AIC.
+    let mc = fit(Model::MohrCoulomb, &points, 0, 9).unwrap();
+    println!("AIC F {} MC {}", f.quality.aic, mc.quality.aic);
+    assert!(f.quality.aic < mc.quality.aic - 10.0);
+}
+
+#[test]
+fn the_mohr_coulomb_section_has_the_extension_to_compression_ratio_of_theory() {
+    for (phi, c) in [(20.0, 0.0), (35.0, 1e4), (50.0, 3e4)] {
+        let s = Surface::MohrCoulomb {
+            friction_angle_deg: phi,
+            cohesion_pa: c,
+        };
+        let comp = s.deviatoric_radius(1e5, -30.0).unwrap();
+        let ext = s.deviatoric_radius(1e5, 30.0).unwrap();
+        let sn = f64::to_radians(phi).sin();
+        let theory = (3.0 - sn) / (3.0 + sn);
+        assert!(
+            (ext / comp - theory).abs() < 1e-9,
+            "phi {phi}: {} vs {theory}",
+            ext / comp
+        );
+        // Drucker–Prager matched on compression: the same compression radius, a circle.
+        let dp = Surface::matched_drucker_prager(phi, c);
+        let dc = dp.deviatoric_radius(1e5, -30.0).unwrap();
+        let de = dp.deviatoric_radius(1e5, 30.0).unwrap();
+        assert!((dc / comp - 1.0).abs() < 1e-9 && (de / dc - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn lode_angles_of_principal_states_agree_with_the_dem_invariants() {
+    for lode in [-30.0, -20.0, 0.0, 12.0, 30.0] {
+        let s = Principal::from_pq_lode(1e5, 4e4, lode);
+        // Tension-positive diagonal stress with these compression-positive values.
+        let sigma = glam::DMat3::from_diagonal(glam::DVec3::new(-s.s1, -s.s2, -s.s3));
+        let inv = sandhom::dem::invariants(sigma);
+        assert!((inv.p_pa - 1e5).abs() < 1e-6 && (inv.q_pa - 4e4).abs() < 1e-6);
+        assert!(
+            (inv.lode_deg - lode).abs() < 1e-9,
+            "{} vs {lode}",
+            inv.lode_deg
+        );
+    }
+}
+
+#[test]
+fn the_f_surface_is_mohr_coulomb_at_b_one_signs_right_and_its_gradient_matches() {
+    // b = 1: τ = A (σ + T) is the line of friction angle atan(A) and cohesion A T.
+    let (a, t) = (0.6, 2e4);
+    let f = Surface::NonlinearMc {
+        a,
+        tension_pa: t,
+        exponent: 1.0,
+    };
+    let phi = a.atan().to_degrees();
+    let mc = Surface::MohrCoulomb {
+        friction_angle_deg: phi,
+        cohesion_pa: a * t,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..200 {
+        let s = Principal::sorted([
+            rng.random_range(-1e4..3e5),
+            rng.random_range(-1e4..3e5),
+            rng.random_range(-1e4..3e5),
+        ]);
+        // Both vanish on the same surface: equal distances near it, same sign everywhere.
+        let (df, dm) = (f.distance(s), mc.distance(s));
+        assert!(
+            df.signum() == dm.signum() || dm.abs() < 1e-6 * 3e5,
+            "{s:?}: {df} {dm}"
+        );
+        if dm.abs() < 1e4 && s.s1 + s.s3 > -2.0 * t {
+            assert!(
+                (df - dm).abs() < 1e-3 * (1.0 + dm.abs()),
+                "{s:?}: {df} vs {dm}"
+            );
+        }
+    }
+    // Curved (b < 1): inside < 0 = on < outside, and the gradient matches differences.
+    for b in [0.5, 0.7, 0.9] {
+        let f = Surface::NonlinearMc {
+            a: 20.0,
+            tension_pa: 1e4,
+            exponent: b,
+        };
+        for p in [-5e3, 3e4, 1e5, 4e5] {
+            for lode in [-30.0, 0.0, 30.0] {
+                let Some(rho) = f.deviatoric_radius(p, lode) else {
+                    continue;
+                };
+                let state = |r: f64| Principal::from_pq_lode(p, r * 1.5f64.sqrt(), lode);
+                assert!(f.value(state(0.5 * rho)) < 0.0, "inside");
+                assert!(f.value(state(rho)).abs() < 1e-6 * (1.0 + rho), "on");
+                assert!(f.value(state(1.5 * rho)) > 0.0, "outside");
+                for r in [0.5 * rho, rho, 1.5 * rho] {
+                    let s = state(r);
+                    let (_, g) = f.value_and_gradient(s);
+                    let h = 1e-3 * (1.0 + p.abs());
+                    let fd1 = (f.value(Principal { s1: s.s1 + h, ..s })
+                        - f.value(Principal { s1: s.s1 - h, ..s }))
+                        / (2.0 * h);
+                    let fd3 = (f.value(Principal { s3: s.s3 + h, ..s })
+                        - f.value(Principal { s3: s.s3 - h, ..s }))
+                        / (2.0 * h);
+                    assert!(
+                        (g[0] - fd1).abs() < 1e-4 && (g[2] - fd3).abs() < 1e-4,
+                        "b {b} p {p} lode {lode}: {g:?} vs ({fd1}, {fd3})"
+                    );
+                }
+            }
+        }
+        // Beyond the apex (isotropic tension past T) every state is outside.
+        assert!(f.value(Principal::from_pq_lode(-2e4, 0.0, 0.0)) > 0.0);
+    }
+}
+
+#[test]
+fn monotone_tables_and_power_laws() {
+    // Noisy increasing data become a non-decreasing table held at its ends.
+    let rows: Vec<(f64, f64)> = (0..60)
+        .map(|i| {
+            let e = i as f64 * 1e-4;
+            (
+                e,
+                1e7 * (1.0 + 50.0 * e) + if i % 2 == 0 { 3e5 } else { -3e5 },
+            )
+        })
+        .collect();
+    let c = monotone_table(&rows, 10, true);
+    assert!(c.modulus_pa.windows(2).all(|w| w[1] >= w[0]), "{c:?}");
+    assert_eq!(c.at(-1.0), c.modulus_pa[0]);
+    assert_eq!(c.at(1.0), *c.modulus_pa.last().unwrap());
+    let down = monotone_table(
+        &rows.iter().map(|(e, m)| (*e, 2e7 - m)).collect::<Vec<_>>(),
+        10,
+        false,
+    );
+    assert!(down.modulus_pa.windows(2).all(|w| w[1] <= w[0]), "{down:?}");
+    // The integral of a constant table is modulus x strain.
+    let k = Curve {
+        strain: vec![0.0, 1.0],
+        modulus_pa: vec![2e6, 2e6],
+    };
+    assert!((k.integral(0.01) - 2e4).abs() < 1e-6 && (k.integral(-0.01) + 2e4).abs() < 1e-6);
+    // A Hertzian B ~ p^(1/3) is recovered.
+    let rows: Vec<(f64, f64)> = [2e4, 5e4, 1e5, 2e5, 4e5]
+        .iter()
+        .map(|p| (*p, 3e7 * (p / 1e5f64).powf(1.0 / 3.0)))
+        .collect();
+    let law = power_law(&rows).unwrap();
+    assert!((law.exponent - 1.0 / 3.0).abs() < 1e-9, "{law:?}");
+    assert!(
+        power_law(&[(1e5, 1e7), (1e5, 1.1e7)])
+            .unwrap()
+            .r_squared
+            .is_none()
+    );
+}
+
+const SAND: &str = include_str!("../assets/materials/sand_mc30.toml");
+
+#[test]
+fn a_card_round_trips_and_bad_cards_are_named() {
+    let card = MaterialCard::parse(Path::new("sand_mc30.toml"), SAND).unwrap();
+    assert_eq!(card.schema_version, 1);
+    let again = MaterialCard::parse(Path::new("again.toml"), &card.to_toml()).unwrap();
+    assert_eq!(card, again, "TOML round trip");
+    // A fitted card with curves, intervals and provenance also round-trips.
+    let mut full = card.clone();
+    full.elasticity.bulk_modulus_pa = None;
+    full.elasticity.shear_modulus_pa = None;
+    full.elasticity.bulk_curve = Some(Curve {
+        strain: vec![0.001, 0.01],
+        modulus_pa: vec![1e7, 2e7],
+    });
+    full.elasticity.shear_curve = Some(Curve {
+        strain: vec![0.0, 0.01],
+        modulus_pa: vec![1e7, 5e6],
+    });
+    let again = MaterialCard::parse(Path::new("full.toml"), &full.to_toml()).unwrap();
+    assert_eq!(full, again);
+
+    let bad = |text: &str| match MaterialCard::parse(Path::new("bad.toml"), text) {
+        Err(e @ (CardError::Parse { .. } | CardError::Invalid { .. })) => e.to_string(),
+        other => panic!("expected an error, got {other:?}"),
+    };
+    let e = bad(&SAND.replace("cohesion_pa", "cohesion_kpa"));
+    assert!(e.contains("bad.toml") && e.contains("cohesion_kpa"), "{e}");
+    let e = bad(&SAND.replace("density_kgm3 = 1600.0\n", ""));
+    assert!(e.contains("density_kgm3"), "{e}");
+    let e = bad(&SAND.replace("schema_version = 1", "schema_version = 7"));
+    assert!(e.contains("schema_version 7"), "{e}");
+    let e = bad(&SAND.replace("friction_angle_deg = 30.0", "friction_angle_deg = 130.0"));
+    assert!(e.contains("friction_angle_deg"), "{e}");
+    let e = bad(&SAND.replace("model = \"mohr_coulomb\"", "model = \"nonlinear_mc\""));
+    assert!(e.contains("[yield.nonlinear_mc]"), "{e}");
+}
