@@ -226,7 +226,7 @@ fn bad_numbers_are_exit_2() {
 #[test]
 fn demo_writes_grains_json() {
     let dir = scratch("demo");
-    let out = sandhom(&["demo", "--out", dir.to_str().unwrap()]);
+    let out = sandhom(&["demo", "--grains-only", "--out", dir.to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",

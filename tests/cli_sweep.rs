@@ -27,7 +27,8 @@ sample_steps = 250
 probe_strains = [0.0, 0.005]
 
 [sweep]
-lode_deg = [-30, 0, 30]
+pressures_pa = [5e4, 1e5]
+lode_deg = [-30, 30]
 "#;
 
 fn dir(name: &str) -> PathBuf {
@@ -65,11 +66,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     let whole = dir("whole");
     let o = sweep(&scene, &whole).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        summaries(&whole),
-        4,
-        "three Lode angles and one isotropic test"
-    );
+    assert_eq!(summaries(&whole), 6, "two pressures x (two Lode angles + isotropic)");
 
     // Kill the second run as soon as its first test is done.
     let resumed = dir("resumed");
@@ -90,7 +87,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     child.wait().unwrap();
     let done_at_kill = summaries(&resumed);
     assert!(
-        !finished_early && done_at_kill < 4,
+        !finished_early && done_at_kill < 6,
         "the sweep was not interrupted ({done_at_kill} done)"
     );
     let o = sweep(&scene, &resumed).output().unwrap();
@@ -119,7 +116,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(str::to_owned).collect())
         .collect();
-    for lode in ["-30.0", "0.0", "30.0"] {
+    for lode in ["-30.0", "30.0"] {
         for kind in ["peak", "critical"] {
             assert!(
                 rows.iter().any(|r| r[4] == lode && r[5] == kind),
@@ -139,9 +136,144 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     for kind in [",bulk,", ",shear_tangent,", ",shear_secant,"] {
         assert!(el.contains(kind), "elastic.csv has no {kind} rows");
     }
+
+    // The fit of this sweep: a valid card, four plots, a recording the Rerun CLI reads.
+    let card = base.join("card.toml");
+    let rrd = base.join("fit.rrd");
+    let o = Command::new(env!("CARGO_BIN_EXE_sandhom"))
+        .args(["fit", "--resamples", "50"])
+        .arg(&whole)
+        .arg("--out")
+        .arg(&card)
+        .arg("--rrd")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for model in [
+        "mohr_coulomb",
+        "nonlinear_mc",
+        "drucker_prager",
+        "best by AIC",
+    ] {
+        assert!(table.contains(model), "{table}");
+    }
+    let c = sandhom::fit::MaterialCard::load(&card).unwrap();
+    let mc = c.yield_surface.mohr_coulomb.unwrap();
+    assert!(
+        mc.friction_angle_deg > 10.0 && mc.friction_angle_deg < 40.0,
+        "{mc:?}"
+    );
+    assert!(
+        c.density_kgm3 > 1400.0 && c.density_kgm3 < 1800.0,
+        "{}",
+        c.density_kgm3
+    );
+    let prov = c.provenance.unwrap();
+    assert_eq!(prov.shapes, vec!["sphere".to_string()]);
+    assert_eq!(prov.seeds, vec![4]);
+    assert_eq!(prov.git_commit.len(), 40, "{}", prov.git_commit);
+    for png in ["meridian", "pi_plane", "mohr", "elasticity"] {
+        let path = base.join(format!("card_{png}.png"));
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(
+            bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+            "{}",
+            path.display()
+        );
+    }
+    {
+        let rerun = rerun_cli();
+        let v = Command::new(&rerun)
+            .args(["rrd", "verify"])
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+        let o = Command::new(&rerun)
+            .args(["rrd", "print"])
+            .arg(&rrd)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let listing = String::from_utf8_lossy(&o.stdout);
+        for path in [
+            "fit/yield_points",
+            "fit/surfaces/mohr_coulomb",
+            "fit/surfaces/nonlinear_mc",
+            "fit/surfaces/drucker_prager",
+        ] {
+            assert!(listing.contains(path), "{path} missing from:\n{listing}");
+        }
+    }
+
+    // Faults in the inputs: exit 2 and a message naming them.
+    let fit_err = |dir: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sandhom"))
+            .arg("fit")
+            .arg(dir)
+            .arg("--out")
+            .arg(base.join("x.toml"))
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let bad = base.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::copy(whole.join("elastic.csv"), bad.join("elastic.csv")).unwrap();
+    std::fs::write(
+        bad.join("yield_points.csv"),
+        yp.replacen("s2_pa", "s2_kpa", 1),
+    )
+    .unwrap();
+    let e = fit_err(&bad);
+    assert!(e.contains("missing column \"s2_pa\""), "{e}");
+    let few: String = yp.lines().take(3).map(|l| format!("{l}\n")).collect();
+    std::fs::write(bad.join("yield_points.csv"), few).unwrap();
+    let e = fit_err(&bad);
+    assert!(e.contains("needs at least"), "{e}");
+    let mut nan_rows: Vec<String> = yp.lines().map(str::to_owned).collect();
+    // A NaN in s1 of the first critical row.
+    let row = nan_rows
+        .iter_mut()
+        .find(|l| l.contains(",critical,"))
+        .unwrap();
+    let mut cells: Vec<String> = row.split(',').map(str::to_owned).collect();
+    cells[6] = "NaN".into();
+    *row = cells.join(",");
+    std::fs::write(bad.join("yield_points.csv"), nan_rows.join("\n")).unwrap();
+    let e = fit_err(&bad);
+    assert!(
+        e.contains("not finite") || e.contains("not a number"),
+        "{e}"
+    );
+
     for d in [base, whole, resumed] {
         std::fs::remove_dir_all(d).unwrap();
     }
+}
+
+/// The Rerun CLI that scripts/setup.sh installs.
+fn rerun_cli() -> PathBuf {
+    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
+        });
+    let exe = venv.join("bin/rerun");
+    assert!(
+        exe.exists(),
+        "{} is missing: run scripts/setup.sh first",
+        exe.display()
+    );
+    exe
 }
 
 #[test]

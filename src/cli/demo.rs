@@ -1,6 +1,11 @@
-//! `sandhom demo`: the pipeline on built-in defaults. Today it covers stage 1: the four
-//! built-in grains at the sizes the scenes use, their mass properties printed and written to
-//! `out/demo/grains.json`, and their render meshes as OBJ beside it.
+//! `sandhom demo`: the pipeline on built-in defaults.
+//!
+//! 1. The four built-in grains at the sizes the scenes use: mass properties printed and
+//!    written to `out/demo/grains.json`, render meshes as OBJ beside it.
+//! 2. A small sphere sweep (`scenes/demo_sweep.toml`, built in: 300 spheres, nine
+//!    true-triaxial tests and three isotropic ones, about two minutes on 2 cores) into
+//!    `out/demo/sweep/`, fitted into the material card `out/demo/sand_demo.toml` with its
+//!    plots (`out/demo/sand_demo_*.png`).
 
 use std::path::PathBuf;
 
@@ -15,7 +20,13 @@ pub struct DemoArgs {
     /// Output folder.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
+    /// Stop after the grains (skip the sweep and the fit).
+    #[arg(long)]
+    grains_only: bool,
 }
+
+/// The demo's sweep scene.
+const DEMO_SWEEP: &str = include_str!("../../scenes/demo_sweep.toml");
 
 pub fn run(a: DemoArgs) -> Result<()> {
     let rho = grain::DEFAULT_DENSITY_KGM3;
@@ -69,5 +80,29 @@ pub fn run(a: DemoArgs) -> Result<()> {
     });
     write_json(&path, &doc).with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
+    if a.grains_only {
+        return Ok(());
+    }
+    let scene = a.out.join("demo_sweep.toml");
+    write_atomic(&scene, DEMO_SWEEP.as_bytes())
+        .with_context(|| format!("writing {}", scene.display()))?;
+    let sweep_dir = a.out.join("sweep");
+    println!("sweep: {} -> {}", scene.display(), sweep_dir.display());
+    super::sweep::run(super::sweep::SweepArgs {
+        scene,
+        sets: vec![],
+        out: sweep_dir.clone(),
+        jobs: None,
+        rrd: None,
+    })?;
+    super::fit::run(super::fit::FitArgs {
+        dir: sweep_dir,
+        kind: "critical".into(),
+        out: a.out.join("sand_demo.toml"),
+        model: None,
+        grain_density: None,
+        resamples: 400,
+        rrd: Some(a.out.join("fit.rrd")),
+    })?;
     Ok(())
 }

@@ -21,25 +21,25 @@ use super::InputError;
 #[derive(Args)]
 pub struct FitArgs {
     /// A sweep's output folder (yield_points.csv, elastic.csv).
-    dir: PathBuf,
+    pub(crate) dir: PathBuf,
     /// Which yield points to fit: peak, critical or dissipation.
     #[arg(long, default_value = "critical")]
-    kind: String,
+    pub(crate) kind: String,
     /// The material card to write (TOML); the plots go beside it.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// The model the card names for the MPM (default: the lowest AIC).
     #[arg(long)]
-    model: Option<String>,
+    pub(crate) model: Option<String>,
     /// Grain density, kg/m3 (default: the sweep's scene, else 2650).
     #[arg(long)]
-    grain_density: Option<f64>,
+    pub(crate) grain_density: Option<f64>,
     /// Bootstrap resamples for the confidence intervals.
     #[arg(long, default_value_t = 400)]
-    resamples: usize,
+    pub(crate) resamples: usize,
     /// Record the points and fitted surfaces to this .rrd file.
     #[arg(long)]
-    rrd: Option<PathBuf>,
+    pub(crate) rrd: Option<PathBuf>,
 }
 
 /// A CSV file as header and rows, with the faults named by file and line.

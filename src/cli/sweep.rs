@@ -36,19 +36,19 @@ use super::rve::run_test;
 pub struct SweepArgs {
     /// RVE scene with a [sweep] table (see scenes/README.md).
     #[arg(long)]
-    scene: PathBuf,
+    pub(crate) scene: PathBuf,
     /// Override a scene value (as for `sandhom rve`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    sets: Vec<String>,
+    pub(crate) sets: Vec<String>,
     /// Output folder.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Tests run at once (default: the number of cores).
     #[arg(long)]
-    jobs: Option<usize>,
+    pub(crate) jobs: Option<usize>,
     /// Record the yield points as they are found to this .rrd file.
     #[arg(long)]
-    rrd: Option<PathBuf>,
+    pub(crate) rrd: Option<PathBuf>,
 }
 
 /// Columns of yield_points.csv.

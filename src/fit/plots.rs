@@ -75,8 +75,8 @@ pub fn meridian(path: &Path, points: &[Principal], models: &[Surface], title: &s
     let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let kpa = 1e-3;
-    let (_, pmax) = range(points.iter().map(|s| s.p() * kpa), 0.15);
-    let (_, qmax) = range(points.iter().map(|s| s.q() * kpa), 0.25);
+    let pmax = 1.3 * points.iter().map(|s| s.p() * kpa).fold(1e-9, f64::max);
+    let qmax = 1.4 * points.iter().map(|s| s.q() * kpa).fold(1e-9, f64::max);
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 24))
         .margin(15)
