@@ -8,6 +8,7 @@ pub mod dem;
 pub mod fit;
 pub mod grain;
 pub mod math;
+pub mod mpm;
 pub mod output;
 pub mod rve;
 pub mod scene;

@@ -66,7 +66,11 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     let whole = dir("whole");
     let o = sweep(&scene, &whole).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(summaries(&whole), 6, "two pressures x (two Lode angles + isotropic)");
+    assert_eq!(
+        summaries(&whole),
+        6,
+        "two pressures x (two Lode angles + isotropic)"
+    );
 
     // Kill the second run as soon as its first test is done.
     let resumed = dir("resumed");

@@ -19,9 +19,11 @@
 //!   the circle tangent there has
 //!   `m(u) = u − T + A² b u^(2b−1)` and `R(u) = A u^b sqrt(1 + A² b² u^(2b−2))`;
 //!   for `b ≥ ½`, `m(u)` increases with u, so every centre `m > m(0⁺)` has one tangent circle
-//!   of radius `R_env(m)`. The yield function is `f = r − R_env(m)` there; below the apex
-//!   (`m ≤ m(0⁺)`, which is −T for b > ½ and −T + A²/2 for b = ½) it is the distance to the apex
-//!   point `(m(0⁺), R(0⁺))` in the Mohr plane, so f > 0 outside, = 0 on, < 0 inside. Its
+//!   of radius `R_env(m)`. The yield function is `f = r − R_env(m)` there. The envelope meets
+//!   τ = 0 at the tensile point σ_n = −T (the apex: isotropic tension T); for b = ½ it is
+//!   vertical there and `m(0⁺) = −T + A²/2`, so circles centred in (−T, m(0⁺)] are bounded by
+//!   the vertical tangent, `f = r − (m + T)`; for centres at or below −T, f is the distance to
+//!   (−T, 0) in the Mohr plane. So f > 0 outside, = 0 on, < 0 inside. Its
 //!   gradient in (s1, s2, s3) is `(½(1 − R'), 0, ½(−1 − R'))` with `R' = dR_env/dm =
 //!   (dR/du)/(dm/du)`. For b = 1 it is Mohr–Coulomb with `tan φ' = A` on τ–σ_n, i.e. the circle
 //!   touching `τ = A (σ_n + T)`: `sin φ = A / sqrt(1 + A²)`, `c = A T`. The apex (isotropic
@@ -240,15 +242,20 @@ impl Envelope {
 
     /// f(m, r) with ∂f/∂m and ∂f/∂r.
     fn yield_mr(&self, m: f64, r: f64) -> (f64, f64, f64) {
-        let (m0, r0) = self.apex();
-        if m <= m0 {
-            let (dm, dr) = (m - m0, r - r0);
+        let (m0, _) = self.apex();
+        if m <= -self.t {
+            // Beyond the tensile point (−T, 0): the distance to it.
+            let (dm, dr) = (m + self.t, r);
             let d = (dm * dm + dr * dr).sqrt();
             return if d > 0.0 {
                 (d, dm / d, dr / d)
             } else {
                 (0.0, -1.0, 0.0)
             };
+        }
+        if m <= m0 {
+            // b = ½: the envelope is vertical at −T; circles there touch it at (−T, 0).
+            return (r - (m + self.t), -1.0, 1.0);
         }
         // Solve m(u) = m: m(u) is increasing for b ≥ ½; bracket, then Newton with bisection.
         let mut lo = 0.0f64;

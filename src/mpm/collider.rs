@@ -1,0 +1,222 @@
+//! Colliders: signed distance fields with a velocity field, and Coulomb friction at contact.
+//!
+//! Convention: `φ(x) > 0` where material may be, `φ(x) < 0` inside the solid. Shapes are
+//! defined in the collider's frame at t = 0 and carried by its motion: static, translating at
+//! a velocity, rotating about an axis at a constant rate (the drum), or tilting about an axis
+//! at a rate between two times (the slope). A grid node inside a collider (φ < 0) that moves
+//! into it (`v_rel · n < 0`, n = ∇φ) loses its normal relative velocity and its tangential one
+//! by friction μ: it sticks if `|v_t| ≤ μ |v_n|`, else slips with `|v_t|` reduced by
+//! `μ |v_n|`; a node moving away separates freely.
+
+use glam::{DMat3, DQuat, DVec3};
+use serde::{Deserialize, Serialize};
+
+/// A solid shape (collider frame), φ > 0 outside the solid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    /// The half-space behind a plane: material on the side the normal points to.
+    Plane { point_m: [f64; 3], normal: [f64; 3] },
+    /// A box: `inside = true` keeps material inside it (a container), false outside (an obstacle).
+    Box {
+        center_m: [f64; 3],
+        half_extents_m: [f64; 3],
+        inside: bool,
+    },
+    /// A cylinder with end caps: `inside = true` is a closed drum.
+    Cylinder {
+        center_m: [f64; 3],
+        axis: [f64; 3],
+        radius_m: f64,
+        half_length_m: f64,
+        inside: bool,
+    },
+}
+
+impl Shape {
+    /// Signed distance (m) at `x` (collider frame).
+    pub fn sdf(&self, x: DVec3) -> f64 {
+        match self {
+            Self::Plane { point_m, normal } => {
+                let n = DVec3::from_array(*normal).normalize();
+                (x - DVec3::from_array(*point_m)).dot(n)
+            }
+            Self::Box {
+                center_m,
+                half_extents_m,
+                inside,
+            } => {
+                let d =
+                    (x - DVec3::from_array(*center_m)).abs() - DVec3::from_array(*half_extents_m);
+                // Distance outside the box surface (positive outside), exact.
+                let outside = d.max(DVec3::ZERO).length() + d.max_element().min(0.0);
+                if *inside { -outside } else { outside }
+            }
+            Self::Cylinder {
+                center_m,
+                axis,
+                radius_m,
+                half_length_m,
+                inside,
+            } => {
+                let a = DVec3::from_array(*axis).normalize();
+                let r = x - DVec3::from_array(*center_m);
+                let along = r.dot(a);
+                let radial = (r - a * along).length();
+                let d = glam::DVec2::new(radial - radius_m, along.abs() - half_length_m);
+                let outside = d.max(glam::DVec2::ZERO).length() + d.max_element().min(0.0);
+                if *inside { -outside } else { outside }
+            }
+        }
+    }
+
+    /// Outward normal of the free space (∇φ) by central differences.
+    pub fn normal(&self, x: DVec3, h: f64) -> DVec3 {
+        let g = DVec3::new(
+            self.sdf(x + DVec3::X * h) - self.sdf(x - DVec3::X * h),
+            self.sdf(x + DVec3::Y * h) - self.sdf(x - DVec3::Y * h),
+            self.sdf(x + DVec3::Z * h) - self.sdf(x - DVec3::Z * h),
+        );
+        g.normalize_or_zero()
+    }
+}
+
+/// How a collider moves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Motion {
+    Static,
+    Translating {
+        velocity_ms: [f64; 3],
+    },
+    Rotating {
+        center_m: [f64; 3],
+        axis: [f64; 3],
+        rate_deg_per_s: f64,
+    },
+    /// Rotation about the axis at `rate_deg_per_s` from `start_s` until `stop_s`.
+    Tilting {
+        center_m: [f64; 3],
+        axis: [f64; 3],
+        rate_deg_per_s: f64,
+        start_s: f64,
+        stop_s: f64,
+    },
+}
+
+impl Motion {
+    /// The rigid map collider frame → world at time t: (rotation, centre, translation), and
+    /// the angular velocity (rad/s) and translation velocity.
+    fn state(&self, t: f64) -> (DQuat, DVec3, DVec3, DVec3, DVec3) {
+        match self {
+            Self::Static => (
+                DQuat::IDENTITY,
+                DVec3::ZERO,
+                DVec3::ZERO,
+                DVec3::ZERO,
+                DVec3::ZERO,
+            ),
+            Self::Translating { velocity_ms } => {
+                let v = DVec3::from_array(*velocity_ms);
+                (DQuat::IDENTITY, DVec3::ZERO, v * t, DVec3::ZERO, v)
+            }
+            Self::Rotating {
+                center_m,
+                axis,
+                rate_deg_per_s,
+            } => {
+                let a = DVec3::from_array(*axis).normalize();
+                let w = rate_deg_per_s.to_radians();
+                (
+                    DQuat::from_axis_angle(a, w * t),
+                    DVec3::from_array(*center_m),
+                    DVec3::ZERO,
+                    a * w,
+                    DVec3::ZERO,
+                )
+            }
+            Self::Tilting {
+                center_m,
+                axis,
+                rate_deg_per_s,
+                start_s,
+                stop_s,
+            } => {
+                let a = DVec3::from_array(*axis).normalize();
+                let w = rate_deg_per_s.to_radians();
+                let active = t > *start_s && t < *stop_s;
+                let angle = w * (t.clamp(*start_s, *stop_s) - start_s);
+                (
+                    DQuat::from_axis_angle(a, angle),
+                    DVec3::from_array(*center_m),
+                    DVec3::ZERO,
+                    if active { a * w } else { DVec3::ZERO },
+                    DVec3::ZERO,
+                )
+            }
+        }
+    }
+
+    /// The rotation angle (degrees) at time t (0 for translations).
+    pub fn angle_deg(&self, t: f64) -> f64 {
+        let (q, ..) = self.state(t);
+        q.to_axis_angle().1.to_degrees()
+    }
+}
+
+/// A collider: shape, motion and wall friction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Collider {
+    pub shape: Shape,
+    #[serde(default = "static_motion")]
+    pub motion: Motion,
+    /// Coulomb friction coefficient at the wall (`inf`: sticky).
+    pub friction: f64,
+}
+
+fn static_motion() -> Motion {
+    Motion::Static
+}
+
+impl Collider {
+    /// The world velocity of the collider's material at `x`, time t, and φ, ∇φ there.
+    pub fn probe(&self, x: DVec3, t: f64, h: f64) -> (f64, DVec3, DVec3) {
+        let (q, c, d, w, v) = self.motion.state(t);
+        // World → collider frame: x0 = qᵀ (x − d − c) + c.
+        let local = q.inverse() * (x - d - c) + c;
+        let phi = self.shape.sdf(local);
+        let n = q * self.shape.normal(local, h);
+        let vel = v + w.cross(x - d - c);
+        (phi, n, vel)
+    }
+
+    /// Apply the collider to a grid node velocity (module doc).
+    pub fn collide(&self, x: DVec3, t: f64, h: f64, v: DVec3) -> DVec3 {
+        let (phi, n, vc) = self.probe(x, t, h);
+        if phi > 0.0 || n == DVec3::ZERO {
+            return v;
+        }
+        friction_response(v, vc, n, self.friction)
+    }
+}
+
+/// Coulomb response of a velocity `v` against a wall moving at `vc` with normal `n`.
+pub fn friction_response(v: DVec3, vc: DVec3, n: DVec3, mu: f64) -> DVec3 {
+    let rel = v - vc;
+    let vn = rel.dot(n);
+    if vn >= 0.0 {
+        return v;
+    }
+    let vt = rel - n * vn;
+    let lt = vt.length();
+    if mu.is_infinite() || lt <= -mu * vn {
+        return vc;
+    }
+    vc + vt * (1.0 + mu * vn / lt)
+}
+
+/// A rotation matrix for the axis-angle (helper for scenes).
+pub fn rotation(axis: DVec3, deg: f64) -> DMat3 {
+    DMat3::from_axis_angle(axis.normalize(), deg.to_radians())
+}

@@ -1,0 +1,166 @@
+//! Hencky (logarithmic) hyperelasticity in principal values.
+//!
+//! Compression positive here: principal strains `e_i = −ε_i` (ε = ln σ of F_E), volumetric
+//! strain `e_v = Σ e_i`, deviatoric `d = e − e_v/3`. With the card's tangent bulk modulus
+//! `B(e_v)` and shear modulus `μ(‖d‖)` the principal Kirchhoff stresses are
+//!
+//! ```text
+//!   s_i = P(e_v) + S(‖d‖) d_i / ‖d‖,    P(e_v) = ∫₀^e_v B,    S(x) = ∫₀^x 2μ
+//! ```
+//!
+//! (constant moduli: `s = B e_v + 2μ d`, the usual Hencky law). The energy density is
+//! `∫P de_v + ∫S d‖d‖`, so the law is hyperelastic; `P` and `S` increase, so it inverts
+//! ([`Elastic::strain`]) by bisection on the tables. Tables are held at their end values outside
+//! their range (`fit::elasticity`), so a stretched (e_v < 0) packing has the smallest bulk
+//! modulus measured.
+
+use crate::fit::elasticity::Curve;
+use crate::fit::material::Elasticity;
+
+/// The elastic law of a material.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Elastic {
+    Constant { bulk_pa: f64, shear_pa: f64 },
+    Curves { bulk: Curve, shear: Curve },
+}
+
+fn invert(f: impl Fn(f64) -> f64, target: f64, slope_min: f64) -> f64 {
+    // f increasing with slope >= slope_min > 0: bracket then bisect.
+    let mut lo = -1.0f64;
+    let mut hi = 1.0f64;
+    while f(lo) > target {
+        lo *= 2.0;
+    }
+    while f(hi) < target {
+        hi *= 2.0;
+    }
+    let _ = slope_min;
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo < 1e-15 {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+impl Elastic {
+    pub fn from_card(e: &Elasticity) -> Self {
+        match (
+            &e.bulk_curve,
+            &e.shear_curve,
+            e.bulk_modulus_pa,
+            e.shear_modulus_pa,
+        ) {
+            (Some(b), Some(s), _, _) => Self::Curves {
+                bulk: b.clone(),
+                shear: s.clone(),
+            },
+            (_, _, Some(b), Some(s)) => Self::Constant {
+                bulk_pa: b,
+                shear_pa: s,
+            },
+            _ => unreachable!("a checked card has moduli"),
+        }
+    }
+
+    /// Largest bulk and shear moduli (the time step's), Pa.
+    pub fn max_moduli(&self) -> (f64, f64) {
+        match self {
+            Self::Constant { bulk_pa, shear_pa } => (*bulk_pa, *shear_pa),
+            Self::Curves { bulk, shear } => (
+                bulk.modulus_pa.iter().copied().fold(0.0, f64::max),
+                shear.modulus_pa.iter().copied().fold(0.0, f64::max),
+            ),
+        }
+    }
+
+    /// Tangent moduli (B, μ) at compression-positive principal strains `e`.
+    pub fn moduli(&self, e: [f64; 3]) -> (f64, f64) {
+        match self {
+            Self::Constant { bulk_pa, shear_pa } => (*bulk_pa, *shear_pa),
+            Self::Curves { bulk, shear } => {
+                let ev = e[0] + e[1] + e[2];
+                let d = e.map(|x| x - ev / 3.0);
+                let nd = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                (bulk.at(ev), shear.at(nd))
+            }
+        }
+    }
+
+    fn pressure(&self, ev: f64) -> f64 {
+        match self {
+            Self::Constant { bulk_pa, .. } => bulk_pa * ev,
+            Self::Curves { bulk, .. } => bulk.integral(ev),
+        }
+    }
+
+    fn deviatoric(&self, nd: f64) -> f64 {
+        match self {
+            Self::Constant { shear_pa, .. } => 2.0 * shear_pa * nd,
+            Self::Curves { shear, .. } => 2.0 * shear.integral(nd),
+        }
+    }
+
+    /// Compression-positive principal stresses of compression-positive principal strains.
+    pub fn stress(&self, e: [f64; 3]) -> [f64; 3] {
+        let ev = e[0] + e[1] + e[2];
+        let d = e.map(|x| x - ev / 3.0);
+        let nd = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let p = self.pressure(ev);
+        let s = if nd > 0.0 {
+            self.deviatoric(nd) / nd
+        } else {
+            0.0
+        };
+        d.map(|di| p + s * di)
+    }
+
+    /// The strains of compression-positive principal stresses (the inverse of [`Self::stress`]).
+    pub fn strain(&self, s: [f64; 3]) -> [f64; 3] {
+        let p = (s[0] + s[1] + s[2]) / 3.0;
+        let d = s.map(|x| x - p);
+        let ns = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let (ev, nd) = match self {
+            Self::Constant { bulk_pa, shear_pa } => (p / bulk_pa, ns / (2.0 * shear_pa)),
+            Self::Curves { .. } => (
+                invert(|x| self.pressure(x), p, 0.0),
+                if ns > 0.0 {
+                    invert(|x| self.deviatoric(x), ns, 0.0).max(0.0)
+                } else {
+                    0.0
+                },
+            ),
+        };
+        let k = if ns > 0.0 { nd / ns } else { 0.0 };
+        d.map(|di| ev / 3.0 + k * di)
+    }
+
+    /// Elastic energy density of compression-positive principal strains, J/m3.
+    pub fn energy(&self, e: [f64; 3]) -> f64 {
+        let ev = e[0] + e[1] + e[2];
+        let d = e.map(|x| x - ev / 3.0);
+        let nd = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        match self {
+            Self::Constant { bulk_pa, shear_pa } => 0.5 * bulk_pa * ev * ev + shear_pa * nd * nd,
+            Self::Curves { .. } => {
+                // ∫ P de_v + ∫ S dx by the trapezoid rule on 64 intervals.
+                let n = 64;
+                let trap = |f: &dyn Fn(f64) -> f64, x: f64| {
+                    (0..n)
+                        .map(|k| {
+                            let (a, b) = (x * k as f64 / n as f64, x * (k + 1) as f64 / n as f64);
+                            0.5 * (f(a) + f(b)) * (b - a)
+                        })
+                        .sum::<f64>()
+                };
+                trap(&|x| self.pressure(x), ev) + trap(&|x| self.deviatoric(x), nd)
+            }
+        }
+    }
+}

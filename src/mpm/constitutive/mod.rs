@@ -1,0 +1,115 @@
+//! The MPM's material law (DESIGN.md, "The MPM"): Hencky elasticity from the material card's
+//! B and μ_L curves, plasticity by return mapping in principal Hencky strain onto the card's
+//! yield surface.
+//!
+//! Per particle and step: the trial elastic deformation `F_E = (I + Δt C) F_E` is split by
+//! SVD, `F_E = U Σ Vᵀ`; the principal Hencky strains `ε = ln Σ` give (in
+//! [`hencky::Elastic`]) the principal Kirchhoff stresses; [`return_map`] brings a trial state
+//! outside the surface back onto it; the returned strains rebuild `F_E = U exp(ε) Vᵀ` and
+//! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
+//! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
+//! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
+//! that accuracy).
+
+pub mod hencky;
+pub mod return_map;
+
+use glam::{DMat3, DVec3};
+
+use crate::fit::MaterialCard;
+use crate::fit::Surface;
+use crate::math::sym_eigen;
+
+pub use hencky::Elastic;
+pub use return_map::{Case, Returned, return_map};
+
+/// A material ready for the solver.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Material {
+    pub density_kgm3: f64,
+    pub elastic: Elastic,
+    pub surface: Surface,
+    pub dilatancy_angle_deg: f64,
+}
+
+impl Material {
+    /// From a checked card.
+    pub fn from_card(card: &MaterialCard) -> Self {
+        Self {
+            density_kgm3: card.density_kgm3,
+            elastic: Elastic::from_card(&card.elasticity),
+            surface: card
+                .yield_surface
+                .surface()
+                .expect("a checked card has its surface"),
+            dilatancy_angle_deg: card.dilatancy_angle_deg,
+        }
+    }
+
+    /// The P-wave speed sqrt((B + 4/3 μ)/ρ) at the stiffest moduli, m/s.
+    pub fn wave_speed_ms(&self) -> f64 {
+        let (b, m) = self.elastic.max_moduli();
+        ((b + 4.0 / 3.0 * m) / self.density_kgm3).sqrt()
+    }
+}
+
+/// The result of one particle's constitutive update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Update {
+    /// The returned elastic deformation gradient.
+    pub fe: DMat3,
+    /// Kirchhoff stress (tension positive), Pa.
+    pub tau: DMat3,
+    /// Plastic dissipation of the step per unit reference volume, J/m3.
+    pub dissipation_jm3: f64,
+    /// Norm of the plastic Hencky strain increment.
+    pub plastic_strain: f64,
+    pub case: Case,
+}
+
+/// SVD of a 3x3 matrix with positive determinant: `f = U diag(σ) Vᵀ`, U and V rotations.
+pub fn svd(f: DMat3) -> (DMat3, DVec3, DMat3) {
+    let (w, v) = sym_eigen(f.transpose() * f);
+    let sigma = DVec3::new(
+        w[0].max(0.0).sqrt(),
+        w[1].max(0.0).sqrt(),
+        w[2].max(0.0).sqrt(),
+    );
+    // U = F V Σ⁻¹, column by column; orthonormalised for the (rare) tiny singular values.
+    let fv = f * v;
+    let mut u0 = fv.x_axis / sigma.x.max(1e-30);
+    let mut u1 = fv.y_axis / sigma.y.max(1e-30);
+    u0 = u0.normalize_or(DVec3::X);
+    u1 = (u1 - u0 * u0.dot(u1)).normalize_or(u0.any_orthonormal_vector());
+    let mut u2 = u0.cross(u1);
+    let mut s = sigma;
+    if fv.z_axis.dot(u2) < 0.0 {
+        // det F < 0 cannot happen for a physical F; keep U a rotation, flip σ3.
+        s.z = -s.z;
+    }
+    if !u2.is_finite() {
+        u2 = DVec3::Z;
+    }
+    (DMat3::from_cols(u0, u1, u2), s, v)
+}
+
+/// One particle's update from its trial elastic deformation gradient.
+pub fn update(m: &Material, fe_trial: DMat3) -> Update {
+    let (u, sigma, v) = svd(fe_trial);
+    let eps = DVec3::new(
+        sigma.x.max(1e-12).ln(),
+        sigma.y.max(1e-12).ln(),
+        sigma.z.max(1e-12).ln(),
+    );
+    let r = return_map(m, [eps.x, eps.y, eps.z]);
+    let e = DVec3::from_array(r.strain);
+    let fe = u * DMat3::from_diagonal(DVec3::new(e.x.exp(), e.y.exp(), e.z.exp())) * v.transpose();
+    let tau = u * DMat3::from_diagonal(DVec3::from_array(r.stress_pa)) * u.transpose();
+    Update {
+        fe,
+        tau,
+        dissipation_jm3: r.dissipation_jm3,
+        plastic_strain: r.plastic_strain,
+        case: r.case,
+    }
+}

@@ -1,0 +1,296 @@
+//! Return mapping in principal stresses (compression positive, sorted s1 ≥ s2 ≥ s3) onto the
+//! card's yield surface ([`crate::fit::yield_surface`] defines each surface).
+//!
+//! A trial state `s_tr = s(e_tr)` with `f(s_tr) > 0` returns along the plastic flow
+//! `Δe_p = Δγ ∂g/∂s` of the potential with dilatancy angle ψ, through the elastic stiffness
+//! `D = λ 1⊗1 + 2μ I` (tangent moduli at the trial strain; exact for constant moduli):
+//! `s = s_tr − Δγ D n_g`. For the Mohr–Coulomb family the potential is
+//! `g = (s1 − s3) − (s1 + s3) sin ψ`, `n_g = (1 − sin ψ, 0, −1 − sin ψ)`; ψ = 0 (the default)
+//! flows without volume change, ψ = φ is associated (the closest point in the energy norm).
+//!
+//! **Mohr–Coulomb, exact** (the "improved" return of de Souza Neto et al., Computational
+//! Methods for Plasticity, §8.2, with no smoothing):
+//! 1. main plane: `Δγ = f_tr / (n_f · D n_g)`; valid if the order s1 ≥ s2 ≥ s3 survives;
+//! 2. else the edge it crossed — s1 = s2 (extension, when s2 would pass s1) or s2 = s3
+//!    (compression) — with both planes active: a 2×2 linear system for (Δγ_a, Δγ_b), valid
+//!    if both are ≥ 0 and the state is not past the apex;
+//! 3. else the apex: the hydrostatic state `p = −c cos φ / sin φ` (zero stress without
+//!    cohesion: the tension cut-off, separating material keeps no stress).
+//!
+//! **Nonlinear F**: the same three cases with the F yield function (which also depends on
+//! s1 and s3 only): the main return solves `f(s_tr − Δγ D n_g) = 0` by safeguarded Newton
+//! (f decreases along the path; bracketed by the Δγ at which the Mohr circle vanishes), the
+//! edge return by Newton on the two active functions; the apex is isotropic tension T.
+//!
+//! **Drucker–Prager**: radial return, `Δγ = f_tr / (3μ + B M M_ψ)`,
+//! `M_ψ = 6 sin ψ/(3 − sin ψ)`; apex `p = −k/M` when the deviatoric stress would reverse.
+//!
+//! The plastic dissipation of the step, per unit volume, is `s_new · (e_tr − e_new)` in
+//! principal values (backward Euler of τ : ∇v_P, supplement D).
+
+use super::Material;
+use crate::fit::{Principal, Surface};
+
+/// Which branch of the return was taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Case {
+    Elastic,
+    Plane,
+    EdgeCompression,
+    EdgeExtension,
+    Apex,
+}
+
+/// The returned state, in the principal frame of the trial strain (unsorted, as given).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Returned {
+    /// Principal Hencky strains, tension positive.
+    pub strain: [f64; 3],
+    /// Principal Kirchhoff stresses, tension positive, Pa.
+    pub stress_pa: [f64; 3],
+    pub dissipation_jm3: f64,
+    pub plastic_strain: f64,
+    pub case: Case,
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `D v` for D = λ 1⊗1 + 2μ I.
+fn stiff(lambda: f64, mu: f64, v: [f64; 3]) -> [f64; 3] {
+    let t = lambda * (v[0] + v[1] + v[2]);
+    v.map(|x| t + 2.0 * mu * x)
+}
+
+fn axpy(s: [f64; 3], a: f64, v: [f64; 3]) -> [f64; 3] {
+    [s[0] + a * v[0], s[1] + a * v[1], s[2] + a * v[2]]
+}
+
+fn yield_13(surface: &Surface, s: [f64; 3], i: usize, k: usize) -> (f64, [f64; 3]) {
+    // The function of the pair (s_i major, s_k minor), its gradient placed at i and k.
+    let (f, g) = surface.value_and_gradient(Principal {
+        s1: s[i],
+        s2: 0.5 * (s[i] + s[k]),
+        s3: s[k],
+    });
+    let mut out = [0.0; 3];
+    out[i] = g[0];
+    out[k] = g[2];
+    (f, out)
+}
+
+/// The hydrostatic stress of the surface's apex (Pa, compression positive), if it has one.
+pub fn apex_pressure(surface: &Surface) -> Option<f64> {
+    match *surface {
+        Surface::MohrCoulomb {
+            friction_angle_deg,
+            cohesion_pa,
+        } => {
+            let (s, c) = friction_angle_deg.to_radians().sin_cos();
+            (s > 1e-12).then(|| -cohesion_pa * c / s)
+        }
+        Surface::DruckerPrager { slope, cohesion_pa } => {
+            (slope > 1e-12).then(|| -cohesion_pa / slope)
+        }
+        Surface::NonlinearMc { tension_pa, .. } => Some(-tension_pa),
+    }
+}
+
+/// Return in sorted principal stresses (module doc); `(s_new, case)`.
+pub fn return_sorted(
+    surface: &Surface,
+    psi_deg: f64,
+    bulk: f64,
+    mu: f64,
+    s_tr: [f64; 3],
+) -> ([f64; 3], Case) {
+    let lambda = bulk - 2.0 * mu / 3.0;
+    let p_tr = (s_tr[0] + s_tr[1] + s_tr[2]) / 3.0;
+    let apex = apex_pressure(surface);
+    let at_apex = |p: f64| ([p, p, p], Case::Apex);
+    if let Surface::DruckerPrager { slope, cohesion_pa } = *surface {
+        let q_tr = Principal {
+            s1: s_tr[0],
+            s2: s_tr[1],
+            s3: s_tr[2],
+        }
+        .q();
+        let f_tr = q_tr - slope * p_tr - cohesion_pa;
+        let sp = psi_deg.to_radians().sin();
+        let m_psi = 6.0 * sp / (3.0 - sp);
+        let dg = f_tr / (3.0 * mu + bulk * slope * m_psi);
+        let q = q_tr - 3.0 * mu * dg;
+        let p = p_tr + bulk * m_psi * dg;
+        if q <= 0.0 || apex.is_some_and(|a| p < a) {
+            return at_apex(apex.unwrap_or(p));
+        }
+        let k = q / q_tr;
+        return (s_tr.map(|x| p + k * (x - p_tr)), Case::Plane);
+    }
+    let sp = psi_deg.to_radians().sin();
+    let ng_a = [1.0 - sp, 0.0, -1.0 - sp];
+    let dn_a = stiff(lambda, mu, ng_a);
+    let past_apex = |s: [f64; 3]| {
+        apex.is_some_and(|a| (s[0] + s[1] + s[2]) / 3.0 < a - 1e-9 * a.abs().max(1.0))
+    };
+
+    // 1. Main plane.
+    let (f_tr, grad) = yield_13(surface, s_tr, 0, 2);
+    let dg = match surface {
+        Surface::MohrCoulomb { .. } => Some(f_tr / dot(grad, dn_a)),
+        _ => {
+            // f decreases along s_tr − Δγ D n_g; the circle radius vanishes at r_tr / (2μ).
+            // If it is still positive there (the circle's centre is past the apex while the
+            // mean stress is not), no point of this plane is reached: try the edges.
+            let path = |g: f64| yield_13(surface, axpy(s_tr, -g, dn_a), 0, 2);
+            let g_max = 0.5 * (s_tr[0] - s_tr[2]) / (2.0 * mu);
+            if path(g_max).0 > 0.0 {
+                None
+            } else {
+                let (mut lo, mut hi) = (0.0, g_max);
+                let mut g = f_tr / dot(grad, dn_a).max(1e-300);
+                for _ in 0..100 {
+                    if !(g > lo && g < hi) {
+                        g = 0.5 * (lo + hi);
+                    }
+                    let (f, gr) = path(g);
+                    if f > 0.0 {
+                        lo = g;
+                    } else {
+                        hi = g;
+                    }
+                    let slope = dot(gr, dn_a);
+                    g = if slope > 0.0 {
+                        g + f / slope
+                    } else {
+                        0.5 * (lo + hi)
+                    };
+                    if (hi - lo) <= 1e-14 * g_max.max(1e-300)
+                        || f.abs() <= 1e-12 * p_tr.abs().max(1.0)
+                    {
+                        break;
+                    }
+                }
+                Some(g.clamp(0.0, g_max))
+            }
+        }
+    };
+    // Without a main-plane root, the edge is the one s1 and s3 would cross first: s2 above
+    // the point where they meet means s1 reaches s2 (extension).
+    let (s, dg) = match dg {
+        Some(dg) => (axpy(s_tr, -dg, dn_a), dg),
+        None => {
+            let g_max = 0.5 * (s_tr[0] - s_tr[2]) / (2.0 * mu);
+            (axpy(s_tr, -g_max, dn_a), g_max)
+        }
+    };
+    if s[0] >= s[1] && s[1] >= s[2] && !past_apex(s) && surface_zero(surface, s, p_tr) {
+        return (s, Case::Plane);
+    }
+
+    // 2. The edge crossed: a second active pair.
+    let (case, pair_b, ng_b) = if s[1] > s[0] {
+        (
+            Case::EdgeExtension,
+            (1usize, 2usize),
+            [0.0, 1.0 - sp, -1.0 - sp],
+        )
+    } else {
+        (
+            Case::EdgeCompression,
+            (0usize, 1usize),
+            [1.0 - sp, -1.0 - sp, 0.0],
+        )
+    };
+    let dn_b = stiff(lambda, mu, ng_b);
+    let at = |ga: f64, gb: f64| axpy(axpy(s_tr, -ga, dn_a), -gb, dn_b);
+    let mut ga = 0.5 * dg;
+    let mut gb = 0.5 * dg;
+    let mut ok = false;
+    for _ in 0..60 {
+        let st = at(ga, gb);
+        let (fa, na) = yield_13(surface, st, 0, 2);
+        let (fb, nb) = yield_13(surface, st, pair_b.0, pair_b.1);
+        let (j11, j12) = (dot(na, dn_a), dot(na, dn_b));
+        let (j21, j22) = (dot(nb, dn_a), dot(nb, dn_b));
+        let det = j11 * j22 - j12 * j21;
+        if det.abs() < 1e-300 {
+            break;
+        }
+        let da = (fa * j22 - fb * j12) / det;
+        let db = (j11 * fb - j21 * fa) / det;
+        ga += da;
+        gb += db;
+        let scale = dg.abs().max(1e-300);
+        if da.abs() + db.abs() <= 1e-13 * scale {
+            ok = true;
+            break;
+        }
+        if matches!(surface, Surface::MohrCoulomb { .. }) {
+            // Linear: one step is exact; a second confirms it.
+            continue;
+        }
+    }
+    let s = at(ga, gb);
+    if ok && ga >= -1e-12 * dg.abs() && gb >= -1e-12 * dg.abs() && !past_apex(s) {
+        // The two equal principal stresses are equal to round-off: make them exactly so.
+        let mut s = s;
+        if case == Case::EdgeExtension {
+            let m = 0.5 * (s[0] + s[1]);
+            s[0] = m;
+            s[1] = m;
+        } else {
+            let m = 0.5 * (s[1] + s[2]);
+            s[1] = m;
+            s[2] = m;
+        }
+        return (s, case);
+    }
+
+    // 3. The apex.
+    at_apex(apex.unwrap_or(p_tr))
+}
+
+/// Whether `s` is on the surface (to the solver's tolerance).
+fn surface_zero(surface: &Surface, s: [f64; 3], p_tr: f64) -> bool {
+    yield_13(surface, s, 0, 2).0.abs() <= 1e-8 * p_tr.abs().max(1e3)
+}
+
+/// The full return from principal Hencky strains (tension positive, any order).
+pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
+    let e_tr = eps.map(|x| -x);
+    let s_tr = m.elastic.stress(e_tr);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| s_tr[b].total_cmp(&s_tr[a]));
+    let sorted = order.map(|i| s_tr[i]);
+    let f = m.surface.value(Principal {
+        s1: sorted[0],
+        s2: sorted[1],
+        s3: sorted[2],
+    });
+    if f <= 0.0 {
+        return Returned {
+            strain: eps,
+            stress_pa: s_tr.map(|x| -x),
+            dissipation_jm3: 0.0,
+            plastic_strain: 0.0,
+            case: Case::Elastic,
+        };
+    }
+    let (b, mu) = m.elastic.moduli(e_tr);
+    let (s_sorted, case) = return_sorted(&m.surface, m.dilatancy_angle_deg, b, mu, sorted);
+    let mut s_new = [0.0; 3];
+    for (k, &i) in order.iter().enumerate() {
+        s_new[i] = s_sorted[k];
+    }
+    let e_new = m.elastic.strain(s_new);
+    let de = [e_tr[0] - e_new[0], e_tr[1] - e_new[1], e_tr[2] - e_new[2]];
+    Returned {
+        strain: e_new.map(|x| -x),
+        stress_pa: s_new.map(|x| -x),
+        dissipation_jm3: dot(s_new, de),
+        plastic_strain: dot(de, de).sqrt(),
+        case,
+    }
+}

@@ -1,0 +1,54 @@
+//! Grid update: momentum to velocity, gravity, colliders (with friction), and the domain's
+//! own walls — a layer of two nodes at each face of the grid where the velocity into the
+//! face is removed (with the domain wall friction), so material can rest on the floor and
+//! slide along the sides.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::Solver;
+use super::collider::friction_response;
+
+pub fn update(s: &mut Solver) {
+    let p = s.params;
+    let nodes = p.nodes();
+    let dt = s.dt;
+    let t_next = s.time_s + dt;
+    let colliders = &s.colliders;
+    let mass = &s.grid.mass;
+    s.grid
+        .momentum
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(n, mv)| {
+            let m = mass[n];
+            if m <= 0.0 {
+                *mv = DVec3::ZERO;
+                return;
+            }
+            let mut v = *mv / m + p.gravity_ms2 * dt;
+            let (i, j, k) = (
+                n % nodes[0],
+                (n / nodes[0]) % nodes[1],
+                n / (nodes[0] * nodes[1]),
+            );
+            let x = p.origin_m + DVec3::new(i as f64, j as f64, k as f64) * p.dx_m;
+            for c in colliders {
+                v = c.collide(x, t_next, 0.25 * p.dx_m, v);
+            }
+            let idx = [i, j, k];
+            for axis in 0..3 {
+                let mut n_wall = DVec3::ZERO;
+                if idx[axis] < 3 {
+                    n_wall[axis] = 1.0;
+                } else if idx[axis] + 3 > nodes[axis] - 1 {
+                    n_wall[axis] = -1.0;
+                }
+                if n_wall != DVec3::ZERO {
+                    v = friction_response(v, DVec3::ZERO, n_wall, p.wall_friction);
+                }
+            }
+            *mv = v;
+        });
+}

@@ -1,0 +1,273 @@
+//! The MPM continuum solver (DESIGN.md stage 4, "The MPM"): explicit 3D MLS-MPM with APIC
+//! transfers (Hu et al. 2018) on a uniform grid with quadratic B-splines.
+//!
+//! One [`Solver::step`]:
+//!
+//! | stage | file | does |
+//! |---|---|---|
+//! | time step | [`timestep`] | Δt = CFL dx / (c + max particle speed), c = sqrt((B + 4/3 μ)/ρ) |
+//! | particle to grid | [`p2g`] | mass and APIC momentum with the MLS stress force, parallel by coloured blocks |
+//! | grid update | [`grid_update`] | velocities, gravity, colliders with friction, domain walls |
+//! | grid to particle | [`g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
+//!
+//! Units SI. The state is f64 throughout (the constitutive update works on principal
+//! values, where f32 round-off would show in the return mapping's checks).
+
+pub mod collider;
+pub mod constitutive;
+pub mod g2p;
+pub mod grid_update;
+pub mod p2g;
+pub mod timestep;
+
+use std::time::Instant;
+
+use glam::{DMat3, DVec3};
+
+pub use collider::{Collider, Motion, Shape};
+pub use constitutive::Material;
+
+/// Why a simulation stops.
+#[derive(Debug, thiserror::Error)]
+pub enum MpmError {
+    #[error(
+        "the MPM blew up at step {step} (t = {time_s:e} s): particle {particle} has {what}; \
+         hint: lower the CFL number (now {cfl}) or check the material's moduli"
+    )]
+    BlowUp {
+        step: u64,
+        time_s: f64,
+        particle: usize,
+        what: String,
+        cfl: f64,
+    },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The grid and the solver's numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Lower corner of the grid, m.
+    pub origin_m: DVec3,
+    /// Cell size, m.
+    pub dx_m: f64,
+    /// Cells along each axis.
+    pub cells: [usize; 3],
+    pub gravity_ms2: DVec3,
+    /// Δt = cfl dx / (c + v_max).
+    pub cfl: f64,
+    /// Friction of the domain's own walls (the grid's boundary layer).
+    pub wall_friction: f64,
+}
+
+impl Params {
+    /// Nodes along each axis (cells + 1).
+    pub fn nodes(&self) -> [usize; 3] {
+        self.cells.map(|c| c + 1)
+    }
+}
+
+/// Particle state (structure of arrays).
+#[derive(Debug, Clone, Default)]
+pub struct Particles {
+    pub x: Vec<DVec3>,
+    pub v: Vec<DVec3>,
+    /// APIC affine velocity C, 1/s.
+    pub c: Vec<DMat3>,
+    /// Elastic deformation gradient F_E.
+    pub fe: Vec<DMat3>,
+    /// Kirchhoff stress (tension positive) after the last return mapping, Pa.
+    pub tau: Vec<DMat3>,
+    /// Cumulated plastic Hencky strain.
+    pub plastic: Vec<f64>,
+    /// Reference volume and mass of one particle, m3 and kg.
+    pub volume_m3: f64,
+    pub mass_kg: f64,
+}
+
+impl Particles {
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+    /// Particles at rest, unstressed, at `positions`.
+    pub fn at_rest(positions: Vec<DVec3>, volume_m3: f64, density_kgm3: f64) -> Self {
+        let n = positions.len();
+        Self {
+            x: positions,
+            v: vec![DVec3::ZERO; n],
+            c: vec![DMat3::ZERO; n],
+            fe: vec![DMat3::IDENTITY; n],
+            tau: vec![DMat3::ZERO; n],
+            plastic: vec![0.0; n],
+            volume_m3,
+            mass_kg: volume_m3 * density_kgm3,
+        }
+    }
+    /// Pressure of particle i (compression positive), Pa.
+    pub fn pressure(&self, i: usize) -> f64 {
+        let t = self.tau[i];
+        -(t.x_axis.x + t.y_axis.y + t.z_axis.z) / 3.0 / self.fe[i].determinant()
+    }
+}
+
+/// Wall-clock time per stage and counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Timers {
+    pub p2g_s: f64,
+    pub grid_s: f64,
+    pub g2p_s: f64,
+    /// The part of g2p spent in SVD and return mapping.
+    pub constitutive_s: f64,
+}
+
+/// The grid's node arrays.
+#[derive(Debug, Clone, Default)]
+pub struct Grid {
+    pub mass: Vec<f64>,
+    /// Momentum after P2G, velocity after the grid update.
+    pub momentum: Vec<DVec3>,
+}
+
+/// The solver.
+pub struct Solver {
+    pub params: Params,
+    pub material: Material,
+    pub colliders: Vec<Collider>,
+    pub particles: Particles,
+    pub grid: Grid,
+    pub time_s: f64,
+    pub step: u64,
+    pub dt: f64,
+    /// Plastic dissipation so far, J.
+    pub dissipated_j: f64,
+    pub timers: Timers,
+    scratch: p2g::Scratch,
+}
+
+impl Solver {
+    pub fn new(
+        params: Params,
+        material: Material,
+        colliders: Vec<Collider>,
+        particles: Particles,
+    ) -> Result<Self, MpmError> {
+        if !(params.dx_m > 0.0 && params.cfl > 0.0 && params.cfl <= 1.0) {
+            return Err(MpmError::Invalid(format!(
+                "dx must be positive and the CFL number in (0, 1], got {} and {}",
+                params.dx_m, params.cfl
+            )));
+        }
+        if params.cells.iter().any(|c| *c < 8) {
+            return Err(MpmError::Invalid(format!(
+                "the grid needs at least 8 cells per axis, got {:?}",
+                params.cells
+            )));
+        }
+        let n: usize = params.nodes().iter().product();
+        let s = Self {
+            params,
+            material,
+            colliders,
+            particles,
+            grid: Grid {
+                mass: vec![0.0; n],
+                momentum: vec![DVec3::ZERO; n],
+            },
+            time_s: 0.0,
+            step: 0,
+            dt: 0.0,
+            dissipated_j: 0.0,
+            timers: Timers::default(),
+            scratch: p2g::Scratch::default(),
+        };
+        s.check_inside()?;
+        Ok(s)
+    }
+
+    /// Every particle must sit where its 3x3x3 stencil is on the grid, away from the
+    /// boundary layer.
+    fn check_inside(&self) -> Result<(), MpmError> {
+        let p = &self.params;
+        for (i, x) in self.particles.x.iter().enumerate() {
+            let r = (*x - p.origin_m) / p.dx_m;
+            let bad =
+                !r.is_finite() || (0..3).any(|k| r[k] < 2.0 || r[k] > (p.cells[k] as f64 - 2.0));
+            if bad {
+                return Err(MpmError::BlowUp {
+                    step: self.step,
+                    time_s: self.time_s,
+                    particle: i,
+                    what: if r.is_finite() {
+                        format!("left the grid (at {x:?} m)")
+                    } else {
+                        "a non-finite position".into()
+                    },
+                    cfl: p.cfl,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// One step (module doc).
+    pub fn step(&mut self) -> Result<(), MpmError> {
+        self.dt = timestep::time_step(self);
+        let t0 = Instant::now();
+        p2g::particle_to_grid(self);
+        let t1 = Instant::now();
+        grid_update::update(self);
+        let t2 = Instant::now();
+        let (dissipated, constitutive_s) = g2p::grid_to_particle(self);
+        self.timers.p2g_s += (t1 - t0).as_secs_f64();
+        self.timers.grid_s += (t2 - t1).as_secs_f64();
+        self.timers.g2p_s += t2.elapsed().as_secs_f64();
+        self.timers.constitutive_s += constitutive_s;
+        self.dissipated_j += dissipated;
+        self.time_s += self.dt;
+        self.step += 1;
+        self.check_inside()
+    }
+
+    /// Kinetic energy of the particles, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        0.5 * self.particles.mass_kg
+            * self
+                .particles
+                .v
+                .iter()
+                .map(|v| v.length_squared())
+                .sum::<f64>()
+    }
+
+    /// Total momentum, kg m/s.
+    pub fn momentum(&self) -> DVec3 {
+        self.particles.v.iter().copied().sum::<DVec3>() * self.particles.mass_kg
+    }
+
+    /// Node index of grid coordinates.
+    pub fn node(&self, i: usize, j: usize, k: usize) -> usize {
+        let n = self.params.nodes();
+        i + n[0] * (j + n[1] * k)
+    }
+}
+
+/// Quadratic B-spline weights and their base node along one axis for grid coordinate `r`
+/// (position / dx): `base = floor(r − ½)`, `f = r − base`.
+#[inline]
+pub fn weights(r: f64) -> (i64, [f64; 3], f64) {
+    let base = (r - 0.5).floor();
+    let f = r - base;
+    (
+        base as i64,
+        [
+            0.5 * (1.5 - f).powi(2),
+            0.75 - (f - 1.0).powi(2),
+            0.5 * (f - 0.5).powi(2),
+        ],
+        f,
+    )
+}
