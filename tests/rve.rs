@@ -143,6 +143,14 @@ fn triaxial_servo_holds_the_lateral_stress_within_one_percent() {
         for s in [m.stress_pa.x_axis.x, m.stress_pa.y_axis.y] {
             worst = worst.max((s + p0).abs() / p0);
         }
+        // The shear stresses are servo-held at zero too.
+        for s in [
+            m.stress_pa.y_axis.x,
+            m.stress_pa.z_axis.x,
+            m.stress_pa.z_axis.y,
+        ] {
+            worst = worst.max(s.abs() / p0);
+        }
         q_over_p = q_over_p.max(m.invariants.q_pa / m.invariants.p_pa);
     }
     println!(

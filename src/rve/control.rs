@@ -42,6 +42,9 @@ pub struct MixedControl {
     pub max_rate_per_s: f64,
     /// Response time τ, s.
     pub response_s: f64,
+    /// Stress scale (Pa) of the error-dependent rate cap and the stiffness floor for targets
+    /// near zero (a shear stress held at 0): typically the confining pressure.
+    pub reference_pa: f64,
     integral: [f64; 6],
 }
 
@@ -51,6 +54,7 @@ impl MixedControl {
             drives,
             max_rate_per_s,
             response_s,
+            reference_pa: 0.0,
             integral: [0.0; 6],
         }
     }
@@ -75,9 +79,10 @@ impl MixedControl {
                 Drive::Strain { rate_per_s } => rate_per_s,
                 Drive::Stress { target_pa } => {
                     let e = target_pa - sigma.col(b)[a];
-                    let k = stiffness[c].max(1e-3 * target_pa.abs().max(1.0));
+                    let reference = target_pa.abs().max(self.reference_pa);
+                    let k = stiffness[c].max(1e-3 * reference.max(1.0));
                     let tau_i = 4.0 * self.response_s;
-                    let scale = target_pa.abs().max(1e-300);
+                    let scale = reference.max(1e-300);
                     let cap = self.max_rate_per_s * (20.0 * e.abs() / scale).min(1.0);
                     let raw = (e + (self.integral[c] + e * dt) / tau_i) / (k * self.response_s);
                     // Conditional integration: while the rate is capped (a loose packing far

@@ -5,11 +5,12 @@
 //! | path | imposed | servo-controlled | loading strain |
 //! |---|---|---|---|
 //! | isotropic | ε̇ = ∓rate on every axis (compress to `max_factor` p0, unload to `min_factor` p0) | — | −tr ε (volumetric, compression +) |
-//! | triaxial compression / extension | ε̇_zz = ∓rate | σ_xx = σ_yy = −p0 | \|ε_zz\| |
-//! | true triaxial | ε̇_zz = −rate (b ≤ ½) or +rate (b > ½) | σ_xx, σ_yy so that p = p0 and b = (s2−s3)/(s1−s3) is fixed | \|ε_zz\| |
+//! | triaxial compression / extension | ε̇_zz = ∓rate | σ_xx = σ_yy = −p0, shear stresses 0 | \|ε_zz\| |
+//! | true triaxial | ε̇_zz = −rate (b ≤ ½) or +rate (b > ½) | σ_xx, σ_yy so that p = p0 and b = (s2−s3)/(s1−s3) is fixed, shear stresses 0 | \|ε_zz\| |
 //! | simple shear | ∂v_x/∂z = rate, ε̇_xx = ε̇_yy = 0 | σ_zz = −p0 | γ = ∫ ∂v_x/∂z dt |
 //!
-//! All unlisted shear rates are zero. The true-triaxial path takes its b from the target Lode
+//! The triaxial paths servo the three shear stresses to zero (so z, x, y stay the principal
+//! axes however large σ_zz grows); the other paths hold the unlisted shear rates at zero. The true-triaxial path takes its b from the target Lode
 //! angle θ (−30° compression, +30° extension, as [`crate::dem::invariants`]):
 //! `b = (1 + √3 tan θ) / 2`. For b ≤ ½ the axis z is compressed and is the major one, s1 =
 //! −σ_zz, and the servo's targets are `s3 = (3 p0 − (1 + b) s1) / (2 − b)`, `s2 = 3 p0 − s1 −
@@ -207,11 +208,14 @@ impl Test {
         let stress = Drive::Stress { target_pa: -p0 };
         let none = Drive::Strain { rate_per_s: 0.0 };
         let strain = |r| Drive::Strain { rate_per_s: r };
+        // Triaxial paths hold the shear stresses at zero (a flexible membrane), so the
+        // loading axes stay principal even when σ_zz dwarfs the lateral stress.
+        let free = Drive::Stress { target_pa: 0.0 };
         let drives = match self.path {
             LoadPath::Isotropic { .. } => [none; 6],
             LoadPath::Triaxial { extension } => {
                 let axial = if extension { rate } else { -rate };
-                [stress, stress, strain(axial), none, none, none]
+                [stress, stress, strain(axial), free, free, free]
             }
             LoadPath::TrueTriaxial { lode_deg } => {
                 let axial = if b_value(lode_deg) <= 0.5 {
@@ -219,13 +223,14 @@ impl Test {
                 } else {
                     rate
                 };
-                [stress, stress, strain(axial), none, none, none]
+                [stress, stress, strain(axial), free, free, free]
             }
             LoadPath::SimpleShear => [none, none, stress, none, none, none],
         };
         // Lateral rates may need to exceed the loading one (dilatancy): cap at 20x. The servo
         // answers within 200 steps.
         let mut servo = MixedControl::new(drives, 20.0 * rate, 200.0 * world.dt);
+        servo.reference_pa = p0;
         let b = match self.path {
             LoadPath::TrueTriaxial { lode_deg } => b_value(lode_deg),
             _ => 0.0,
