@@ -4,7 +4,9 @@
 //! [`grain`] (shapes and exact mass properties) is the first; the periodic DEM, the RVE lab,
 //! the fit, the MPM solver and the viewers follow.
 
+pub mod analysis;
 pub mod dem;
+pub mod export;
 pub mod fit;
 pub mod grain;
 pub mod math;

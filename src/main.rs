@@ -34,6 +34,8 @@ enum Command {
     Sweep(cli::sweep::SweepArgs),
     /// Fit a sweep's yield points and elastic moduli: a material card and plots.
     Fit(cli::fit::FitArgs),
+    /// Run a material card in an MPM scene (column collapse, tilting slope, drum).
+    Mpm(cli::mpm::MpmArgs),
     /// Throughput benchmarks (one JSON line).
     Bench(cli::bench::BenchArgs),
 }
@@ -48,6 +50,7 @@ fn main() -> ExitCode {
         Command::Rve(a) => cli::rve::run(a),
         Command::Sweep(a) => cli::sweep::run(a),
         Command::Fit(a) => cli::fit::run(a),
+        Command::Mpm(a) => cli::mpm::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,7 @@ pub mod dem;
 pub mod demo;
 pub mod fit;
 pub mod mass;
+pub mod mpm;
 pub mod rve;
 pub mod sweep;
 
@@ -23,6 +24,10 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<SceneError>()
             || e.is::<PackingError>()
             || e.is::<CardError>()
+            || matches!(
+                e.downcast_ref::<sandhom::mpm::MpmError>(),
+                Some(sandhom::mpm::MpmError::Invalid(_))
+            )
             || matches!(
                 e.downcast_ref::<DemError>(),
                 Some(DemError::Invalid(_) | DemError::CellTooSmall { .. })

@@ -157,6 +157,12 @@ impl Motion {
         }
     }
 
+    /// The map collider frame → world at time t: `x ↦ q (x − c) + c + d`, as (q, c, d).
+    pub fn transform(&self, t: f64) -> (DQuat, DVec3, DVec3) {
+        let (q, c, d, _, _) = self.state(t);
+        (q, c, d)
+    }
+
     /// The rotation angle (degrees) at time t (0 for translations).
     pub fn angle_deg(&self, t: f64) -> f64 {
         let (q, ..) = self.state(t);
@@ -219,4 +225,86 @@ pub fn friction_response(v: DVec3, vc: DVec3, n: DVec3, mu: f64) -> DVec3 {
 /// A rotation matrix for the axis-angle (helper for scenes).
 pub fn rotation(axis: DVec3, deg: f64) -> DMat3 {
     DMat3::from_axis_angle(axis.normalize(), deg.to_radians())
+}
+
+impl Shape {
+    /// Wireframe of the shape (collider frame) for display: line strips, m.
+    pub fn wireframe(&self, extent_m: f64) -> Vec<Vec<DVec3>> {
+        match self {
+            Self::Plane { point_m, normal } => {
+                let n = DVec3::from_array(*normal).normalize();
+                let p = DVec3::from_array(*point_m);
+                let u = n.any_orthonormal_vector();
+                let v = n.cross(u);
+                let e = extent_m;
+                vec![vec![
+                    p + (u + v) * e,
+                    p + (u - v) * e,
+                    p - (u + v) * e,
+                    p - (u - v) * e,
+                    p + (u + v) * e,
+                ]]
+            }
+            Self::Box {
+                center_m,
+                half_extents_m,
+                ..
+            } => {
+                let c = DVec3::from_array(*center_m);
+                let h = DVec3::from_array(*half_extents_m);
+                let corner = |i: u32| {
+                    c + h * DVec3::new(
+                        if i & 1 == 0 { -1.0 } else { 1.0 },
+                        if i & 2 == 0 { -1.0 } else { 1.0 },
+                        if i & 4 == 0 { -1.0 } else { 1.0 },
+                    )
+                };
+                let edges = [
+                    (0, 1),
+                    (2, 3),
+                    (4, 5),
+                    (6, 7),
+                    (0, 2),
+                    (1, 3),
+                    (4, 6),
+                    (5, 7),
+                    (0, 4),
+                    (1, 5),
+                    (2, 6),
+                    (3, 7),
+                ];
+                edges
+                    .iter()
+                    .map(|&(a, b)| vec![corner(a), corner(b)])
+                    .collect()
+            }
+            Self::Cylinder {
+                center_m,
+                axis,
+                radius_m,
+                half_length_m,
+                ..
+            } => {
+                let c = DVec3::from_array(*center_m);
+                let a = DVec3::from_array(*axis).normalize();
+                let u = a.any_orthonormal_vector();
+                let v = a.cross(u);
+                let ring = |z: f64| -> Vec<DVec3> {
+                    (0..=48)
+                        .map(|k| {
+                            let t = std::f64::consts::TAU * k as f64 / 48.0;
+                            c + a * z + (u * t.cos() + v * t.sin()) * *radius_m
+                        })
+                        .collect()
+                };
+                let mut out = vec![ring(-half_length_m), ring(*half_length_m)];
+                for k in 0..8 {
+                    let t = std::f64::consts::TAU * k as f64 / 8.0;
+                    let r = (u * t.cos() + v * t.sin()) * *radius_m;
+                    out.push(vec![c + r - a * *half_length_m, c + r + a * *half_length_m]);
+                }
+                out
+            }
+        }
+    }
 }

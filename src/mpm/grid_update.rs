@@ -1,7 +1,8 @@
-//! Grid update: momentum to velocity, gravity, colliders (with friction), and the domain's
-//! own walls — a layer of two nodes at each face of the grid where the velocity into the
-//! face is removed (with the domain wall friction), so material can rest on the floor and
-//! slide along the sides.
+//! Grid update: momentum to velocity, gravity, optional damping, colliders (with friction), and the domain's
+//! own walls — at each face of the grid the nodes up to and including the fourth (index 3,
+//! the wall plane x = 3 dx where scenes put material boundaries) lose their velocity into
+//! the face (with the domain wall friction), so material rests on the floor, slides along the
+//! sides and cannot creep into the boundary layer.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -27,7 +28,7 @@ pub fn update(s: &mut Solver) {
                 *mv = DVec3::ZERO;
                 return;
             }
-            let mut v = *mv / m + p.gravity_ms2 * dt;
+            let mut v = (*mv / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
             let (i, j, k) = (
                 n % nodes[0],
                 (n / nodes[0]) % nodes[1],
@@ -40,9 +41,9 @@ pub fn update(s: &mut Solver) {
             let idx = [i, j, k];
             for axis in 0..3 {
                 let mut n_wall = DVec3::ZERO;
-                if idx[axis] < 3 {
+                if idx[axis] <= 3 {
                     n_wall[axis] = 1.0;
-                } else if idx[axis] + 3 > nodes[axis] - 1 {
+                } else if idx[axis] + 3 >= nodes[axis] - 1 {
                     n_wall[axis] = -1.0;
                 }
                 if n_wall != DVec3::ZERO {

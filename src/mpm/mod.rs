@@ -59,6 +59,9 @@ pub struct Params {
     pub cfl: f64,
     /// Friction of the domain's own walls (the grid's boundary layer).
     pub wall_friction: f64,
+    /// Grid velocity damping rate ζ (1/s): `v ← v (1 − ζ Δt)`. 0 in scenes; used to bring a
+    /// body to rest before a measurement (an explicit, booked-out preparation step).
+    pub damping_per_s: f64,
 }
 
 impl Params {

@@ -7,6 +7,7 @@
 //! `scenes/README.md`.
 
 pub mod dem;
+pub mod mpm;
 pub mod rve;
 
 use std::path::{Path, PathBuf};
@@ -39,6 +40,9 @@ const ALIASES: &[(&str, &str)] = &[
     ("max_strain", "test.max_strain"),
     ("protocol", "test.protocol"),
     ("lode_deg", "test.lode_deg"),
+    ("aspect", "column.aspect"),
+    ("dx_m", "numerics.dx_m"),
+    ("end_time_s", "numerics.end_time_s"),
 ];
 
 /// Read a scene file as a TOML table and apply `--set` overrides.

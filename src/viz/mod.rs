@@ -10,6 +10,9 @@
 //! | `rve/path/pq` | LineStrips2D | the stress path in the meridian plane, (p, q) in kPa | per sample |
 //! | `rve/path/principal` | LineStrips3D | the stress path in compression-positive principal stress space (s1, s2, s3), kPa | per sample |
 //! | `rve/yield_points/pq`, `rve/yield_points/principal` | Points2D, Points3D | yield points (labelled peak, critical, dissipation), kPa | once found |
+//! | `mpm/particles` | Points3D | MPM particles, coloured by pressure (blue 0 → red at the scene's largest) | per frame |
+//! | `mpm/colliders` | LineStrips3D | wireframes of the colliders at the frame's time | per frame |
+//! | `mpm/scalars/<name>` | Scalars | kinetic_j, dissipated_j, dt_s, max_speed_ms | per frame |
 //! | `fit/yield_points` | Points3D | the fitted yield points in principal stress space (s1, s2, s3), kPa | static |
 //! | `fit/surfaces/<model>` | Mesh3D | each fitted surface (MC pyramid, DP cone, F) in the same space, kPa, up to the largest point's pressure | static |
 //!
@@ -40,6 +43,9 @@ pub mod paths {
     pub const PATH_PRINCIPAL: &str = "rve/path/principal";
     pub const YIELD_PQ: &str = "rve/yield_points/pq";
     pub const YIELD_PRINCIPAL: &str = "rve/yield_points/principal";
+    pub const MPM_PARTICLES: &str = "mpm/particles";
+    pub const MPM_COLLIDERS: &str = "mpm/colliders";
+    pub const MPM_SCALARS: &str = "mpm/scalars";
     pub const FIT_POINTS: &str = "fit/yield_points";
     pub const FIT_SURFACES: &str = "fit/surfaces";
 }
@@ -217,6 +223,53 @@ impl Recorder {
                 format!("{}/{}", paths::FIT_SURFACES, s.name()),
                 &Mesh3D::new(vertices.iter().map(|v| v.map(kpa))).with_triangle_indices(triangles),
             )?;
+        }
+        Ok(())
+    }
+
+    /// Log one MPM frame: particles coloured by pressure, collider wireframes, scalars.
+    pub fn log_mpm(&self, s: &crate::mpm::Solver, extent_m: f64) -> anyhow::Result<()> {
+        let rec = &self.rec;
+        rec.set_time_sequence("step", s.step as i64);
+        rec.set_duration_secs("sim_time", s.time_s);
+        let parts = &s.particles;
+        let pressures: Vec<f64> = (0..parts.len()).map(|i| parts.pressure(i)).collect();
+        let pmax = pressures.iter().copied().fold(1e-9, f64::max);
+        let colors = pressures.iter().map(|p| {
+            let t = (p / pmax).clamp(0.0, 1.0) as f32;
+            re_sdk_types::components::Color::from_rgb(
+                (255.0 * t) as u8,
+                60,
+                (255.0 * (1.0 - t)) as u8,
+            )
+        });
+        rec.log(
+            paths::MPM_PARTICLES,
+            &Points3D::new(parts.x.iter().map(|x| v3(*x)))
+                .with_colors(colors)
+                .with_radii([(0.35 * s.params.dx_m) as f32]),
+        )?;
+        let mut strips: Vec<Vec<[f32; 3]>> = Vec::new();
+        for c in &s.colliders {
+            let (q, centre, d) = c.motion.transform(s.time_s);
+            for strip in c.shape.wireframe(extent_m) {
+                strips.push(
+                    strip
+                        .iter()
+                        .map(|x| v3(q * (*x - centre) + centre + d))
+                        .collect(),
+                );
+            }
+        }
+        rec.log(paths::MPM_COLLIDERS, &LineStrips3D::new(strips))?;
+        let vmax = parts.v.iter().map(|v| v.length()).fold(0.0, f64::max);
+        for (name, v) in [
+            ("kinetic_j", s.kinetic_energy()),
+            ("dissipated_j", s.dissipated_j),
+            ("dt_s", s.dt),
+            ("max_speed_ms", vmax),
+        ] {
+            rec.log(format!("{}/{name}", paths::MPM_SCALARS), &Scalars::new([v]))?;
         }
         Ok(())
     }

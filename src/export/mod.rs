@@ -1,0 +1,4 @@
+//! Frames for rendering (DESIGN.md layout: `export/`; supplement H): particle positions and
+//! deformation gradients as NumPy `.npy` files.
+
+pub mod npy;

@@ -1,0 +1,141 @@
+//! `sandhom mpm` as a user runs it: summary keys, .npy frames, a recording, bad inputs.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sandhom-mpm-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn rerun() -> PathBuf {
+    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
+        });
+    let exe = venv.join("bin/rerun");
+    assert!(
+        exe.exists(),
+        "{} is missing: run scripts/setup.sh first",
+        exe.display()
+    );
+    exe
+}
+
+fn mpm(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sandhom"))
+        .arg("mpm")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_short_column_collapse_writes_summary_frames_and_a_recording() {
+    let dir = scratch("column");
+    let out = dir.join("out");
+    let rrd = dir.join("mpm.rrd");
+    let o = mpm(&[
+        "--scene",
+        "scenes/column_collapse.toml",
+        "--material",
+        "assets/materials/sand_mc30.toml",
+        "--set",
+        "dx_m=0.04",
+        "--set",
+        "aspect=1.0",
+        "--set",
+        "end_time_s=0.2",
+        "--frames",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--rrd",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "runout_m",
+        "runout_normalized",
+        "final_slope_deg",
+        "particles",
+        "grid",
+        "steps",
+        "wall_s",
+    ] {
+        assert!(!s[key].is_null(), "summary.json lacks {key}: {s}");
+    }
+    let n = s["particles"].as_u64().unwrap();
+    assert!(n > 100, "{s}");
+    // The column has started to spread: runout beyond its width.
+    assert!(s["runout_normalized"].as_f64().unwrap() > 0.0, "{s}");
+    // Frames: positions (n, 3) and F (n, 3, 3) as little-endian float32 .npy.
+    let frame = std::fs::read(out.join("frames/frame_00001_x.npy")).unwrap();
+    assert!(frame.starts_with(b"\x93NUMPY"), "not an .npy");
+    let header = String::from_utf8_lossy(&frame[10..128]).into_owned();
+    assert!(
+        header.contains("<f4") && header.contains(&format!("({n}, 3, )")),
+        "{header}"
+    );
+    let f = std::fs::read(out.join("frames/frame_00001_F.npy")).unwrap();
+    let header = String::from_utf8_lossy(&f[10..128]).into_owned();
+    assert!(header.contains(&format!("({n}, 3, 3, )")), "{header}");
+    let v = Command::new(rerun())
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
+    let p = Command::new(rerun())
+        .args(["rrd", "print"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let listing = String::from_utf8_lossy(&p.stdout);
+    for path in ["mpm/particles", "mpm/colliders", "mpm/scalars/kinetic_j"] {
+        assert!(listing.contains(path), "{path} missing from the recording");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_bad_card_or_scene_is_an_input_error() {
+    let dir = scratch("bad");
+    let card = dir.join("card.toml");
+    std::fs::write(
+        &card,
+        std::fs::read_to_string("assets/materials/sand_mc30.toml")
+            .unwrap()
+            .replace("cohesion_pa", "cohesion_kpa"),
+    )
+    .unwrap();
+    let o = mpm(&[
+        "--scene",
+        "scenes/column_collapse.toml",
+        "--material",
+        card.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("card.toml") && e.contains("cohesion_kpa"), "{e}");
+    let o = mpm(&[
+        "--scene",
+        "scenes/column_collapse.toml",
+        "--material",
+        "assets/materials/sand_mc30.toml",
+        "--set",
+        "aspect=-1",
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("aspect"));
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -1,0 +1,309 @@
+//! The MPM solver against physics: conservation, wave speed, a column at rest, a layer on a
+//! slope, rigid rotation.
+
+use glam::{DMat3, DVec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sandhom::fit::Surface;
+use sandhom::mpm::constitutive::Elastic;
+use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver};
+
+const RHO: f64 = 1600.0;
+const B: f64 = 1.667e7;
+const MU: f64 = 7.69e6;
+
+fn sand(phi: f64, c: f64) -> Material {
+    Material {
+        density_kgm3: RHO,
+        elastic: Elastic::Constant {
+            bulk_pa: B,
+            shear_pa: MU,
+        },
+        surface: Surface::MohrCoulomb {
+            friction_angle_deg: phi,
+            cohesion_pa: c,
+        },
+        dilatancy_angle_deg: 0.0,
+    }
+}
+
+fn block(lo: DVec3, hi: DVec3, spacing: f64) -> Vec<DVec3> {
+    let n = ((hi - lo) / spacing).floor();
+    let mut out = Vec::new();
+    for k in 0..n.z as usize {
+        for j in 0..n.y as usize {
+            for i in 0..n.x as usize {
+                out.push(lo + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * spacing);
+            }
+        }
+    }
+    out
+}
+
+fn params(dx: f64, cells: [usize; 3], gravity: DVec3) -> Params {
+    Params {
+        origin_m: DVec3::ZERO,
+        dx_m: dx,
+        cells,
+        gravity_ms2: gravity,
+        cfl: 0.4,
+        wall_friction: 0.0,
+        damping_per_s: 0.0,
+    }
+}
+
+#[test]
+fn transfers_conserve_mass_and_momentum() {
+    let dx = 0.05;
+    let pos = block(DVec3::splat(0.4), DVec3::splat(0.8), dx / 2.0);
+    let mut parts = Particles::at_rest(pos, (dx / 2.0f64).powi(3), RHO);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for i in 0..parts.len() {
+        parts.v[i] = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        ) * 0.1;
+        let e = DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-1e-3..1e-3)));
+        parts.fe[i] = DMat3::IDENTITY + e;
+    }
+    let mut s = Solver::new(
+        params(dx, [24, 24, 24], DVec3::ZERO),
+        sand(30.0, 1e9),
+        vec![],
+        parts,
+    )
+    .unwrap();
+    // Give the particles the stress of their F_E.
+    for i in 0..s.particles.len() {
+        let u = sandhom::mpm::constitutive::update(&s.material, s.particles.fe[i]);
+        s.particles.tau[i] = u.tau;
+    }
+    let p0 = s.momentum();
+    let m_particles = s.particles.mass_kg * s.particles.len() as f64;
+    s.dt = sandhom::mpm::timestep::time_step(&s);
+    sandhom::mpm::p2g::particle_to_grid(&mut s);
+    let m_grid: f64 = s.grid.mass.iter().sum();
+    let p_grid: DVec3 = s.grid.momentum.iter().copied().sum();
+    assert!(
+        ((m_grid - m_particles) / m_particles).abs() < 1e-12,
+        "{m_grid} vs {m_particles}"
+    );
+    // The MLS stress forces sum to zero, so the grid momentum is the particles'.
+    assert!(
+        (p_grid - p0).length() < 1e-10 * p0.length().max(1e-3),
+        "{p_grid:?} vs {p0:?}"
+    );
+    for _ in 0..20 {
+        s.step().unwrap();
+    }
+    let p1 = s.momentum();
+    println!("momentum {p0:?} -> {p1:?}");
+    assert!(
+        (p1 - p0).length() < 1e-9 * (m_particles * 0.1),
+        "{p0:?} -> {p1:?}"
+    );
+}
+
+#[test]
+fn an_elastic_pulse_travels_at_the_p_wave_speed() {
+    let dx = 0.02;
+    let cells = [90, 10, 10];
+    let lo = DVec3::new(3.0 * dx, 3.0 * dx, 3.0 * dx);
+    let hi = DVec3::new(84.0 * dx, 7.0 * dx, 7.0 * dx);
+    let spacing = dx / 2.0;
+    let mut parts = Particles::at_rest(block(lo, hi, spacing), spacing.powi(3), RHO);
+    let v0 = 0.01;
+    for i in 0..parts.len() {
+        if parts.x[i].x < lo.x + 0.1 {
+            parts.v[i].x = v0;
+        }
+    }
+    // Elastic (huge cohesion), laterally confined by frictionless planes on its four long
+    // faces: a P-wave.
+    let plane = |point: [f64; 3], normal: [f64; 3]| Collider {
+        shape: Shape::Plane {
+            point_m: point,
+            normal,
+        },
+        motion: Motion::Static,
+        friction: 0.0,
+    };
+    let walls = vec![
+        plane([0.0, lo.y, 0.0], [0.0, 1.0, 0.0]),
+        plane([0.0, hi.y, 0.0], [0.0, -1.0, 0.0]),
+        plane([0.0, 0.0, lo.z], [0.0, 0.0, 1.0]),
+        plane([0.0, 0.0, hi.z], [0.0, 0.0, -1.0]),
+    ];
+    let mut s = Solver::new(
+        params(dx, cells, DVec3::ZERO),
+        sand(30.0, 1e9),
+        walls,
+        parts,
+    )
+    .unwrap();
+    let c = ((B + 4.0 / 3.0 * MU) / RHO).sqrt();
+    let slab = |s: &Solver, x: f64| {
+        let (mut sum, mut n) = (0.0, 0.0);
+        for i in 0..s.particles.len() {
+            if (s.particles.x[i].x - x).abs() < 0.5 * spacing + 1e-9 {
+                sum += s.particles.v[i].x;
+                n += 1.0;
+            }
+        }
+        sum / n
+    };
+    let (xa, xb) = (lo.x + 0.5 + 0.25 * spacing, lo.x + 1.3 + 0.25 * spacing);
+    let (mut ta, mut tb) = (None, None);
+    while s.time_s < 2.0 / c && tb.is_none() {
+        s.step().unwrap();
+        if ta.is_none() && slab(&s, xa) > 0.25 * v0 {
+            ta = Some(s.time_s);
+        }
+        if tb.is_none() && slab(&s, xb) > 0.25 * v0 {
+            tb = Some(s.time_s);
+        }
+    }
+    let speed = (xb - xa) / (tb.unwrap() - ta.unwrap());
+    println!("pulse speed {speed:.2} m/s, theory {c:.2} m/s");
+    assert!((speed / c - 1.0).abs() < 0.05, "{speed} vs {c}");
+}
+
+fn column_stress(c: f64) -> (f64, f64, f64) {
+    let dx = 0.025;
+    let cells = [14, 28, 14];
+    let lo = DVec3::splat(3.0 * dx);
+    let height = 0.5;
+    let hi = DVec3::new(11.0 * dx, 3.0 * dx + height, 11.0 * dx);
+    let spacing = dx / 2.0;
+    let parts = Particles::at_rest(block(lo, hi, spacing), spacing.powi(3), RHO);
+    let mut s = Solver::new(
+        params(dx, cells, DVec3::new(0.0, -9.81, 0.0)),
+        sand(30.0, c),
+        vec![],
+        parts,
+    )
+    .unwrap();
+    // Bring it to rest with grid damping, then measure undamped.
+    s.params.damping_per_s = 150.0;
+    while s.time_s < 0.3 {
+        s.step().unwrap();
+    }
+    s.params.damping_per_s = 0.0;
+    // Vertical stress of the particles at mid depth away from the side walls, averaged over
+    // two windows.
+    let top = hi.y;
+    let window = |s: &mut Solver, until: f64| {
+        let (mut sum, mut expect, mut n) = (0.0, 0.0, 0.0);
+        while s.time_s < until {
+            s.step().unwrap();
+            for i in 0..s.particles.len() {
+                let x = s.particles.x[i];
+                let inner = x.x > lo.x + 2.0 * dx
+                    && x.x < hi.x - 2.0 * dx
+                    && x.z > lo.z + 2.0 * dx
+                    && x.z < hi.z - 2.0 * dx;
+                let depth = top - x.y;
+                if inner && depth > 0.3 && depth < 0.45 {
+                    let j = s.particles.fe[i].determinant();
+                    sum += -s.particles.tau[i].y_axis.y / j;
+                    expect += RHO * 9.81 * depth;
+                    n += 1.0;
+                }
+            }
+        }
+        (sum / n, expect / n)
+    };
+    let (a, ea) = window(&mut s, 0.4);
+    let _ = window(&mut s, 0.6);
+    let (b, eb) = window(&mut s, 0.7);
+    (a / ea, b / eb, (b - a) / a)
+}
+
+#[test]
+fn a_column_at_rest_carries_its_weight_and_does_not_drift() {
+    for c in [0.0, 5e3] {
+        let (early, late, drift) = column_stress(c);
+        println!("cohesion {c}: sigma_v / (rho g d) {early:.4} then {late:.4}, drift {drift:.4}");
+        assert!(
+            (early - 1.0).abs() < 0.05 && (late - 1.0).abs() < 0.05,
+            "{early} {late}"
+        );
+        assert!(drift.abs() < 0.02, "drift {drift}");
+    }
+}
+
+fn layer_speed(tilt_deg: f64) -> f64 {
+    let dx = 0.02;
+    let cells = [80, 14, 8];
+    let lo = DVec3::new(3.0 * dx, 3.0 * dx, 3.0 * dx);
+    let hi = DVec3::new(3.0 * dx + 0.8, 3.0 * dx + 0.1, 5.0 * dx);
+    let spacing = dx / 2.0;
+    let parts = Particles::at_rest(block(lo, hi, spacing), spacing.powi(3), RHO);
+    let t = tilt_deg.to_radians();
+    // Tilting the plane = tilting gravity toward +x; the floor is sticky.
+    let g = DVec3::new(9.81 * t.sin(), -9.81 * t.cos(), 0.0);
+    let floor = Collider {
+        shape: Shape::Plane {
+            point_m: [0.0, 3.0 * dx, 0.0],
+            normal: [0.0, 1.0, 0.0],
+        },
+        motion: Motion::Static,
+        friction: f64::INFINITY,
+    };
+    let uphill: Vec<usize> = (0..parts.len())
+        .filter(|&i| parts.x[i].x < lo.x + 0.4)
+        .collect();
+    let mut s = Solver::new(params(dx, cells, g), sand(30.0, 0.0), vec![floor], parts).unwrap();
+    while s.time_s < 0.4 {
+        s.step().unwrap();
+    }
+    // The uphill half, away from the free downhill end.
+    uphill.iter().map(|&i| s.particles.v[i].x).sum::<f64>() / uphill.len() as f64
+}
+
+#[test]
+fn sand_stays_on_a_slope_below_its_friction_angle_and_flows_above() {
+    let below = layer_speed(20.0);
+    let above = layer_speed(40.0);
+    println!("mean downhill speed after 0.4 s: 20 deg {below:.4} m/s, 40 deg {above:.4} m/s");
+    assert!(
+        below.abs() < 0.02,
+        "at 20 deg the layer moves at {below} m/s"
+    );
+    assert!(above > 0.2, "at 40 deg the layer only reaches {above} m/s");
+}
+
+#[test]
+fn a_rigid_rotation_leaves_the_body_unstressed() {
+    let dx = 0.05;
+    let centre = DVec3::splat(0.6);
+    let pos = block(centre - 0.2, centre + 0.2, dx / 2.0);
+    let mut parts = Particles::at_rest(pos, (dx / 2.0f64).powi(3), RHO);
+    let w = DVec3::new(0.3, 1.0, 0.2);
+    for i in 0..parts.len() {
+        parts.v[i] = w.cross(parts.x[i] - centre);
+        parts.c[i] = DMat3::from_cols(w.cross(DVec3::X), w.cross(DVec3::Y), w.cross(DVec3::Z));
+    }
+    let mut s = Solver::new(
+        params(dx, [24, 24, 24], DVec3::ZERO),
+        sand(30.0, 1e9),
+        vec![],
+        parts,
+    )
+    .unwrap();
+    while s.time_s < 1.0 / w.length() {
+        s.step().unwrap();
+    }
+    let worst = s
+        .particles
+        .tau
+        .iter()
+        .map(|t| sandhom::math::frobenius(*t))
+        .fold(0.0, f64::max);
+    println!(
+        "after 1 rad of rigid rotation: largest |tau| {worst:.3e} Pa ({:.2e} of B)",
+        worst / B
+    );
+    assert!(worst < 1e-4 * B, "{worst}");
+}
