@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use sandhom::scene::dem::DemScene;
+use sandhom::scene::mpm::MpmScene;
 use sandhom::scene::rve::RveScene;
 
 #[test]
@@ -15,14 +16,16 @@ fn every_shipped_scene_loads() {
             continue;
         }
         let text = std::fs::read_to_string(&path).unwrap();
-        if text.contains("[loading]") {
+        if text.contains("[numerics]") {
+            MpmScene::load(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
+        } else if text.contains("[loading]") {
             DemScene::load(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
         } else {
             RveScene::load(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
         }
         count += 1;
     }
-    assert!(count >= 6, "only {count} scenes");
+    assert!(count >= 10, "only {count} scenes");
 }
 
 #[test]

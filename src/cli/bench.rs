@@ -21,6 +21,25 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// DEM grain-steps per second on a dense periodic packing.
     Dem(DemBench),
+    /// MPM particle-steps per second on the Taichi peer's column collapse.
+    Mpm(MpmBench),
+}
+
+#[derive(Args)]
+struct MpmBench {
+    /// Grid cells per axis over the unit cube.
+    #[arg(long, default_value_t = 64)]
+    grid: usize,
+    /// Particles per cell (a cube: 8 = 2 per axis).
+    #[arg(long, default_value_t = 8)]
+    particles_per_cell: usize,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Untimed steps, then timed steps.
+    #[arg(long, default_value_t = 20)]
+    warmup: u64,
+    #[arg(long, default_value_t = 300)]
+    steps: u64,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -48,7 +67,104 @@ struct DemBench {
 pub fn run(a: BenchArgs) -> Result<()> {
     match a.what {
         BenchWhat::Dem(b) => dem(b),
+        BenchWhat::Mpm(b) => mpm(b),
     }
+}
+
+/// The scene of `../shared/peers/taichi_sand3d.py --mode bench`: the unit cube on an n³ grid,
+/// a column 0.2 m wide and 0.4 m high spanning the depth (z), against the back wall, Hencky
+/// elasticity E = 3.537e5 Pa, ν = 0.3, ρ = 2200 kg/m3, Drucker–Prager φ = 30° without
+/// cohesion, CFL 0.3, gravity, sticky floor (the peer's default).
+fn mpm(b: MpmBench) -> Result<()> {
+    use glam::DVec3;
+    use sandhom::fit::Surface;
+    use sandhom::mpm::constitutive::Elastic;
+    use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver};
+    super::dem::init_threads(b.threads)?;
+    let ppa = (b.particles_per_cell as f64).cbrt().round() as usize;
+    if ppa.pow(3) != b.particles_per_cell || ppa == 0 {
+        return Err(super::InputError(format!(
+            "--particles-per-cell must be a cube (1, 8, 27), got {}",
+            b.particles_per_cell
+        ))
+        .into());
+    }
+    let n = b.grid;
+    let dx = 1.0 / n as f64;
+    let spacing = dx / ppa as f64;
+    let (e, nu, rho) = (3.537e5, 0.3, 2200.0);
+    let wall = 3.0 * dx;
+    let (w0, h0, depth) = (0.2, 0.4, 1.0 - 2.0 * wall);
+    let (nx, ny, nz) = (
+        (w0 / spacing).round() as usize,
+        (h0 / spacing).round() as usize,
+        (depth / spacing).round() as usize,
+    );
+    let mut pos = Vec::with_capacity(nx * ny * nz);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                pos.push(
+                    DVec3::new(wall, wall, wall)
+                        + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * spacing,
+                );
+            }
+        }
+    }
+    let material = Material {
+        density_kgm3: rho,
+        elastic: Elastic::Constant {
+            bulk_pa: e / (3.0 * (1.0 - 2.0 * nu)),
+            shear_pa: e / (2.0 * (1.0 + nu)),
+        },
+        surface: Surface::matched_drucker_prager(30.0, 0.0),
+        dilatancy_angle_deg: 0.0,
+    };
+    let particles = Particles::at_rest(pos, spacing.powi(3), rho);
+    let floor = Collider {
+        shape: Shape::Plane {
+            point_m: [0.0, wall, 0.0],
+            normal: [0.0, 1.0, 0.0],
+        },
+        motion: Motion::Static,
+        friction: f64::INFINITY,
+    };
+    let params = Params {
+        origin_m: DVec3::ZERO,
+        dx_m: dx,
+        cells: [n, n, n],
+        gravity_ms2: DVec3::new(0.0, -9.81, 0.0),
+        cfl: 0.3,
+        wall_friction: 0.0,
+        damping_per_s: 0.0,
+    };
+    let mut s = Solver::new(params, material, vec![floor], particles)?;
+    for _ in 0..b.warmup {
+        s.step()?;
+    }
+    s.timers = Default::default();
+    let start = Instant::now();
+    for _ in 0..b.steps {
+        s.step()?;
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    let count = s.particles.len();
+    println!(
+        "{}",
+        json!({
+            "bench": "mpm",
+            "particles": count,
+            "grid": n,
+            "particles_per_cell": b.particles_per_cell,
+            "threads": rayon::current_num_threads(),
+            "steps": b.steps,
+            "wall_s": wall_s,
+            "particle_steps_per_s": count as f64 * b.steps as f64 / wall_s,
+            "timers": s.timers,
+            "dt_s": s.dt,
+        })
+    );
+    Ok(())
 }
 
 /// The YADE peer's setup (R = 1 mm, 2650 kg/m3, linear kn = E R with E = 1e8 Pa,

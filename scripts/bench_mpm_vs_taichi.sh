@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Side-by-side MPM throughput: sandhom against Taichi's CPU backend (PyPI `taichi`, in a venv
+# this script makes) on the same column collapse (64^3 grid, 8 particles per cell, ~154k
+# particles), same thread count, in one run. Prints both JSON lines and the ratio. Not in CI.
+#   scripts/bench_mpm_vs_taichi.sh [GRID] [THREADS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+N="${1:-64}"
+T="${2:-1}"
+PEERS="${PEERS:-../shared/peers}"
+VENV="${TAICHI_VENV:-$HOME/.cache/sandhom/taichi-venv}"
+OUT="${OUT:-out/bench_vs_taichi}"
+mkdir -p "$OUT"
+if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import taichi" 2>/dev/null; then
+  echo "installing taichi into $VENV (pip)" >&2
+  python3 -m venv "$VENV"
+  "$VENV/bin/pip" install -q taichi numpy
+fi
+cargo build --release --quiet
+echo "== sandhom, grid $N^3, $T thread(s)"
+./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" | tee "$OUT/sandhom.json"
+echo "== taichi, grid $N^3, $T thread(s)"
+"$VENV/bin/python" "$PEERS/taichi_sand3d.py" --mode bench --n "$N" --threads "$T" | tee "$OUT/taichi.log"
+python3 - "$OUT/sandhom.json" "$OUT/taichi.log" <<'PY'
+import json, re, sys
+s = json.load(open(sys.argv[1]))
+lines = open(sys.argv[2]).read().splitlines()
+info = json.loads(next(l for l in lines if l.startswith("{")))
+# The best of the timed repetitions ("rep r: ... -> X particle-substeps/s").
+rates = [float(m.group(1)) for l in lines if (m := re.search(r"-> ([0-9.e+]+) particle-substeps/s", l))]
+t = max(rates)
+print(json.dumps({"grid": s["grid"], "threads": s["threads"], "sandhom_particles": s["particles"],
+                  "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
+                  "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t}))
+PY
