@@ -46,26 +46,32 @@ impl Curve {
     }
 
     /// The integral of the modulus from 0 to `strain` (the stress of a curve of tangent
-    /// moduli), Pa.
+    /// moduli), Pa. Exact for the piecewise-linear curve with constant ends; no allocation
+    /// (the MPM calls it per particle).
     pub fn integral(&self, strain: f64) -> f64 {
-        // Piecewise linear with constant ends: integrate exactly segment by segment.
-        let x = &self.strain;
-        if x.is_empty() {
+        self.from_first_knot(strain) - self.from_first_knot(0.0)
+    }
+
+    /// ∫ from the first knot to x (signed).
+    fn from_first_knot(&self, x: f64) -> f64 {
+        let (k, m) = (&self.strain, &self.modulus_pa);
+        let n = k.len();
+        if n == 0 {
             return f64::NAN;
         }
-        let (lo, hi, sign) = if strain >= 0.0 {
-            (0.0, strain, 1.0)
-        } else {
-            (strain, 0.0, -1.0)
-        };
-        let mut knots: Vec<f64> = vec![lo, hi];
-        knots.extend(x.iter().copied().filter(|v| *v > lo && *v < hi));
-        knots.sort_by(f64::total_cmp);
-        let mut total = 0.0;
-        for w in knots.windows(2) {
-            total += 0.5 * (self.at(w[0]) + self.at(w[1])) * (w[1] - w[0]);
+        if x <= k[0] {
+            return m[0] * (x - k[0]);
         }
-        sign * total
+        let mut total = 0.0;
+        for i in 1..n {
+            if x <= k[i] {
+                let t = x - k[i - 1];
+                let slope = (m[i] - m[i - 1]) / (k[i] - k[i - 1]);
+                return total + m[i - 1] * t + 0.5 * slope * t * t;
+            }
+            total += 0.5 * (m[i - 1] + m[i]) * (k[i] - k[i - 1]);
+        }
+        total + m[n - 1] * (x - k[n - 1])
     }
 }
 
