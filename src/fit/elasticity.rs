@@ -49,11 +49,11 @@ impl Curve {
     /// moduli), Pa. Exact for the piecewise-linear curve with constant ends; no allocation
     /// (the MPM calls it per particle).
     pub fn integral(&self, strain: f64) -> f64 {
-        self.from_first_knot(strain) - self.from_first_knot(0.0)
+        self.integral_from_first_knot(strain) - self.integral_from_first_knot(0.0)
     }
 
     /// ∫ from the first knot to x (signed).
-    fn from_first_knot(&self, x: f64) -> f64 {
+    fn integral_from_first_knot(&self, x: f64) -> f64 {
         let (k, m) = (&self.strain, &self.modulus_pa);
         let n = k.len();
         if n == 0 {
