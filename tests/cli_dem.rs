@@ -1,6 +1,8 @@
 //! `sandhom dem` as a user runs it: outputs, the ledger, a Rerun recording checked by the
 //! real Rerun CLI, and clear errors for bad scenes.
 
+mod common;
+use common::rerun;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -16,22 +18,6 @@ fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-/// The Rerun CLI installed by scripts/setup.sh.
-fn rerun() -> PathBuf {
-    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
-        });
-    let exe = venv.join("bin/rerun");
-    assert!(
-        exe.exists(),
-        "{} is missing: run scripts/setup.sh first",
-        exe.display()
-    );
-    exe
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! `sandhom mpm` as a user runs it: summary keys, .npy frames, a recording, bad inputs.
 
+mod common;
+use common::rerun;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -8,21 +10,6 @@ fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn rerun() -> PathBuf {
-    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
-        });
-    let exe = venv.join("bin/rerun");
-    assert!(
-        exe.exists(),
-        "{} is missing: run scripts/setup.sh first",
-        exe.display()
-    );
-    exe
 }
 
 fn mpm(args: &[&str]) -> std::process::Output {

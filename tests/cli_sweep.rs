@@ -1,6 +1,8 @@
 //! `sandhom sweep`: the grid's outputs, and a killed-then-resumed sweep gives the same files as
 //! an uninterrupted one.
 
+mod common;
+use common::rerun;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -188,7 +190,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
         );
     }
     {
-        let rerun = rerun_cli();
+        let rerun = rerun();
         let v = Command::new(&rerun)
             .args(["rrd", "verify"])
             .arg(&rrd)
@@ -262,22 +264,6 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     for d in [base, whole, resumed] {
         std::fs::remove_dir_all(d).unwrap();
     }
-}
-
-/// The Rerun CLI that scripts/setup.sh installs.
-fn rerun_cli() -> PathBuf {
-    let venv = std::env::var_os("SANDHOM_RERUN_VENV")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sandhom/rerun-venv")
-        });
-    let exe = venv.join("bin/rerun");
-    assert!(
-        exe.exists(),
-        "{} is missing: run scripts/setup.sh first",
-        exe.display()
-    );
-    exe
 }
 
 #[test]

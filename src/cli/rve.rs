@@ -41,13 +41,8 @@ pub struct ElasticRow {
     pub p_pa: f64,
 }
 
-/// Everything one test gives a sweep.
-pub struct Outcome {
-    pub summary: serde_json::Value,
-}
-
 /// Run the scene's test in `out` (series.csv, summary.json written last), the packing from
-/// `packing_file`. `quiet` hides the progress bars (a sweep shows its own).
+/// `packing_file`; returns the summary. `quiet` hides the progress bars (a sweep shows its own).
 pub fn run_test(
     scene: &RveScene,
     scene_path: &Path,
@@ -56,7 +51,7 @@ pub fn run_test(
     out: &Path,
     mut recorder: Option<&mut Recorder>,
     quiet: bool,
-) -> Result<Outcome> {
+) -> Result<serde_json::Value> {
     let base = scene_path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let series_path = out.join("series.csv");
@@ -225,7 +220,7 @@ pub fn run_test(
     });
     let path = out.join("summary.json");
     write_json(&path, &summary).with_context(|| format!("writing {}", path.display()))?;
-    Ok(Outcome { summary })
+    Ok(summary)
 }
 
 pub fn run(a: RveArgs) -> Result<()> {
@@ -250,7 +245,7 @@ pub fn run(a: RveArgs) -> Result<()> {
             p
         }
     };
-    let outcome = run_test(
+    let s = run_test(
         &scene,
         &a.scene,
         &a.sets,
@@ -262,7 +257,6 @@ pub fn run(a: RveArgs) -> Result<()> {
     if let Some(r) = &recorder {
         r.finish()?;
     }
-    let s = &outcome.summary;
     let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
     eprintln!(
         "rve: {} {} grains, mu {}: peak {:.2} deg, critical {:.2} deg, critical solid fraction {:.4}; {:.0} s; wrote {}",

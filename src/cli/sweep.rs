@@ -311,14 +311,10 @@ pub fn run(a: SweepArgs) -> Result<()> {
             bar.set_message(p.id.clone());
             let dir = a.out.join("points").join(&p.id);
             match run_test(&p.scene, &a.scene, &a.sets, &p.packing, &dir, None, true) {
-                Ok(outcome) => {
+                Ok(summary) => {
                     if let Some(rec) = &recorder {
                         let mut all = found.lock().expect("lock");
-                        for q in outcome.summary["yield_points"]
-                            .as_array()
-                            .into_iter()
-                            .flatten()
-                        {
+                        for q in summary["yield_points"].as_array().into_iter().flatten() {
                             let f = |k: &str| q[k].as_f64().unwrap_or(f64::NAN);
                             all.push(LabelledPoint {
                                 label: format!("{} {}", p.id, q["kind"].as_str().unwrap_or("")),

@@ -186,24 +186,20 @@ fn static_motion() -> Motion {
 }
 
 impl Collider {
-    /// The world velocity of the collider's material at `x`, time t, and φ, ∇φ there.
-    pub fn probe(&self, x: DVec3, t: f64, h: f64) -> (f64, DVec3, DVec3) {
-        let (q, c, d, w, v) = self.motion.state(t);
+    /// Apply the collider to a grid node velocity (module doc). The normal (six more SDF
+    /// evaluations) is only computed for nodes inside the solid.
+    pub fn collide(&self, x: DVec3, t: f64, h: f64, v: DVec3) -> DVec3 {
+        let (q, c, d, w, vt) = self.motion.state(t);
         // World → collider frame: x0 = qᵀ (x − d − c) + c.
         let local = q.inverse() * (x - d - c) + c;
-        let phi = self.shape.sdf(local);
-        let n = q * self.shape.normal(local, h);
-        let vel = v + w.cross(x - d - c);
-        (phi, n, vel)
-    }
-
-    /// Apply the collider to a grid node velocity (module doc).
-    pub fn collide(&self, x: DVec3, t: f64, h: f64, v: DVec3) -> DVec3 {
-        let (phi, n, vc) = self.probe(x, t, h);
-        if phi > 0.0 || n == DVec3::ZERO {
+        if self.shape.sdf(local) > 0.0 {
             return v;
         }
-        friction_response(v, vc, n, self.friction)
+        let n = q * self.shape.normal(local, h);
+        if n == DVec3::ZERO {
+            return v;
+        }
+        friction_response(v, vt + w.cross(x - d - c), n, self.friction)
     }
 }
 

@@ -235,7 +235,15 @@ impl MpmScene {
     /// Build the grid, particles and colliders (module doc).
     pub fn setup(&self) -> Setup {
         let n = &self.numerics;
-        let g = DVec3::new(0.0, -n.gravity_ms2, 0.0);
+        let params = |dx_m: f64, cells: [usize; 3]| Params {
+            origin_m: DVec3::ZERO,
+            dx_m,
+            cells,
+            gravity_ms2: DVec3::new(0.0, -n.gravity_ms2, 0.0),
+            cfl: n.cfl,
+            wall_friction: 0.0,
+            damping_per_s: 0.0,
+        };
         let pad = 3.0;
         if let Some(c) = &self.column {
             let w0 = c.width_m;
@@ -261,15 +269,7 @@ impl MpmScene {
                 friction: c.floor_friction,
             };
             return Setup {
-                params: Params {
-                    origin_m: DVec3::ZERO,
-                    dx_m: dx,
-                    cells,
-                    gravity_ms2: g,
-                    cfl: n.cfl,
-                    wall_friction: 0.0,
-                    damping_per_s: 0.0,
-                },
+                params: params(dx, cells),
                 positions,
                 particle_volume_m3: spacing.powi(3),
                 colliders: vec![floor],
@@ -325,15 +325,7 @@ impl MpmScene {
                 |_| true,
             );
             return Setup {
-                params: Params {
-                    origin_m: DVec3::ZERO,
-                    dx_m: dx,
-                    cells,
-                    gravity_ms2: g,
-                    cfl: n.cfl,
-                    wall_friction: 0.0,
-                    damping_per_s: 0.0,
-                },
+                params: params(dx, cells),
                 positions,
                 particle_volume_m3: spacing.powi(3),
                 colliders: vec![container],
@@ -393,15 +385,7 @@ impl MpmScene {
             friction: d.wall_friction,
         };
         Setup {
-            params: Params {
-                origin_m: DVec3::ZERO,
-                dx_m: dx,
-                cells,
-                gravity_ms2: g,
-                cfl: n.cfl,
-                wall_friction: 0.0,
-                damping_per_s: 0.0,
-            },
+            params: params(dx, cells),
             positions,
             particle_volume_m3: spacing.powi(3),
             colliders: vec![drum],

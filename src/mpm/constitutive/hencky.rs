@@ -24,8 +24,8 @@ pub enum Elastic {
     Curves { bulk: Curve, shear: Curve },
 }
 
-fn invert(f: impl Fn(f64) -> f64, target: f64, slope_min: f64) -> f64 {
-    // f increasing with slope >= slope_min > 0: bracket then bisect.
+fn invert(f: impl Fn(f64) -> f64, target: f64) -> f64 {
+    // f increasing: bracket, then bisect.
     let mut lo = -1.0f64;
     let mut hi = 1.0f64;
     while f(lo) > target {
@@ -34,7 +34,6 @@ fn invert(f: impl Fn(f64) -> f64, target: f64, slope_min: f64) -> f64 {
     while f(hi) < target {
         hi *= 2.0;
     }
-    let _ = slope_min;
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
         if f(mid) < target {
@@ -129,9 +128,9 @@ impl Elastic {
         let (ev, nd) = match self {
             Self::Constant { bulk_pa, shear_pa } => (p / bulk_pa, ns / (2.0 * shear_pa)),
             Self::Curves { .. } => (
-                invert(|x| self.pressure(x), p, 0.0),
+                invert(|x| self.pressure(x), p),
                 if ns > 0.0 {
-                    invert(|x| self.deviatoric(x), ns, 0.0).max(0.0)
+                    invert(|x| self.deviatoric(x), ns).max(0.0)
                 } else {
                     0.0
                 },
