@@ -450,6 +450,46 @@ fn energy_ledger_closes_under_frictional_shear() {
 }
 
 #[test]
+fn lowering_the_friction_mid_run_recaps_every_spring_and_keeps_the_ledger() {
+    let mut w = dense_spheres(200, 0.5, 5);
+    w.set_velocity_gradient(simple_shear(2.0));
+    w.run((0.05 / 2.0 / w.dt) as u64).unwrap();
+    // |f_t| over the elastic normal force (the Coulomb cap is μ of it): before, sliding
+    // contacts sit at 0.5.
+    let worst = |w: &World| {
+        w.pairs()
+            .iter()
+            .flat_map(|p| &p.points)
+            .map(|p| {
+                let (f_el, ..) = w.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                p.tangential_n.length() / f_el.max(1e-300)
+            })
+            .fold(0.0f64, f64::max)
+    };
+    assert!(worst(&w) > 0.45, "no contact was sliding: {}", worst(&w));
+    let before = w.measure();
+    w.set_friction(0.1);
+    let after = w.measure();
+    assert!(
+        worst(&w) <= 0.1 + 1e-9,
+        "a spring above the new cap: {}",
+        worst(&w)
+    );
+    let released = after.ledger.dissipated_friction_j - before.ledger.dissipated_friction_j;
+    let stored = before.elastic_j - after.elastic_j;
+    assert!(
+        released > 0.0 && (released - stored).abs() < 1e-9 * before.elastic_j,
+        "released {released:e} J booked, stored energy fell by {stored:e} J"
+    );
+    // The run goes on at the new friction with the ledger closed.
+    w.run((0.02 / 2.0 / w.dt) as u64).unwrap();
+    let m = w.measure();
+    assert_eq!(w.model.friction, 0.1);
+    let rel = m.imbalance_j.abs() / m.ledger.work_j;
+    assert!(rel < 1e-3, "imbalance {rel:e} of the work");
+}
+
+#[test]
 fn free_rod_grains_tumble_conserving_momentum_and_energy() {
     for kind in [RodShape::Hexapod, RodShape::Dolos] {
         let g = GrainKind::from_grain(&Grain::rods(kind, 4e-3, 0.2, RHO, 40).unwrap());

@@ -154,14 +154,15 @@ impl ContactModel {
     }
 
     /// Re-cap a stored tangential force after a change of friction (the viewer's slider):
-    /// returns the energy released by the slip, J.
+    /// returns the energy released by the slip, J — all the spring energy above the new cap,
+    /// `(|f_t|² − cap²) / (2 k_t)`, since nothing moves while the cap drops.
     pub fn recap(&self, t: &Touch, ft: &mut DVec3) -> f64 {
         let (f_el, _, kt, _) = self.stiffness(t.overlap_m, t.radius_m);
         let cap = self.friction * f_el;
         let m = ft.length();
         if m > cap {
             *ft *= cap / m;
-            cap * (m - cap) / kt
+            (m * m - cap * cap) / (2.0 * kt)
         } else {
             0.0
         }
