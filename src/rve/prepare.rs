@@ -120,19 +120,50 @@ pub fn compact(
     c: &Compaction,
     mut on_step: impl FnMut(&World),
 ) -> Result<PrepReport, DemError> {
-    let mut servo =
-        MixedControl::isotropic(c.pressure_pa, c.max_rate_per_s, c.response_steps * world.dt);
-    let every = c.criteria.check_every_steps.max(1);
-    let mut steps = 0u64;
+    let mut compactor = Compactor::new(*c, world);
     loop {
-        if steps.is_multiple_of(every) {
+        if let Some(report) = compactor.step(world)? {
+            return Ok(report);
+        }
+        on_step(world);
+    }
+}
+
+/// The compaction of [`compact`] one step at a time, for callers that interleave it with
+/// other work (the live viewer).
+#[derive(Debug, Clone)]
+pub struct Compactor {
+    pub compaction: Compaction,
+    servo: MixedControl,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+impl Compactor {
+    pub fn new(c: Compaction, world: &World) -> Self {
+        let servo =
+            MixedControl::isotropic(c.pressure_pa, c.max_rate_per_s, c.response_steps * world.dt);
+        Self {
+            compaction: c,
+            servo,
+            steps: 0,
+        }
+    }
+
+    /// Check the criteria when due, then take one step. `Some(report)` when the packing is
+    /// quasi-static (no step taken; the cell is left at rest); an error when it is not after
+    /// `max_steps`.
+    pub fn step(&mut self, world: &mut World) -> Result<Option<PrepReport>, DemError> {
+        let c = &self.compaction;
+        let steps = self.steps;
+        if steps.is_multiple_of(c.criteria.check_every_steps.max(1)) {
             world.refresh_time_step();
-            servo.response_s = c.response_steps * world.dt;
+            self.servo.response_s = c.response_steps * world.dt;
             if steps > 0 {
                 let report = quasi_static_state(world, steps, c.criteria);
                 if report.settled(c.pressure_pa) {
                     world.set_velocity_gradient(DMat3::ZERO);
-                    return Ok(report);
+                    return Ok(Some(report));
                 }
                 if steps >= c.max_steps {
                     world.set_velocity_gradient(DMat3::ZERO);
@@ -152,11 +183,11 @@ pub fn compact(
                 }
             }
         }
-        let l = servo.velocity_gradient(world, world.dt);
+        let l = self.servo.velocity_gradient(world, world.dt);
         world.set_velocity_gradient(l);
         world.step()?;
-        steps += 1;
-        on_step(world);
+        self.steps += 1;
+        Ok(None)
     }
 }
 

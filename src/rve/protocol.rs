@@ -175,24 +175,31 @@ fn deviatoric(e: DMat3) -> DMat3 {
     e - DMat3::IDENTITY * t
 }
 
-impl Test {
-    /// The loading strain of the current state, from the start strain `e0`.
-    fn loading_strain(&self, strain: DMat3, e0: DMat3) -> f64 {
+impl LoadPath {
+    /// The loading strain (module doc table) of cell strain `strain` from the start `e0`.
+    pub fn loading_strain(&self, strain: DMat3, e0: DMat3) -> f64 {
         let e = strain - e0;
-        match self.path {
-            LoadPath::Isotropic { .. } => -(e.x_axis.x + e.y_axis.y + e.z_axis.z),
-            LoadPath::Triaxial { .. } | LoadPath::TrueTriaxial { .. } => e.z_axis.z.abs(),
-            LoadPath::SimpleShear => 2.0 * e.z_axis.x,
+        match self {
+            Self::Isotropic { .. } => -(e.x_axis.x + e.y_axis.y + e.z_axis.z),
+            Self::Triaxial { .. } | Self::TrueTriaxial { .. } => e.z_axis.z.abs(),
+            Self::SimpleShear => 2.0 * e.z_axis.x,
         }
     }
 
-    fn sample(&self, world: &World, e0: DMat3) -> Sample {
+    /// The current state of `world` as a sample of this path started at `e0`.
+    pub fn sample(&self, world: &World, e0: DMat3) -> Sample {
         let m = world.measure();
         Sample {
             strain: self.loading_strain(m.strain, e0),
             deviatoric_strain: crate::math::frobenius(deviatoric(m.strain - e0)),
             m,
         }
+    }
+}
+
+impl Test {
+    fn sample(&self, world: &World, e0: DMat3) -> Sample {
+        self.path.sample(world, e0)
     }
 
     /// Run the test on `world`, calling `on_sample` with every sample.
@@ -201,100 +208,29 @@ impl Test {
         world: &mut World,
         mut on_sample: impl FnMut(&World, &Sample),
     ) -> Result<TestRecord, DemError> {
-        let p0 = self.pressure_pa;
-        let rate = strain_rate_for(world, self.inertial_number, p0);
-        let e0 = world.cell.strain;
+        let mut loading = Loading::new(self, world);
+        let e0 = loading.e0;
         let s0 = crate::math::sym(world.stress());
-        let stress = Drive::Stress { target_pa: -p0 };
-        let none = Drive::Strain { rate_per_s: 0.0 };
-        let strain = |r| Drive::Strain { rate_per_s: r };
-        // Triaxial paths hold the shear stresses at zero (a flexible membrane), so the
-        // loading axes stay principal even when σ_zz dwarfs the lateral stress.
-        let free = Drive::Stress { target_pa: 0.0 };
-        let drives = match self.path {
-            LoadPath::Isotropic { .. } => [none; 6],
-            LoadPath::Triaxial { extension } => {
-                let axial = if extension { rate } else { -rate };
-                [stress, stress, strain(axial), free, free, free]
-            }
-            LoadPath::TrueTriaxial { lode_deg } => {
-                let axial = if b_value(lode_deg) <= 0.5 {
-                    -rate
-                } else {
-                    rate
-                };
-                [stress, stress, strain(axial), free, free, free]
-            }
-            LoadPath::SimpleShear => [none, none, stress, none, none, none],
-        };
-        // Lateral rates may need to exceed the loading one (dilatancy): cap at 20x. The servo
-        // answers within 200 steps.
-        let mut servo = MixedControl::new(drives, 20.0 * rate, 200.0 * world.dt);
-        servo.reference_pa = p0;
-        let b = match self.path {
-            LoadPath::TrueTriaxial { lode_deg } => b_value(lode_deg),
-            _ => 0.0,
-        };
-        let mut unloading = false;
         let mut record = TestRecord {
             samples: vec![self.sample(world, e0)],
             probes: Vec::new(),
-            strain_rate_per_s: rate,
+            strain_rate_per_s: loading.rate,
         };
         on_sample(world, &record.samples[0]);
         let mut next_probe = 0;
         let mut step = 0u64;
         loop {
-            let here = self.loading_strain(world.cell.strain, e0);
+            let here = loading.loading_strain(world);
             if let Some(&pre) = self.probes.pre_strains.get(next_probe)
                 && here >= pre
             {
                 next_probe += 1;
-                let probe = self.probe(world, rate, pre, e0, s0)?;
+                let probe = self.probe(world, loading.rate, pre, e0, s0)?;
                 record.probes.push(probe);
             }
-            let l = match self.path {
-                LoadPath::Isotropic {
-                    max_factor,
-                    min_factor,
-                } => {
-                    let p = -world.stress().diagonal().element_sum() / 3.0;
-                    if !unloading && p >= max_factor * p0 {
-                        unloading = true;
-                    }
-                    if unloading && p <= min_factor * p0 {
-                        break;
-                    }
-                    DMat3::IDENTITY * if unloading { rate } else { -rate }
-                }
-                LoadPath::TrueTriaxial { .. } => {
-                    let sz = -world.stress().z_axis.z;
-                    let floor = 0.02 * p0;
-                    let (sx, sy) = if b <= 0.5 {
-                        // z is the major axis: s1 = sz.
-                        let s3 = ((3.0 * p0 - (1.0 + b) * sz) / (2.0 - b)).max(floor);
-                        ((3.0 * p0 - sz - s3).max(floor), s3)
-                    } else {
-                        // z is the minor axis: s3 = sz.
-                        let d = 3.0 * (p0 - sz) / (1.0 + b);
-                        (sz + d, sz + b * d)
-                    };
-                    servo.drives[0] = Drive::Stress { target_pa: -sx };
-                    servo.drives[1] = Drive::Stress { target_pa: -sy };
-                    servo.velocity_gradient(world, world.dt)
-                }
-                LoadPath::SimpleShear => {
-                    let mut l = servo.velocity_gradient(world, world.dt);
-                    l.col_mut(2)[0] += rate;
-                    l
-                }
-                LoadPath::Triaxial { .. } => servo.velocity_gradient(world, world.dt),
-            };
-            if here >= self.max_strain {
+            if loading.step(world)? == Progress::Done {
                 break;
             }
-            world.set_velocity_gradient(l);
-            world.step()?;
             step += 1;
             if step.is_multiple_of(self.sample_steps) {
                 let s = self.sample(world, e0);
@@ -302,7 +238,6 @@ impl Test {
                 record.samples.push(s);
             }
         }
-        world.set_velocity_gradient(DMat3::ZERO);
         let last = self.sample(world, e0);
         on_sample(world, &last);
         record.samples.push(last);
@@ -356,6 +291,181 @@ impl Test {
             irreversible_fraction: (d2 / d1).abs(),
             amplitude: a,
         })
+    }
+}
+
+/// Whether a loading path goes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    Running,
+    /// The path reached its end (the loading strain, or the end of the isotropic unloading);
+    /// the cell is left at rest.
+    Done,
+}
+
+/// A loading path advanced one step at a time, for callers that interleave it with other
+/// work (the live viewer; [`Test::run`] is a loop over it). The confining pressure and the
+/// inertial number may change between steps.
+#[derive(Debug, Clone)]
+pub struct Loading {
+    pub path: LoadPath,
+    /// Confining pressure p0, Pa, compression positive.
+    pub pressure_pa: f64,
+    pub inertial_number: f64,
+    /// Loading strain rate, 1/s (from the inertial number at p0).
+    pub rate: f64,
+    pub max_strain: f64,
+    /// Cell strain at the start.
+    pub e0: DMat3,
+    servo: MixedControl,
+    b: f64,
+    unloading: bool,
+    done: bool,
+}
+
+impl Loading {
+    /// Start `test`'s path from the current state of `world`.
+    pub fn new(test: &Test, world: &World) -> Self {
+        let p0 = test.pressure_pa;
+        let rate = strain_rate_for(world, test.inertial_number, p0);
+        let mut loading = Self {
+            path: test.path,
+            pressure_pa: p0,
+            inertial_number: test.inertial_number,
+            rate,
+            max_strain: test.max_strain,
+            e0: world.cell.strain,
+            servo: MixedControl::new(
+                [Drive::Strain { rate_per_s: 0.0 }; 6],
+                20.0 * rate,
+                200.0 * world.dt,
+            ),
+            b: match test.path {
+                LoadPath::TrueTriaxial { lode_deg } => b_value(lode_deg),
+                _ => 0.0,
+            },
+            unloading: false,
+            done: false,
+        };
+        loading.configure(world);
+        loading
+    }
+
+    /// Servo drives for the path at the current pressure and rate.
+    fn configure(&mut self, world: &World) {
+        let (p0, rate) = (self.pressure_pa, self.rate);
+        let stress = Drive::Stress { target_pa: -p0 };
+        let none = Drive::Strain { rate_per_s: 0.0 };
+        let strain = |r| Drive::Strain { rate_per_s: r };
+        // Triaxial paths hold the shear stresses at zero (a flexible membrane), so the
+        // loading axes stay principal even when σ_zz dwarfs the lateral stress.
+        let free = Drive::Stress { target_pa: 0.0 };
+        self.servo.drives = match self.path {
+            LoadPath::Isotropic { .. } => [none; 6],
+            LoadPath::Triaxial { extension } => {
+                let axial = if extension { rate } else { -rate };
+                [stress, stress, strain(axial), free, free, free]
+            }
+            LoadPath::TrueTriaxial { .. } => {
+                let axial = if self.b <= 0.5 { -rate } else { rate };
+                [stress, stress, strain(axial), free, free, free]
+            }
+            LoadPath::SimpleShear => [none, none, stress, none, none, none],
+        };
+        // Lateral rates may need to exceed the loading one (dilatancy): cap at 20x. The servo
+        // answers within 200 steps.
+        self.servo.max_rate_per_s = 20.0 * rate;
+        self.servo.response_s = 200.0 * world.dt;
+        self.servo.reference_pa = p0;
+    }
+
+    /// Change the confining pressure (and with it the strain rate of the same inertial
+    /// number) from the next step on.
+    pub fn set_pressure(&mut self, world: &World, pressure_pa: f64) {
+        self.pressure_pa = pressure_pa;
+        self.rate = strain_rate_for(world, self.inertial_number, pressure_pa);
+        self.configure(world);
+    }
+
+    /// Change the target inertial number (the strain rate) from the next step on.
+    pub fn set_inertial_number(&mut self, world: &World, inertial_number: f64) {
+        self.inertial_number = inertial_number;
+        self.rate = strain_rate_for(world, inertial_number, self.pressure_pa);
+        self.configure(world);
+    }
+
+    /// The path's loading strain of the current state (module doc table).
+    pub fn loading_strain(&self, world: &World) -> f64 {
+        self.path.loading_strain(world.cell.strain, self.e0)
+    }
+
+    /// The current state as a sample of this path.
+    pub fn sample(&self, world: &World) -> Sample {
+        self.path.sample(world, self.e0)
+    }
+
+    /// Advance one step of the path, or stop it (leaving the cell at rest) at its end.
+    pub fn step(&mut self, world: &mut World) -> Result<Progress, DemError> {
+        if self.done {
+            return Ok(Progress::Done);
+        }
+        let p0 = self.pressure_pa;
+        let here = self.loading_strain(world);
+        let l = match self.path {
+            LoadPath::Isotropic {
+                max_factor,
+                min_factor,
+            } => {
+                let p = -world.stress().diagonal().element_sum() / 3.0;
+                if !self.unloading && p >= max_factor * p0 {
+                    self.unloading = true;
+                }
+                if self.unloading && p <= min_factor * p0 {
+                    return Ok(self.finish(world));
+                }
+                DMat3::IDENTITY
+                    * if self.unloading {
+                        self.rate
+                    } else {
+                        -self.rate
+                    }
+            }
+            LoadPath::TrueTriaxial { .. } => {
+                let sz = -world.stress().z_axis.z;
+                let floor = 0.02 * p0;
+                let b = self.b;
+                let (sx, sy) = if b <= 0.5 {
+                    // z is the major axis: s1 = sz.
+                    let s3 = ((3.0 * p0 - (1.0 + b) * sz) / (2.0 - b)).max(floor);
+                    ((3.0 * p0 - sz - s3).max(floor), s3)
+                } else {
+                    // z is the minor axis: s3 = sz.
+                    let d = 3.0 * (p0 - sz) / (1.0 + b);
+                    (sz + d, sz + b * d)
+                };
+                self.servo.drives[0] = Drive::Stress { target_pa: -sx };
+                self.servo.drives[1] = Drive::Stress { target_pa: -sy };
+                self.servo.velocity_gradient(world, world.dt)
+            }
+            LoadPath::SimpleShear => {
+                let mut l = self.servo.velocity_gradient(world, world.dt);
+                l.col_mut(2)[0] += self.rate;
+                l
+            }
+            LoadPath::Triaxial { .. } => self.servo.velocity_gradient(world, world.dt),
+        };
+        if here >= self.max_strain {
+            return Ok(self.finish(world));
+        }
+        world.set_velocity_gradient(l);
+        world.step()?;
+        Ok(Progress::Running)
+    }
+
+    fn finish(&mut self, world: &mut World) -> Progress {
+        self.done = true;
+        world.set_velocity_gradient(DMat3::ZERO);
+        Progress::Done
     }
 }
 

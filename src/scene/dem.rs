@@ -440,64 +440,126 @@ pub fn prepare_packing(
     file: Option<&Path>,
     on_step: impl FnMut(&crate::dem::World),
 ) -> anyhow::Result<Prepared> {
-    use crate::rve::prepare::{Compaction, PackingFile, QuasiStatic, compact};
     use anyhow::Context;
-    let built = grain.build(base)?;
-    let kind = crate::dem::GrainKind::from_grain(&built);
-    let p = packing;
-    let model = contact
-        .model(kind.equivalent_radius_m)
-        .map_err(anyhow::Error::msg)?;
-    let integ = integrator.integrator();
-    let provenance = packing_provenance(grain, packing, contact, integrator);
+    let plan = PackingPlan::new(grain, packing, contact, integrator, base)?;
     if let Some(path) = file.filter(|f| f.exists()) {
+        return plan.load(path);
+    }
+    let (mut world, compaction) = plan.start()?;
+    let report = crate::rve::prepare::compact(&mut world, &compaction, on_step)
+        .context("compacting the packing")?;
+    plan.finish(&world, report, file)
+}
+
+/// The steps of [`prepare_packing`] apart, for callers that run the compaction themselves
+/// (the live viewer steps it between frames).
+pub struct PackingPlan {
+    kind: crate::dem::GrainKind,
+    model: ContactModel,
+    integrator: Integrator,
+    packing: PackingSpec,
+    /// [`packing_provenance`] of the settings.
+    pub provenance: serde_json::Value,
+}
+
+impl PackingPlan {
+    /// Build the grain and the contact model of the settings.
+    pub fn new(
+        grain: &GrainSpec,
+        packing: &PackingSpec,
+        contact: &ContactSpec,
+        integrator: &IntegratorSpec,
+        base: &Path,
+    ) -> anyhow::Result<Self> {
+        let built = grain.build(base)?;
+        let kind = crate::dem::GrainKind::from_grain(&built);
+        let model = contact
+            .model(kind.equivalent_radius_m)
+            .map_err(anyhow::Error::msg)?;
+        Ok(Self {
+            kind,
+            model,
+            integrator: integrator.integrator(),
+            packing: packing.clone(),
+            provenance: packing_provenance(grain, packing, contact, integrator),
+        })
+    }
+
+    /// The friction the prepared world gets (not part of the provenance: a packing is reused
+    /// at any test friction).
+    pub fn set_friction(&mut self, mu: f64) {
+        self.model.friction = mu.max(0.0);
+    }
+
+    /// Load a packing saved with the same settings (the provenance is checked).
+    pub fn load(&self, path: &Path) -> anyhow::Result<Prepared> {
+        use crate::rve::prepare::PackingFile;
         let saved = PackingFile::load(path)?;
-        saved.check_provenance(path, &provenance)?;
-        let world = saved.world(vec![kind], model, integ)?;
-        return Ok(Prepared {
+        saved.check_provenance(path, &self.provenance)?;
+        let world = saved.world(vec![self.kind.clone()], self.model, self.integrator)?;
+        Ok(Prepared {
             world,
             report: saved.report,
             loaded: true,
-        });
+        })
     }
-    let (cell, bodies) =
-        crate::dem::pack::random_loose(&kind, p.grains, p.initial_solid_fraction, p.seed)?;
-    let mut compaction_model = model;
-    compaction_model.friction = p.compaction_friction;
-    let compaction_integ = crate::dem::Integrator {
-        local_damping: p.compaction_local_damping,
-        ..integ
-    };
-    let mut world = crate::dem::World::new(
-        cell,
-        vec![kind.clone()],
-        bodies,
-        compaction_model,
-        compaction_integ,
-    )?;
-    let c = Compaction {
-        pressure_pa: p.pressure_pa,
-        max_rate_per_s: p.max_compaction_rate_per_s,
-        response_steps: 200.0,
-        criteria: QuasiStatic {
-            axis_tolerance: p.axis_tolerance,
-            max_unbalanced: p.max_unbalanced,
-            max_kinetic_over_elastic: p.max_kinetic_over_elastic,
-            check_every_steps: 200,
-        },
-        max_steps: p.max_compaction_steps,
-    };
-    let report = compact(&mut world, &c, on_step).context("compacting the packing")?;
-    let saved = PackingFile::capture(&world, provenance, report);
-    if let Some(path) = file {
-        saved
-            .save(path)
-            .with_context(|| format!("writing the packing {}", path.display()))?;
+
+    /// The random insertion, set up for compaction (its friction and damping), and how to
+    /// compact it.
+    pub fn start(&self) -> anyhow::Result<(crate::dem::World, crate::rve::prepare::Compaction)> {
+        use crate::rve::prepare::{Compaction, QuasiStatic};
+        let p = &self.packing;
+        let (cell, bodies) =
+            crate::dem::pack::random_loose(&self.kind, p.grains, p.initial_solid_fraction, p.seed)?;
+        let mut compaction_model = self.model;
+        compaction_model.friction = p.compaction_friction;
+        let compaction_integ = crate::dem::Integrator {
+            local_damping: p.compaction_local_damping,
+            ..self.integrator
+        };
+        let world = crate::dem::World::new(
+            cell,
+            vec![self.kind.clone()],
+            bodies,
+            compaction_model,
+            compaction_integ,
+        )?;
+        let c = Compaction {
+            pressure_pa: p.pressure_pa,
+            max_rate_per_s: p.max_compaction_rate_per_s,
+            response_steps: 200.0,
+            criteria: QuasiStatic {
+                axis_tolerance: p.axis_tolerance,
+                max_unbalanced: p.max_unbalanced,
+                max_kinetic_over_elastic: p.max_kinetic_over_elastic,
+                check_every_steps: 200,
+            },
+            max_steps: p.max_compaction_steps,
+        };
+        Ok((world, c))
     }
-    let world = saved.world(vec![kind], model, integ)?;
-    Ok(Prepared {
-        world,
-        report,
-        loaded: false,
-    })
+
+    /// The compacted world, saved to `file` if given and rebuilt from its saved form with the
+    /// scene's friction and integrator.
+    pub fn finish(
+        &self,
+        world: &crate::dem::World,
+        report: crate::rve::prepare::PrepReport,
+        file: Option<&Path>,
+    ) -> anyhow::Result<Prepared> {
+        use crate::rve::prepare::PackingFile;
+        use anyhow::Context;
+        let saved = PackingFile::capture(world, self.provenance.clone(), report);
+        if let Some(path) = file {
+            saved
+                .save(path)
+                .with_context(|| format!("writing the packing {}", path.display()))?;
+        }
+        let world = saved.world(vec![self.kind.clone()], self.model, self.integrator)?;
+        Ok(Prepared {
+            world,
+            report,
+            loaded: false,
+        })
+    }
 }

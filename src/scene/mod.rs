@@ -51,6 +51,15 @@ pub fn read_table(path: &Path, sets: &[String]) -> Result<(toml::Table, String),
         path: path.to_owned(),
         cause,
     })?;
+    parse_table(path, text, sets)
+}
+
+/// [`read_table`] of scene text already read (`path` names it in errors).
+pub fn parse_table(
+    path: &Path,
+    text: String,
+    sets: &[String],
+) -> Result<(toml::Table, String), SceneError> {
     let mut table: toml::Table =
         text.parse()
             .map_err(|e: toml::de::Error| SceneError::Invalid {
