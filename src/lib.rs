@@ -14,4 +14,6 @@ pub mod mpm;
 pub mod output;
 pub mod rve;
 pub mod scene;
+#[cfg(feature = "viewer")]
+pub mod viewer;
 pub mod viz;

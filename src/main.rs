@@ -36,6 +36,9 @@ enum Command {
     Fit(cli::fit::FitArgs),
     /// Run a material card in an MPM scene (column collapse, tilting slope, drum).
     Mpm(cli::mpm::MpmArgs),
+    /// The live viewer: watch an RVE test, move the friction, record to Rerun.
+    #[cfg(feature = "viewer")]
+    View(cli::view::ViewArgs),
     /// Throughput benchmarks (one JSON line).
     Bench(cli::bench::BenchArgs),
 }
@@ -51,6 +54,8 @@ fn main() -> ExitCode {
         Command::Sweep(a) => cli::sweep::run(a),
         Command::Fit(a) => cli::fit::run(a),
         Command::Mpm(a) => cli::mpm::run(a),
+        #[cfg(feature = "viewer")]
+        Command::View(a) => cli::view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,7 @@
 //! The RVE lab: preparation, the servo, loading paths, probes, dilatancy.
 
+mod common;
+
 use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{ContactModel, GrainKind, Integrator, Law, World};
 use sandhom::grain::Grain;
@@ -369,4 +371,48 @@ fn rve_command_reports_the_summary_keys_and_yield_points() {
     let peak = s["peak_friction_angle_deg"].as_f64().unwrap();
     assert!(peak > 10.0 && peak < 45.0, "peak friction angle {peak}");
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn an_rve_recording_passes_the_rerun_cli_and_holds_grains_cell_stress_and_scalars() {
+    let dir = std::env::temp_dir().join(format!("sandhom-rve-rrd-{}", std::process::id()));
+    let rrd = dir.join("rve.rrd");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_sandhom"))
+        .args(["rve", "--scene", "scenes/triaxial_spheres.toml"])
+        .args(["--set", "grains=200", "--set", "max_strain=0.02"])
+        .args(["--set", "test.rerun_interval_steps=500", "--out"])
+        .arg(dir.join("out"))
+        .arg("--rrd")
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |verb: &str| {
+        std::process::Command::new(common::rerun())
+            .args(["rrd", verb])
+            .arg(&rrd)
+            .output()
+            .unwrap()
+    };
+    let verify = run("verify");
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = run("print");
+    assert!(print.status.success());
+    let listing = String::from_utf8_lossy(&print.stdout);
+    for path in [
+        "rve/grains/sphere",
+        "rve/cell",
+        "rve/contacts",
+        "rve/stress",
+        "rve/scalars/p_pa",
+        "rve/scalars/q_over_p",
+        "rve/scalars/energy/work_j",
+        "rve/path/pq",
+    ] {
+        assert!(listing.contains(path), "{path} missing from:\n{listing}");
+    }
 }

@@ -8,6 +8,8 @@ pub mod mass;
 pub mod mpm;
 pub mod rve;
 pub mod sweep;
+#[cfg(feature = "viewer")]
+pub mod view;
 
 use sandhom::dem::DemError;
 use sandhom::fit::material::CardError;

@@ -6,7 +6,7 @@
 //! | `rve/cell` | LineStrips3D | the 12 edges of the periodic cell | per frame |
 //! | `rve/contacts` | LineStrips3D | centre-to-centre segments, radius ∝ contact force | per frame |
 //! | `rve/stress` | Ellipsoids3D | at the cell centre: principal axes, half-sizes ∝ compression-positive principal stress | per frame |
-//! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, energies (J) | per frame |
+//! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, `energy/*` (J: work, kinetic, elastic, dissipated in all and by friction, damping, local damping); the viewer adds strain (the path's loading strain) and friction | per frame |
 //! | `rve/path/pq` | LineStrips2D | the stress path in the meridian plane, (p, q) in kPa | per sample |
 //! | `rve/path/principal` | LineStrips3D | the stress path in compression-positive principal stress space (s1, s2, s3), kPa | per sample |
 //! | `rve/yield_points/pq`, `rve/yield_points/principal` | Points2D, Points3D | yield points (labelled peak, critical, dissipation), kPa | once found |
@@ -96,9 +96,19 @@ impl Recorder {
         })
     }
 
-    /// Spawn the `rerun` viewer (must be on PATH) and stream to it.
+    /// Spawn the Rerun viewer ([`rerun_executable`]) and stream to it.
     pub fn spawn() -> anyhow::Result<Self> {
-        let rec = RecordingStreamBuilder::new(APP_ID).spawn()?;
+        let exe = rerun_executable().ok_or_else(|| {
+            anyhow::anyhow!(
+                "no Rerun viewer found: put `rerun` on PATH, set SANDHOM_RERUN to its path, \
+                 or run scripts/setup.sh (it installs one under ~/.cache/sandhom/rerun-venv)"
+            )
+        })?;
+        let opts = re_sdk::SpawnOptions {
+            executable_path: Some(exe.to_string_lossy().into_owned()),
+            ..Default::default()
+        };
+        let rec = RecordingStreamBuilder::new(APP_ID).spawn_opts(&opts)?;
         Ok(Self {
             rec,
             meshes_logged: false,
@@ -160,10 +170,23 @@ impl Recorder {
             ("energy/kinetic_j", m.kinetic_j),
             ("energy/elastic_j", m.elastic_j),
             ("energy/dissipated_j", m.ledger.dissipated_j()),
+            (
+                "energy/dissipated_friction_j",
+                m.ledger.dissipated_friction_j,
+            ),
+            ("energy/dissipated_damping_j", m.ledger.dissipated_damping_j),
+            ("energy/dissipated_local_j", m.ledger.dissipated_local_j),
         ];
         for (name, v) in scalars {
             rec.log(format!("{}/{name}", paths::SCALARS), &Scalars::new([v]))?;
         }
+        Ok(())
+    }
+
+    /// One more value of the scalar `rve/scalars/<name>` at the current time.
+    pub fn log_scalar(&self, name: &str, value: f64) -> anyhow::Result<()> {
+        self.rec
+            .log(format!("{}/{name}", paths::SCALARS), &Scalars::new([value]))?;
         Ok(())
     }
 
@@ -279,6 +302,28 @@ impl Recorder {
         self.rec.flush_blocking()?;
         Ok(())
     }
+}
+
+/// The Rerun viewer to spawn: `$SANDHOM_RERUN`, else `rerun` on PATH, else the one
+/// scripts/setup.sh installs (`$SANDHOM_RERUN_VENV`, default ~/.cache/sandhom/rerun-venv).
+pub fn rerun_executable() -> Option<std::path::PathBuf> {
+    use std::path::PathBuf;
+    if let Some(p) = std::env::var_os("SANDHOM_RERUN") {
+        return Some(PathBuf::from(p));
+    }
+    let on_path = std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join("rerun"))
+            .find(|p| p.is_file())
+    });
+    on_path.or_else(|| {
+        let venv = std::env::var_os("SANDHOM_RERUN_VENV")
+            .map(PathBuf::from)
+            .or_else(|| {
+                std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/sandhom/rerun-venv"))
+            })?;
+        Some(venv.join("bin/rerun")).filter(|p| p.is_file())
+    })
 }
 
 /// The 12 edges of the cell spanned by the columns of `h`, from the origin.
