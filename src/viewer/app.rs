@@ -75,6 +75,8 @@ pub struct ViewerApp {
     generation: u64,
     /// The controls that apply on reset.
     staged: Settings,
+    /// The scene's own grain (offered beside the built-in ones when it is a mesh).
+    scene_shape: String,
     /// Live controls (sent as they move).
     friction: f64,
     pressure_kpa: f64,
@@ -104,6 +106,7 @@ impl ViewerApp {
             friction: staged.friction,
             pressure_kpa: staged.pressure_pa / 1e3,
             inertial_number: staged.inertial_number,
+            scene_shape: staged.shape.clone(),
             staged,
             record_path: "out/view/session.rrd".into(),
             camera: Camera::default(),
@@ -247,7 +250,11 @@ impl ViewerApp {
         ui.separator();
         ui.label(RichText::new("Packing (on reset)").strong());
         let s = &mut self.staged;
-        combo(ui, "grain shape", &mut s.shape, &SHAPES);
+        let mut shapes: Vec<&str> = SHAPES.to_vec();
+        if !shapes.contains(&self.scene_shape.as_str()) {
+            shapes.push(&self.scene_shape);
+        }
+        combo(ui, "grain shape", &mut s.shape, &shapes);
         ui.add(
             egui::DragValue::new(&mut s.grains)
                 .range(10..=20_000)

@@ -749,6 +749,17 @@ impl Sim {
             }),
             _ => None,
         };
+        if let Some(e) = self.estimate {
+            let recorders = self.recorder.iter_mut().map(|(_, r)| r);
+            for rec in recorders.chain(self.streamer.iter_mut()) {
+                let logged = rec
+                    .log_scalar("estimate/peak_phi_deg", e.peak_phi_deg)
+                    .and_then(|_| rec.log_scalar("estimate/critical_phi_deg", e.critical_phi_deg));
+                if let Err(err) = logged {
+                    self.message = Some(format!("Rerun: {err:#}"));
+                }
+            }
+        }
     }
 
     fn start_recording(&mut self, path: PathBuf) {

@@ -6,7 +6,7 @@
 //! | `rve/cell` | LineStrips3D | the 12 edges of the periodic cell | per frame |
 //! | `rve/contacts` | LineStrips3D | centre-to-centre segments, radius ∝ contact force | per frame |
 //! | `rve/stress` | Ellipsoids3D | at the cell centre: principal axes, half-sizes ∝ compression-positive principal stress | per frame |
-//! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, `energy/*` (J: work, kinetic, elastic, dissipated in all and by friction, damping, local damping); the viewer adds strain (the path's loading strain) and friction | per frame |
+//! | `rve/scalars/<name>` | Scalars | p_pa, q_pa, q_over_p, solid_fraction, coordination, `energy/*` (J: work, kinetic, elastic, dissipated in all and by friction, damping, local damping); the viewer adds strain (the path's loading strain), friction and `estimate/peak_phi_deg`, `estimate/critical_phi_deg` (its running peak and critical-state estimate) | per frame |
 //! | `rve/path/pq` | LineStrips2D | the stress path in the meridian plane, (p, q) in kPa | per sample |
 //! | `rve/path/principal` | LineStrips3D | the stress path in compression-positive principal stress space (s1, s2, s3), kPa | per sample |
 //! | `rve/yield_points/pq`, `rve/yield_points/principal` | Points2D, Points3D | yield points (labelled peak, critical, dissipation), kPa | once found |
