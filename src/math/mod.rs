@@ -27,11 +27,23 @@ pub fn frobenius(m: DMat3) -> f64 {
 /// Values are sorted in ascending order; column `k` of `Q` is the unit eigenvector of
 /// `values[k]`, and `Q` is a proper rotation (det +1). Only the upper triangle of `m` is read.
 pub fn sym_eigen(m: DMat3) -> ([f64; 3], DMat3) {
+    sym_eigen_from(m, DMat3::IDENTITY)
+}
+
+/// [`sym_eigen`] started from the orthonormal basis `start` (columns): the Jacobi sweeps
+/// run on `startᵀ m start`, so a basis close to the eigenvectors (last step's, in a
+/// time-stepping loop) leaves only a sweep or two to do.
+pub fn sym_eigen_from(m: DMat3, start: DMat3) -> ([f64; 3], DMat3) {
+    let s = if start == DMat3::IDENTITY {
+        m
+    } else {
+        start.transpose() * m * start
+    };
     let mut a = [[0.0f64; 3]; 3];
     for (i, row) in a.iter_mut().enumerate() {
         for (j, v) in row.iter_mut().enumerate() {
             let (r, c) = if i <= j { (i, j) } else { (j, i) };
-            *v = m.col(c)[r];
+            *v = s.col(c)[r];
         }
     }
     let mut q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
@@ -73,7 +85,7 @@ pub fn sym_eigen(m: DMat3) -> ([f64; 3], DMat3) {
     order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
     let values = order.map(|k| a[k][k]);
     let col = |k: usize| DVec3::new(q[0][k], q[1][k], q[2][k]);
-    let mut vectors = DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
+    let mut vectors = start * DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
     if vectors.determinant() < 0.0 {
         vectors.z_axis = -vectors.z_axis;
     }
@@ -93,6 +105,24 @@ pub fn rows(m: DMat3) -> [[f64; 3]; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_warm_started_eigen_solve_finds_the_same_decomposition() {
+        let m = DMat3::from_cols(
+            DVec3::new(1.0 - 1e-4, 3e-6, -2e-6),
+            DVec3::new(3e-6, 1.0 - 2e-4, 5e-6),
+            DVec3::new(-2e-6, 5e-6, 1.0 - 1.5e-4),
+        );
+        let (w0, _) = sym_eigen(m);
+        let start = DMat3::from_quat(glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.3, -1.1, 2.0));
+        let (w, q) = sym_eigen_from(m, start);
+        for k in 0..3 {
+            assert!((w[k] - w0[k]).abs() < 1e-15, "{w:?} vs {w0:?}");
+            let v = q.col(k);
+            assert!((m * v - v * w[k]).length() < 1e-15, "column {k}");
+        }
+        assert!((q.determinant() - 1.0).abs() < 1e-14);
+    }
 
     #[test]
     fn eigen_reconstructs_a_symmetric_matrix() {

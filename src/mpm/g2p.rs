@@ -15,7 +15,6 @@ use rayon::prelude::*;
 
 use super::constitutive;
 use super::{Solver, weights};
-use crate::math::outer;
 
 pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
     let p = s.params;
@@ -27,49 +26,64 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
     let material = &s.material;
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
-    let (dissipated, constitutive_ns) = parts
+    // Transfers: velocity, affine field, position, trial F_E.
+    parts
         .x
         .par_iter_mut()
         .zip(parts.v.par_iter_mut())
         .zip(parts.c.par_iter_mut())
         .zip(parts.fe.par_iter_mut())
-        .zip(parts.tau.par_iter_mut())
-        .zip(parts.plastic.par_iter_mut())
         .with_min_len(256)
-        .map(|(((((x, v), c), fe), tau), plastic)| {
+        .for_each(|(((x, v), c), fe)| {
             let r = (*x - p.origin_m) * inv_dx;
             let (bx, wx, fx) = weights(r.x);
             let (by, wy, fy) = weights(r.y);
             let (bz, wz, fz) = weights(r.z);
+            // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
+            // Σ w v (i − f) column by column, each offset taken once per axis.
             let mut nv = DVec3::ZERO;
-            let mut nc = DMat3::ZERO;
+            let mut cols = [DVec3::ZERO; 3];
             for (k, wzk) in wz.iter().enumerate() {
+                let dz = k as f64 - fz;
                 for (j, wyj) in wy.iter().enumerate() {
+                    let dy = j as f64 - fy;
+                    let row = nx * ((by as usize + j) + ny * (bz as usize + k)) + bx as usize;
+                    let wyz = wyj * wzk;
+                    let mut sum_v = DVec3::ZERO;
+                    let mut sum_vx = DVec3::ZERO;
                     for (i, wxi) in wx.iter().enumerate() {
-                        let w = wxi * wyj * wzk;
-                        let node =
-                            (bx as usize + i) + nx * ((by as usize + j) + ny * (bz as usize + k));
-                        let gv = grid_v[node];
-                        let dpos = DVec3::new(i as f64 - fx, j as f64 - fy, k as f64 - fz) * p.dx_m;
-                        nv += gv * w;
-                        nc += outer(gv, dpos) * (4.0 * inv_dx * inv_dx * w);
+                        let gv = grid_v[row + i] * wxi;
+                        sum_v += gv;
+                        sum_vx += gv * (i as f64 - fx);
                     }
+                    nv += sum_v * wyz;
+                    cols[0] += sum_vx * wyz;
+                    cols[1] += sum_v * (wyz * dy);
+                    cols[2] += sum_v * (wyz * dz);
                 }
             }
+            let nc = DMat3::from_cols(cols[0], cols[1], cols[2]) * (4.0 * inv_dx);
             *v = nv;
             *c = nc;
             *x += nv * dt;
-            let t0 = Instant::now();
-            let u = constitutive::update(material, (DMat3::IDENTITY + nc * dt) * *fe);
-            let spent = t0.elapsed().as_nanos() as u64;
+            *fe = (DMat3::IDENTITY + nc * dt) * *fe;
+        });
+    // The constitutive update, timed as its own pass.
+    let t0 = Instant::now();
+    let dissipated = parts
+        .fe
+        .par_iter_mut()
+        .zip(parts.tau.par_iter_mut())
+        .zip(parts.plastic.par_iter_mut())
+        .zip(parts.basis.par_iter_mut())
+        .with_min_len(256)
+        .map(|(((fe, tau), plastic), basis)| {
+            let u = constitutive::update_from(material, *fe, basis);
             *fe = u.fe;
             *tau = u.tau;
             *plastic += u.plastic_strain;
-            (u.dissipation_jm3 * vol, spent)
+            u.dissipation_jm3 * vol
         })
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    (
-        dissipated,
-        constitutive_ns as f64 * 1e-9 / rayon::current_num_threads() as f64,
-    )
+        .sum();
+    (dissipated, t0.elapsed().as_secs_f64())
 }

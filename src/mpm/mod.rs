@@ -84,6 +84,8 @@ pub struct Particles {
     pub tau: Vec<DMat3>,
     /// Cumulated plastic Hencky strain.
     pub plastic: Vec<f64>,
+    /// Right singular vectors of F_E at the last update: where the next SVD starts.
+    pub basis: Vec<DMat3>,
     /// Reference volume and mass of one particle, m3 and kg.
     pub volume_m3: f64,
     pub mass_kg: f64,
@@ -106,6 +108,7 @@ impl Particles {
             fe: vec![DMat3::IDENTITY; n],
             tau: vec![DMat3::ZERO; n],
             plastic: vec![0.0; n],
+            basis: vec![DMat3::IDENTITY; n],
             volume_m3,
             mass_kg: volume_m3 * density_kgm3,
         }
@@ -123,7 +126,7 @@ pub struct Timers {
     pub p2g_s: f64,
     pub grid_s: f64,
     pub g2p_s: f64,
-    /// The part of g2p spent in SVD and return mapping.
+    /// The part of g2p spent in SVD and return mapping (its own pass over the particles).
     pub constitutive_s: f64,
 }
 

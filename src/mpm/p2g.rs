@@ -100,21 +100,25 @@ pub fn particle_to_grid(s: &mut Solver) {
                 let (bx, wx, fx) = weights(r.x);
                 let (by, wy, fy) = weights(r.y);
                 let (bz, wz, fz) = weights(r.z);
-                let affine = parts.c[i] * m_p + parts.tau[i] * stress_k;
+                let affine = (parts.c[i] * m_p + parts.tau[i] * stress_k) * p.dx_m;
                 let mv = parts.v[i] * m_p;
+                // (m v)_p + affine (x_i − x_p) with x_i − x_p = dx (a − fx, b − fy, c − fz):
+                // each axis's term added once per stencil row.
                 for (c, wzc) in wz.iter().enumerate() {
+                    let along_z = mv + affine.z_axis * (c as f64 - fz);
                     for (b2, wyb) in wy.iter().enumerate() {
+                        let along_y = along_z + affine.y_axis * (b2 as f64 - fy);
+                        let wyz = wyb * wzc;
+                        let row = nx * ((by as usize + b2) + ny * (bz as usize + c)) + bx as usize;
                         for (a, wxa) in wx.iter().enumerate() {
-                            let w = wxa * wyb * wzc;
-                            let dpos =
-                                DVec3::new(a as f64 - fx, b2 as f64 - fy, c as f64 - fz) * p.dx_m;
-                            let node = (bx as usize + a)
-                                + nx * ((by as usize + b2) + ny * (bz as usize + c));
+                            let w = wxa * wyz;
+                            let node = row + a;
+                            let value = along_y + affine.x_axis * (a as f64 - fx);
                             // SAFETY: see `Shared`; node < nodes (particles stay 2 cells
                             // inside the grid, checked every step).
                             unsafe {
                                 *sh.mass.add(node) += w * m_p;
-                                *sh.momentum.add(node) += (mv + affine * dpos) * w;
+                                *sh.momentum.add(node) += value * w;
                             }
                         }
                     }

@@ -18,7 +18,7 @@ use glam::{DMat3, DVec3};
 
 use crate::fit::MaterialCard;
 use crate::fit::Surface;
-use crate::math::sym_eigen;
+use crate::math::sym_eigen_from;
 
 pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
@@ -69,7 +69,13 @@ pub struct Update {
 
 /// SVD of a 3x3 matrix with positive determinant: `f = U diag(σ) Vᵀ`, U and V rotations.
 pub fn svd(f: DMat3) -> (DMat3, DVec3, DMat3) {
-    let (w, v) = sym_eigen(f.transpose() * f);
+    svd_from(f, DMat3::IDENTITY)
+}
+
+/// [`svd`] with the eigen-solve of `fᵀf` started from the rotation `v_start` (the last V of
+/// this particle: one Jacobi sweep or two instead of three or four).
+pub fn svd_from(f: DMat3, v_start: DMat3) -> (DMat3, DVec3, DMat3) {
+    let (w, v) = sym_eigen_from(f.transpose() * f, v_start);
     let sigma = DVec3::new(
         w[0].max(0.0).sqrt(),
         w[1].max(0.0).sqrt(),
@@ -95,15 +101,31 @@ pub fn svd(f: DMat3) -> (DMat3, DVec3, DMat3) {
 
 /// One particle's update from its trial elastic deformation gradient.
 pub fn update(m: &Material, fe_trial: DMat3) -> Update {
-    let (u, sigma, v) = svd(fe_trial);
+    let mut basis = DMat3::IDENTITY;
+    update_from(m, fe_trial, &mut basis)
+}
+
+/// [`update`] with the SVD started from the particle's last right singular vectors `basis`,
+/// which it then updates (re-orthonormalised, so round-off does not build up over steps).
+pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
+    let (u, sigma, v) = svd_from(fe_trial, *basis);
+    let b0 = v.x_axis.normalize();
+    let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
+    *basis = DMat3::from_cols(b0, b1, b0.cross(b1));
     let eps = DVec3::new(
         sigma.x.max(1e-12).ln(),
         sigma.y.max(1e-12).ln(),
         sigma.z.max(1e-12).ln(),
     );
     let r = return_map(m, [eps.x, eps.y, eps.z]);
-    let e = DVec3::from_array(r.strain);
-    let fe = u * DMat3::from_diagonal(DVec3::new(e.x.exp(), e.y.exp(), e.z.exp())) * v.transpose();
+    // An elastic step keeps the trial F_E as it is (no rebuild from the SVD: cheaper, and no
+    // round-off added to F_E step after step).
+    let fe = if r.case == Case::Elastic {
+        fe_trial
+    } else {
+        let e = DVec3::from_array(r.strain);
+        u * DMat3::from_diagonal(DVec3::new(e.x.exp(), e.y.exp(), e.z.exp())) * v.transpose()
+    };
     let tau = u * DMat3::from_diagonal(DVec3::from_array(r.stress_pa)) * u.transpose();
     Update {
         fe,
