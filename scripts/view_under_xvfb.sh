@@ -2,7 +2,7 @@
 # Runs the live viewer in a real window on a virtual display (Xvfb, Mesa's llvmpipe OpenGL),
 # takes a screenshot after SHOT seconds and closes the window after SECONDS; the viewer prints
 # its frame rate when it closes. Installs what it needs with apt (Debian: xvfb,
-# libgl1-mesa-dri, mesa-utils, imagemagick). Not part of CI: for screenshots and the frame
+# libgl1-mesa-dri, mesa-utils, imagemagick, mesa-vulkan-drivers, libvulkan1). Not part of CI: for screenshots and the frame
 # rate of the 3D view on a machine without a desktop.
 #
 #   bash scripts/view_under_xvfb.sh [OUT_DIR] [SECONDS] [SHOT] [-- extra sandhom view args]
@@ -19,6 +19,10 @@ command -v Xvfb >/dev/null || need+=(xvfb)
 command -v import >/dev/null || need+=(imagemagick)
 command -v glxinfo >/dev/null || need+=(mesa-utils)
 dpkg -s libgl1-mesa-dri >/dev/null 2>&1 || need+=(libgl1-mesa-dri)
+# Vulkan on the CPU (lavapipe): the Rerun viewer that --rerun spawns needs it (llvmpipe's
+# OpenGL cannot render to R32Float).
+dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || need+=(mesa-vulkan-drivers)
+dpkg -s libvulkan1 >/dev/null 2>&1 || need+=(libvulkan1)
 if ((${#need[@]})); then
   echo "view_under_xvfb: installing ${need[*]}"
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null \

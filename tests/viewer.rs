@@ -38,6 +38,7 @@ fn options(dir: &Path) -> WorkerOptions {
         publish_every: Duration::from_millis(10),
         record_at_start: None,
         run_at_start: false,
+        rerun_at_start: false,
     }
 }
 

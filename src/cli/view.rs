@@ -28,6 +28,9 @@ pub struct ViewArgs {
     /// Press Run at once: the loading starts as soon as the packing is ready.
     #[arg(long)]
     run: bool,
+    /// Press "Open in Rerun" at once: spawn the Rerun viewer and stream the session to it.
+    #[arg(long)]
+    rerun: bool,
     /// Close the window after this many seconds (scripted screenshots, frame-rate runs).
     #[arg(long, value_name = "SECONDS")]
     exit_after: Option<f64>,
@@ -61,6 +64,7 @@ pub fn run(a: ViewArgs) -> Result<()> {
         publish_every: Duration::from_millis(30),
         record_at_start: a.rrd,
         run_at_start: a.run,
+        rerun_at_start: a.rerun,
     };
     let exit_after = match a.exit_after {
         Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),

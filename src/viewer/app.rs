@@ -376,9 +376,12 @@ impl ViewerApp {
             .legend(Legend::default())
             .show(ui, |p| {
                 p.line(Line::new("work", xy(pts, |q| (q.time_s, q.work_j))));
+                // Stored energy as its change from the start, so that work = stored change +
+                // the three dissipations can be read off the plot.
+                let e0 = pts.first().map_or(0.0, |q| q.kinetic_j + q.elastic_j);
                 p.line(Line::new(
-                    "stored (kinetic + elastic)",
-                    xy(pts, |q| (q.time_s, q.kinetic_j + q.elastic_j)),
+                    "stored change (kinetic + elastic)",
+                    xy(pts, |q| (q.time_s, q.kinetic_j + q.elastic_j - e0)),
                 ));
                 p.line(Line::new(
                     "friction",

@@ -71,12 +71,17 @@ impl eframe::App for Reporting {
             self.app.clock.add_cpu(cpu as f64);
         }
         eframe::App::ui(&mut self.app, ui, frame);
+    }
+
+    // The deadline is checked here: eframe calls `logic` even while the window is hidden
+    // (covered by another one), when it runs no `ui` pass.
+    fn logic(&mut self, ctx: &egui::Context, _frame: &mut eframe::Frame) {
         if let Some(d) = self.deadline {
             let now = std::time::Instant::now();
             if now >= d {
-                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
             } else {
-                ui.ctx().request_repaint_after(d - now);
+                ctx.request_repaint_after(d - now);
             }
         }
     }

@@ -298,6 +298,8 @@ pub struct WorkerOptions {
     pub record_at_start: Option<PathBuf>,
     /// Press Run at once (the loading starts when the packing is ready).
     pub run_at_start: bool,
+    /// Press "Open in Rerun" at once.
+    pub rerun_at_start: bool,
 }
 
 /// The handle the window holds: commands in, frames out. Dropping it stops the thread.
@@ -351,6 +353,9 @@ impl Worker {
                     sim.start_recording(path);
                 }
                 sim.running = sim.options.run_at_start;
+                if sim.options.rerun_at_start {
+                    sim.apply(Command::OpenRerun);
+                }
                 sim.run();
             })?;
         Ok(Self {
@@ -690,6 +695,8 @@ impl Sim {
     }
 
     fn fail(&mut self, e: anyhow::Error) {
+        // Also on the terminal: the window may be hidden.
+        eprintln!("sandhom view: the simulation stopped: {e:#}");
         self.message = Some(format!("{e:#}"));
         self.running = false;
         self.pending_steps = 0;
