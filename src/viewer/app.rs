@@ -186,7 +186,12 @@ impl ViewerApp {
         }
         ui.horizontal(|ui| {
             let running = f.running;
-            if ui.add_enabled(!running, egui::Button::new("Run")).clicked() {
+            let can_run = !running && !matches!(f.phase, Phase::Done | Phase::Failed(_));
+            if ui
+                .add_enabled(can_run, egui::Button::new("Run"))
+                .on_disabled_hover_text("the path has ended: Reset to run again")
+                .clicked()
+            {
                 self.worker.send(Command::Run);
             }
             if ui
