@@ -66,13 +66,38 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     std::fs::write(&scene, SCENE).unwrap();
 
     let whole = dir("whole");
-    let o = sweep(&scene, &whole).output().unwrap();
+    let rrd = whole.join("sweep.rrd");
+    let o = sweep(&scene, &whole)
+        .arg("--rrd")
+        .arg(&rrd)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(
         summaries(&whole),
         6,
         "two pressures x (two Lode angles + isotropic)"
     );
+    // The sweep's recording: valid for the real Rerun CLI, with the yield points.
+    let verify = Command::new(rerun())
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = Command::new(rerun())
+        .args(["rrd", "print"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let listing = String::from_utf8_lossy(&print.stdout);
+    for path in ["rve/yield_points/pq", "rve/yield_points/principal"] {
+        assert!(listing.contains(path), "{path} missing from:\n{listing}");
+    }
 
     // Kill the second run as soon as its first test is done.
     let resumed = dir("resumed");
