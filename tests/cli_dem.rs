@@ -2,7 +2,6 @@
 //! real Rerun CLI, and clear errors for bad scenes.
 
 mod common;
-use common::rerun;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -88,31 +87,16 @@ fn a_short_shear_run_writes_series_summary_and_a_valid_recording() {
     assert!(summary["final"]["solid_fraction"].as_f64().unwrap() > 0.6);
 
     // The real Rerun CLI accepts the file and sees the documented entity paths.
-    let verify = Command::new(rerun())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
+    common::assert_recording(
+        &rrd,
+        &[
+            "rve/grains/sphere",
+            "rve/cell",
+            "rve/contacts",
+            "rve/stress",
+            "rve/scalars/p_pa",
+        ],
     );
-    let print = Command::new(rerun())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for path in [
-        "rve/grains/sphere",
-        "rve/cell",
-        "rve/contacts",
-        "rve/stress",
-        "rve/scalars/p_pa",
-    ] {
-        assert!(listing.contains(path), "{path} missing from the recording");
-    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

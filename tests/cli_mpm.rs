@@ -1,7 +1,6 @@
 //! `sandhom mpm` as a user runs it: summary keys, .npy frames, a recording, bad inputs.
 
 mod common;
-use common::rerun;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -72,21 +71,10 @@ fn a_short_column_collapse_writes_summary_frames_and_a_recording() {
     let f = std::fs::read(out.join("frames/frame_00001_F.npy")).unwrap();
     let header = String::from_utf8_lossy(&f[10..128]).into_owned();
     assert!(header.contains(&format!("({n}, 3, 3, )")), "{header}");
-    let v = Command::new(rerun())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
-    let p = Command::new(rerun())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let listing = String::from_utf8_lossy(&p.stdout);
-    for path in ["mpm/particles", "mpm/colliders", "mpm/scalars/kinetic_j"] {
-        assert!(listing.contains(path), "{path} missing from the recording");
-    }
+    common::assert_recording(
+        &rrd,
+        &["mpm/particles", "mpm/colliders", "mpm/scalars/kinetic_j"],
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -2,7 +2,6 @@
 //! an uninterrupted one.
 
 mod common;
-use common::rerun;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -79,25 +78,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
         "two pressures x (two Lode angles + isotropic)"
     );
     // The sweep's recording: valid for the real Rerun CLI, with the yield points.
-    let verify = Command::new(rerun())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
-    );
-    let print = Command::new(rerun())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for path in ["rve/yield_points/pq", "rve/yield_points/principal"] {
-        assert!(listing.contains(path), "{path} missing from:\n{listing}");
-    }
+    common::assert_recording(&rrd, &["rve/yield_points/pq", "rve/yield_points/principal"]);
 
     // Kill the second run as soon as its first test is done.
     let resumed = dir("resumed");
@@ -214,30 +195,15 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
             path.display()
         );
     }
-    {
-        let rerun = rerun();
-        let v = Command::new(&rerun)
-            .args(["rrd", "verify"])
-            .arg(&rrd)
-            .output()
-            .unwrap();
-        assert!(v.status.success(), "{}", String::from_utf8_lossy(&v.stderr));
-        let o = Command::new(&rerun)
-            .args(["rrd", "print"])
-            .arg(&rrd)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let listing = String::from_utf8_lossy(&o.stdout);
-        for path in [
+    common::assert_recording(
+        &rrd,
+        &[
             "fit/yield_points",
             "fit/surfaces/mohr_coulomb",
             "fit/surfaces/nonlinear_mc",
             "fit/surfaces/drucker_prager",
-        ] {
-            assert!(listing.contains(path), "{path} missing from:\n{listing}");
-        }
-    }
+        ],
+    );
 
     // Faults in the inputs: exit 2 and a message naming them.
     let fit_err = |dir: &Path| {

@@ -387,32 +387,17 @@ fn an_rve_recording_passes_the_rerun_cli_and_holds_grains_cell_stress_and_scalar
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let run = |verb: &str| {
-        std::process::Command::new(common::rerun())
-            .args(["rrd", verb])
-            .arg(&rrd)
-            .output()
-            .unwrap()
-    };
-    let verify = run("verify");
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
+    common::assert_recording(
+        &rrd,
+        &[
+            "rve/grains/sphere",
+            "rve/cell",
+            "rve/contacts",
+            "rve/stress",
+            "rve/scalars/p_pa",
+            "rve/scalars/q_over_p",
+            "rve/scalars/energy/work_j",
+            "rve/path/pq",
+        ],
     );
-    let print = run("print");
-    assert!(print.status.success());
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for path in [
-        "rve/grains/sphere",
-        "rve/cell",
-        "rve/contacts",
-        "rve/stress",
-        "rve/scalars/p_pa",
-        "rve/scalars/q_over_p",
-        "rve/scalars/energy/work_j",
-        "rve/path/pq",
-    ] {
-        assert!(listing.contains(path), "{path} missing from:\n{listing}");
-    }
 }

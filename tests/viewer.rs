@@ -152,32 +152,17 @@ fn the_window_drives_the_simulation_records_and_reuses_the_packing() {
         Duration::from_secs(10),
         |a| a.frame().recording.is_none(),
     );
-    let verify = Process::new(common::rerun())
-        .args(["rrd", "verify"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        verify.status.success(),
-        "{}",
-        String::from_utf8_lossy(&verify.stderr)
+    common::assert_recording(
+        &rrd,
+        &[
+            "rve/grains/sphere",
+            "rve/cell",
+            "rve/stress",
+            "rve/scalars/q_over_p",
+            "rve/scalars/friction",
+            "rve/path/pq",
+        ],
     );
-    let print = Process::new(common::rerun())
-        .args(["rrd", "print"])
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    let listing = String::from_utf8_lossy(&print.stdout);
-    for path in [
-        "rve/grains/sphere",
-        "rve/cell",
-        "rve/stress",
-        "rve/scalars/q_over_p",
-        "rve/scalars/friction",
-        "rve/path/pq",
-    ] {
-        assert!(listing.contains(path), "{path} missing from:\n{listing}");
-    }
 
     // Reset with the same packing settings loads the saved packing: no compaction.
     click(&mut h, "Reset");

@@ -17,3 +17,34 @@ pub fn rerun() -> PathBuf {
     );
     exe
 }
+
+/// The real Rerun CLI accepts `rrd` (`rerun rrd verify`) and its listing (`rerun rrd print`)
+/// names every entity path of `paths`.
+#[allow(dead_code)] // not every test file checks a recording
+pub fn assert_recording(rrd: &std::path::Path, paths: &[&str]) {
+    let run = |verb: &str| {
+        std::process::Command::new(rerun())
+            .args(["rrd", verb])
+            .arg(rrd)
+            .output()
+            .expect("run the Rerun CLI")
+    };
+    let verify = run("verify");
+    assert!(
+        verify.status.success(),
+        "rerun rrd verify {}: {}",
+        rrd.display(),
+        String::from_utf8_lossy(&verify.stderr)
+    );
+    let print = run("print");
+    assert!(
+        print.status.success(),
+        "rerun rrd print {}: {}",
+        rrd.display(),
+        String::from_utf8_lossy(&print.stderr)
+    );
+    let listing = String::from_utf8_lossy(&print.stdout);
+    for path in paths {
+        assert!(listing.contains(path), "{path} missing from:\n{listing}");
+    }
+}
