@@ -198,10 +198,6 @@ impl LoadPath {
 }
 
 impl Test {
-    fn sample(&self, world: &World, e0: DMat3) -> Sample {
-        self.path.sample(world, e0)
-    }
-
     /// Run the test on `world`, calling `on_sample` with every sample.
     pub fn run(
         &self,
@@ -212,7 +208,7 @@ impl Test {
         let e0 = loading.e0;
         let s0 = crate::math::sym(world.stress());
         let mut record = TestRecord {
-            samples: vec![self.sample(world, e0)],
+            samples: vec![self.path.sample(world, e0)],
             probes: Vec::new(),
             strain_rate_per_s: loading.rate,
         };
@@ -233,12 +229,12 @@ impl Test {
             }
             step += 1;
             if step.is_multiple_of(self.sample_steps) {
-                let s = self.sample(world, e0);
+                let s = self.path.sample(world, e0);
                 on_sample(world, &s);
                 record.samples.push(s);
             }
         }
-        let last = self.sample(world, e0);
+        let last = self.path.sample(world, e0);
         on_sample(world, &last);
         record.samples.push(last);
         Ok(record)
@@ -257,7 +253,7 @@ impl Test {
         let r = rate * self.probes.rate_fraction;
         let steps = (a / (r * world.dt)).ceil().max(1.0) as u64;
         let r = a / (steps as f64 * world.dt);
-        let before = self.sample(world, e0);
+        let before = self.path.sample(world, e0);
         let sigma0 = before.m.stress_pa;
         let shear = |r: f64| {
             let mut l = DMat3::ZERO;

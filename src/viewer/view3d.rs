@@ -344,7 +344,7 @@ pub fn scene_shapes(
         for c in &frame.contacts {
             let t = c.force_n / fmax;
             shapes.push(Shape::line_segment(
-                [project(c.a_m), project(c.b_m)],
+                [project(c.xi_m), project(c.xj_m)],
                 Stroke::new(
                     (width * t as f32).max(0.5),
                     Color32::from_rgba_unmultiplied(230, 60, 40, 200),

@@ -28,7 +28,7 @@ use crate::rve::protocol::{Loading, PROTOCOLS, Progress, Sample};
 use crate::rve::yield_point::{friction_angle_deg, yield_points};
 use crate::scene::dem::PackingPlan;
 use crate::scene::rve::RveScene;
-use crate::viz::Recorder;
+use crate::viz::{Recorder, TouchingPair, touching_pairs};
 
 /// Built-in grain shapes the viewer offers.
 pub const SHAPES: [&str; 4] = ["sphere", "hexapod", "dolos", "dodecafang"];
@@ -144,14 +144,6 @@ pub struct GrainState {
     pub contacts: u16,
 }
 
-/// A contact as drawn: centre to centre (the image of j), with its force.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ContactLine {
-    pub a_m: DVec3,
-    pub b_m: DVec3,
-    pub force_n: f64,
-}
-
 /// The current estimate of peak and critical state from the samples so far.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimate {
@@ -182,7 +174,8 @@ pub struct Frame {
     pub running: bool,
     pub kinds: Arc<Vec<GrainKind>>,
     pub grains: Vec<GrainState>,
-    pub contacts: Vec<ContactLine>,
+    /// The touching pairs, centre to centre.
+    pub contacts: Vec<TouchingPair>,
     pub cell_h: DMat3,
     pub measurement: Option<Measurement>,
     /// The path's loading strain.
@@ -336,8 +329,8 @@ impl Worker {
             settings: settings.clone(),
             plan: None,
             packing: String::new(),
-            recorder: None,
-            streamer: None,
+            recorders: Recorders::default(),
+            kinds: None,
             message: None,
             samples: Vec::new(),
             estimate: None,
@@ -418,6 +411,52 @@ enum State {
     },
 }
 
+impl State {
+    fn world(&self) -> Option<&World> {
+        match self {
+            State::Empty => None,
+            State::Compacting { world, .. } | State::Loading { world, .. } => Some(world),
+        }
+    }
+}
+
+/// The session's Rerun sinks: a recording to a file and a spawned viewer, each optional.
+#[derive(Default)]
+struct Recorders {
+    file: Option<(PathBuf, Recorder)>,
+    viewer: Option<Recorder>,
+}
+
+impl Recorders {
+    /// Log to every sink; the last error, if any.
+    fn log(&mut self, mut log: impl FnMut(&mut Recorder) -> anyhow::Result<()>) -> Option<String> {
+        let sinks = self.file.iter_mut().map(|(_, r)| r);
+        let mut failed = None;
+        for rec in sinks.chain(self.viewer.iter_mut()) {
+            if let Err(e) = log(rec) {
+                failed = Some(format!("Rerun: {e:#}"));
+            }
+        }
+        failed
+    }
+
+    fn flush(&mut self) {
+        let _ = self.log(|rec| Ok(rec.stream().flush_blocking()?));
+    }
+
+    fn close(&mut self) {
+        for rec in self
+            .file
+            .take()
+            .map(|(_, r)| r)
+            .into_iter()
+            .chain(self.viewer.take())
+        {
+            let _ = rec.finish();
+        }
+    }
+}
+
 struct Sim {
     scene: RveScene,
     options: WorkerOptions,
@@ -431,8 +470,9 @@ struct Sim {
     settings: Settings,
     plan: Option<PackingPlan>,
     packing: String,
-    recorder: Option<(PathBuf, Recorder)>,
-    streamer: Option<Recorder>,
+    recorders: Recorders,
+    /// The grain kinds of this generation, shared by every frame.
+    kinds: Option<Arc<Vec<GrainKind>>>,
     message: Option<String>,
     samples: Vec<Sample>,
     estimate: Option<Estimate>,
@@ -469,7 +509,7 @@ impl Sim {
             };
             if let Some(c) = command {
                 if c == Command::Quit {
-                    self.close_recordings();
+                    self.recorders.close();
                     return;
                 }
                 self.apply(c);
@@ -500,7 +540,7 @@ impl Sim {
             Command::Pause => {
                 self.running = false;
                 self.pending_steps = 0;
-                self.flush_recordings();
+                self.recorders.flush();
             }
             Command::Step => {
                 self.running = false;
@@ -533,7 +573,7 @@ impl Sim {
             }
             Command::Record(path) => self.start_recording(path),
             Command::StopRecording => {
-                if let Some((path, rec)) = self.recorder.take() {
+                if let Some((path, rec)) = self.recorders.file.take() {
                     let _ = rec.finish();
                     self.message = Some(format!("recorded {}", path.display()));
                 }
@@ -541,7 +581,7 @@ impl Sim {
             Command::OpenRerun => match Recorder::spawn() {
                 Ok(mut rec) => {
                     self.log_all(&mut rec);
-                    self.streamer = Some(rec);
+                    self.recorders.viewer = Some(rec);
                 }
                 Err(e) => self.message = Some(format!("cannot open Rerun: {e:#}")),
             },
@@ -557,6 +597,7 @@ impl Sim {
         self.pending_steps = 0;
         self.running = false;
         self.state = State::Empty;
+        self.kinds = None;
         self.plan = None;
         self.message = None;
         self.shared.lock().expect("viewer state").series.clear();
@@ -678,7 +719,7 @@ impl Sim {
                         self.pending_steps = 0;
                         let s = loading.sample(world);
                         self.push_sample(s);
-                        self.flush_recordings();
+                        self.recorders.flush();
                     }
                     Err(e) => return self.fail(e.into()),
                 },
@@ -701,34 +742,21 @@ impl Sim {
         self.running = false;
         self.pending_steps = 0;
         self.state = State::Empty;
-        self.flush_recordings();
-    }
-
-    fn world(&self) -> Option<&World> {
-        match &self.state {
-            State::Empty => None,
-            State::Compacting { world, .. } | State::Loading { world, .. } => Some(world),
-        }
+        self.recorders.flush();
     }
 
     fn push_sample(&mut self, s: Sample) {
         let friction = self
+            .state
             .world()
             .map_or(self.settings.friction, |w| w.model.friction);
         let point = Point::new(&s, friction);
         self.shared.lock().expect("viewer state").series.push(point);
         // Recordings get every sample.
-        let world = match &self.state {
-            State::Empty => None,
-            State::Compacting { world, .. } | State::Loading { world, .. } => Some(world),
-        };
-        if let Some(world) = world {
-            let recorders = self.recorder.iter_mut().map(|(_, r)| r);
-            for rec in recorders.chain(self.streamer.iter_mut()) {
-                if let Err(e) = log_sample(rec, world, &s) {
-                    self.message = Some(format!("Rerun: {e:#}"));
-                }
-            }
+        if let Some(world) = self.state.world()
+            && let Some(e) = self.recorders.log(|rec| log_sample(rec, world, &s))
+        {
+            self.message = Some(e);
         }
         self.samples.push(s);
         if self.last_estimate.elapsed() > Duration::from_millis(500) {
@@ -756,28 +784,25 @@ impl Sim {
             }),
             _ => None,
         };
-        if let Some(e) = self.estimate {
-            let recorders = self.recorder.iter_mut().map(|(_, r)| r);
-            for rec in recorders.chain(self.streamer.iter_mut()) {
-                let logged = rec
-                    .log_scalar("estimate/peak_phi_deg", e.peak_phi_deg)
-                    .and_then(|_| rec.log_scalar("estimate/critical_phi_deg", e.critical_phi_deg));
-                if let Err(err) = logged {
-                    self.message = Some(format!("Rerun: {err:#}"));
-                }
-            }
+        if let Some(e) = self.estimate
+            && let Some(err) = self.recorders.log(|rec| {
+                rec.log_scalar("estimate/peak_phi_deg", e.peak_phi_deg)?;
+                rec.log_scalar("estimate/critical_phi_deg", e.critical_phi_deg)
+            })
+        {
+            self.message = Some(err);
         }
     }
 
     fn start_recording(&mut self, path: PathBuf) {
-        if let Some((_, old)) = self.recorder.take() {
+        if let Some((_, old)) = self.recorders.file.take() {
             let _ = old.finish();
         }
         match Recorder::to_file(&path) {
             Ok(mut rec) => {
                 self.log_all(&mut rec);
                 let _ = rec.stream().flush_blocking();
-                self.recorder = Some((path, rec));
+                self.recorders.file = Some((path, rec));
             }
             Err(e) => self.message = Some(format!("cannot record to {}: {e:#}", path.display())),
         }
@@ -785,7 +810,9 @@ impl Sim {
 
     /// Bring a new recording up to now: the samples so far and the current grains.
     fn log_all(&mut self, rec: &mut Recorder) {
-        let Some(world) = self.world() else { return };
+        let Some(world) = self.state.world() else {
+            return;
+        };
         let mut result = Ok(());
         for s in &self.samples {
             result = result.and(rec.log_stress_path(&s.m));
@@ -794,22 +821,6 @@ impl Sim {
         result = result.and(rec.log_rve(world, &m));
         if let Err(e) = result {
             self.message = Some(format!("Rerun: {e:#}"));
-        }
-    }
-
-    fn flush_recordings(&mut self) {
-        let recorders = self.recorder.iter_mut().map(|(_, r)| r);
-        for rec in recorders.chain(self.streamer.iter_mut()) {
-            let _ = rec.stream().flush_blocking();
-        }
-    }
-
-    fn close_recordings(&mut self) {
-        if let Some((_, rec)) = self.recorder.take() {
-            let _ = rec.finish();
-        }
-        if let Some(rec) = self.streamer.take() {
-            let _ = rec.finish();
         }
     }
 
@@ -827,11 +838,15 @@ impl Sim {
             settings: Some(self.settings.clone()),
             sample_steps: self.scene.test.sample_steps,
             estimate: self.estimate,
-            recording: self.recorder.as_ref().map(|(path, _)| RecordingStatus {
-                path: path.clone(),
-                bytes: std::fs::metadata(path).map_or(0, |m| m.len()),
-            }),
-            streaming: self.streamer.is_some(),
+            recording: self
+                .recorders
+                .file
+                .as_ref()
+                .map(|(path, _)| RecordingStatus {
+                    path: path.clone(),
+                    bytes: std::fs::metadata(path).map_or(0, |m| m.len()),
+                }),
+            streaming: self.recorders.viewer.is_some(),
             packing: self.packing.clone(),
             message: self.message.clone(),
             steps_per_s: self.rate.2,
@@ -853,15 +868,16 @@ impl Sim {
             frame.strain = loading.loading_strain(world);
             frame.friction = world.model.friction;
         }
-        if let Some(world) = self.world() {
+        if let Some(world) = self.state.world() {
+            // Kinds do not change within a generation: copied once, then shared.
+            frame.kinds = self
+                .kinds
+                .get_or_insert_with(|| Arc::new(world.kinds.clone()))
+                .clone();
             fill_world(&mut frame, world);
         }
         let previous = {
             let mut shared = self.shared.lock().expect("viewer state");
-            // Kinds do not change within a generation: share them.
-            if shared.frame.generation == frame.generation && !shared.frame.kinds.is_empty() {
-                frame.kinds = shared.frame.kinds.clone();
-            }
             std::mem::replace(&mut shared.frame, Arc::new(frame))
         };
         drop(previous);
@@ -871,23 +887,12 @@ impl Sim {
 
 /// The grains, contacts, cell and measurement of `world` into `frame`.
 fn fill_world(frame: &mut Frame, world: &World) {
-    if frame.kinds.is_empty() {
-        frame.kinds = Arc::new(world.kinds.clone());
-    }
     let mut contacts = vec![0u16; world.bodies.len()];
     frame.contacts.clear();
-    for p in world.pairs() {
-        if p.points.is_empty() {
-            continue;
-        }
-        contacts[p.key.i as usize] += 1;
-        contacts[p.key.j as usize] += 1;
-        let f: f64 = p.points.iter().map(|q| q.force_n.length()).sum();
-        frame.contacts.push(ContactLine {
-            a_m: world.bodies[p.key.i as usize].position_m,
-            b_m: world.bodies[p.key.j as usize].position_m + world.cell.shift(p.key.n.vec()),
-            force_n: f,
-        });
+    for c in touching_pairs(world) {
+        contacts[c.i] += 1;
+        contacts[c.j] += 1;
+        frame.contacts.push(c);
     }
     frame.grains = world
         .bodies

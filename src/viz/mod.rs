@@ -341,20 +341,43 @@ pub fn cell_edges(h: DMat3) -> Vec<Vec<[f32; 3]>> {
     edges
 }
 
+/// A touching pair as drawn: grains i and j, their centres (j's image through the pair's
+/// lattice vector) and the sum of the pair's contact-point force magnitudes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TouchingPair {
+    pub i: usize,
+    pub j: usize,
+    pub xi_m: DVec3,
+    pub xj_m: DVec3,
+    pub force_n: f64,
+}
+
+/// The pairs of `world` that touch now.
+pub fn touching_pairs(world: &World) -> impl Iterator<Item = TouchingPair> + '_ {
+    world
+        .pairs()
+        .iter()
+        .filter(|p| !p.points.is_empty())
+        .map(|p| {
+            let (i, j) = (p.key.i as usize, p.key.j as usize);
+            TouchingPair {
+                i,
+                j,
+                xi_m: world.bodies[i].position_m,
+                xj_m: world.bodies[j].position_m + world.cell.shift(p.key.n.vec()),
+                force_n: p.points.iter().map(|q| q.force_n.length()).sum(),
+            }
+        })
+}
+
 /// Centre-to-centre segments of touching pairs and radii scaled by force (thickest = 0.3 of
 /// the smallest grain radius).
 pub fn contact_segments(world: &World) -> (Vec<Vec<[f32; 3]>>, Vec<f32>) {
     let mut forces = Vec::new();
     let mut segments = Vec::new();
-    for p in world.pairs() {
-        if p.points.is_empty() {
-            continue;
-        }
-        let f: f64 = p.points.iter().map(|q| q.force_n.length()).sum();
-        let xi = world.bodies[p.key.i as usize].position_m;
-        let xj = world.bodies[p.key.j as usize].position_m + world.cell.shift(p.key.n.vec());
-        segments.push(vec![v3(xi), v3(xj)]);
-        forces.push(f);
+    for c in touching_pairs(world) {
+        segments.push(vec![v3(c.xi_m), v3(c.xj_m)]);
+        forces.push(c.force_n);
     }
     let fmax = forces.iter().fold(0.0f64, |m, f| m.max(*f)).max(1e-300);
     let r = world
