@@ -62,6 +62,10 @@ struct DemBench {
     steps: u64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Keep the compacted packing in this file: loaded when it was made with the same
+    /// settings, else compacted and saved there (compaction takes longer than the run).
+    #[arg(long)]
+    packing: Option<std::path::PathBuf>,
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
@@ -218,7 +222,16 @@ fn dem(b: DemBench) -> Result<()> {
         },
     };
     let prep = Instant::now();
-    let mut world = scene.prepare(std::path::Path::new("."), |_| {})?.world;
+    let mut world = sandhom::scene::dem::prepare_packing(
+        &scene.grain,
+        &scene.packing,
+        &scene.contact,
+        &scene.integrator,
+        std::path::Path::new("."),
+        b.packing.as_deref(),
+        |_| {},
+    )?
+    .world;
     let prepare_s = prep.elapsed().as_secs_f64();
     world.set_velocity_gradient(DMat3::from_diagonal(glam::DVec3::new(0.0, 0.0, -rate)));
     world.timers = Default::default();
@@ -241,6 +254,7 @@ fn dem(b: DemBench) -> Result<()> {
         "grain_steps_per_s": b.grains as f64 * b.steps as f64 / wall,
         "contacts_per_s": points as f64 / wall,
         "mean_contact_points": points as f64 / b.steps as f64,
+        "candidate_pairs": world.pairs().len(),
         "solid_fraction": m0.solid_fraction,
         "coordination": m0.coordination,
         "dt_s": world.dt,

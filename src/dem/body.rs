@@ -162,6 +162,31 @@ impl Body {
     }
 }
 
+/// The rotation by the rotation vector `theta` (axis times angle, rad) as a unit quaternion.
+/// Below 1e-3 rad (every step of a stable run) the half-angle cosine and sine are their Taylor
+/// series to the sixth order, exact to round-off (the first term left out is below 1e-30):
+/// no sine, cosine or square root per grain and step.
+#[inline]
+pub fn rotation_by(theta: DVec3) -> DQuat {
+    let t2 = theta.length_squared();
+    if t2 < 1e-6 {
+        // cos(θ/2) and sin(θ/2)/θ.
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 / 46_080.0));
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3_840.0 - t2 / 645_120.0));
+        DQuat::from_xyzw(theta.x * s, theta.y * s, theta.z * s, c)
+    } else {
+        let angle = t2.sqrt();
+        DQuat::from_axis_angle(theta / angle, angle)
+    }
+}
+
+/// `q` scaled back to unit length when it is off by round-off only: one Newton step of
+/// 1/sqrt(|q|²) from 1, exact to second order in the error (no square root, no division).
+#[inline]
+pub fn renormalized(q: DQuat) -> DQuat {
+    q * (1.5 - 0.5 * q.length_squared())
+}
+
 /// Exact rotation of a free rigid body over `dt` by the symmetric splitting of Dullweber,
 /// Leimkuhler and McLachlan (1997): rotations about the principal axes 1, 2 (half steps),
 /// 3 (full step), 2, 1. Each sub-rotation is an exact flow of part of the kinetic energy, so
@@ -172,9 +197,29 @@ pub fn rotate_free(orientation: DQuat, angular_momentum: DVec3, inertia: DVec3, 
     for (axis, h) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
         let e = [DVec3::X, DVec3::Y, DVec3::Z][axis];
         let angle = pi[axis] / inertia[axis] * dt * h;
-        let r = DQuat::from_axis_angle(e, angle);
-        q = (q * r).normalize();
+        let r = rotation_by(e * angle);
+        q = renormalized(q * r);
         pi = r.inverse() * pi;
     }
     q
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{DQuat, DVec3};
+
+    #[test]
+    fn small_and_large_rotations_match_the_axis_angle_form() {
+        let axis = DVec3::new(0.3, -0.8, 0.5).normalize();
+        for angle in [0.0, 1e-9, 2e-5, 9.9e-4, 1.2e-3, 0.7, 3.0] {
+            let q = super::rotation_by(axis * angle);
+            let r = DQuat::from_axis_angle(axis, angle);
+            assert!((q.length() - 1.0).abs() < 1e-15, "{angle}");
+            let d = (q - r).length();
+            // Round-off: a few units in the last place.
+            assert!(d < 1e-15, "{angle}: {d:e}");
+        }
+        let off = DQuat::from_xyzw(0.1, 0.2, 0.3, 0.9).normalize() * (1.0 + 3e-12);
+        assert!((super::renormalized(off).length() - 1.0).abs() < 1e-15);
+    }
 }

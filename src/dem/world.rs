@@ -30,11 +30,11 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use glam::{DMat3, DQuat, DVec3, I64Vec3};
+use glam::{DMat3, DVec3, I64Vec3};
 use rayon::prelude::*;
 use smallvec::SmallVec;
 
-use super::body::{Body, BodyShape, GrainKind, rotate_free};
+use super::body::{Body, BodyShape, GrainKind, renormalized, rotate_free, rotation_by};
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
 use super::contact::geometry::{Placed, touches};
@@ -162,6 +162,17 @@ pub struct World {
     /// into `adjacency`), each with whether the body is the pair's j: the parallel gather.
     adjacency_start: Vec<u32>,
     adjacency: Vec<(u32, bool)>,
+    kind_pairs: Vec<KindPair>,
+    /// Per grain kind: 1/m and 1/I, so the per-body loops multiply.
+    inverses: Vec<Inverse>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Inverse {
+    /// 1/kg.
+    mass: f64,
+    /// Inverse principal moments, 1/(kg m2).
+    inertia: DVec3,
 }
 
 /// A body's position and the absolute velocity field of its material, packed for the force
@@ -174,6 +185,42 @@ struct Motion {
     v: DVec3,
     /// Angular velocity, rad/s.
     w: DVec3,
+    /// The body's grain kind.
+    kind: u32,
+}
+
+/// What a pair's force law needs of its two grain kinds, computed once per world:
+/// `World::kind_pairs[k_i * kinds + k_j]`.
+#[derive(Debug, Clone, Copy)]
+struct KindPair {
+    /// Square root of the reduced mass m_i m_j / (m_i + m_j), kg^½.
+    sqrt_m_eff: f64,
+    /// Both kinds are spheres: their radii (m), for the one-point path.
+    spheres: Option<(f64, f64)>,
+    /// Hertz's effective radius R* of two such spheres, m.
+    sphere_r_star: f64,
+}
+
+impl KindPair {
+    fn table(kinds: &[GrainKind]) -> Vec<KindPair> {
+        let mut out = Vec::with_capacity(kinds.len() * kinds.len());
+        for ki in kinds {
+            for kj in kinds {
+                let spheres = match (&ki.shape, &kj.shape) {
+                    (BodyShape::Sphere { radius_m: a }, BodyShape::Sphere { radius_m: b }) => {
+                        Some((*a, *b))
+                    }
+                    _ => None,
+                };
+                out.push(KindPair {
+                    sqrt_m_eff: (ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg)).sqrt(),
+                    spheres,
+                    sphere_r_star: spheres.map_or(0.0, |(a, b)| a * b / (a + b)),
+                });
+            }
+        }
+        out
+    }
 }
 
 /// What one pair contributes to the sums.
@@ -251,7 +298,18 @@ impl World {
             pair_out: Vec::new(),
             adjacency_start: Vec::new(),
             adjacency: Vec::new(),
+            kind_pairs: Vec::new(),
+            inverses: Vec::new(),
         };
+        w.kind_pairs = KindPair::table(&w.kinds);
+        w.inverses = w
+            .kinds
+            .iter()
+            .map(|k| Inverse {
+                mass: 1.0 / k.mass_kg,
+                inertia: k.inertia_kgm2.recip(),
+            })
+            .collect();
         w.check_cell()?;
         w.k_max = w.model.max_stiffness(0.01 * r_min, 0.5 * r_min);
         w.update_dt();
@@ -269,9 +327,10 @@ impl World {
                 .map(|&(feature, tangential_n)| PointState {
                     feature,
                     tangential_n,
+                    // The old normal is not saved: zero makes the first turn a projection.
                     touch: Touch {
                         point: DVec3::ZERO,
-                        normal: DVec3::Z,
+                        normal: DVec3::ZERO,
                         overlap_m: 0.0,
                         radius_m: r_min,
                         feature,
@@ -400,6 +459,8 @@ impl World {
             .map(|b| self.kinds[b.kind as usize].half_extents(b.orientation))
             .collect();
         let mut keys = broad::candidate_pairs(&self.cell, &centres, &extents, self.margin);
+        // Pairs across the boundary last (the force loop branches on the image once).
+        keys.sort_by_key(|k| k.n.0 != [0; 3]);
         // Boxes overlap more often than bounding spheres: keep pairs that can touch within
         // the margin (half the candidates of a dense sphere packing).
         keys.retain(|k| {
@@ -483,10 +544,11 @@ impl World {
         let kinds = &self.kinds;
         let bodies = &self.bodies;
         let model = &self.model;
+        let inverses = &self.inverses;
         let motion_of = |b: &Body| {
             let k = &kinds[b.kind as usize];
             let w = if k.isotropic {
-                b.angular_momentum / k.inertia_kgm2.x
+                b.angular_momentum * inverses[b.kind as usize].inertia.x
             } else {
                 b.angular_velocity(k.inertia_kgm2)
             };
@@ -494,6 +556,7 @@ impl World {
                 x: b.position_m,
                 v: b.velocity_ms + l * b.position_m,
                 w,
+                kind: b.kind,
             }
         };
         if !parallel(bodies.len(), PARALLEL_BODIES) {
@@ -508,9 +571,11 @@ impl World {
         }
         let motion = &self.motion;
         let ctx = PairContext {
-            cell,
-            l,
+            h: cell.h(),
+            lh: l * cell.h(),
             kinds,
+            kind_pairs: &self.kind_pairs,
+            n_kinds: self.kinds.len(),
             bodies,
             model,
             motion,
@@ -675,7 +740,7 @@ impl World {
     fn kick(&mut self, dt_half: f64) {
         let l = self.cell.velocity_gradient;
         let alpha = self.integrator.local_damping;
-        let kinds = &self.kinds;
+        let (kinds, inverses) = (&self.kinds, &self.inverses);
         let (force, torque) = (&self.force, &self.torque);
         let local = for_each_body(&mut self.bodies, |idx, b| {
             let k = &kinds[b.kind as usize];
@@ -698,7 +763,7 @@ impl World {
                 };
                 local -= td.dot(0.5 * (w + w_after)) * dt_half;
             }
-            b.velocity_ms += (f / k.mass_kg - l * b.velocity_ms) * dt_half;
+            b.velocity_ms += (f * inverses[b.kind as usize].mass - l * b.velocity_ms) * dt_half;
             b.angular_momentum += tq * dt_half;
             local
         });
@@ -735,31 +800,24 @@ impl World {
         let l = self.cell.velocity_gradient;
         let affine = DMat3::IDENTITY + l * dt;
         let convect = DMat3::IDENTITY + l * (0.5 * dt);
-        let kinds = &self.kinds;
-        let step_moves = for_each_body_collect(&mut self.bodies, |_, b| {
+        let (kinds, inverses) = (&self.kinds, &self.inverses);
+        for_each_body_with(&mut self.bodies, &mut self.moved, |b, moved| {
             let k = &kinds[b.kind as usize];
             // The fluctuation is carried by the mid-step deformation: with the affine part
             // this makes x(t + dt) second-order accurate (free grains move straight).
             b.position_m = affine * b.position_m + convect * b.velocity_ms * dt;
             let w = if k.isotropic {
                 // Isotropic inertia: ω is constant in a free flight, one exact rotation.
-                let w = b.angular_momentum / k.inertia_kgm2.x;
-                let angle = w.length() * dt;
-                if angle > 0.0 {
-                    b.orientation =
-                        (DQuat::from_axis_angle(w / w.length(), angle) * b.orientation).normalize();
-                }
+                let w = b.angular_momentum * inverses[b.kind as usize].inertia.x;
+                b.orientation = renormalized(rotation_by(w * dt) * b.orientation);
                 w
             } else {
                 let w = b.angular_velocity(k.inertia_kgm2);
                 b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
                 w
             };
-            b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m
+            *moved += b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m;
         });
-        for (m, d) in self.moved.iter_mut().zip(step_moves) {
-            *m += d;
-        }
         self.cell.advance(dt);
         self.timers.integrate_s += t0.elapsed().as_secs_f64();
         if self.needs_rebuild() {
@@ -835,9 +893,12 @@ impl World {
 
 /// What the per-pair force computation reads.
 struct PairContext<'a> {
-    cell: &'a PeriodicCell,
-    l: DMat3,
+    /// The lattice H (columns are the cell vectors) and L H, the velocity of its vectors.
+    h: DMat3,
+    lh: DMat3,
     kinds: &'a [GrainKind],
+    kind_pairs: &'a [KindPair],
+    n_kinds: usize,
     bodies: &'a [Body],
     model: &'a ContactModel,
     motion: &'a [Motion],
@@ -874,48 +935,41 @@ struct Scratch {
 }
 
 impl PairContext<'_> {
-    /// Narrow phase and force law for one pair: update its points, fill its `out`.
+    /// Narrow phase and force law for one pair: update its points, fill its `out`. Inlined
+    /// into the loops, so a sphere pair's results stay in registers; other shapes go to
+    /// [`PairContext::shaped_pair`].
+    #[inline(always)]
     fn pair_forces(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
         let PairContext {
-            cell,
-            l,
-            kinds,
-            bodies,
+            h,
+            lh,
+            kind_pairs,
+            n_kinds,
             model,
             motion,
             dt,
+            ..
         } = *self;
         *out = PairOut::default();
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
         let (mi, mj) = (&motion[i], &motion[j]);
-        let shift = cell.shift(pair.key.n.vec());
         let xi = mi.x;
-        let xj = mj.x + shift;
-        // The image's material moves with the affine field at its own place.
-        let vj0 = mj.v + l * shift;
-        out.l = xj - xi;
-        let (ki, kj) = (
-            &kinds[bodies[i].kind as usize],
-            &kinds[bodies[j].kind as usize],
-        );
-        let m_eff = ki.mass_kg * kj.mass_kg / (ki.mass_kg + kj.mass_kg);
-        let apply = |t: &Touch, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
-            let vi = mi.v + mi.w.cross(t.point - xi);
-            let vj = vj0 + mj.w.cross(t.point - xj);
-            let pf = model.force(t, vj - vi, m_eff, dt, ft);
-            let f = pf.force_n;
-            out.f += f;
-            out.tj += (t.point - xj).cross(f);
-            out.ti -= (t.point - xi).cross(f);
-            out.slip += pf.slip_j;
-            out.damping += pf.damping_j;
-            f
+        // The image's material moves with the affine field at its own place: L (x_j + H n).
+        // (Pairs within the cell come first in the list: this branch is taken in one run.)
+        let (xj, vj0) = if pair.key.n.0 == [0; 3] {
+            (mj.x, mj.v)
+        } else {
+            let n = pair.key.n.vec().as_dvec3();
+            (mj.x + h * n, mj.v + lh * n)
         };
-        if let (BodyShape::Sphere { radius_m: ri }, BodyShape::Sphere { radius_m: rj }) =
-            (&ki.shape, &kj.shape)
-        {
-            // Sphere pairs: one point, updated in place.
-            let d = xj - xi;
+        out.l = xj - xi;
+        let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
+        if let Some((ri, rj)) = kp.spheres {
+            // Sphere pairs: one point, updated in place. The contact point sits a_i = r_i − δ/2
+            // from x_i along n and a_j from x_j against it, so the rotations enter the
+            // relative velocity as −(a_i ω_i + a_j ω_j) × n, and both torques are along n × f:
+            // one cross product each instead of two per grain.
+            let d = out.l;
             let reach = ri + rj;
             let dist2 = d.length_squared();
             if dist2 >= reach * reach {
@@ -925,13 +979,18 @@ impl PairContext<'_> {
                 return;
             }
             let dist = dist2.sqrt();
-            let normal = if dist > 0.0 { d / dist } else { DVec3::Z };
+            let normal = if dist > 0.0 {
+                d * dist.recip()
+            } else {
+                DVec3::Z
+            };
             let overlap = reach - dist;
+            let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
             let t = Touch {
-                point: xi + normal * (ri - 0.5 * overlap),
+                point: xi + normal * ai,
                 normal,
                 overlap_m: overlap,
-                radius_m: ri * rj / reach,
+                radius_m: kp.sphere_r_star,
                 feature: (0, 0),
             };
             if pair.points.is_empty() {
@@ -943,10 +1002,63 @@ impl PairContext<'_> {
                 });
             }
             let p = &mut pair.points[0];
-            p.force_n = apply(&t, &mut p.tangential_n, out);
+            let v_rel = vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal);
+            let pf = model.force(
+                &t,
+                p.touch.normal,
+                v_rel,
+                kp.sqrt_m_eff,
+                dt,
+                &mut p.tangential_n,
+            );
+            let f = pf.force_n;
+            let nf = normal.cross(f);
+            out.f = f;
+            out.ti = -ai * nf;
+            out.tj = -aj * nf;
+            out.slip += pf.slip_j;
+            out.damping = pf.damping_j;
+            p.force_n = f;
             p.touch = t;
             return;
         }
+        self.shaped_pair(scratch, pair, out, (mi, mj), (xj, vj0), kp);
+    }
+
+    /// [`PairContext::pair_forces`] for pairs that are not two spheres: every touching pair of
+    /// sub-shapes, each point with its own history.
+    #[inline(never)]
+    fn shaped_pair(
+        &self,
+        scratch: &mut Scratch,
+        pair: &mut Pair,
+        out: &mut PairOut,
+        (mi, mj): (&Motion, &Motion),
+        (xj, vj0): (DVec3, DVec3),
+        kp: KindPair,
+    ) {
+        let PairContext {
+            kinds,
+            bodies,
+            model,
+            dt,
+            ..
+        } = *self;
+        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+        let xi = mi.x;
+        let apply = |t: &Touch, n_old: DVec3, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
+            let vi = mi.v + mi.w.cross(t.point - xi);
+            let vj = vj0 + mj.w.cross(t.point - xj);
+            let pf = model.force(t, n_old, vj - vi, kp.sqrt_m_eff, dt, ft);
+            let f = pf.force_n;
+            out.f += f;
+            out.tj += (t.point - xj).cross(f);
+            out.ti -= (t.point - xi).cross(f);
+            out.slip += pf.slip_j;
+            out.damping += pf.damping_j;
+            f
+        };
+        let (ki, kj) = (&kinds[mi.kind as usize], &kinds[mj.kind as usize]);
         let Scratch { found, next } = scratch;
         found.clear();
         let reach = ki.bounding_radius_m + kj.bounding_radius_m;
@@ -955,12 +1067,14 @@ impl PairContext<'_> {
         }
         next.clear();
         for t in found.iter() {
-            let mut ft = pair
+            let (mut ft, n_old) = pair
                 .points
                 .iter()
                 .find(|p| p.feature == t.feature)
-                .map_or(DVec3::ZERO, |p| p.tangential_n);
-            let f = apply(t, &mut ft, out);
+                .map_or((DVec3::ZERO, t.normal), |p| {
+                    (p.tangential_n, p.touch.normal)
+                });
+            let f = apply(t, n_old, &mut ft, out);
             next.push(PointState {
                 feature: t.feature,
                 tangential_n: ft,
@@ -1033,26 +1147,20 @@ fn for_each_body(bodies: &mut [Body], f: impl Fn(usize, &mut Body) -> f64 + Sync
     }
 }
 
-/// Like [`for_each_body`], keeping each body's value.
-fn for_each_body_collect(
+/// Like [`for_each_body`], each body with its own slot of `values`.
+fn for_each_body_with(
     bodies: &mut [Body],
-    f: impl Fn(usize, &mut Body) -> f64 + Sync,
-) -> Vec<f64> {
+    values: &mut [f64],
+    f: impl Fn(&mut Body, &mut f64) + Sync,
+) {
     if !parallel(bodies.len(), PARALLEL_BODIES) {
-        bodies
-            .iter_mut()
-            .enumerate()
-            .map(|(i, b)| f(i, b))
-            .collect()
+        bodies.iter_mut().zip(values).for_each(|(b, v)| f(b, v));
     } else {
-        let mut out = Vec::with_capacity(bodies.len());
         bodies
             .par_iter_mut()
-            .enumerate()
+            .zip(values.par_iter_mut())
             .with_min_len(1024)
-            .map(|(i, b)| f(i, b))
-            .collect_into_vec(&mut out);
-        out
+            .for_each(|(b, v)| f(b, v));
     }
 }
 

@@ -14,8 +14,11 @@
 //! this law with its force cut at zero returns exactly the coefficient of restitution `e`.
 //!
 //! Tangential force: an incremental spring per contact point. Each step the stored force is
-//! turned into the current tangent plane (projected and rescaled, so rotation stores no
-//! energy), loaded by `-k_t v_t dt`, and capped at `μ f_n` (Coulomb); the work of the slip is
+//! turned into the current tangent plane by the rotation that takes the last step's normal
+//! `a` to this step's `b` (Rodrigues: `R v = (a·b) v + k × v + (k·v) k / (1 + a·b)` with
+//! `k = a × b`; a rotation, so turning stores no energy; where the two normals are more than
+//! about 8° apart — a restored history, whose old normal is not known — the force is
+//! projected onto the plane and rescaled to its length instead), loaded by `-k_t v_t dt`, and capped at `μ f_n` (Coulomb); the work of the slip is
 //! `μ f_n (|f_trial| - μ f_n) / k_t`. Elastic energy stored: normal `∫ f_el dδ`, tangential
 //! `|f_t|² / (2 k_t)`. (With Hertz–Mindlin `k_t` changes with δ, so the tangential energy of
 //! a sticking contact is not exactly conserved as δ changes: a known approximation.)
@@ -44,6 +47,8 @@ pub struct ContactModel {
     /// Coefficient of restitution of a head-on collision, in (0, 1].
     pub restitution: f64,
     damping_ratio: f64,
+    /// 2 ζ sqrt(k_n) of the linear law (its dashpot is c = this · sqrt(m*)), 0 for Hertz.
+    linear_damping_root: f64,
 }
 
 /// What one contact point did this step.
@@ -51,8 +56,6 @@ pub struct ContactModel {
 pub struct PointForce {
     /// Force on j (−force on i), N.
     pub force_n: DVec3,
-    /// Elastic energy stored now, J.
-    pub elastic_j: f64,
     /// Energy dissipated by Coulomb slip this step, J.
     pub slip_j: f64,
     /// Energy dissipated by the normal dashpot this step, J.
@@ -67,11 +70,17 @@ impl ContactModel {
             Law::Linear { .. } => 1.0,
             Law::Hertz { .. } => 1.5,
         };
+        let damping_ratio = damping_ratio_for(restitution, exponent);
+        let linear_damping_root = match law {
+            Law::Linear { kn_npm, .. } => 2.0 * damping_ratio * kn_npm.sqrt(),
+            Law::Hertz { .. } => 0.0,
+        };
         Self {
             law,
             friction,
             restitution,
-            damping_ratio: damping_ratio_for(restitution, exponent),
+            damping_ratio,
+            linear_damping_root,
         }
     }
 
@@ -82,6 +91,7 @@ impl ContactModel {
 
     /// (elastic normal force N, normal stiffness N/m, tangential stiffness N/m, normal elastic
     /// energy J) at overlap `d` and effective radius `r`.
+    #[inline]
     pub fn stiffness(&self, d: f64, r: f64) -> (f64, f64, f64, f64) {
         match self.law {
             Law::Linear { kn_npm, kt_npm } => (kn_npm * d, kn_npm, kt_npm, 0.5 * kn_npm * d * d),
@@ -105,48 +115,49 @@ impl ContactModel {
     }
 
     /// Advance one contact point by `dt`: `v_rel` is the velocity of j's material point minus
-    /// i's at the contact, `m_eff` the reduced mass (kg), `ft` the stored tangential force
-    /// (updated in place).
+    /// i's at the contact, `sqrt_m_eff` the square root of the reduced mass (kg^½, computed
+    /// once per pair of grain kinds by the caller), `ft` the stored tangential force (updated
+    /// in place), `n_old` the normal it was stored in (zero if not known).
+    ///
+    /// This is the innermost loop of the DEM: no square root here for a linear contact that
+    /// sticks (the turn is a rotation, the linear dashpot's root is taken once, the Coulomb
+    /// test compares squares), one for a Hertz dashpot, one more when the point slides.
+    #[inline]
     pub fn force(
         &self,
         t: &Touch,
+        n_old: DVec3,
         v_rel: DVec3,
-        m_eff: f64,
+        sqrt_m_eff: f64,
         dt: f64,
         ft: &mut DVec3,
     ) -> PointForce {
         let n = t.normal;
-        let (f_el, kn, kt, e_n) = self.stiffness(t.overlap_m, t.radius_m);
+        let (f_el, kn, kt, _) = self.stiffness(t.overlap_m, t.radius_m);
         let vn = v_rel.dot(n);
-        let c = 2.0 * self.damping_ratio * (m_eff * kn).sqrt();
+        let c = match self.law {
+            Law::Linear { .. } => self.linear_damping_root * sqrt_m_eff,
+            Law::Hertz { .. } => 2.0 * self.damping_ratio * sqrt_m_eff * kn.sqrt(),
+        };
         let fn_total = (f_el - c * vn).max(0.0);
         let damping_j = -(fn_total - f_el) * vn * dt;
 
-        // Tangential spring: turn into the new tangent plane, load, cap.
-        let mag = ft.length();
-        let mut f = *ft - n * ft.dot(n);
-        let m2 = f.length();
-        if m2 > 0.0 {
-            f *= mag / m2;
-        }
+        // Tangential spring: turn into the new tangent plane (same length), load, cap.
+        let mut f = turn_into_plane(*ft, n_old, n);
         let vt = v_rel - n * vn;
         f -= vt * (kt * dt);
         let cap = self.friction * fn_total;
-        let trial = f.length();
+        let trial2 = f.length_squared();
+        let sliding = trial2 > cap * cap;
         let mut slip_j = 0.0;
-        let sliding = trial > cap;
         if sliding {
+            let trial = trial2.sqrt();
             slip_j = cap * (trial - cap) / kt;
-            f = if trial > 0.0 {
-                f * (cap / trial)
-            } else {
-                DVec3::ZERO
-            };
+            f *= cap / trial;
         }
         *ft = f;
         PointForce {
             force_n: n * fn_total + f,
-            elastic_j: e_n + f.length_squared() / (2.0 * kt),
             slip_j,
             damping_j,
             sliding,
@@ -167,6 +178,24 @@ impl ContactModel {
             0.0
         }
     }
+}
+
+/// The tangential force `f` (lying in the plane normal to `a`) turned into the plane normal to
+/// `b` (module doc): rotated from `a` to `b` when they are close, else projected and rescaled.
+/// The result is projected once more, so round-off does not accumulate a normal part.
+#[inline]
+pub fn turn_into_plane(f: DVec3, a: DVec3, b: DVec3) -> DVec3 {
+    let c = a.dot(b);
+    let turned = if c > 0.99 {
+        let k = a.cross(b);
+        f * c + k.cross(f) + k * (k.dot(f) / (1.0 + c))
+    } else {
+        let mag2 = f.length_squared();
+        let p = f - b * f.dot(b);
+        let m2 = p.length_squared();
+        if m2 > 0.0 { p * (mag2 / m2).sqrt() } else { p }
+    };
+    turned - b * turned.dot(b)
 }
 
 /// Damping ratio ζ that gives restitution `e` for `f = x^p + 2 ζ sqrt(p) x^((p-1)/2) x'`
@@ -223,6 +252,35 @@ pub fn restitution_of(zeta: f64, p: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn turning_the_spring_keeps_its_length_and_plane() {
+        let a = DVec3::new(0.3, -0.2, 0.9).normalize();
+        let f = a.any_orthonormal_vector() * 2.5 + a.cross(DVec3::X).normalize() * 0.7;
+        // A small turn takes the rotation, a large one (a lost history) the projection.
+        for (angle, axis) in [
+            (1e-3, DVec3::Y),
+            (0.05, DVec3::new(1.0, 1.0, 0.0)),
+            (0.9, DVec3::Z),
+        ] {
+            let b = glam::DQuat::from_axis_angle(axis.normalize(), angle) * a;
+            let g = turn_into_plane(f, a, b);
+            assert!(
+                (g.length() - f.length()).abs() < 1e-12 * f.length(),
+                "{angle}"
+            );
+            assert!(g.dot(b).abs() < 1e-13 * f.length(), "{angle}");
+        }
+        // The small turn is the least rotation taking a to b: about a × b, so a rotation
+        // about an axis normal to a takes f where it takes a.
+        let axis = a.cross(DVec3::new(0.2, 1.0, -0.4)).normalize();
+        let q = glam::DQuat::from_axis_angle(axis, 0.02);
+        let g = turn_into_plane(f, a, q * a);
+        assert!((g - q * f).length() < 1e-12 * f.length(), "{g} {}", q * f);
+        // An unknown old normal: projected and rescaled.
+        let g = turn_into_plane(f, DVec3::ZERO, a);
+        assert!((g - f).length() < 1e-12 * f.length());
+    }
 
     #[test]
     fn undamped_impact_is_elastic_and_damping_is_monotone() {
