@@ -732,6 +732,12 @@ fn two_threads_give_the_one_thread_answer() {
         })
     };
     let (one, two) = (run(1), run(2));
+    for w in [&one, &two] {
+        // The force loop's count (serial and parallel) is the points the pairs hold.
+        let held: usize = w.pairs().iter().map(|p| p.points.len()).sum();
+        assert!(held > 1000);
+        assert_eq!(w.contact_points(), held);
+    }
     for (b1, b2) in one.bodies.iter().zip(&two.bodies) {
         assert_eq!(b1.position_m, b2.position_m);
         assert_eq!(b1.velocity_ms, b2.velocity_ms);

@@ -240,7 +240,7 @@ fn dem(b: DemBench) -> Result<()> {
     let mut points = 0usize;
     for _ in 0..b.steps {
         world.step()?;
-        points += world.pairs().iter().map(|p| p.points.len()).sum::<usize>();
+        points += world.contact_points();
     }
     let wall = start.elapsed().as_secs_f64();
     let t = world.timers;

@@ -151,8 +151,8 @@ pub struct World {
     stress_power: f64,
     margin: f64,
     k_max: f64,
-    /// Since the last rebuild: fluctuation displacement bound and rotation per body.
-    moved: Vec<f64>,
+    /// Since the last rebuild, per body: how far its surface may have moved.
+    moved: Vec<Moved>,
     h_at_rebuild: DMat3,
     stiffness_radius: f64,
     /// Scratch: each body's motion and the per-pair results of the last force computation.
@@ -163,6 +163,12 @@ pub struct World {
     adjacency_start: Vec<u32>,
     adjacency: Vec<(u32, bool)>,
     kind_pairs: Vec<KindPair>,
+    /// The serial force loop's scratch, kept between steps.
+    scratch: Scratch,
+    /// Contact points at the last force computation.
+    contact_points: usize,
+    /// `motion` does not match the bodies (the drift writes it; a rebuild wraps positions).
+    motion_stale: bool,
     /// Per grain kind: 1/m and 1/I, so the per-body loops multiply.
     inverses: Vec<Inverse>,
 }
@@ -177,7 +183,7 @@ struct Inverse {
 
 /// A body's position and the absolute velocity field of its material, packed for the force
 /// loop (one cache line per random access).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Motion {
     /// Centroid, m.
     x: DVec3,
@@ -223,14 +229,24 @@ impl KindPair {
     }
 }
 
+/// How far a body's surface may have moved since the pair list was built (the Verlet test):
+/// its fluctuation displacement (the affine part is bounded by the cell strain) plus what
+/// its rotation can move a surface point, m.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moved {
+    displacement_m: DVec3,
+    turned_m: f64,
+}
+
 /// What one pair contributes to the sums.
 #[derive(Debug, Clone, Copy)]
 struct PairOut {
-    /// Total force on j (−on i), N; torques on i and j, N m; branch vector l, m.
+    /// Total force on j (−on i), N; torques on i and j, N m; the image shift H n of j, m
+    /// (exactly zero within the cell).
     f: DVec3,
     ti: DVec3,
     tj: DVec3,
-    l: DVec3,
+    shift: DVec3,
     slip: f64,
     damping: f64,
 }
@@ -292,13 +308,16 @@ impl World {
             stress_power: 0.0,
             margin,
             k_max: 0.0,
-            moved: vec![f64::INFINITY; n],
+            moved: vec![Moved::default(); n],
             stiffness_radius: r_min,
             motion: Vec::with_capacity(n),
             pair_out: Vec::new(),
             adjacency_start: Vec::new(),
             adjacency: Vec::new(),
             kind_pairs: Vec::new(),
+            scratch: Scratch::default(),
+            motion_stale: true,
+            contact_points: 0,
             inverses: Vec::new(),
         };
         w.kind_pairs = KindPair::table(&w.kinds);
@@ -381,6 +400,12 @@ impl World {
     /// The current contact pairs (candidates with their touching points).
     pub fn pairs(&self) -> &[Pair] {
         &self.pairs
+    }
+
+    /// The number of touching contact points at the last force computation (the points of
+    /// [`World::pairs`], counted by the force loop).
+    pub fn contact_points(&self) -> usize {
+        self.contact_points
     }
 
     /// The contacts' memories (features and stored tangential springs), to restore a world
@@ -485,7 +510,8 @@ impl World {
                 self.ledger.dissipated_friction_j += released_energy(&self.model, p);
             }
         }
-        self.moved.iter_mut().for_each(|m| *m = 0.0);
+        self.moved.iter_mut().for_each(|m| *m = Moved::default());
+        self.motion_stale = true;
         self.h_at_rebuild = self.cell.h();
         self.timers.rebuilds += 1;
         self.timers.broad_s += t0.elapsed().as_secs_f64();
@@ -527,7 +553,10 @@ impl World {
                 .map(|k| k.bounding_radius_m)
                 .fold(0.0, f64::max)
             + self.margin;
-        let worst = self.moved.iter().fold(0.0f64, |m, v| m.max(*v));
+        let (d2, turned) = self.moved.iter().fold((0.0f64, 0.0f64), |(d2, t), m| {
+            (d2.max(m.displacement_m.length_squared()), t.max(m.turned_m))
+        });
+        let worst = d2.sqrt() + turned;
         2.0 * worst + 3.0 * strain * reach >= self.margin
     }
 
@@ -545,21 +574,11 @@ impl World {
         let bodies = &self.bodies;
         let model = &self.model;
         let inverses = &self.inverses;
-        let motion_of = |b: &Body| {
-            let k = &kinds[b.kind as usize];
-            let w = if k.isotropic {
-                b.angular_momentum * inverses[b.kind as usize].inertia.x
-            } else {
-                b.angular_velocity(k.inertia_kgm2)
-            };
-            Motion {
-                x: b.position_m,
-                v: b.velocity_ms + l * b.position_m,
-                w,
-                kind: b.kind,
-            }
-        };
-        if !parallel(bodies.len(), PARALLEL_BODIES) {
+        let motion_of =
+            |b: &Body| motion_of(b, &kinds[b.kind as usize], &inverses[b.kind as usize], l);
+        if !self.motion_stale {
+            // The drift wrote it.
+        } else if !parallel(bodies.len(), PARALLEL_BODIES) {
             self.motion.clear();
             self.motion.extend(bodies.iter().map(motion_of));
         } else {
@@ -569,6 +588,7 @@ impl World {
                 .map(motion_of)
                 .collect_into_vec(&mut self.motion);
         }
+        self.motion_stale = false;
         let motion = &self.motion;
         let ctx = PairContext {
             h: cell.h(),
@@ -593,21 +613,21 @@ impl World {
         let t_pairs = Instant::now();
         if !parallel(self.pairs.len(), PARALLEL_PAIRS) {
             // Small or single-threaded: no pool hand-offs, each pair added as it is done.
-            let mut scratch = Scratch::default();
-            for pair in self.pairs.iter_mut() {
-                let mut out = PairOut::default();
-                ctx.pair_forces(&mut scratch, pair, &mut out);
-                sums.add(&pair.key, &out);
-            }
+            let mut scratch = std::mem::take(&mut self.scratch);
+            self.contact_points = ctx.run_forces(&mut scratch, &mut self.pairs, |key, _, out| {
+                sums.add(key, out)
+            });
+            self.scratch = scratch;
         } else {
             self.pair_out.resize(self.pairs.len(), PairOut::default());
-            self.pairs
-                .par_iter_mut()
-                .zip(self.pair_out.par_iter_mut())
-                .with_min_len(512)
-                .for_each_init(Scratch::default, |scratch, (pair, out)| {
-                    ctx.pair_forces(scratch, pair, out)
-                });
+            self.contact_points = self
+                .pairs
+                .par_chunks_mut(PAIR_CHUNK)
+                .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
+                .map_init(Scratch::default, |scratch, (pairs, outs)| {
+                    ctx.run_forces(scratch, pairs, |_, k, out| outs[k] = *out)
+                })
+                .sum();
             // Gathered per body and reduced in fixed chunks: the same result for any number
             // of threads, and no serial pass over the pairs.
             let (outs, start, adj) = (&self.pair_out, &self.adjacency_start, &self.adjacency);
@@ -632,7 +652,12 @@ impl World {
                 .par_chunks(2048)
                 .map(|chunk| {
                     chunk.iter().fold((DMat3::ZERO, 0.0, 0.0), |(m, s, d), o| {
-                        (m + outer(o.f, o.l), s + o.slip, d + o.damping)
+                        let m = if o.shift == DVec3::ZERO {
+                            m
+                        } else {
+                            m + outer(o.f, o.shift)
+                        };
+                        (m, s + o.slip, d + o.damping)
                     })
                 })
                 .collect();
@@ -642,8 +667,8 @@ impl World {
                 sums.damping += damping;
             }
         }
+        let fabric = sums.fabric + body_fabric(sums.force, &self.motion);
         self.timers.pairs_s += t_pairs.elapsed().as_secs_f64();
-        let fabric = sums.fabric;
         self.ledger.dissipated_friction_j += sums.slip;
         self.ledger.dissipated_damping_j += sums.damping;
         self.fabric_sum = fabric;
@@ -801,11 +826,14 @@ impl World {
         let affine = DMat3::IDENTITY + l * dt;
         let convect = DMat3::IDENTITY + l * (0.5 * dt);
         let (kinds, inverses) = (&self.kinds, &self.inverses);
-        for_each_body_with(&mut self.bodies, &mut self.moved, |b, moved| {
+        self.motion.resize(self.bodies.len(), Motion::default());
+        let (moved, motion) = (&mut self.moved, &mut self.motion);
+        for_each_body_with(&mut self.bodies, moved, motion, |b, moved, motion| {
             let k = &kinds[b.kind as usize];
             // The fluctuation is carried by the mid-step deformation: with the affine part
             // this makes x(t + dt) second-order accurate (free grains move straight).
-            b.position_m = affine * b.position_m + convect * b.velocity_ms * dt;
+            let fluctuation = convect * b.velocity_ms * dt;
+            b.position_m = affine * b.position_m + fluctuation;
             let w = if k.isotropic {
                 // Isotropic inertia: ω is constant in a free flight, one exact rotation.
                 let w = b.angular_momentum * inverses[b.kind as usize].inertia.x;
@@ -816,8 +844,15 @@ impl World {
                 b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
                 w
             };
-            *moved += b.velocity_ms.length() * dt + w.length() * dt * k.bounding_radius_m;
+            moved.displacement_m += fluctuation;
+            if !matches!(k.shape, BodyShape::Sphere { .. }) {
+                // A sphere's surface does not move when it turns.
+                moved.turned_m += w.length() * dt * k.bounding_radius_m;
+            }
+            // What the force loop reads, while the body is at hand.
+            *motion = motion_of(b, k, &inverses[b.kind as usize], l);
         });
+        self.motion_stale = false;
         self.cell.advance(dt);
         self.timers.integrate_s += t0.elapsed().as_secs_f64();
         if self.needs_rebuild() {
@@ -921,25 +956,63 @@ impl Sums<'_> {
         self.torque[i] += o.ti;
         self.force[j] += o.f;
         self.torque[j] += o.tj;
-        self.fabric += outer(o.f, o.l);
+        // The fabric's part within the cell is summed over bodies afterwards
+        // ([`body_fabric`]); only the image shift is per pair.
+        if o.shift != DVec3::ZERO {
+            self.fabric += outer(o.f, o.shift);
+        }
         self.slip += o.slip;
         self.damping += o.damping;
     }
 }
 
 /// Per-thread scratch space of the force computation.
-#[derive(Default)]
+#[derive(Default, Clone)]
 struct Scratch {
     found: Vec<Touch>,
     next: Vec<PointState>,
+    /// Per pair of the run: what the geometry pass hands the force pass (sphere pairs).
+    geometry: Vec<SphereGeometry>,
+    /// Indices into the run: touching sphere pairs, and pairs of other shapes.
+    touching: Vec<u32>,
+    shaped: Vec<u32>,
+}
+
+/// A touching sphere pair between the two passes of [`PairContext::run_forces`].
+#[derive(Debug, Clone, Copy, Default)]
+struct SphereGeometry {
+    /// The normal the tangential spring was stored in.
+    n_old: DVec3,
+    /// Velocity of j's material minus i's at the contact point, m/s.
+    v_rel: DVec3,
+    /// The image shift H n, m.
+    shift: DVec3,
+    /// Distances of the contact point from the two centres, m.
+    ai: f64,
+    aj: f64,
+    /// Root of the reduced mass of the pair's kinds, kg^½.
+    sqrt_m_eff: f64,
 }
 
 impl PairContext<'_> {
-    /// Narrow phase and force law for one pair: update its points, fill its `out`. Inlined
-    /// into the loops, so a sphere pair's results stay in registers; other shapes go to
-    /// [`PairContext::shaped_pair`].
-    #[inline(always)]
-    fn pair_forces(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
+    /// Narrow phase and force laws for a run of pairs, each pair's result handed to `emit`
+    /// (its key, its index in the run, what it contributes; at most once per pair). Returns
+    /// the number of contact points.
+    ///
+    /// Sphere pairs go in two passes: geometry (which touch, normal, overlap, relative velocity
+    /// at the contact point), then the force law for the touching ones. One pass did both, and
+    /// its body was longer than the processor's reorder window: a pair's chain of square
+    /// root, divisions and spring update then ran alone. Split, the passes overlap pairs, and
+    /// the second runs over touching pairs only (no mispredicted "touching?" branch). Measured
+    /// on 1000 spheres: 1.12x; splitting further (touch test apart, or the sums apart) did
+    /// not pay. Pairs of
+    /// other shapes go to [`PairContext::shaped_pair`].
+    fn run_forces(
+        &self,
+        scratch: &mut Scratch,
+        pairs: &mut [Pair],
+        mut emit: impl FnMut(&PairKey, usize, &PairOut),
+    ) -> usize {
         let PairContext {
             h,
             lh,
@@ -950,33 +1023,32 @@ impl PairContext<'_> {
             dt,
             ..
         } = *self;
-        *out = PairOut::default();
-        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-        let (mi, mj) = (&motion[i], &motion[j]);
-        let xi = mi.x;
-        // The image's material moves with the affine field at its own place: L (x_j + H n).
-        // (Pairs within the cell come first in the list: this branch is taken in one run.)
-        let (xj, vj0) = if pair.key.n.0 == [0; 3] {
-            (mj.x, mj.v)
-        } else {
-            let n = pair.key.n.vec().as_dvec3();
-            (mj.x + h * n, mj.v + lh * n)
-        };
-        out.l = xj - xi;
-        let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
-        if let Some((ri, rj)) = kp.spheres {
-            // Sphere pairs: one point, updated in place. The contact point sits a_i = r_i − δ/2
-            // from x_i along n and a_j from x_j against it, so the rotations enter the
-            // relative velocity as −(a_i ω_i + a_j ω_j) × n, and both torques are along n × f:
-            // one cross product each instead of two per grain.
-            let d = out.l;
+        scratch
+            .geometry
+            .resize(pairs.len(), SphereGeometry::default());
+        scratch.touching.clear();
+        scratch.shaped.clear();
+        for (k, pair) in pairs.iter_mut().enumerate() {
+            let (mi, mj) = (&motion[pair.key.i as usize], &motion[pair.key.j as usize]);
+            let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
+            let Some((ri, rj)) = kp.spheres else {
+                scratch.shaped.push(k as u32);
+                continue;
+            };
+            let (xj, vj0) = image_of(mj, pair.key, h, lh);
+            let xi = mi.x;
+            let d = xj - xi;
             let reach = ri + rj;
             let dist2 = d.length_squared();
             if dist2 >= reach * reach {
                 if let Some(p) = pair.points.pop() {
-                    out.slip += released_energy(model, &p);
+                    let out = PairOut {
+                        slip: released_energy(model, &p),
+                        ..PairOut::default()
+                    };
+                    emit(&pair.key, k, &out);
                 }
-                return;
+                continue;
             }
             let dist = dist2.sqrt();
             let normal = if dist > 0.0 {
@@ -985,6 +1057,8 @@ impl PairContext<'_> {
                 DVec3::Z
             };
             let overlap = reach - dist;
+            // The contact point sits a_i = r_i − δ/2 from x_i along n and a_j from x_j against
+            // it, so the rotations enter the relative velocity as −(a_i ω_i + a_j ω_j) × n.
             let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
             let t = Touch {
                 point: xi + normal * ai,
@@ -993,59 +1067,92 @@ impl PairContext<'_> {
                 radius_m: kp.sphere_r_star,
                 feature: (0, 0),
             };
-            if pair.points.is_empty() {
-                pair.points.push(PointState {
-                    feature: (0, 0),
-                    tangential_n: DVec3::ZERO,
-                    touch: t,
-                    force_n: DVec3::ZERO,
-                });
-            }
+            let n_old = match pair.points.first_mut() {
+                Some(p) => {
+                    let n_old = p.touch.normal;
+                    p.touch = t;
+                    n_old
+                }
+                None => {
+                    pair.points.push(PointState {
+                        feature: (0, 0),
+                        tangential_n: DVec3::ZERO,
+                        touch: t,
+                        force_n: DVec3::ZERO,
+                    });
+                    normal
+                }
+            };
+            scratch.geometry[k] = SphereGeometry {
+                n_old,
+                v_rel: vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal),
+                shift: xj - mj.x,
+                ai,
+                aj,
+                sqrt_m_eff: kp.sqrt_m_eff,
+            };
+            scratch.touching.push(k as u32);
+        }
+        for &k in &scratch.touching {
+            let k = k as usize;
+            let g = scratch.geometry[k];
+            let pair = &mut pairs[k];
             let p = &mut pair.points[0];
-            let v_rel = vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal);
             let pf = model.force(
-                &t,
-                p.touch.normal,
-                v_rel,
-                kp.sqrt_m_eff,
+                &p.touch,
+                g.n_old,
+                g.v_rel,
+                g.sqrt_m_eff,
                 dt,
                 &mut p.tangential_n,
             );
             let f = pf.force_n;
-            let nf = normal.cross(f);
-            out.f = f;
-            out.ti = -ai * nf;
-            out.tj = -aj * nf;
-            out.slip += pf.slip_j;
-            out.damping = pf.damping_j;
             p.force_n = f;
-            p.touch = t;
-            return;
+            // Both torques are along n × f (one cross product for the two grains).
+            let nf = p.touch.normal.cross(f);
+            let out = PairOut {
+                f,
+                ti: -g.ai * nf,
+                tj: -g.aj * nf,
+                shift: g.shift,
+                slip: pf.slip_j,
+                damping: pf.damping_j,
+            };
+            emit(&pair.key, k, &out);
         }
-        self.shaped_pair(scratch, pair, out, (mi, mj), (xj, vj0), kp);
+        let mut points = scratch.touching.len();
+        let shaped = std::mem::take(&mut scratch.shaped);
+        for &k in &shaped {
+            let k = k as usize;
+            let mut out = PairOut::default();
+            self.shaped_pair(scratch, &mut pairs[k], &mut out);
+            emit(&pairs[k].key, k, &out);
+            points += pairs[k].points.len();
+        }
+        scratch.shaped = shaped;
+        points
     }
 
-    /// [`PairContext::pair_forces`] for pairs that are not two spheres: every touching pair of
-    /// sub-shapes, each point with its own history.
-    #[inline(never)]
-    fn shaped_pair(
-        &self,
-        scratch: &mut Scratch,
-        pair: &mut Pair,
-        out: &mut PairOut,
-        (mi, mj): (&Motion, &Motion),
-        (xj, vj0): (DVec3, DVec3),
-        kp: KindPair,
-    ) {
+    /// The force of a pair that is not two spheres: every touching pair of sub-shapes, each
+    /// point with its own history.
+    fn shaped_pair(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
         let PairContext {
+            h,
+            lh,
             kinds,
+            kind_pairs,
+            n_kinds,
             bodies,
             model,
+            motion,
             dt,
-            ..
         } = *self;
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+        let (mi, mj) = (&motion[i], &motion[j]);
+        let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
+        let (xj, vj0) = image_of(mj, pair.key, h, lh);
         let xi = mi.x;
+        out.shift = xj - mj.x;
         let apply = |t: &Touch, n_old: DVec3, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
             let vi = mi.v + mi.w.cross(t.point - xi);
             let vj = vj0 + mj.w.cross(t.point - xj);
@@ -1059,10 +1166,10 @@ impl PairContext<'_> {
             f
         };
         let (ki, kj) = (&kinds[mi.kind as usize], &kinds[mj.kind as usize]);
-        let Scratch { found, next } = scratch;
+        let Scratch { found, next, .. } = scratch;
         found.clear();
         let reach = ki.bounding_radius_m + kj.bounding_radius_m;
-        if out.l.length_squared() < reach * reach {
+        if (xj - xi).length_squared() < reach * reach {
             touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found);
         }
         next.clear();
@@ -1093,6 +1200,19 @@ impl PairContext<'_> {
     }
 }
 
+/// Where grain j's image `n` of a pair is and how its material moves there: `x_j + H n` and
+/// `v_j + L H n` (the affine field at the image's own place). Pairs within the cell come
+/// first in the list, so this branch is taken in one run.
+#[inline(always)]
+fn image_of(mj: &Motion, key: PairKey, h: DMat3, lh: DMat3) -> (DVec3, DVec3) {
+    if key.n.0 == [0; 3] {
+        (mj.x, mj.v)
+    } else {
+        let n = key.n.vec().as_dvec3();
+        (mj.x + h * n, mj.v + lh * n)
+    }
+}
+
 /// The energy of a contact point's tangential spring, released when the point opens.
 fn released_energy(model: &ContactModel, p: &PointState) -> f64 {
     let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
@@ -1115,7 +1235,7 @@ impl Default for PairOut {
             f: DVec3::ZERO,
             ti: DVec3::ZERO,
             tj: DVec3::ZERO,
-            l: DVec3::ZERO,
+            shift: DVec3::ZERO,
             slip: 0.0,
             damping: 0.0,
         }
@@ -1126,6 +1246,8 @@ impl Default for PairOut {
 /// 1000 spheres run slower on 2 threads than on 1 when every loop forks).
 const PARALLEL_BODIES: usize = 16_384;
 const PARALLEL_PAIRS: usize = 8_192;
+/// Pairs per task of the parallel force loop.
+const PAIR_CHUNK: usize = 1_024;
 
 /// Whether a loop over `n` items is worth the pool.
 fn parallel(n: usize, threshold: usize) -> bool {
@@ -1147,20 +1269,67 @@ fn for_each_body(bodies: &mut [Body], f: impl Fn(usize, &mut Body) -> f64 + Sync
     }
 }
 
-/// Like [`for_each_body`], each body with its own slot of `values`.
-fn for_each_body_with(
+/// Like [`for_each_body`], each body with its own slots of `a` and `b`.
+fn for_each_body_with<A: Send, B: Send>(
     bodies: &mut [Body],
-    values: &mut [f64],
-    f: impl Fn(&mut Body, &mut f64) + Sync,
+    a: &mut [A],
+    b: &mut [B],
+    f: impl Fn(&mut Body, &mut A, &mut B) + Sync,
 ) {
     if !parallel(bodies.len(), PARALLEL_BODIES) {
-        bodies.iter_mut().zip(values).for_each(|(b, v)| f(b, v));
+        for ((body, a), b) in bodies.iter_mut().zip(a).zip(b) {
+            f(body, a, b);
+        }
     } else {
         bodies
             .par_iter_mut()
-            .zip(values.par_iter_mut())
+            .zip(a.par_iter_mut())
+            .zip(b.par_iter_mut())
             .with_min_len(1024)
-            .for_each(|(b, v)| f(b, v));
+            .for_each(|((body, a), b)| f(body, a, b));
+    }
+}
+
+/// Σ_b F_b ⊗ x_b over the net contact forces: with Σ_c f_c ⊗ H n_c over the pairs, this is
+/// the fabric Σ_c f_c ⊗ l_c (each pair adds f ⊗ x_j to j and −f ⊗ x_i to i), summed over the
+/// bodies rather than the (three times more) contacts. In fixed chunks, so the result does not
+/// depend on the number of threads.
+fn body_fabric(force: &[DVec3], motion: &[Motion]) -> DMat3 {
+    let chunk = |(f, m): (&[DVec3], &[Motion])| {
+        f.iter()
+            .zip(m)
+            .fold(DMat3::ZERO, |s, (f, m)| s + outer(*f, m.x))
+    };
+    const CHUNK: usize = 4096;
+    if !parallel(force.len(), PARALLEL_BODIES) {
+        force
+            .chunks(CHUNK)
+            .zip(motion.chunks(CHUNK))
+            .map(chunk)
+            .fold(DMat3::ZERO, |a, b| a + b)
+    } else {
+        let parts: Vec<DMat3> = force
+            .par_chunks(CHUNK)
+            .zip(motion.par_chunks(CHUNK))
+            .map(chunk)
+            .collect();
+        parts.into_iter().fold(DMat3::ZERO, |a, b| a + b)
+    }
+}
+
+/// A body's [`Motion`] in the velocity gradient `l`.
+#[inline(always)]
+fn motion_of(b: &Body, k: &GrainKind, inverse: &Inverse, l: DMat3) -> Motion {
+    let w = if k.isotropic {
+        b.angular_momentum * inverse.inertia.x
+    } else {
+        b.angular_velocity(k.inertia_kgm2)
+    };
+    Motion {
+        x: b.position_m,
+        v: b.velocity_ms + l * b.position_m,
+        w,
+        kind: b.kind,
     }
 }
 

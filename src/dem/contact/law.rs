@@ -188,7 +188,15 @@ pub fn turn_into_plane(f: DVec3, a: DVec3, b: DVec3) -> DVec3 {
     let c = a.dot(b);
     let turned = if c > 0.99 {
         let k = a.cross(b);
-        f * c + k.cross(f) + k * (k.dot(f) / (1.0 + c))
+        // 1/(1 + c) = ½/(1 − e/2) with e = 1 − c: a short series when the turn is small (the
+        // usual step turns by far less than a milliradian, e < 1e-6), exact to round-off.
+        let e = 1.0 - c;
+        let inv = if e < 1e-4 {
+            0.5 * (1.0 + 0.5 * e * (1.0 + 0.5 * e * (1.0 + 0.5 * e)))
+        } else {
+            1.0 / (1.0 + c)
+        };
+        f * c + k.cross(f) + k * (k.dot(f) * inv)
     } else {
         let mag2 = f.length_squared();
         let p = f - b * f.dot(b);
