@@ -38,6 +38,7 @@ use super::body::{Body, BodyShape, GrainKind, renormalized, rotate_free, rotatio
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
 use super::contact::geometry::{Placed, touches};
+use super::contact::law::{LANES, Lanes};
 use super::contact::{ContactModel, Touch};
 use super::stress::Ledger;
 use crate::math::outer;
@@ -1093,32 +1094,58 @@ impl PairContext<'_> {
             };
             scratch.touching.push(k as u32);
         }
-        for &k in &scratch.touching {
-            let k = k as usize;
-            let g = scratch.geometry[k];
-            let pair = &mut pairs[k];
-            let p = &mut pair.points[0];
-            let pf = model.force(
-                &p.touch,
-                g.n_old,
-                g.v_rel,
-                g.sqrt_m_eff,
-                dt,
-                &mut p.tangential_n,
-            );
-            let f = pf.force_n;
-            p.force_n = f;
-            // Both torques are along n × f (one cross product for the two grains).
-            let nf = p.touch.normal.cross(f);
-            let out = PairOut {
-                f,
-                ti: -g.ai * nf,
-                tj: -g.aj * nf,
-                shift: g.shift,
-                slip: pf.slip_j,
-                damping: pf.damping_j,
-            };
-            emit(&pair.key, k, &out);
+        // Pass 2: the force law, LANES touching pairs at a time (vector instructions).
+        for block in scratch.touching.chunks(LANES) {
+            let mut lanes = Lanes::idle();
+            for (l, &k) in block.iter().enumerate() {
+                let g = &scratch.geometry[k as usize];
+                let p = &pairs[k as usize].points[0];
+                let t = &p.touch;
+                lanes.set(
+                    l,
+                    t.normal,
+                    g.n_old,
+                    g.v_rel,
+                    p.tangential_n,
+                    t.overlap_m,
+                    t.radius_m,
+                    g.sqrt_m_eff,
+                );
+            }
+            let done = model.force_lanes(dt, &lanes);
+            for (l, &k) in block.iter().enumerate() {
+                let k = k as usize;
+                let g = &scratch.geometry[k];
+                let pair = &mut pairs[k];
+                let p = &mut pair.points[0];
+                let (f, slip, damping) = if done.exact[l] {
+                    p.tangential_n = done.tangential(l);
+                    (done.force(l), done.slip[l], done.damping[l])
+                } else {
+                    // The normal turned too far for the vector branch: the scalar law.
+                    let pf = model.force(
+                        &p.touch,
+                        g.n_old,
+                        g.v_rel,
+                        g.sqrt_m_eff,
+                        dt,
+                        &mut p.tangential_n,
+                    );
+                    (pf.force_n, pf.slip_j, pf.damping_j)
+                };
+                p.force_n = f;
+                // Both torques are along n × f (one cross product for the two grains).
+                let nf = p.touch.normal.cross(f);
+                let out = PairOut {
+                    f,
+                    ti: -g.ai * nf,
+                    tj: -g.aj * nf,
+                    shift: g.shift,
+                    slip,
+                    damping,
+                };
+                emit(&pair.key, k, &out);
+            }
         }
         let mut points = scratch.touching.len();
         let shaped = std::mem::take(&mut scratch.shaped);

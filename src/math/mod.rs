@@ -102,6 +102,24 @@ pub fn rows(m: DMat3) -> [[f64; 3]; 3] {
     ]
 }
 
+/// Whether to take the AVX2 build of a vector kernel: the processor has AVX2 (a cached
+/// run-time check). Kernels are straight-line loops over fixed-size arrays, written once as
+/// an `#[inline(always)]` body and compiled twice — plain, and inside a
+/// `#[target_feature(enable = "avx2")]` function — since a closure handed to a generic
+/// target-feature wrapper is not inlined into it (measured: it ran in SSE2). AVX-512 was
+/// measured too, on the DEM force lanes: no faster than AVX2.
+#[inline]
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -257,6 +257,185 @@ pub fn restitution_of(zeta: f64, p: f64) -> f64 {
     0.0
 }
 
+/// Lanes of [`ContactModel::force_lanes`]: one contact point per lane, in structure-of-arrays
+/// form so the force law runs as vector instructions over [`LANES`] points at once.
+pub const LANES: usize = 8;
+
+/// The inputs of [`ContactModel::force_lanes`], one contact point per lane (as for
+/// [`ContactModel::force`]: normal, old normal, relative velocity, overlap, effective radius,
+/// root of the reduced mass, stored tangential force). Unused lanes must hold a harmless
+/// point (see [`Lanes::idle`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Lanes {
+    pub n: [[f64; LANES]; 3],
+    pub n_old: [[f64; LANES]; 3],
+    pub v: [[f64; LANES]; 3],
+    pub ft: [[f64; LANES]; 3],
+    pub overlap: [f64; LANES],
+    pub radius: [f64; LANES],
+    pub sqrt_m: [f64; LANES],
+}
+
+/// What [`ContactModel::force_lanes`] gives per lane. `exact[l]` is false where the normal
+/// turned by more than the Rodrigues branch covers (a restored history, or a turn of more
+/// than about 8° in a step): those lanes must be redone by [`ContactModel::force`].
+#[derive(Debug, Clone, Copy)]
+pub struct LanesOut {
+    pub f: [[f64; LANES]; 3],
+    pub ft: [[f64; LANES]; 3],
+    pub slip: [f64; LANES],
+    pub damping: [f64; LANES],
+    pub exact: [bool; LANES],
+}
+
+impl Lanes {
+    /// All lanes idle: a point of no overlap, no motion and no history (force zero).
+    pub fn idle() -> Self {
+        Self {
+            n: [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
+            n_old: [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
+            v: [[0.0; LANES]; 3],
+            ft: [[0.0; LANES]; 3],
+            overlap: [0.0; LANES],
+            radius: [1.0; LANES],
+            sqrt_m: [0.0; LANES],
+        }
+    }
+
+    /// Put one point in lane `l`.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub fn set(
+        &mut self,
+        l: usize,
+        n: DVec3,
+        n_old: DVec3,
+        v: DVec3,
+        ft: DVec3,
+        overlap: f64,
+        radius: f64,
+        sqrt_m: f64,
+    ) {
+        for c in 0..3 {
+            self.n[c][l] = n[c];
+            self.n_old[c][l] = n_old[c];
+            self.v[c][l] = v[c];
+            self.ft[c][l] = ft[c];
+        }
+        self.overlap[l] = overlap;
+        self.radius[l] = radius;
+        self.sqrt_m[l] = sqrt_m;
+    }
+}
+
+impl LanesOut {
+    pub fn force(&self, l: usize) -> DVec3 {
+        DVec3::new(self.f[0][l], self.f[1][l], self.f[2][l])
+    }
+    pub fn tangential(&self, l: usize) -> DVec3 {
+        DVec3::new(self.ft[0][l], self.ft[1][l], self.ft[2][l])
+    }
+}
+
+impl ContactModel {
+    /// [`ContactModel::force`] over [`LANES`] points at once, written without branches so
+    /// the compiler turns the lane loop into vector instructions (AVX2 where the processor
+    /// has it, chosen at run time). Per lane it does the same operations in the same order
+    /// as `force`, so where `exact` it gives the same bits; the Coulomb cap and the series
+    /// of the turn are selects, computed for every lane (a square root and two divisions a
+    /// point whether it slides or not: four points for the price of one).
+    pub fn force_lanes(&self, dt: f64, lanes: &Lanes) -> LanesOut {
+        #[cfg(target_arch = "x86_64")]
+        if crate::math::has_avx2() {
+            #[target_feature(enable = "avx2")]
+            fn avx2(model: &ContactModel, dt: f64, lanes: &Lanes) -> LanesOut {
+                model.force_lanes_body(dt, lanes)
+            }
+            // SAFETY: the processor has AVX2.
+            return unsafe { avx2(self, dt, lanes) };
+        }
+        self.force_lanes_body(dt, lanes)
+    }
+
+    #[inline(always)]
+    fn force_lanes_body(&self, dt: f64, lanes: &Lanes) -> LanesOut {
+        match self.law {
+            Law::Linear { kn_npm, kt_npm } => {
+                let root = self.linear_damping_root;
+                lane_loop(self.friction, dt, lanes, |d, _, m| {
+                    (kn_npm * d, kt_npm, root * m)
+                })
+            }
+            Law::Hertz { .. } => {
+                let zeta2 = 2.0 * self.damping_ratio;
+                lane_loop(self.friction, dt, lanes, |d, r, m| {
+                    let (f_el, kn, kt, _) = self.stiffness(d, r);
+                    (f_el, kt, zeta2 * m * kn.sqrt())
+                })
+            }
+        }
+    }
+}
+
+/// The lane loop of [`ContactModel::force_lanes`]. `law(overlap, radius, sqrt_m)` gives the
+/// elastic normal force, the tangential stiffness and the dashpot coefficient c.
+#[inline(always)]
+fn lane_loop(
+    mu: f64,
+    dt: f64,
+    a: &Lanes,
+    law: impl Fn(f64, f64, f64) -> (f64, f64, f64),
+) -> LanesOut {
+    let mut o = LanesOut {
+        f: [[0.0; LANES]; 3],
+        ft: [[0.0; LANES]; 3],
+        slip: [0.0; LANES],
+        damping: [0.0; LANES],
+        exact: [false; LANES],
+    };
+    for l in 0..LANES {
+        let n = DVec3::new(a.n[0][l], a.n[1][l], a.n[2][l]);
+        let n_old = DVec3::new(a.n_old[0][l], a.n_old[1][l], a.n_old[2][l]);
+        let v = DVec3::new(a.v[0][l], a.v[1][l], a.v[2][l]);
+        let ft = DVec3::new(a.ft[0][l], a.ft[1][l], a.ft[2][l]);
+        let d = a.overlap[l];
+        let (f_el, kt, c) = law(d, a.radius[l], a.sqrt_m[l]);
+        let vn = v.dot(n);
+        let fn_total = (f_el - c * vn).max(0.0);
+        let damping_j = -(fn_total - f_el) * vn * dt;
+        // The Rodrigues turn of `turn_into_plane`, its series a select.
+        let cs = n_old.dot(n);
+        let k = n_old.cross(n);
+        let e = 1.0 - cs;
+        let series = 0.5 * (1.0 + 0.5 * e * (1.0 + 0.5 * e * (1.0 + 0.5 * e)));
+        let inv = if e < 1e-4 { series } else { 1.0 / (1.0 + cs) };
+        let turned = ft * cs + k.cross(ft) + k * (k.dot(ft) * inv);
+        let mut f = turned - n * turned.dot(n);
+        let vt = v - n * vn;
+        f -= vt * (kt * dt);
+        let cap = mu * fn_total;
+        let trial2 = f.length_squared();
+        let sliding = trial2 > cap * cap;
+        let trial = trial2.sqrt();
+        let slip_j = if sliding {
+            cap * (trial - cap) / kt
+        } else {
+            0.0
+        };
+        let scale = if sliding { cap / trial } else { 1.0 };
+        f *= scale;
+        let total = n * fn_total + f;
+        for c in 0..3 {
+            o.f[c][l] = total[c];
+            o.ft[c][l] = f[c];
+        }
+        o.slip[l] = slip_j;
+        o.damping[l] = damping_j;
+        o.exact[l] = cs > 0.99;
+    }
+    o
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -303,6 +482,87 @@ mod tests {
                 let z = damping_ratio_for(e, p);
                 assert!((restitution_of(z, p) - e).abs() < 1e-6, "e {e} p {p}");
             }
+        }
+    }
+
+    #[test]
+    fn the_lanes_give_the_bits_of_the_scalar_law() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let unit = |rng: &mut rand_chacha::ChaCha8Rng| {
+            DVec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize()
+        };
+        for law in [
+            Law::Linear {
+                kn_npm: 1e5,
+                kt_npm: 3e4,
+            },
+            Law::Hertz {
+                youngs_pa: 1e8,
+                poisson: 0.25,
+            },
+        ] {
+            let model = ContactModel::new(law, 0.5, 0.6);
+            let dt = 1e-6;
+            let (mut slid, mut stuck, mut redo) = (0, 0, 0);
+            for round in 0..20 {
+                let mut lanes = Lanes::idle();
+                let mut cases = Vec::new();
+                // A short last round leaves idle lanes.
+                let used = if round == 19 { 3 } else { LANES };
+                for l in 0..used {
+                    let n = unit(&mut rng);
+                    // Mostly a small turn of the normal; now and then a lost history.
+                    let n_old = if rng.random_bool(0.1) {
+                        DVec3::ZERO
+                    } else {
+                        (n + unit(&mut rng) * rng.random_range(0.0..0.02)).normalize()
+                    };
+                    let ft = (unit(&mut rng) - n_old * unit(&mut rng).dot(n_old))
+                        * rng.random_range(0.0..8.0);
+                    let ft = ft - n_old * ft.dot(n_old);
+                    let v = unit(&mut rng) * rng.random_range(0.0..2.0);
+                    let (overlap, radius) = (rng.random_range(1e-6..1e-4), 5e-4);
+                    let sqrt_m = rng.random_range(1e-3..1e-2);
+                    lanes.set(l, n, n_old, v, ft, overlap, radius, sqrt_m);
+                    cases.push((n, n_old, v, ft, overlap, radius, sqrt_m));
+                }
+                let out = model.force_lanes(dt, &lanes);
+                for (l, &(n, n_old, v, ft, overlap, radius, sqrt_m)) in cases.iter().enumerate() {
+                    let touch = Touch {
+                        point: DVec3::ZERO,
+                        normal: n,
+                        overlap_m: overlap,
+                        radius_m: radius,
+                        feature: (0, 0),
+                    };
+                    let mut ft_scalar = ft;
+                    let pf = model.force(&touch, n_old, v, sqrt_m, dt, &mut ft_scalar);
+                    if !out.exact[l] {
+                        assert!(n_old.dot(n) <= 0.99);
+                        redo += 1;
+                        continue;
+                    }
+                    if pf.sliding {
+                        slid += 1;
+                    } else {
+                        stuck += 1;
+                    }
+                    assert_eq!(out.force(l), pf.force_n, "{law:?} lane {l}");
+                    assert_eq!(out.tangential(l), ft_scalar, "{law:?} lane {l}");
+                    assert_eq!(out.slip[l], pf.slip_j);
+                    assert_eq!(out.damping[l], pf.damping_j);
+                }
+                for l in used..LANES {
+                    assert_eq!(out.force(l), DVec3::ZERO, "an idle lane has no force");
+                }
+            }
+            assert!(slid > 5 && stuck > 5 && redo > 5, "{slid} {stuck} {redo}");
         }
     }
 }
