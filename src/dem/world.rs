@@ -365,6 +365,8 @@ impl World {
         }
         w.rebuild();
         w.compute_forces(0.0);
+        // (A step sets the power itself at its end, after the kick.)
+        w.stress_power = w.cell.volume_m3() * mat_dot(w.stress(), w.cell.velocity_gradient);
         w.ledger.start(w.kinetic_energy(), w.elastic_energy());
         Ok(w)
     }
@@ -673,7 +675,6 @@ impl World {
         self.ledger.dissipated_friction_j += sums.slip;
         self.ledger.dissipated_damping_j += sums.damping;
         self.fabric_sum = fabric;
-        self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
         self.timers.forces_s += t0.elapsed().as_secs_f64();
     }
 
@@ -1095,8 +1096,10 @@ impl PairContext<'_> {
             scratch.touching.push(k as u32);
         }
         // Pass 2: the force law, LANES touching pairs at a time (vector instructions).
+        let mut lanes = Lanes::idle();
         for block in scratch.touching.chunks(LANES) {
-            let mut lanes = Lanes::idle();
+            // Full blocks overwrite every lane; the last one idles the rest.
+            lanes.idle_from(block.len());
             for (l, &k) in block.iter().enumerate() {
                 let g = &scratch.geometry[k as usize];
                 let p = &pairs[k as usize].points[0];

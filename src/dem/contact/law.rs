@@ -302,6 +302,22 @@ impl Lanes {
         }
     }
 
+    /// Lanes `from..` idle, as in [`Lanes::idle`].
+    pub fn idle_from(&mut self, from: usize) {
+        let idle = Self::idle();
+        for l in from..LANES {
+            for c in 0..3 {
+                self.n[c][l] = idle.n[c][l];
+                self.n_old[c][l] = idle.n_old[c][l];
+                self.v[c][l] = idle.v[c][l];
+                self.ft[c][l] = idle.ft[c][l];
+            }
+            self.overlap[l] = idle.overlap[l];
+            self.radius[l] = idle.radius[l];
+            self.sqrt_m[l] = idle.sqrt_m[l];
+        }
+    }
+
     /// Put one point in lane `l`.
     #[inline]
     #[allow(clippy::too_many_arguments)]
