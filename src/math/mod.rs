@@ -92,6 +92,106 @@ pub fn sym_eigen_from(m: DMat3, start: DMat3) -> ([f64; 3], DMat3) {
     (values, vectors)
 }
 
+/// Matrices per call of [`sym_eigen_lanes`].
+pub const EIGEN_LANES: usize = 4;
+
+/// [`sym_eigen_from`] for [`EIGEN_LANES`] matrices at once, each with its own start basis.
+///
+/// Cyclic Jacobi is a chain of dependent square roots and divisions: one matrix alone keeps
+/// the processor waiting on each. Here the lanes go through the same rotations side by side
+/// (a branch-free loop the compiler turns into vector instructions, AVX2 where the processor
+/// has it), a lane that has converged taking the identity rotation, so each lane's result
+/// does not depend on the others. The rotation is Golub & Van Loan's symmetric Schur pair
+/// (8.5.2) with the diagonal updated as `a_pp − t a_pr`, `a_rr + t a_pr`; same stopping rule
+/// as [`sym_eigen_from`].
+pub fn sym_eigen_lanes(
+    m: &[DMat3; EIGEN_LANES],
+    start: &[DMat3; EIGEN_LANES],
+) -> [([f64; 3], DMat3); EIGEN_LANES] {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            m: &[DMat3; EIGEN_LANES],
+            start: &[DMat3; EIGEN_LANES],
+        ) -> [([f64; 3], DMat3); EIGEN_LANES] {
+            sym_eigen_lanes_body(m, start)
+        }
+        // SAFETY: the processor has AVX2.
+        return unsafe { avx2(m, start) };
+    }
+    sym_eigen_lanes_body(m, start)
+}
+
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lane loops index on purpose: they are what vectorizes
+fn sym_eigen_lanes_body(
+    m: &[DMat3; EIGEN_LANES],
+    start: &[DMat3; EIGEN_LANES],
+) -> [([f64; 3], DMat3); EIGEN_LANES] {
+    const L: usize = EIGEN_LANES;
+    // a[i][j][lane] (only i <= j used), q[i][j][lane].
+    let mut a = [[[0.0f64; L]; 3]; 3];
+    let mut q = [[[0.0f64; L]; 3]; 3];
+    let mut scale = [0.0f64; L];
+    for l in 0..L {
+        let s = start[l].transpose() * m[l] * start[l];
+        for i in 0..3 {
+            for j in i..3 {
+                a[i][j][l] = s.col(j)[i];
+                scale[l] = scale[l].max(a[i][j][l].abs());
+            }
+            q[i][i][l] = 1.0;
+        }
+    }
+    for _sweep in 0..50 {
+        let mut done = [false; L];
+        for l in 0..L {
+            let off = a[0][1][l].abs() + a[0][2][l].abs() + a[1][2][l].abs();
+            done[l] = off <= 1e-17 * scale[l];
+        }
+        if done.iter().all(|&d| d) {
+            break;
+        }
+        for (p, r, k) in [(0, 1, 2), (0, 2, 1), (1, 2, 0)] {
+            // a[min][max] of the pairs (p, k) and (r, k).
+            let (pk, rk) = ((p.min(k), p.max(k)), (r.min(k), r.max(k)));
+            for l in 0..L {
+                let (app, arr, apr) = (a[p][p][l], a[r][r][l], a[p][r][l]);
+                let theta = (arr - app) / (2.0 * apr);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let skip = done[l] || apr.abs() <= 1e-300;
+                let t = if skip { 0.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                a[p][p][l] = app - t * apr;
+                a[r][r][l] = arr + t * apr;
+                a[p][r][l] = if skip { apr } else { 0.0 };
+                let (akp, akr) = (a[pk.0][pk.1][l], a[rk.0][rk.1][l]);
+                a[pk.0][pk.1][l] = c * akp - s * akr;
+                a[rk.0][rk.1][l] = s * akp + c * akr;
+                for row in q.iter_mut() {
+                    let (qp, qr) = (row[p][l], row[r][l]);
+                    row[p][l] = c * qp - s * qr;
+                    row[r][l] = s * qp + c * qr;
+                }
+            }
+        }
+    }
+    std::array::from_fn(|l| {
+        let d = [a[0][0][l], a[1][1][l], a[2][2][l]];
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&i, &j| d[i].total_cmp(&d[j]));
+        let col = |k: usize| DVec3::new(q[0][k][l], q[1][k][l], q[2][k][l]);
+        let mut vectors = start[l] * DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
+        if vectors.determinant() < 0.0 {
+            vectors.z_axis = -vectors.z_axis;
+        }
+        (order.map(|k| d[k]), vectors)
+    })
+}
+
 /// The matrix as rows of plain arrays, row-major (for JSON and CSV output).
 pub fn rows(m: DMat3) -> [[f64; 3]; 3] {
     let r = m.transpose();
@@ -172,5 +272,48 @@ mod tests {
     fn rows_are_row_major() {
         let m = DMat3::from_cols(DVec3::X, DVec3::new(2.0, 0.0, 0.0), DVec3::ZERO);
         assert_eq!(rows(m)[0], [1.0, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn the_lanes_solve_each_matrix_as_alone() {
+        // Random symmetric matrices, some near a multiple of the identity (the MPM's
+        // stretches), some with a repeated value, each with a start basis near or far.
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for round in 0..50 {
+            let mut m = [DMat3::ZERO; EIGEN_LANES];
+            let mut start = [DMat3::IDENTITY; EIGEN_LANES];
+            for l in 0..EIGEN_LANES {
+                let r = glam::DQuat::from_scaled_axis(DVec3::new(next(), next(), next()));
+                let size = if (round + l) % 3 == 0 { 1e-4 } else { 1.0 };
+                let mut d = DVec3::new(next(), next(), next()) * size + DVec3::ONE;
+                if (round + l) % 5 == 0 {
+                    d.y = d.x;
+                }
+                let rm = DMat3::from_quat(r);
+                m[l] = rm * DMat3::from_diagonal(d) * rm.transpose();
+                if l % 2 == 0 {
+                    let near =
+                        glam::DQuat::from_scaled_axis(DVec3::new(next(), next(), next()) * 1e-3);
+                    start[l] = DMat3::from_quat(near * r);
+                }
+            }
+            let got = sym_eigen_lanes(&m, &start);
+            for l in 0..EIGEN_LANES {
+                let (w, q) = got[l];
+                let (w0, _) = sym_eigen_from(m[l], start[l]);
+                for k in 0..3 {
+                    assert!((w[k] - w0[k]).abs() < 1e-14, "{round} {l}: {w:?} {w0:?}");
+                }
+                assert!((q.determinant() - 1.0).abs() < 1e-12);
+                let back = q * DMat3::from_diagonal(DVec3::from_array(w)) * q.transpose();
+                assert!(frobenius(back - m[l]) < 1e-14, "{round} {l}");
+            }
+        }
     }
 }

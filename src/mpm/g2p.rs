@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use super::constitutive;
 use super::{Solver, weights};
+use crate::math::EIGEN_LANES;
 
 pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
     let p = s.params;
@@ -70,19 +71,37 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
         });
     // The constitutive update, timed as its own pass.
     let t0 = Instant::now();
+    // EIGEN_LANES particles at a time (their eigen-solves side by side), the last few alone.
+    const L: usize = EIGEN_LANES;
     let dissipated = parts
         .fe
-        .par_iter_mut()
-        .zip(parts.tau.par_iter_mut())
-        .zip(parts.plastic.par_iter_mut())
-        .zip(parts.basis.par_iter_mut())
-        .with_min_len(256)
+        .par_chunks_mut(L)
+        .zip(parts.tau.par_chunks_mut(L))
+        .zip(parts.plastic.par_chunks_mut(L))
+        .zip(parts.basis.par_chunks_mut(L))
+        .with_min_len(64)
         .map(|(((fe, tau), plastic), basis)| {
-            let u = constitutive::update_from(material, *fe, basis);
-            *fe = u.fe;
-            *tau = u.tau;
-            *plastic += u.plastic_strain;
-            u.dissipation_jm3 * vol
+            let mut dissipated = 0.0;
+            let mut keep =
+                |fe: &mut DMat3, tau: &mut DMat3, plastic: &mut f64, u: constitutive::Update| {
+                    *fe = u.fe;
+                    *tau = u.tau;
+                    *plastic += u.plastic_strain;
+                    dissipated += u.dissipation_jm3 * vol;
+                };
+            let trial: Result<[DMat3; L], _> = (&*fe).try_into();
+            match (trial, <&mut [DMat3; L]>::try_from(&mut *basis)) {
+                (Ok(f), Ok(b)) => constitutive::update_lanes(material, &f, b, |k, u| {
+                    keep(&mut fe[k], &mut tau[k], &mut plastic[k], u)
+                }),
+                _ => {
+                    for (k, b) in basis.iter_mut().enumerate() {
+                        let u = constitutive::update_from(material, fe[k], b);
+                        keep(&mut fe[k], &mut tau[k], &mut plastic[k], u);
+                    }
+                }
+            }
+            dissipated
         })
         .sum();
     (dissipated, t0.elapsed().as_secs_f64())

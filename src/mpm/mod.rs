@@ -265,7 +265,7 @@ impl Solver {
 /// (position / dx): `base = floor(r − ½)`, `f = r − base`.
 #[inline]
 pub fn weights(r: f64) -> (i64, [f64; 3], f64) {
-    let base = (r - 0.5).floor();
+    let base = floor(r - 0.5);
     let f = r - base;
     (
         base as i64,
@@ -276,4 +276,45 @@ pub fn weights(r: f64) -> (i64, [f64; 3], f64) {
         ],
         f,
     )
+}
+
+/// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes
+/// (it has no rounding instruction before SSE4.1): truncate, then step down for negatives.
+/// Exact: the same value as `f64::floor` in that range. Measured: `floor` took 2% of an
+/// MPM step as a call.
+#[inline(always)]
+pub fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x { t - 1.0 } else { t }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn floor_is_f64_floor() {
+        for x in [
+            -3.0,
+            -2.5,
+            -1.0,
+            -0.75,
+            -1e-300,
+            -0.0,
+            0.0,
+            1e-300,
+            0.25,
+            0.5,
+            1.0,
+            1.999_999_9,
+            63.5,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+        ] {
+            assert_eq!(super::floor(x), x.floor(), "{x}");
+        }
+        let mut x = -40.0;
+        while x < 40.0 {
+            assert_eq!(super::floor(x), x.floor(), "{x}");
+            x += 0.013_7;
+        }
+    }
 }

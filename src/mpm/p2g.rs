@@ -58,7 +58,7 @@ pub fn particle_to_grid(s: &mut Solver) {
         .zip(parts.x.par_iter())
         .for_each(|(b, x)| {
             let r = (*x - p.origin_m) * inv_dx;
-            let base = [0, 1, 2].map(|k| ((r[k] - 0.5).floor() as i64).max(0) / BLOCK);
+            let base = [0, 1, 2].map(|k| (super::floor(r[k] - 0.5) as i64).max(0) / BLOCK);
             *b = (base[0] as usize + nb[0] * (base[1] as usize + nb[1] * base[2] as usize)) as u32;
         });
     sc.starts.clear();

@@ -18,7 +18,7 @@ use glam::{DMat3, DVec3};
 
 use crate::fit::MaterialCard;
 use crate::fit::Surface;
-use crate::math::sym_eigen_from;
+use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
@@ -76,6 +76,11 @@ pub fn svd(f: DMat3) -> (DMat3, DVec3, DMat3) {
 /// this particle: one Jacobi sweep or two instead of three or four).
 pub fn svd_from(f: DMat3, v_start: DMat3) -> (DMat3, DVec3, DMat3) {
     let (w, v) = sym_eigen_from(f.transpose() * f, v_start);
+    svd_given(f, w, v)
+}
+
+/// The SVD of `f` from the eigen-decomposition `(w, v)` of `fᵀf`.
+fn svd_given(f: DMat3, w: [f64; 3], v: DMat3) -> (DMat3, DVec3, DMat3) {
     let sigma = DVec3::new(
         w[0].max(0.0).sqrt(),
         w[1].max(0.0).sqrt(),
@@ -109,6 +114,35 @@ pub fn update(m: &Material, fe_trial: DMat3) -> Update {
 /// which it then updates (re-orthonormalised, so round-off does not build up over steps).
 pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
     let (u, sigma, v) = svd_from(fe_trial, *basis);
+    update_given(m, fe_trial, (u, sigma, v), basis)
+}
+
+/// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`,
+/// the bulk of the work, go side by side ([`sym_eigen_lanes`]); the rest per particle.
+/// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
+pub fn update_lanes(
+    m: &Material,
+    fe_trial: &[DMat3; EIGEN_LANES],
+    basis: &mut [DMat3; EIGEN_LANES],
+    mut keep: impl FnMut(usize, Update),
+) {
+    let mut ftf = [DMat3::ZERO; EIGEN_LANES];
+    for (a, f) in ftf.iter_mut().zip(fe_trial) {
+        *a = f.transpose() * *f;
+    }
+    let eig = sym_eigen_lanes(&ftf, basis);
+    for (l, &(w, v)) in eig.iter().enumerate() {
+        let svd = svd_given(fe_trial[l], w, v);
+        keep(l, update_given(m, fe_trial[l], svd, &mut basis[l]));
+    }
+}
+
+fn update_given(
+    m: &Material,
+    fe_trial: DMat3,
+    (u, sigma, v): (DMat3, DVec3, DMat3),
+    basis: &mut DMat3,
+) -> Update {
     let b0 = v.x_axis.normalize();
     let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
     *basis = DMat3::from_cols(b0, b1, b0.cross(b1));
