@@ -22,6 +22,9 @@
 //! `μ f_n (|f_trial| - μ f_n) / k_t`. Elastic energy stored: normal `∫ f_el dδ`, tangential
 //! `|f_t|² / (2 k_t)`. (With Hertz–Mindlin `k_t` changes with δ, so the tangential energy of
 //! a sticking contact is not exactly conserved as δ changes: a known approximation.)
+//!
+//! [`ContactModel::force`] is one point; [`ContactModel::force_lanes`] the same law over
+//! [`LANES`] points in vector instructions, bit for bit the same where it applies.
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
