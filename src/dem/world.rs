@@ -889,10 +889,11 @@ impl World {
 
     fn check_finite(&self) -> Result<(), DemError> {
         let speed_limit = 1e3 * (self.k_max / self.kinds[0].mass_kg).sqrt() * self.stiffness_radius;
+        let limit2 = speed_limit * speed_limit;
         for (i, b) in self.bodies.iter().enumerate() {
             let bad = if !b.position_m.is_finite() || !b.velocity_ms.is_finite() {
                 Some("a non-finite position or velocity".to_string())
-            } else if b.velocity_ms.length() > speed_limit {
+            } else if b.velocity_ms.length_squared() > limit2 {
                 Some(format!("a speed of {:e} m/s", b.velocity_ms.length()))
             } else {
                 None
