@@ -579,17 +579,18 @@ impl World {
         let inverses = &self.inverses;
         let motion_of =
             |b: &Body| motion_of(b, &kinds[b.kind as usize], &inverses[b.kind as usize], l);
-        if !self.motion_stale {
-            // The drift wrote it.
-        } else if !parallel(bodies.len(), PARALLEL_BODIES) {
-            self.motion.clear();
-            self.motion.extend(bodies.iter().map(motion_of));
-        } else {
-            bodies
-                .par_iter()
-                .with_min_len(1024)
-                .map(motion_of)
-                .collect_into_vec(&mut self.motion);
+        // Unless the drift wrote it since the last rebuild.
+        if self.motion_stale {
+            if !parallel(bodies.len(), PARALLEL_BODIES) {
+                self.motion.clear();
+                self.motion.extend(bodies.iter().map(motion_of));
+            } else {
+                bodies
+                    .par_iter()
+                    .with_min_len(1024)
+                    .map(motion_of)
+                    .collect_into_vec(&mut self.motion);
+            }
         }
         self.motion_stale = false;
         let motion = &self.motion;
@@ -655,12 +656,7 @@ impl World {
                 .par_chunks(2048)
                 .map(|chunk| {
                     chunk.iter().fold((DMat3::ZERO, 0.0, 0.0), |(m, s, d), o| {
-                        let m = if o.shift == DVec3::ZERO {
-                            m
-                        } else {
-                            m + outer(o.f, o.shift)
-                        };
-                        (m, s + o.slip, d + o.damping)
+                        (o.add_image_fabric(m), s + o.slip, d + o.damping)
                     })
                 })
                 .collect();
@@ -959,11 +955,7 @@ impl Sums<'_> {
         self.torque[i] += o.ti;
         self.force[j] += o.f;
         self.torque[j] += o.tj;
-        // The fabric's part within the cell is summed over bodies afterwards
-        // ([`body_fabric`]); only the image shift is per pair.
-        if o.shift != DVec3::ZERO {
-            self.fabric += outer(o.f, o.shift);
-        }
+        self.fabric = o.add_image_fabric(self.fabric);
         self.slip += o.slip;
         self.damping += o.damping;
     }
@@ -1008,8 +1000,7 @@ impl PairContext<'_> {
     /// root, divisions and spring update then ran alone. Split, the passes overlap pairs, and
     /// the second runs over touching pairs only (no mispredicted "touching?" branch). Measured
     /// on 1000 spheres: 1.12x; splitting further (touch test apart, or the sums apart) did
-    /// not pay. Pairs of
-    /// other shapes go to [`PairContext::shaped_pair`].
+    /// not pay. Pairs of other shapes go to [`PairContext::shaped_pair`].
     fn run_forces(
         &self,
         scratch: &mut Scratch,
@@ -1256,6 +1247,19 @@ fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
         position: x,
         orientation: b.orientation,
         curvature_radius_m: k.equivalent_radius_m,
+    }
+}
+
+impl PairOut {
+    /// `m` plus this pair's part of the fabric that is not summed over bodies
+    /// ([`body_fabric`] takes the part within the cell): f ⊗ H n, skipped within the cell.
+    #[inline(always)]
+    fn add_image_fabric(&self, m: DMat3) -> DMat3 {
+        if self.shift == DVec3::ZERO {
+            m
+        } else {
+            m + outer(self.f, self.shift)
+        }
     }
 }
 

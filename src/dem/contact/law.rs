@@ -190,16 +190,7 @@ impl ContactModel {
 pub fn turn_into_plane(f: DVec3, a: DVec3, b: DVec3) -> DVec3 {
     let c = a.dot(b);
     let turned = if c > 0.99 {
-        let k = a.cross(b);
-        // 1/(1 + c) = ½/(1 − e/2) with e = 1 − c: a short series when the turn is small (the
-        // usual step turns by far less than a milliradian, e < 1e-6), exact to round-off.
-        let e = 1.0 - c;
-        let inv = if e < 1e-4 {
-            0.5 * (1.0 + 0.5 * e * (1.0 + 0.5 * e * (1.0 + 0.5 * e)))
-        } else {
-            1.0 / (1.0 + c)
-        };
-        f * c + k.cross(f) + k * (k.dot(f) * inv)
+        rodrigues(f, a, b, c)
     } else {
         let mag2 = f.length_squared();
         let p = f - b * f.dot(b);
@@ -207,6 +198,23 @@ pub fn turn_into_plane(f: DVec3, a: DVec3, b: DVec3) -> DVec3 {
         if m2 > 0.0 { p * (mag2 / m2).sqrt() } else { p }
     };
     turned - b * turned.dot(b)
+}
+
+/// `f` turned by the least rotation taking the unit vector `a` to `b`, with `c = a · b`
+/// (module doc), not yet projected. Shared by [`turn_into_plane`] and the force lanes, where
+/// the compiler makes the series test a select.
+#[inline(always)]
+fn rodrigues(f: DVec3, a: DVec3, b: DVec3, c: f64) -> DVec3 {
+    let k = a.cross(b);
+    // 1/(1 + c) = ½/(1 − e/2) with e = 1 − c: a short series when the turn is small (the
+    // usual step turns by far less than a milliradian, e < 1e-6), exact to round-off.
+    let e = 1.0 - c;
+    let inv = if e < 1e-4 {
+        0.5 * (1.0 + 0.5 * e * (1.0 + 0.5 * e * (1.0 + 0.5 * e)))
+    } else {
+        1.0 / (1.0 + c)
+    };
+    f * c + k.cross(f) + k * (k.dot(f) * inv)
 }
 
 /// Damping ratio ζ that gives restitution `e` for `f = x^p + 2 ζ sqrt(p) x^((p-1)/2) x'`
@@ -422,13 +430,9 @@ fn lane_loop(
         let vn = v.dot(n);
         let fn_total = (f_el - c * vn).max(0.0);
         let damping_j = -(fn_total - f_el) * vn * dt;
-        // The Rodrigues turn of `turn_into_plane`, its series a select.
+        // The Rodrigues branch of `turn_into_plane`; lanes it does not cover are not `exact`.
         let cs = n_old.dot(n);
-        let k = n_old.cross(n);
-        let e = 1.0 - cs;
-        let series = 0.5 * (1.0 + 0.5 * e * (1.0 + 0.5 * e * (1.0 + 0.5 * e)));
-        let inv = if e < 1e-4 { series } else { 1.0 / (1.0 + cs) };
-        let turned = ft * cs + k.cross(ft) + k * (k.dot(ft) * inv);
+        let turned = rodrigues(ft, n_old, n, cs);
         let mut f = turned - n * turned.dot(n);
         let vt = v - n * vn;
         f -= vt * (kt * dt);
