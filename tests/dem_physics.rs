@@ -690,15 +690,17 @@ fn large_shear_flips_the_cell_without_a_jump() {
 
 #[test]
 fn two_threads_give_the_one_thread_answer() {
-    // 4096 jittered lattice spheres: enough pairs (> 8192) for the parallel force path.
+    // 4096 lattice spheres jittered by up to 10% of a radius: enough pairs (> 8192) for the
+    // parallel force path, and a disordered start, so that contacts open and close and the
+    // pair list is rebuilt in another order while the run goes on.
     let n = 16;
-    let a = 2.0 * R - 2e-6;
+    let a = 2.0 * R;
     let mut state = 7u64;
     let mut jitter = || {
         state = state
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
-        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2e-6
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * R
     };
     let mut bodies = Vec::new();
     for k in 0..n {
@@ -726,8 +728,23 @@ fn two_threads_give_the_one_thread_answer() {
             )
             .unwrap();
             assert!(w.pairs().len() > 8192);
-            w.set_velocity_gradient(simple_shear(5.0));
-            w.run(50).unwrap();
+            let first: Vec<_> = w.pairs().iter().map(|p| p.key).collect();
+            w.set_velocity_gradient(simple_shear(0.3 / (600.0 * w.dt)));
+            let mut opened = 0;
+            for _ in 0..600 {
+                let before = w.contact_points();
+                w.step().unwrap();
+                opened += before.saturating_sub(w.contact_points());
+            }
+            assert!(w.pairs().len() > 8192);
+            assert!(opened > 100, "contacts must let go: {opened}");
+            let renumbered = w
+                .pairs()
+                .iter()
+                .zip(&first)
+                .filter(|(p, k)| p.key != **k)
+                .count();
+            assert!(renumbered > 100, "the pair list must change: {renumbered}");
             w
         })
     };
@@ -742,6 +759,14 @@ fn two_threads_give_the_one_thread_answer() {
         assert_eq!(b1.position_m, b2.position_m);
         assert_eq!(b1.velocity_ms, b2.velocity_ms);
     }
+    let (f1, f2) = (
+        one.ledger.dissipated_friction_j,
+        two.ledger.dissipated_friction_j,
+    );
+    assert!(
+        f1 > 0.0 && (f1 - f2).abs() < 1e-12 * f1,
+        "friction {f1} J and {f2} J"
+    );
     let (s1, s2) = (one.measure().stress_pa, two.measure().stress_pa);
     assert!(sandhom::math::frobenius(s1 - s2) < 1e-12 * sandhom::math::frobenius(s1));
 }

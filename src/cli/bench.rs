@@ -229,7 +229,24 @@ fn dem(b: DemBench) -> Result<()> {
         &scene.integrator,
         std::path::Path::new("."),
         b.packing.as_deref(),
-        |_| {},
+        |w| {
+            // Compaction can take minutes for large packings: say where it is.
+            if w.step.is_multiple_of(20_000) {
+                let r = sandhom::rve::prepare::quasi_static_state(w, w.step, Default::default());
+                let s = r.normal_stress_pa;
+                eprintln!(
+                    "compaction step {}: solid fraction {:.4}, normal stresses {:.3e} {:.3e} \
+                     {:.3e} Pa, unbalanced {:.2e}, kinetic/elastic {:.2e}",
+                    w.step,
+                    r.solid_fraction,
+                    s[0],
+                    s[1],
+                    s[2],
+                    r.unbalanced_force_ratio,
+                    r.kinetic_over_elastic
+                );
+            }
+        },
     )?
     .world;
     let prepare_s = prep.elapsed().as_secs_f64();

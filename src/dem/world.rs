@@ -629,6 +629,9 @@ impl World {
                 .par_chunks_mut(PAIR_CHUNK)
                 .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
                 .map_init(Scratch::default, |scratch, (pairs, outs)| {
+                    // The gather below reads every pair's slot, and the force loop writes
+                    // only the pairs that touch or just let go: clear the others' last step.
+                    outs.fill(PairOut::default());
                     ctx.run_forces(scratch, pairs, |_, k, out| outs[k] = *out)
                 })
                 .sum();
