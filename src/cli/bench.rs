@@ -200,7 +200,9 @@ fn dem(b: DemBench) -> Result<()> {
             compaction_local_damping: 0.3,
             axis_tolerance: 0.01,
             max_unbalanced: 1e-2,
-            max_kinetic_over_elastic: 1e-4,
+            // The YADE peer stops at the stress and unbalanced-force checks alone; a 10,000-
+            // sphere packing takes more than 10^5 steps to reach 1e-4 (the study default).
+            max_kinetic_over_elastic: 1e-2,
             max_compaction_steps: 2_000_000,
         },
         contact: ContactSpec {

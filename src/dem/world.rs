@@ -156,13 +156,9 @@ pub struct World {
     moved: Vec<Moved>,
     h_at_rebuild: DMat3,
     stiffness_radius: f64,
-    /// Scratch: each body's motion and the per-pair results of the last force computation.
+    /// Scratch: each body's motion, and the blocked force loop's per-block sums.
     motion: Vec<Motion>,
-    pair_out: Vec<PairOut>,
-    /// For each body, the pairs it is in (CSR: `adjacency_start[b]..adjacency_start[b + 1]`
-    /// into `adjacency`), each with whether the body is the pair's j: the parallel gather.
-    adjacency_start: Vec<u32>,
-    adjacency: Vec<(u32, bool)>,
+    blocks: Vec<Block>,
     kind_pairs: Vec<KindPair>,
     /// The serial force loop's scratch, kept between steps.
     scratch: Scratch,
@@ -312,9 +308,7 @@ impl World {
             moved: vec![Moved::default(); n],
             stiffness_radius: r_min,
             motion: Vec::with_capacity(n),
-            pair_out: Vec::new(),
-            adjacency_start: Vec::new(),
-            adjacency: Vec::new(),
+            blocks: Vec::new(),
             kind_pairs: Vec::new(),
             scratch: Scratch::default(),
             motion_stale: true,
@@ -506,7 +500,6 @@ impl World {
                 key,
             })
             .collect();
-        self.build_adjacency();
         // Histories of pairs the broad phase no longer lists: their springs are released.
         for points in old.values() {
             for p in points {
@@ -518,29 +511,6 @@ impl World {
         self.h_at_rebuild = self.cell.h();
         self.timers.rebuilds += 1;
         self.timers.broad_s += t0.elapsed().as_secs_f64();
-    }
-
-    /// The per-body pair lists of the parallel force gather, in pair order.
-    fn build_adjacency(&mut self) {
-        let n = self.bodies.len();
-        let mut count = vec![0u32; n + 1];
-        for p in &self.pairs {
-            count[p.key.i as usize + 1] += 1;
-            count[p.key.j as usize + 1] += 1;
-        }
-        for b in 0..n {
-            count[b + 1] += count[b];
-        }
-        let mut fill = count.clone();
-        self.adjacency = vec![(0, false); 2 * self.pairs.len()];
-        for (k, p) in self.pairs.iter().enumerate() {
-            for (body, is_j) in [(p.key.i, false), (p.key.j, true)] {
-                let at = &mut fill[body as usize];
-                self.adjacency[*at as usize] = (k as u32, is_j);
-                *at += 1;
-            }
-        }
-        self.adjacency_start = count;
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -566,9 +536,13 @@ impl World {
     /// Compute contact forces at the current positions; `dt` is the span of the increments
     /// (0 for a pure evaluation: no spring loading, no dissipation booked).
     ///
-    /// Pairs are processed in parallel, each writing only its own history and its own slot of
-    /// `pair_out`; the per-body sums are then accumulated in pair order, so the result does not
-    /// depend on the number of threads.
+    /// Below [`PARALLEL_PAIRS`] pairs, one serial pass adds each pair to its bodies as it is
+    /// done. Above, the pair list is cut into fixed blocks of [`PAIR_BLOCK`] pairs, run in
+    /// parallel, each into its own per-body arrays (each pair writes only its own history);
+    /// the arrays are then added per body in block order. The blocks depend on the pair count
+    /// alone, so the result does not depend on the number of threads. (A gather of per-pair
+    /// outputs per body was 5–17% slower on 10,000 spheres, 2 threads: it moved 112 bytes
+    /// per candidate pair three times.)
     fn compute_forces(&mut self, dt: f64) {
         let t0 = Instant::now();
         let cell = &self.cell;
@@ -615,56 +589,66 @@ impl World {
         sums.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
         sums.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
         let t_pairs = Instant::now();
-        if !parallel(self.pairs.len(), PARALLEL_PAIRS) {
-            // Small or single-threaded: no pool hand-offs, each pair added as it is done.
+        if self.pairs.len() < PARALLEL_PAIRS {
+            // Small: one block, no pool hand-offs, each pair added as it is done.
             let mut scratch = std::mem::take(&mut self.scratch);
             self.contact_points = ctx.run_forces(&mut scratch, &mut self.pairs, |key, _, out| {
                 sums.add(key, out)
             });
             self.scratch = scratch;
         } else {
-            self.pair_out.resize(self.pairs.len(), PairOut::default());
-            self.contact_points = self
+            // Fixed blocks of the pair list, each summed in pair order into its own arrays,
+            // then added per body in block order: the same bits on any number of threads
+            // (the blocks depend on the pair count alone).
+            let n = sums.force.len();
+            self.blocks
+                .resize_with(self.pairs.len().div_ceil(PAIR_BLOCK), Block::default);
+            let parts: Vec<(usize, DMat3, f64, f64)> = self
                 .pairs
-                .par_chunks_mut(PAIR_CHUNK)
-                .zip(self.pair_out.par_chunks_mut(PAIR_CHUNK))
-                .map_init(Scratch::default, |scratch, (pairs, outs)| {
-                    // The gather below reads every pair's slot, and the force loop writes
-                    // only the pairs that touch or just let go: clear the others' last step.
-                    outs.fill(PairOut::default());
-                    ctx.run_forces(scratch, pairs, |_, k, out| outs[k] = *out)
+                .par_chunks_mut(PAIR_BLOCK)
+                .zip(self.blocks.par_iter_mut())
+                .map(|(pairs, block)| {
+                    let Block {
+                        force,
+                        torque,
+                        scratch,
+                    } = block;
+                    force.clear();
+                    force.resize(n, DVec3::ZERO);
+                    torque.clear();
+                    torque.resize(n, DVec3::ZERO);
+                    let mut own = Sums {
+                        force,
+                        torque,
+                        fabric: DMat3::ZERO,
+                        slip: 0.0,
+                        damping: 0.0,
+                    };
+                    let points = ctx.run_forces(scratch, pairs, |key, _, out| own.add(key, out));
+                    (points, own.fabric, own.slip, own.damping)
                 })
-                .sum();
-            // Gathered per body and reduced in fixed chunks: the same result for any number
-            // of threads, and no serial pass over the pairs.
-            let (outs, start, adj) = (&self.pair_out, &self.adjacency_start, &self.adjacency);
+                .collect();
+            let blocks = &self.blocks;
             sums.force
-                .par_iter_mut()
-                .zip(sums.torque.par_iter_mut())
+                .par_chunks_mut(BODY_CHUNK)
+                .zip(sums.torque.par_chunks_mut(BODY_CHUNK))
                 .enumerate()
-                .with_min_len(1024)
-                .for_each(|(b, (f, t))| {
-                    for &(k, is_j) in &adj[start[b] as usize..start[b + 1] as usize] {
-                        let o = &outs[k as usize];
-                        if is_j {
-                            *f += o.f;
-                            *t += o.tj;
-                        } else {
-                            *f -= o.f;
-                            *t += o.ti;
+                .for_each(|(c, (f, t))| {
+                    let at = c * BODY_CHUNK;
+                    for b in blocks {
+                        let (bf, bt) = (&b.force[at..at + f.len()], &b.torque[at..at + t.len()]);
+                        for (f, bf) in f.iter_mut().zip(bf) {
+                            *f += *bf;
+                        }
+                        for (t, bt) in t.iter_mut().zip(bt) {
+                            *t += *bt;
                         }
                     }
                 });
-            let partial: Vec<(DMat3, f64, f64)> = outs
-                .par_chunks(2048)
-                .map(|chunk| {
-                    chunk.iter().fold((DMat3::ZERO, 0.0, 0.0), |(m, s, d), o| {
-                        (o.add_image_fabric(m), s + o.slip, d + o.damping)
-                    })
-                })
-                .collect();
-            for (m, slip, damping) in partial {
-                sums.fabric += m;
+            self.contact_points = 0;
+            for (points, fabric, slip, damping) in parts {
+                self.contact_points += points;
+                sums.fabric += fabric;
                 sums.slip += slip;
                 sums.damping += damping;
             }
@@ -962,6 +946,14 @@ impl Sums<'_> {
         self.slip += o.slip;
         self.damping += o.damping;
     }
+}
+
+/// One block of the blocked force loop: its own per-body sums and scratch.
+#[derive(Default, Clone)]
+struct Block {
+    force: Vec<DVec3>,
+    torque: Vec<DVec3>,
+    scratch: Scratch,
 }
 
 /// Per-thread scratch space of the force computation.
@@ -1282,10 +1274,12 @@ impl Default for PairOut {
 
 /// Below these sizes a fork–join of the pool costs more than the work it shares (measured:
 /// 1000 spheres run slower on 2 threads than on 1 when every loop forks).
-const PARALLEL_BODIES: usize = 16_384;
+const PARALLEL_BODIES: usize = 4_096;
 const PARALLEL_PAIRS: usize = 8_192;
-/// Pairs per task of the parallel force loop.
-const PAIR_CHUNK: usize = 1_024;
+/// Pairs per block of the blocked force loop (also its threshold, [`PARALLEL_PAIRS`]).
+const PAIR_BLOCK: usize = 8_192;
+/// Bodies per task of the per-body reduction.
+const BODY_CHUNK: usize = 2_048;
 
 /// Whether a loop over `n` items is worth the pool.
 fn parallel(n: usize, threshold: usize) -> bool {
