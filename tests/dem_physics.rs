@@ -754,6 +754,19 @@ fn two_threads_give_the_one_thread_answer() {
         let held: usize = w.pairs().iter().map(|p| p.points.len()).sum();
         assert!(held > 1000);
         assert_eq!(w.contact_points(), held);
+        // The blocked per-body sums are the pairs' forces added up (here in another order).
+        let mut net = vec![DVec3::ZERO; w.bodies.len()];
+        for p in w.pairs() {
+            for q in &p.points {
+                net[p.key.j as usize] += q.force_n;
+                net[p.key.i as usize] -= q.force_n;
+            }
+        }
+        let scale = net.iter().map(|f| f.length()).fold(0.0, f64::max);
+        assert!(scale > 0.0);
+        for (a, b) in net.iter().zip(w.forces().0) {
+            assert!((*a - *b).length() <= 1e-9 * scale, "{a} against {b}");
+        }
     }
     for (b1, b2) in one.bodies.iter().zip(&two.bodies) {
         assert_eq!(b1.position_m, b2.position_m);
