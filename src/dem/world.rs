@@ -536,7 +536,7 @@ impl World {
     /// Compute contact forces at the current positions; `dt` is the span of the increments
     /// (0 for a pure evaluation: no spring loading, no dissipation booked).
     ///
-    /// Below [`PARALLEL_PAIRS`] pairs, one serial pass adds each pair to its bodies as it is
+    /// Below [`PAIR_BLOCK`] pairs, one serial pass adds each pair to its bodies as it is
     /// done. Above, the pair list is cut into fixed blocks of [`PAIR_BLOCK`] pairs, run in
     /// parallel, each into its own per-body arrays (each pair writes only its own history);
     /// the arrays are then added per body in block order. The blocks depend on the pair count
@@ -589,12 +589,11 @@ impl World {
         sums.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
         sums.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
         let t_pairs = Instant::now();
-        if self.pairs.len() < PARALLEL_PAIRS {
+        if self.pairs.len() < PAIR_BLOCK {
             // Small: one block, no pool hand-offs, each pair added as it is done.
             let mut scratch = std::mem::take(&mut self.scratch);
-            self.contact_points = ctx.run_forces(&mut scratch, &mut self.pairs, |key, _, out| {
-                sums.add(key, out)
-            });
+            self.contact_points =
+                ctx.run_forces(&mut scratch, &mut self.pairs, |key, out| sums.add(key, out));
             self.scratch = scratch;
         } else {
             // Fixed blocks of the pair list, each summed in pair order into its own arrays,
@@ -624,7 +623,7 @@ impl World {
                         slip: 0.0,
                         damping: 0.0,
                     };
-                    let points = ctx.run_forces(scratch, pairs, |key, _, out| own.add(key, out));
+                    let points = ctx.run_forces(scratch, pairs, |key, out| own.add(key, out));
                     (points, own.fabric, own.slip, own.damping)
                 })
                 .collect();
@@ -986,7 +985,7 @@ struct SphereGeometry {
 
 impl PairContext<'_> {
     /// Narrow phase and force laws for a run of pairs, each pair's result handed to `emit`
-    /// (its key, its index in the run, what it contributes; at most once per pair). Returns
+    /// (its key and what it contributes; at most once per pair). Returns
     /// the number of contact points.
     ///
     /// Sphere pairs go in two passes: geometry (which touch, normal, overlap, relative velocity
@@ -1000,7 +999,7 @@ impl PairContext<'_> {
         &self,
         scratch: &mut Scratch,
         pairs: &mut [Pair],
-        mut emit: impl FnMut(&PairKey, usize, &PairOut),
+        mut emit: impl FnMut(&PairKey, &PairOut),
     ) -> usize {
         let PairContext {
             h,
@@ -1035,7 +1034,7 @@ impl PairContext<'_> {
                         slip: released_energy(model, &p),
                         ..PairOut::default()
                     };
-                    emit(&pair.key, k, &out);
+                    emit(&pair.key, &out);
                 }
                 continue;
             }
@@ -1134,7 +1133,7 @@ impl PairContext<'_> {
                     slip,
                     damping,
                 };
-                emit(&pair.key, k, &out);
+                emit(&pair.key, &out);
             }
         }
         let mut points = scratch.touching.len();
@@ -1143,7 +1142,7 @@ impl PairContext<'_> {
             let k = k as usize;
             let mut out = PairOut::default();
             self.shaped_pair(scratch, &mut pairs[k], &mut out);
-            emit(&pairs[k].key, k, &out);
+            emit(&pairs[k].key, &out);
             points += pairs[k].points.len();
         }
         scratch.shaped = shaped;
@@ -1272,11 +1271,10 @@ impl Default for PairOut {
     }
 }
 
-/// Below these sizes a fork–join of the pool costs more than the work it shares (measured:
+/// Below this many bodies a fork–join of the pool costs more than the work it shares (measured:
 /// 1000 spheres run slower on 2 threads than on 1 when every loop forks).
 const PARALLEL_BODIES: usize = 4_096;
-const PARALLEL_PAIRS: usize = 8_192;
-/// Pairs per block of the blocked force loop (also its threshold, [`PARALLEL_PAIRS`]).
+/// Pairs per block of the blocked force loop, and the pair count from which it is used.
 const PAIR_BLOCK: usize = 8_192;
 /// Bodies per task of the per-body reduction.
 const BODY_CHUNK: usize = 2_048;
