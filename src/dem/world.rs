@@ -38,7 +38,7 @@ use super::body::{Body, BodyShape, GrainKind, renormalized, rotate_free, rotatio
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
 use super::contact::geometry::{Placed, touches};
-use super::contact::law::{LANES, Lanes};
+use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::{ContactModel, Touch};
 use super::stress::Ledger;
 use crate::math::outer;
@@ -1082,10 +1082,12 @@ impl PairContext<'_> {
             scratch.touching.push(k as u32);
         }
         // Pass 2: the force law, LANES touching pairs at a time (vector instructions).
-        let mut lanes = Lanes::idle();
+        let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
         for block in scratch.touching.chunks(LANES) {
             // Full blocks overwrite every lane; the last one idles the rest.
-            lanes.idle_from(block.len());
+            if block.len() < LANES {
+                lanes.idle_from(block.len());
+            }
             for (l, &k) in block.iter().enumerate() {
                 let g = &scratch.geometry[k as usize];
                 let p = &pairs[k as usize].points[0];
@@ -1101,7 +1103,7 @@ impl PairContext<'_> {
                     g.sqrt_m_eff,
                 );
             }
-            let done = model.force_lanes(dt, &lanes);
+            model.force_lanes(dt, &lanes, &mut done);
             for (l, &k) in block.iter().enumerate() {
                 let k = k as usize;
                 let g = &scratch.geometry[k];

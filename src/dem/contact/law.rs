@@ -356,6 +356,17 @@ impl Lanes {
 }
 
 impl LanesOut {
+    /// All zero, to be overwritten by [`ContactModel::force_lanes`].
+    pub fn zeroed() -> Self {
+        Self {
+            f: [[0.0; LANES]; 3],
+            ft: [[0.0; LANES]; 3],
+            slip: [0.0; LANES],
+            damping: [0.0; LANES],
+            exact: [false; LANES],
+        }
+    }
+
     pub fn force(&self, l: usize) -> DVec3 {
         DVec3::new(self.f[0][l], self.f[1][l], self.f[2][l])
     }
@@ -371,31 +382,35 @@ impl ContactModel {
     /// as `force`, so where `exact` it gives the same bits; the Coulomb cap and the series
     /// of the turn are selects, computed for every lane (a square root and two divisions a
     /// point whether it slides or not: four points for the price of one).
-    pub fn force_lanes(&self, dt: f64, lanes: &Lanes) -> LanesOut {
+    ///
+    /// Every lane of `out` is overwritten: a caller keeps one `LanesOut` for a whole loop
+    /// (returning a fresh one per call cost a 520-byte clear each time: 3.7% of a 1000-sphere
+    /// step).
+    pub fn force_lanes(&self, dt: f64, lanes: &Lanes, out: &mut LanesOut) {
         #[cfg(target_arch = "x86_64")]
         if crate::math::has_avx2() {
             #[target_feature(enable = "avx2")]
-            fn avx2(model: &ContactModel, dt: f64, lanes: &Lanes) -> LanesOut {
-                model.force_lanes_body(dt, lanes)
+            fn avx2(model: &ContactModel, dt: f64, lanes: &Lanes, out: &mut LanesOut) {
+                model.force_lanes_body(dt, lanes, out)
             }
             // SAFETY: the processor has AVX2.
-            return unsafe { avx2(self, dt, lanes) };
+            return unsafe { avx2(self, dt, lanes, out) };
         }
-        self.force_lanes_body(dt, lanes)
+        self.force_lanes_body(dt, lanes, out)
     }
 
     #[inline(always)]
-    fn force_lanes_body(&self, dt: f64, lanes: &Lanes) -> LanesOut {
+    fn force_lanes_body(&self, dt: f64, lanes: &Lanes, out: &mut LanesOut) {
         match self.law {
             Law::Linear { kn_npm, kt_npm } => {
                 let root = self.linear_damping_root;
-                lane_loop(self.friction, dt, lanes, |d, _, m| {
+                lane_loop(self.friction, dt, lanes, out, |d, _, m| {
                     (kn_npm * d, kt_npm, root * m)
                 })
             }
             Law::Hertz { .. } => {
                 let zeta2 = 2.0 * self.damping_ratio;
-                lane_loop(self.friction, dt, lanes, |d, r, m| {
+                lane_loop(self.friction, dt, lanes, out, |d, r, m| {
                     let (f_el, kn, kt, _) = self.stiffness(d, r);
                     (f_el, kt, zeta2 * m * kn.sqrt())
                 })
@@ -411,15 +426,9 @@ fn lane_loop(
     mu: f64,
     dt: f64,
     a: &Lanes,
+    o: &mut LanesOut,
     law: impl Fn(f64, f64, f64) -> (f64, f64, f64),
-) -> LanesOut {
-    let mut o = LanesOut {
-        f: [[0.0; LANES]; 3],
-        ft: [[0.0; LANES]; 3],
-        slip: [0.0; LANES],
-        damping: [0.0; LANES],
-        exact: [false; LANES],
-    };
+) {
     for l in 0..LANES {
         let n = DVec3::new(a.n[0][l], a.n[1][l], a.n[2][l]);
         let n_old = DVec3::new(a.n_old[0][l], a.n_old[1][l], a.n_old[2][l]);
@@ -456,7 +465,6 @@ fn lane_loop(
         o.damping[l] = damping_j;
         o.exact[l] = cs > 0.99;
     }
-    o
 }
 
 #[cfg(test)]
@@ -555,7 +563,8 @@ mod tests {
                     lanes.set(l, n, n_old, v, ft, overlap, radius, sqrt_m);
                     cases.push((n, n_old, v, ft, overlap, radius, sqrt_m));
                 }
-                let out = model.force_lanes(dt, &lanes);
+                let mut out = LanesOut::zeroed();
+                model.force_lanes(dt, &lanes, &mut out);
                 for (l, &(n, n_old, v, ft, overlap, radius, sqrt_m)) in cases.iter().enumerate() {
                     let touch = Touch {
                         point: DVec3::ZERO,
