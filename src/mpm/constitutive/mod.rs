@@ -7,6 +7,8 @@
 //! [`hencky::Elastic`]) the principal Kirchhoff stresses; [`return_map`] brings a trial state
 //! outside the surface back onto it; the returned strains rebuild `F_E = U exp(ε) Vᵀ` and
 //! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
+//! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
+//! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -113,8 +115,8 @@ pub fn update(m: &Material, fe_trial: DMat3) -> Update {
 /// [`update`] with the SVD started from the particle's last right singular vectors `basis`,
 /// which it then updates (re-orthonormalised, so round-off does not build up over steps).
 pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
-    let (u, sigma, v) = svd_from(fe_trial, *basis);
-    update_given(m, fe_trial, (u, sigma, v), basis)
+    let (w, v) = sym_eigen_from(fe_trial.transpose() * fe_trial, *basis);
+    update_given(m, fe_trial, w, v, basis)
 }
 
 /// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`,
@@ -132,28 +134,70 @@ pub fn update_lanes(
     }
     let eig = sym_eigen_lanes(&ftf, basis);
     for (l, &(w, v)) in eig.iter().enumerate() {
-        let svd = svd_given(fe_trial[l], w, v);
-        keep(l, update_given(m, fe_trial[l], svd, &mut basis[l]));
+        keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]));
     }
 }
 
-fn update_given(
-    m: &Material,
-    fe_trial: DMat3,
-    (u, sigma, v): (DMat3, DVec3, DMat3),
-    basis: &mut DMat3,
-) -> Update {
+/// Below this squared singular value (or with det F_E ≤ 0) the update takes the explicit
+/// SVD ([`svd_given`]), whose U stays a rotation however degenerate F_E is.
+const TINY_STRETCH2: f64 = 1e-8;
+
+/// The update from the eigen-decomposition `(w, v)` of `F_Eᵀ F_E`.
+///
+/// U is not formed: with `A = F_E V = U Σ`, the stress `τ = U diag(τ_i) Uᵀ` is
+/// `A diag(τ_i / σ_i²) Aᵀ` and the returned `F_E = U diag(e^{ε_i}) Vᵀ` is
+/// `A diag(e^{ε_i} / σ_i) Vᵀ`, and `ε_i = ½ ln σ_i²` needs no square root. This skips the
+/// normalisations and Gram–Schmidt of U (and their chain of square roots and divisions),
+/// exact for the stretches of sand (σ ≈ 1); degenerate F_E go through [`svd_given`].
+fn update_given(m: &Material, fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> Update {
     let b0 = v.x_axis.normalize();
     let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
     *basis = DMat3::from_cols(b0, b1, b0.cross(b1));
+    // Written to send NaN to the explicit path too.
+    let regular = w.iter().all(|&x| x > TINY_STRETCH2) && fe_trial.determinant() > 0.0;
+    if !regular {
+        return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
+    }
+    let eps = w.map(|x| 0.5 * x.ln());
+    let r = return_map(m, eps);
+    let a = fe_trial * v;
+    // An elastic step keeps the trial F_E as it is (no rebuild: cheaper, and no round-off
+    // added to F_E step after step).
+    let fe = if r.case == Case::Elastic {
+        fe_trial
+    } else {
+        let d = std::array::from_fn(|k| r.strain[k].exp() / w[k].sqrt());
+        scale_columns(a, d) * v.transpose()
+    };
+    let d: [f64; 3] = std::array::from_fn(|k| r.stress_pa[k] / w[k]);
+    let tau = scale_columns(a, d) * a.transpose();
+    Update {
+        fe,
+        tau,
+        dissipation_jm3: r.dissipation_jm3,
+        plastic_strain: r.plastic_strain,
+        case: r.case,
+    }
+}
+
+/// `m diag(d)`.
+fn scale_columns(m: DMat3, d: [f64; 3]) -> DMat3 {
+    DMat3::from_cols(m.x_axis * d[0], m.y_axis * d[1], m.z_axis * d[2])
+}
+
+/// The update through an explicit SVD `F_E = U Σ Vᵀ`, for the degenerate stretches
+/// [`update_given`] hands over.
+fn update_degenerate(
+    m: &Material,
+    fe_trial: DMat3,
+    (u, sigma, v): (DMat3, DVec3, DMat3),
+) -> Update {
     let eps = DVec3::new(
         sigma.x.max(1e-12).ln(),
         sigma.y.max(1e-12).ln(),
         sigma.z.max(1e-12).ln(),
     );
     let r = return_map(m, [eps.x, eps.y, eps.z]);
-    // An elastic step keeps the trial F_E as it is (no rebuild from the SVD: cheaper, and no
-    // round-off added to F_E step after step).
     let fe = if r.case == Case::Elastic {
         fe_trial
     } else {
@@ -167,5 +211,95 @@ fn update_given(
         dissipation_jm3: r.dissipation_jm3,
         plastic_strain: r.plastic_strain,
         case: r.case,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn sand(surface: Surface) -> Material {
+        Material {
+            density_kgm3: 1600.0,
+            elastic: Elastic::Constant {
+                bulk_pa: 2e7,
+                shear_pa: 1e7,
+            },
+            surface,
+            dilatancy_angle_deg: 0.0,
+        }
+    }
+
+    fn close(a: DMat3, b: DMat3, scale: f64) -> bool {
+        (a - b)
+            .to_cols_array()
+            .iter()
+            .all(|d| d.abs() <= 1e-9 * scale)
+    }
+
+    /// The update without U (stress and F_E from A = F_E V) is the update through the
+    /// explicit SVD, elastic and plastic, over stretches far beyond sand's.
+    #[test]
+    fn the_update_without_u_is_the_update_through_the_svd() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut cases = std::collections::HashMap::new();
+        for surface in [
+            Surface::MohrCoulomb {
+                friction_angle_deg: 30.0,
+                cohesion_pa: 1e3,
+            },
+            Surface::matched_drucker_prager(30.0, 0.0),
+        ] {
+            let m = sand(surface);
+            for _ in 0..2000 {
+                let size = rng.random_range(1e-4..0.3);
+                let g =
+                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-size..size)));
+                let f = DMat3::IDENTITY + g;
+                if f.determinant() <= 0.0 {
+                    continue;
+                }
+                let (w, v) = crate::math::sym_eigen_from(f.transpose() * f, DMat3::IDENTITY);
+                let mut basis = DMat3::IDENTITY;
+                let direct = update_given(&m, f, w, v, &mut basis);
+                let svd = update_degenerate(&m, f, svd_given(f, w, v));
+                assert_eq!(direct.case, svd.case, "F = {f}");
+                let scale = svd
+                    .tau
+                    .to_cols_array()
+                    .iter()
+                    .fold(1e3f64, |a, x| a.max(x.abs()));
+                assert!(
+                    close(direct.tau, svd.tau, scale),
+                    "{} vs {}",
+                    direct.tau,
+                    svd.tau
+                );
+                assert!(close(direct.fe, svd.fe, 1.0), "{} vs {}", direct.fe, svd.fe);
+                *cases.entry(format!("{:?}", svd.case)).or_insert(0) += 1;
+            }
+        }
+        // Both branches were exercised.
+        assert!(cases.get("Elastic").copied().unwrap_or(0) > 50, "{cases:?}");
+        assert!(cases.len() >= 3, "{cases:?}");
+    }
+
+    /// A degenerate F_E (a flat particle, or an inverted one) takes the explicit SVD and
+    /// gives a finite state.
+    #[test]
+    fn degenerate_stretches_stay_finite() {
+        let m = sand(Surface::MohrCoulomb {
+            friction_angle_deg: 30.0,
+            cohesion_pa: 0.0,
+        });
+        for f in [
+            DMat3::from_diagonal(DVec3::new(1.0, 1.0, 1e-6)),
+            DMat3::from_diagonal(DVec3::new(1.0, 1.0, -0.9)),
+        ] {
+            let u = update(&m, f);
+            assert!(u.tau.is_finite() && u.fe.is_finite(), "{f}: {u:?}");
+        }
     }
 }
