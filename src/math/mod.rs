@@ -52,7 +52,7 @@ pub fn sym_eigen_from(m: DMat3, start: DMat3) -> ([f64; 3], DMat3) {
     if scale > 0.0 {
         for _sweep in 0..50 {
             let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-            if off <= 1e-17 * scale {
+            if off <= EIGEN_TOLERANCE * scale {
                 break;
             }
             for (p, r) in [(0, 1), (0, 2), (1, 2)] {
@@ -93,6 +93,10 @@ pub fn sym_eigen_from(m: DMat3, start: DMat3) -> ([f64; 3], DMat3) {
     (values, vectors)
 }
 
+/// The stopping rule of the eigen-solves: the off-diagonal magnitudes sum to at most this
+/// times the largest entry (below f64's round-off: the solve runs until nothing is left).
+pub const EIGEN_TOLERANCE: f64 = 1e-17;
+
 /// Matrices per call of [`sym_eigen_lanes`].
 pub const EIGEN_LANES: usize = 4;
 
@@ -103,11 +107,13 @@ pub const EIGEN_LANES: usize = 4;
 /// (a branch-free loop the compiler turns into vector instructions, AVX2 where the processor
 /// has it), a lane that has converged taking the identity rotation, so each lane's result
 /// does not depend on the others. The rotation is Golub & Van Loan's symmetric Schur pair
-/// (8.5.2) with the diagonal updated as `a_pp − t a_pr`, `a_rr + t a_pr`; same stopping rule
-/// as [`sym_eigen_from`].
+/// (8.5.2) with the diagonal updated as `a_pp − t a_pr`, `a_rr + t a_pr`. A lane stops when
+/// the sum of its off-diagonal magnitudes is at most `tolerance` times its largest entry
+/// ([`sym_eigen_from`] uses [`EIGEN_TOLERANCE`]).
 pub fn sym_eigen_lanes(
     m: &[DMat3; EIGEN_LANES],
     start: &[DMat3; EIGEN_LANES],
+    tolerance: f64,
 ) -> [([f64; 3], DMat3); EIGEN_LANES] {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
@@ -115,13 +121,14 @@ pub fn sym_eigen_lanes(
         fn avx2(
             m: &[DMat3; EIGEN_LANES],
             start: &[DMat3; EIGEN_LANES],
+            tolerance: f64,
         ) -> [([f64; 3], DMat3); EIGEN_LANES] {
-            sym_eigen_lanes_body(m, start)
+            sym_eigen_lanes_body(m, start, tolerance)
         }
         // SAFETY: the processor has AVX2.
-        return unsafe { avx2(m, start) };
+        return unsafe { avx2(m, start, tolerance) };
     }
-    sym_eigen_lanes_body(m, start)
+    sym_eigen_lanes_body(m, start, tolerance)
 }
 
 #[inline(always)]
@@ -129,6 +136,7 @@ pub fn sym_eigen_lanes(
 fn sym_eigen_lanes_body(
     m: &[DMat3; EIGEN_LANES],
     start: &[DMat3; EIGEN_LANES],
+    tolerance: f64,
 ) -> [([f64; 3], DMat3); EIGEN_LANES] {
     const L: usize = EIGEN_LANES;
     // a[i][j][lane] (only i <= j used), q[i][j][lane].
@@ -149,7 +157,7 @@ fn sym_eigen_lanes_body(
         let mut done = [false; L];
         for l in 0..L {
             let off = a[0][1][l].abs() + a[0][2][l].abs() + a[1][2][l].abs();
-            done[l] = off <= 1e-17 * scale[l];
+            done[l] = off <= tolerance * scale[l];
         }
         if done.iter().all(|&d| d) {
             break;
@@ -304,7 +312,7 @@ mod tests {
                     start[l] = DMat3::from_quat(near * r);
                 }
             }
-            let got = sym_eigen_lanes(&m, &start);
+            let got = sym_eigen_lanes(&m, &start, EIGEN_TOLERANCE);
             for l in 0..EIGEN_LANES {
                 let (w, q) = got[l];
                 let (w0, _) = sym_eigen_from(m[l], start[l]);

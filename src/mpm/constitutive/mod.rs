@@ -119,6 +119,15 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
     update_given(m, fe_trial, w, v, basis)
 }
 
+/// The eigen-solves of the solver's path stop at off-diagonals of this relative size, not at
+/// round-off. Dropping off-diagonals of size δ (relative to σ² ≈ 1) moves the principal
+/// strains by at most δ/2 and turns the principal axes only where two stretches lie within
+/// about δ of each other, where the turn changes τ by at most about 2μ δ and F_E by about δ:
+/// at δ = 1e-12, under 1e-4 Pa for μ = 1e7 Pa. Warm-started from the last step's axes, one
+/// Jacobi sweep mostly reaches it; round-off took a second (1.64 sweeps a call on the bench
+/// column; the constitutive pass then took 15% longer).
+pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
+
 /// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`,
 /// the bulk of the work, go side by side ([`sym_eigen_lanes`]); the rest per particle.
 /// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
@@ -132,7 +141,7 @@ pub fn update_lanes(
     for (a, f) in ftf.iter_mut().zip(fe_trial) {
         *a = f.transpose() * *f;
     }
-    let eig = sym_eigen_lanes(&ftf, basis);
+    let eig = sym_eigen_lanes(&ftf, basis, EIGEN_TOLERANCE_MPM);
     for (l, &(w, v)) in eig.iter().enumerate() {
         keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]));
     }
@@ -284,6 +293,72 @@ mod tests {
         // Both branches were exercised.
         assert!(cases.get("Elastic").copied().unwrap_or(0) > 50, "{cases:?}");
         assert!(cases.len() >= 3, "{cases:?}");
+    }
+
+    /// The solver's loose eigen tolerance moves τ by under 1e-10 μ and F_E by under 1e-10
+    /// against the round-off solve, near-isotropic stretches (where the axes are least
+    /// determined) included, cold and warm started.
+    #[test]
+    fn the_loose_eigen_tolerance_moves_the_update_by_under_its_bound() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let m = sand(Surface::MohrCoulomb {
+            friction_angle_deg: 30.0,
+            cohesion_pa: 1e3,
+        });
+        let mu = 1e7;
+        let (mut worst_tau, mut worst_fe) = (0.0f64, 0.0f64);
+        for round in 0..500 {
+            let mut fe = [DMat3::IDENTITY; EIGEN_LANES];
+            let mut start = [DMat3::IDENTITY; EIGEN_LANES];
+            for l in 0..EIGEN_LANES {
+                let q = glam::DQuat::from_scaled_axis(DVec3::new(
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                    rng.random_range(-3.0..3.0),
+                ));
+                // Stretches from 1e-3 apart down to 1e-9 apart (nearly isotropic).
+                let spread = 10f64.powf(rng.random_range(-9.0..-3.0));
+                let d = DVec3::new(1.0 + rng.random_range(-1e-3..1e-3), 0.0, 0.0);
+                let d = DVec3::new(
+                    d.x,
+                    d.x + spread * rng.random_range(-1.0..1.0),
+                    d.x - spread,
+                );
+                let r = DMat3::from_quat(q);
+                fe[l] = DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::splat(0.3)))
+                    * r
+                    * DMat3::from_diagonal(d)
+                    * r.transpose();
+                if round % 2 == 1 {
+                    // Warm: last step's axes, a small turn away.
+                    let near = glam::DQuat::from_scaled_axis(DVec3::new(1e-4, -2e-4, 5e-5));
+                    start[l] = DMat3::from_quat(near * q);
+                }
+            }
+            let mut basis = start;
+            let mut loose = Vec::new();
+            update_lanes(&m, &fe, &mut basis, |_, u| loose.push(u));
+            for l in 0..EIGEN_LANES {
+                let mut b = start[l];
+                let tight = update_from(&m, fe[l], &mut b);
+                assert_eq!(tight.case, loose[l].case);
+                worst_tau = worst_tau.max(
+                    (tight.tau - loose[l].tau)
+                        .to_cols_array()
+                        .iter()
+                        .fold(0.0, |a, x| a.max(x.abs())),
+                );
+                worst_fe = worst_fe.max(
+                    (tight.fe - loose[l].fe)
+                        .to_cols_array()
+                        .iter()
+                        .fold(0.0, |a, x| a.max(x.abs())),
+                );
+            }
+        }
+        println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
+        assert!(worst_tau < 1e-10 * mu, "tau moved by {worst_tau} Pa");
+        assert!(worst_fe < 1e-10, "F_E moved by {worst_fe}");
     }
 
     /// A degenerate F_E (a flat particle, or an inverted one) takes the explicit SVD and
