@@ -119,7 +119,12 @@ impl Surface {
 
     /// The yield function (Pa), negative inside, zero on, positive outside (module doc).
     pub fn value(&self, s: Principal) -> f64 {
-        self.value_and_gradient(s).0
+        match *self {
+            // The same value as `value_and_gradient` gives, without the gradient's divisions
+            // (the MPM's elastic test asks every particle every step).
+            Self::DruckerPrager { slope, cohesion_pa } => s.q() - slope * s.p() - cohesion_pa,
+            _ => self.value_and_gradient(s).0,
+        }
     }
 
     /// The yield function and its gradient in (s1, s2, s3).
@@ -669,4 +674,39 @@ pub fn fit(
         parameters,
         quality: quality(&surface, points, model.parameters()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `value` is `value_and_gradient`'s value, bit for bit, on every surface.
+    #[test]
+    fn the_value_alone_is_the_value_with_the_gradient() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for surface in [
+            Surface::MohrCoulomb {
+                friction_angle_deg: 33.0,
+                cohesion_pa: 2e3,
+            },
+            Surface::matched_drucker_prager(30.0, 1e3),
+            Surface::NonlinearMc {
+                a: 2.0,
+                tension_pa: 500.0,
+                exponent: 0.9,
+            },
+        ] {
+            for _ in 0..1000 {
+                let mut v: [f64; 3] = [0.0; 3].map(|_| rng.random_range(-1e4..1e5));
+                v.sort_by(|a, b| b.total_cmp(a));
+                let s = Principal {
+                    s1: v[0],
+                    s2: v[1],
+                    s3: v[2],
+                };
+                let (f, _) = surface.value_and_gradient(s);
+                assert_eq!(surface.value(s).to_bits(), f.to_bits(), "{surface:?} {s:?}");
+            }
+        }
+    }
 }
