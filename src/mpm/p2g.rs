@@ -58,8 +58,9 @@ pub fn particle_to_grid(s: &mut Solver) {
         .zip(parts.x.par_iter())
         .for_each(|(b, x)| {
             let r = (*x - p.origin_m) * inv_dx;
-            let base = [0, 1, 2].map(|k| (super::floor(r[k] - 0.5) as i64).max(0) / BLOCK);
-            *b = (base[0] as usize + nb[0] * (base[1] as usize + nb[1] * base[2] as usize)) as u32;
+            // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
+            let base = |x: f64| ((super::floor(x - 0.5) as i64).max(0) / BLOCK) as usize;
+            *b = (base(r.x) + nb[0] * (base(r.y) + nb[1] * base(r.z))) as u32;
         });
     sc.starts.clear();
     sc.starts.resize(blocks + 1, 0);
