@@ -18,22 +18,30 @@ if ! command -v yade >/dev/null; then
 fi
 cargo build --release --quiet
 
+# sandhom runs before and after YADE (on the packing the first run made and saved), so a change of
+# the machine's speed during the run shows as a difference between the two.
 echo "== sandhom, $N spheres, $T thread(s)"
-./target/release/sandhom bench dem --grains "$N" --threads "$T" --steps 5000 | tee "$OUT/sandhom.json"
+./target/release/sandhom bench dem --grains "$N" --threads "$T" --steps 20000 \
+  --packing "$OUT/packing.json" | tee "$OUT/sandhom.json"
 
 echo "== yade, $N spheres, $T thread(s) (triaxial to 1% axial strain)"
 OMP_NUM_THREADS="$T" yade -n -j"$T" -x "$PEERS/yade_rve_triax.py" N="$N" mu=0.5 epsmax=0.01 out="$OUT/yade" > "$OUT/yade.log" 2>&1
 YJSON=$(ls -t "$OUT"/yade/triax_*.json | head -n 1)
 cat "$YJSON"
+echo "== sandhom again, after yade"
+./target/release/sandhom bench dem --grains "$N" --threads "$T" --steps 20000 \
+  --packing "$OUT/packing.json" | tee "$OUT/sandhom_after.json"
 
-python3 - "$OUT/sandhom.json" "$YJSON" <<'PY'
+python3 - "$OUT/sandhom.json" "$YJSON" "$OUT/sandhom_after.json" <<'PY'
 import json, sys
-s = json.load(open(sys.argv[1])); y = json.load(open(sys.argv[2]))
+s = json.load(open(sys.argv[1])); y = json.load(open(sys.argv[2])); a = json.load(open(sys.argv[3]))
+mean = 0.5 * (s["grain_steps_per_s"] + a["grain_steps_per_s"])
 print(json.dumps({
     "grains": s["grains"], "threads": s["threads"],
-    "sandhom_grain_steps_per_s": s["grain_steps_per_s"],
+    "sandhom_grain_steps_per_s": mean,
+    "sandhom_before_after": [s["grain_steps_per_s"], a["grain_steps_per_s"]],
     "yade_particle_steps_per_s": y["particle_steps_per_s"],
-    "ratio": s["grain_steps_per_s"] / y["particle_steps_per_s"],
+    "ratio": mean / y["particle_steps_per_s"],
     "sandhom_contacts_per_s": s["contacts_per_s"], "yade_contact_steps_per_s": y["contact_steps_per_s"],
     "sandhom_dt_s": s["dt_s"], "yade_dt_s": y["dt"],
 }))
