@@ -21,9 +21,15 @@ echo "== sandhom, grid $N^3, $T thread(s)"
 ./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" | tee "$OUT/sandhom.json"
 echo "== taichi, grid $N^3, $T thread(s)"
 "$VENV/bin/python" "$PEERS/taichi_sand3d.py" --mode bench --n "$N" --threads "$T" | tee "$OUT/taichi.log"
-python3 - "$OUT/sandhom.json" "$OUT/taichi.log" <<'PY'
+# sandhom again after Taichi: the machine's speed drifts within a run; the ratio uses the mean.
+echo "== sandhom again, after taichi"
+./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" | tee "$OUT/sandhom_after.json"
+python3 - "$OUT/sandhom.json" "$OUT/taichi.log" "$OUT/sandhom_after.json" <<'PY'
 import json, re, sys
 s = json.load(open(sys.argv[1]))
+after = json.load(open(sys.argv[3]))
+both = [s["particle_steps_per_s"], after["particle_steps_per_s"]]
+s["particle_steps_per_s"] = 0.5 * sum(both)
 lines = open(sys.argv[2]).read().splitlines()
 info = json.loads(next(l for l in lines if l.startswith("{")))
 # The best of the timed repetitions ("rep r: ... -> X particle-substeps/s").
@@ -31,5 +37,6 @@ rates = [float(m.group(1)) for l in lines if (m := re.search(r"-> ([0-9.e+]+) pa
 t = max(rates)
 print(json.dumps({"grid": s["grid"], "threads": s["threads"], "sandhom_particles": s["particles"],
                   "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
+                  "sandhom_before_after": both,
                   "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t}))
 PY
