@@ -71,13 +71,7 @@ pub struct Update {
 
 /// SVD of a 3x3 matrix with positive determinant: `f = U diag(σ) Vᵀ`, U and V rotations.
 pub fn svd(f: DMat3) -> (DMat3, DVec3, DMat3) {
-    svd_from(f, DMat3::IDENTITY)
-}
-
-/// [`svd`] with the eigen-solve of `fᵀf` started from the rotation `v_start` (the last V of
-/// this particle: one Jacobi sweep or two instead of three or four).
-pub fn svd_from(f: DMat3, v_start: DMat3) -> (DMat3, DVec3, DMat3) {
-    let (w, v) = sym_eigen_from(f.transpose() * f, v_start);
+    let (w, v) = sym_eigen_from(f.transpose() * f, DMat3::IDENTITY);
     svd_given(f, w, v)
 }
 
@@ -167,22 +161,31 @@ fn update_given(m: &Material, fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mu
     if !regular {
         return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
     }
-    let eps = w.map(|x| 0.5 * x.ln());
-    let r = return_map(m, eps);
     let a = fe_trial * v;
-    // An elastic step keeps the trial F_E as it is (no rebuild: cheaper, and no round-off
-    // added to F_E step after step).
-    let fe = if r.case == Case::Elastic {
-        fe_trial
-    } else {
-        let d = std::array::from_fn(|k| r.strain[k].exp() / w[k].sqrt());
-        scale_columns(a, d) * v.transpose()
-    };
-    let d: [f64; 3] = std::array::from_fn(|k| r.stress_pa[k] / w[k]);
-    let tau = scale_columns(a, d) * a.transpose();
+    finish(
+        fe_trial,
+        return_map(m, w.map(|x| 0.5 * x.ln())),
+        |e| scale_columns(a, std::array::from_fn(|k| e[k].exp() / w[k].sqrt())) * v.transpose(),
+        |s| scale_columns(a, std::array::from_fn(|k| s[k] / w[k])) * a.transpose(),
+    )
+}
+
+/// The update of a returned state `r`: F_E is `rebuilt` from the returned principal strains,
+/// except that an elastic step keeps the trial F_E as it is (cheaper, and no round-off added
+/// to F_E step after step); τ is `stress` of the principal stresses.
+fn finish(
+    fe_trial: DMat3,
+    r: Returned,
+    rebuilt: impl FnOnce([f64; 3]) -> DMat3,
+    stress: impl FnOnce([f64; 3]) -> DMat3,
+) -> Update {
     Update {
-        fe,
-        tau,
+        fe: if r.case == Case::Elastic {
+            fe_trial
+        } else {
+            rebuilt(r.strain)
+        },
+        tau: stress(r.stress_pa),
         dissipation_jm3: r.dissipation_jm3,
         plastic_strain: r.plastic_strain,
         case: r.case,
@@ -206,21 +209,12 @@ fn update_degenerate(
         sigma.y.max(1e-12).ln(),
         sigma.z.max(1e-12).ln(),
     );
-    let r = return_map(m, [eps.x, eps.y, eps.z]);
-    let fe = if r.case == Case::Elastic {
-        fe_trial
-    } else {
-        let e = DVec3::from_array(r.strain);
-        u * DMat3::from_diagonal(DVec3::new(e.x.exp(), e.y.exp(), e.z.exp())) * v.transpose()
-    };
-    let tau = u * DMat3::from_diagonal(DVec3::from_array(r.stress_pa)) * u.transpose();
-    Update {
-        fe,
-        tau,
-        dissipation_jm3: r.dissipation_jm3,
-        plastic_strain: r.plastic_strain,
-        case: r.case,
-    }
+    finish(
+        fe_trial,
+        return_map(m, [eps.x, eps.y, eps.z]),
+        |e| u * DMat3::from_diagonal(DVec3::from_array(e.map(f64::exp))) * v.transpose(),
+        |s| u * DMat3::from_diagonal(DVec3::from_array(s)) * u.transpose(),
+    )
 }
 
 #[cfg(test)]
