@@ -20,7 +20,6 @@ pub fn rerun() -> PathBuf {
 
 /// The real Rerun CLI accepts `rrd` (`rerun rrd verify`) and its listing (`rerun rrd print`)
 /// names every entity path of `paths`.
-#[allow(dead_code)] // not every test file checks a recording
 pub fn assert_recording(rrd: &std::path::Path, paths: &[&str]) {
     let run = |verb: &str| {
         std::process::Command::new(rerun())

@@ -1,7 +1,7 @@
 //! `sandhom dem` as a user runs it: outputs, the ledger, a Rerun recording checked by the
 //! real Rerun CLI, and clear errors for bad scenes.
 
-mod common;
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -3,7 +3,7 @@
 //! display.
 #![cfg(feature = "viewer")]
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command as Process;

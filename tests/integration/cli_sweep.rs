@@ -1,7 +1,7 @@
 //! `sandhom sweep`: the grid's outputs, and a killed-then-resumed sweep gives the same files as
 //! an uninterrupted one.
 
-mod common;
+use crate::common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};

@@ -1,6 +1,6 @@
 //! `sandhom mpm` as a user runs it: summary keys, .npy frames, a recording, bad inputs.
 
-mod common;
+use crate::common;
 use std::path::PathBuf;
 use std::process::Command;
 

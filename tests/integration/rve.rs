@@ -1,6 +1,6 @@
 //! The RVE lab: preparation, the servo, loading paths, probes, dilatancy.
 
-mod common;
+use crate::common;
 
 use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{ContactModel, GrainKind, Integrator, Law, World};

@@ -247,7 +247,7 @@ fn monotone_tables_and_power_laws() {
     );
 }
 
-const SAND: &str = include_str!("../assets/materials/sand_mc30.toml");
+const SAND: &str = include_str!("../../assets/materials/sand_mc30.toml");
 
 #[test]
 fn a_card_round_trips_and_bad_cards_are_named() {
