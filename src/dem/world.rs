@@ -669,11 +669,21 @@ impl World {
 
     /// The contact and kinetic parts of the stress, Pa.
     pub fn stress_parts(&self) -> (DMat3, DMat3) {
-        let v = self.cell.volume_m3();
+        self.stress_from(self.kinetic_sum())
+    }
+
+    /// Σ_p m_p v'_p ⊗ v'_p, kg m2/s2, in body order.
+    fn kinetic_sum(&self) -> DMat3 {
         let mut kin = DMat3::ZERO;
         for b in &self.bodies {
-            kin += outer(b.velocity_ms, b.velocity_ms) * self.kinds[b.kind as usize].mass_kg;
+            kin += kinetic_part(b, &self.kinds[b.kind as usize]);
         }
+        kin
+    }
+
+    /// The contact and kinetic stress parts, given the kinetic sum.
+    fn stress_from(&self, kin: DMat3) -> (DMat3, DMat3) {
+        let v = self.cell.volume_m3();
         (self.fabric_sum * (-1.0 / v), kin * (-1.0 / v))
     }
 
@@ -772,8 +782,7 @@ impl World {
                 };
                 local -= td.dot(0.5 * (w + w_after)) * dt_half;
             }
-            b.velocity_ms += (f * inverses[b.kind as usize].mass - l * b.velocity_ms) * dt_half;
-            b.angular_momentum += tq * dt_half;
+            kick_body(b, f, tq, inverses[b.kind as usize].mass, l, dt_half);
             local
         });
         self.ledger.dissipated_local_j += local;
@@ -800,42 +809,48 @@ impl World {
     }
 
     /// One time step (module doc).
+    ///
+    /// Serially and without local damping, the per-body loops are fused: the first half kick
+    /// with the drift, and the second with the kinetic stress and the finite check (the same
+    /// arithmetic per body, in the same order, so the same bits; one pass over the bodies
+    /// instead of two or three).
     pub fn step(&mut self) -> Result<(), DemError> {
         let dt = self.dt;
         let power_before = self.stress_power;
         let t0 = Instant::now();
-        self.kick(0.5 * dt);
+        let fused =
+            self.integrator.local_damping == 0.0 && !parallel(self.bodies.len(), PARALLEL_BODIES);
         // Drift.
         let l = self.cell.velocity_gradient;
-        let affine = DMat3::IDENTITY + l * dt;
-        let convect = DMat3::IDENTITY + l * (0.5 * dt);
+        let drift = Drift {
+            affine: DMat3::IDENTITY + l * dt,
+            convect: DMat3::IDENTITY + l * (0.5 * dt),
+            l,
+            dt,
+        };
         let (kinds, inverses) = (&self.kinds, &self.inverses);
         self.motion.resize(self.bodies.len(), Motion::default());
-        let (moved, motion) = (&mut self.moved, &mut self.motion);
-        for_each_body_with(&mut self.bodies, moved, motion, |b, moved, motion| {
-            let k = &kinds[b.kind as usize];
-            // The fluctuation is carried by the mid-step deformation: with the affine part
-            // this makes x(t + dt) second-order accurate (free grains move straight).
-            let fluctuation = convect * b.velocity_ms * dt;
-            b.position_m = affine * b.position_m + fluctuation;
-            let w = if k.isotropic {
-                // Isotropic inertia: ω is constant in a free flight, one exact rotation.
-                let w = b.angular_momentum * inverses[b.kind as usize].inertia.x;
-                b.orientation = renormalized(rotation_by(w * dt) * b.orientation);
-                w
-            } else {
-                let w = b.angular_velocity(k.inertia_kgm2);
-                b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
-                w
-            };
-            moved.displacement_m += fluctuation;
-            if !matches!(k.shape, BodyShape::Sphere { .. }) {
-                // A sphere's surface does not move when it turns.
-                moved.turned_m += w.length() * dt * k.bounding_radius_m;
+        if fused {
+            let (force, torque) = (&self.force, &self.torque);
+            let iter = self
+                .bodies
+                .iter_mut()
+                .zip(&mut self.moved)
+                .zip(&mut self.motion);
+            for (idx, ((b, moved), motion)) in iter.enumerate() {
+                let inverse = &inverses[b.kind as usize];
+                kick_body(b, force[idx], torque[idx], inverse.mass, l, 0.5 * dt);
+                drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
             }
-            // What the force loop reads, while the body is at hand.
-            *motion = motion_of(b, k, &inverses[b.kind as usize], l);
-        });
+        } else {
+            self.kick(0.5 * dt);
+            let (kinds, inverses) = (&self.kinds, &self.inverses);
+            let (moved, motion) = (&mut self.moved, &mut self.motion);
+            for_each_body_with(&mut self.bodies, moved, motion, |b, moved, motion| {
+                let k = b.kind as usize;
+                drift.body(b, &kinds[k], &inverses[k], moved, motion);
+            });
+        }
         self.motion_stale = false;
         self.cell.advance(dt);
         self.timers.integrate_s += t0.elapsed().as_secs_f64();
@@ -844,15 +859,36 @@ impl World {
         }
         self.compute_forces(dt);
         let t1 = Instant::now();
-        self.kick(0.5 * dt);
+        let (kinetic, blown) = if fused {
+            let limit2 = self.speed_limit2();
+            let (kinds, inverses) = (&self.kinds, &self.inverses);
+            let (force, torque) = (&self.force, &self.torque);
+            let (mut kin, mut blown) = (DMat3::ZERO, None);
+            for (idx, b) in self.bodies.iter_mut().enumerate() {
+                let k = b.kind as usize;
+                kick_body(b, force[idx], torque[idx], inverses[k].mass, l, 0.5 * dt);
+                kin += kinetic_part(b, &kinds[k]);
+                if blown.is_none() && blow_up(b, limit2).is_some() {
+                    blown = Some(idx);
+                }
+            }
+            (kin, blown)
+        } else {
+            self.kick(0.5 * dt);
+            (self.kinetic_sum(), None)
+        };
         self.timers.integrate_s += t1.elapsed().as_secs_f64();
         // The kinetic stress changed with the kick: evaluate the power at the step's end.
-        self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
+        let (contact, kinetic) = self.stress_from(kinetic);
+        self.stress_power = self.cell.volume_m3() * mat_dot(contact + kinetic, l);
         self.ledger.work_j += 0.5 * (power_before + self.stress_power) * dt;
         self.time_s += dt;
         self.step += 1;
-        self.check_finite()?;
-        Ok(())
+        match blown {
+            Some(body) => Err(self.blow_up_error(body)),
+            None if fused => Ok(()),
+            None => self.check_finite(),
+        }
     }
 
     /// Run `steps` steps.
@@ -870,27 +906,33 @@ impl World {
     }
 
     fn check_finite(&self) -> Result<(), DemError> {
-        let speed_limit = 1e3 * (self.k_max / self.kinds[0].mass_kg).sqrt() * self.stiffness_radius;
-        let limit2 = speed_limit * speed_limit;
-        for (i, b) in self.bodies.iter().enumerate() {
-            let bad = if !b.position_m.is_finite() || !b.velocity_ms.is_finite() {
-                Some("a non-finite position or velocity".to_string())
-            } else if b.velocity_ms.length_squared() > limit2 {
-                Some(format!("a speed of {:e} m/s", b.velocity_ms.length()))
-            } else {
-                None
-            };
-            if let Some(what) = bad {
-                return Err(DemError::BlowUp {
-                    step: self.step,
-                    time_s: self.time_s,
-                    body: i,
-                    what,
-                    dt_fraction: self.integrator.dt_fraction,
-                });
-            }
+        let limit2 = self.speed_limit2();
+        match self
+            .bodies
+            .iter()
+            .position(|b| blow_up(b, limit2).is_some())
+        {
+            Some(body) => Err(self.blow_up_error(body)),
+            None => Ok(()),
         }
-        Ok(())
+    }
+
+    /// The square of the speed a grain must not reach, (m/s)²: a thousand times the speed
+    /// scale of the stiffest contact.
+    fn speed_limit2(&self) -> f64 {
+        let speed_limit = 1e3 * (self.k_max / self.kinds[0].mass_kg).sqrt() * self.stiffness_radius;
+        speed_limit * speed_limit
+    }
+
+    fn blow_up_error(&self, body: usize) -> DemError {
+        let limit2 = self.speed_limit2();
+        DemError::BlowUp {
+            step: self.step,
+            time_s: self.time_s,
+            body,
+            what: blow_up(&self.bodies[body], limit2).unwrap_or_default(),
+            dt_fraction: self.integrator.dt_fraction,
+        }
     }
 
     /// Re-derive the time step if a contact got stiffer than the one it was chosen for.
@@ -1346,6 +1388,76 @@ fn body_fabric(force: &[DVec3], motion: &[Motion]) -> DMat3 {
             .map(chunk)
             .collect();
         parts.into_iter().fold(DMat3::ZERO, |a, b| a + b)
+    }
+}
+
+/// Half kick of one body without local damping: v' += (F/m − L v') dt/2, L_w += τ dt/2.
+#[inline(always)]
+fn kick_body(b: &mut Body, f: DVec3, tq: DVec3, inv_mass: f64, l: DMat3, dt_half: f64) {
+    b.velocity_ms += (f * inv_mass - l * b.velocity_ms) * dt_half;
+    b.angular_momentum += tq * dt_half;
+}
+
+/// One body's share of the kinetic stress sum, m v' ⊗ v'.
+#[inline(always)]
+fn kinetic_part(b: &Body, k: &GrainKind) -> DMat3 {
+    outer(b.velocity_ms, b.velocity_ms) * k.mass_kg
+}
+
+/// What is wrong with a body that blew up: a non-finite state, or a speed whose square is
+/// over `limit2`; `None` if nothing.
+#[inline(always)]
+fn blow_up(b: &Body, limit2: f64) -> Option<String> {
+    if !b.position_m.is_finite() || !b.velocity_ms.is_finite() {
+        Some("a non-finite position or velocity".to_string())
+    } else if b.velocity_ms.length_squared() > limit2 {
+        Some(format!("a speed of {:e} m/s", b.velocity_ms.length()))
+    } else {
+        None
+    }
+}
+
+/// The drift of one step: x ← (I + L dt) x + (I + L dt/2) v' dt, the free rotation, the
+/// Verlet displacement, and the body's [`Motion`] for the force loop.
+struct Drift {
+    affine: DMat3,
+    convect: DMat3,
+    l: DMat3,
+    dt: f64,
+}
+
+impl Drift {
+    #[inline(always)]
+    fn body(
+        &self,
+        b: &mut Body,
+        k: &GrainKind,
+        inverse: &Inverse,
+        moved: &mut Moved,
+        m: &mut Motion,
+    ) {
+        let dt = self.dt;
+        // The fluctuation is carried by the mid-step deformation: with the affine part this
+        // makes x(t + dt) second-order accurate (free grains move straight).
+        let fluctuation = self.convect * b.velocity_ms * dt;
+        b.position_m = self.affine * b.position_m + fluctuation;
+        let w = if k.isotropic {
+            // Isotropic inertia: ω is constant in a free flight, one exact rotation.
+            let w = b.angular_momentum * inverse.inertia.x;
+            b.orientation = renormalized(rotation_by(w * dt) * b.orientation);
+            w
+        } else {
+            let w = b.angular_velocity(k.inertia_kgm2);
+            b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
+            w
+        };
+        moved.displacement_m += fluctuation;
+        if !matches!(k.shape, BodyShape::Sphere { .. }) {
+            // A sphere's surface does not move when it turns.
+            moved.turned_m += w.length() * dt * k.bounding_radius_m;
+        }
+        // What the force loop reads, while the body is at hand.
+        *m = motion_of(b, k, inverse, self.l);
     }
 }
 
