@@ -551,8 +551,15 @@ impl World {
         let bodies = &self.bodies;
         let model = &self.model;
         let inverses = &self.inverses;
-        let motion_of =
-            |b: &Body| motion_of(b, &kinds[b.kind as usize], &inverses[b.kind as usize], l);
+        let l_map = LinearMap::new(l);
+        let motion_of = |b: &Body| {
+            motion_of(
+                b,
+                &kinds[b.kind as usize],
+                &inverses[b.kind as usize],
+                l_map,
+            )
+        };
         // Unless the drift wrote it since the last rebuild.
         if self.motion_stale {
             if !parallel(bodies.len(), PARALLEL_BODIES) {
@@ -761,6 +768,7 @@ impl World {
         let alpha = self.integrator.local_damping;
         let (kinds, inverses) = (&self.kinds, &self.inverses);
         let (force, torque) = (&self.force, &self.torque);
+        let l_map = LinearMap::new(l);
         let local = for_each_body(&mut self.bodies, |idx, b| {
             let k = &kinds[b.kind as usize];
             let mut f = force[idx];
@@ -782,7 +790,7 @@ impl World {
                 };
                 local -= td.dot(0.5 * (w + w_after)) * dt_half;
             }
-            kick_body(b, f, tq, inverses[b.kind as usize].mass, l, dt_half);
+            kick_body(b, f, tq, inverses[b.kind as usize].mass, l_map, dt_half);
             local
         });
         self.ledger.dissipated_local_j += local;
@@ -823,9 +831,9 @@ impl World {
         // Drift.
         let l = self.cell.velocity_gradient;
         let drift = Drift {
-            affine: DMat3::IDENTITY + l * dt,
-            convect: DMat3::IDENTITY + l * (0.5 * dt),
-            l,
+            affine: LinearMap::new(DMat3::IDENTITY + l * dt),
+            convect: LinearMap::new(DMat3::IDENTITY + l * (0.5 * dt)),
+            l: LinearMap::new(l),
             dt,
         };
         let (kinds, inverses) = (&self.kinds, &self.inverses);
@@ -839,7 +847,7 @@ impl World {
                 .zip(&mut self.motion);
             for (idx, ((b, moved), motion)) in iter.enumerate() {
                 let inverse = &inverses[b.kind as usize];
-                kick_body(b, force[idx], torque[idx], inverse.mass, l, 0.5 * dt);
+                kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
                 drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
             }
         } else {
@@ -866,7 +874,14 @@ impl World {
             let (mut kin, mut blown) = (DMat3::ZERO, None);
             for (idx, b) in self.bodies.iter_mut().enumerate() {
                 let k = b.kind as usize;
-                kick_body(b, force[idx], torque[idx], inverses[k].mass, l, 0.5 * dt);
+                kick_body(
+                    b,
+                    force[idx],
+                    torque[idx],
+                    inverses[k].mass,
+                    drift.l,
+                    0.5 * dt,
+                );
                 kin += kinetic_part(b, &kinds[k]);
                 if blown.is_none() && blow_up(b, limit2).is_some() {
                     blown = Some(idx);
@@ -1393,8 +1408,8 @@ fn body_fabric(force: &[DVec3], motion: &[Motion]) -> DMat3 {
 
 /// Half kick of one body without local damping: v' += (F/m − L v') dt/2, L_w += τ dt/2.
 #[inline(always)]
-fn kick_body(b: &mut Body, f: DVec3, tq: DVec3, inv_mass: f64, l: DMat3, dt_half: f64) {
-    b.velocity_ms += (f * inv_mass - l * b.velocity_ms) * dt_half;
+fn kick_body(b: &mut Body, f: DVec3, tq: DVec3, inv_mass: f64, l: LinearMap, dt_half: f64) {
+    b.velocity_ms += (f * inv_mass - l.apply(b.velocity_ms)) * dt_half;
     b.angular_momentum += tq * dt_half;
 }
 
@@ -1420,9 +1435,9 @@ fn blow_up(b: &Body, limit2: f64) -> Option<String> {
 /// The drift of one step: x ← (I + L dt) x + (I + L dt/2) v' dt, the free rotation, the
 /// Verlet displacement, and the body's [`Motion`] for the force loop.
 struct Drift {
-    affine: DMat3,
-    convect: DMat3,
-    l: DMat3,
+    affine: LinearMap,
+    convect: LinearMap,
+    l: LinearMap,
     dt: f64,
 }
 
@@ -1439,8 +1454,8 @@ impl Drift {
         let dt = self.dt;
         // The fluctuation is carried by the mid-step deformation: with the affine part this
         // makes x(t + dt) second-order accurate (free grains move straight).
-        let fluctuation = self.convect * b.velocity_ms * dt;
-        b.position_m = self.affine * b.position_m + fluctuation;
+        let fluctuation = self.convect.apply(b.velocity_ms) * dt;
+        b.position_m = self.affine.apply(b.position_m) + fluctuation;
         let w = if k.isotropic {
             // Isotropic inertia: ω is constant in a free flight, one exact rotation.
             let w = b.angular_momentum * inverse.inertia.x;
@@ -1461,9 +1476,41 @@ impl Drift {
     }
 }
 
+/// A matrix of the integrator (L, I + L dt, I + L dt/2) applied to vectors, with a path for a
+/// diagonal one: the triaxial, oedometric and isotropic loadings, and rest. Where the matrix is
+/// diagonal both paths give the same values (the skipped terms are products with exact zeros;
+/// at most the sign of a zero result differs), in three multiplications instead of fifteen
+/// operations; the step applies five such products per body.
+#[derive(Debug, Clone, Copy)]
+struct LinearMap {
+    m: DMat3,
+    diagonal: Option<DVec3>,
+}
+
+impl LinearMap {
+    fn new(m: DMat3) -> Self {
+        let off = [
+            m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.z, m.z_axis.x, m.z_axis.y,
+        ];
+        let diagonal = off
+            .iter()
+            .all(|&v| v == 0.0)
+            .then(|| DVec3::new(m.x_axis.x, m.y_axis.y, m.z_axis.z));
+        Self { m, diagonal }
+    }
+
+    #[inline(always)]
+    fn apply(&self, v: DVec3) -> DVec3 {
+        match self.diagonal {
+            Some(d) => d * v,
+            None => self.m * v,
+        }
+    }
+}
+
 /// A body's [`Motion`] in the velocity gradient `l`.
 #[inline(always)]
-fn motion_of(b: &Body, k: &GrainKind, inverse: &Inverse, l: DMat3) -> Motion {
+fn motion_of(b: &Body, k: &GrainKind, inverse: &Inverse, l: LinearMap) -> Motion {
     let w = if k.isotropic {
         b.angular_momentum * inverse.inertia.x
     } else {
@@ -1471,7 +1518,7 @@ fn motion_of(b: &Body, k: &GrainKind, inverse: &Inverse, l: DMat3) -> Motion {
     };
     Motion {
         x: b.position_m,
-        v: b.velocity_ms + l * b.position_m,
+        v: b.velocity_ms + l.apply(b.position_m),
         w,
         kind: b.kind,
     }
@@ -1498,5 +1545,31 @@ impl SignumOrZero for DVec3 {
             }
         };
         DVec3::new(s(self.x), s(self.y), s(self.z))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The diagonal path of [`LinearMap`] gives the full product's values, and a matrix with
+    /// any off-diagonal entry takes the full product.
+    #[test]
+    fn linear_map_diagonal_path_is_the_full_product() {
+        let vs = [
+            DVec3::new(1.5e-3, -2.25e-4, 7.0),
+            DVec3::new(-0.3, 0.0, 1e-300),
+            DVec3::new(3.0e8, -1.0e-12, 0.125),
+        ];
+        let diag = DMat3::from_diagonal(DVec3::new(1.0 + 1e-9, 1.0, 1.0 - 3e-7));
+        let mut sheared = DMat3::from_diagonal(DVec3::new(0.0, 0.0, -0.5));
+        sheared.y_axis.x = 1e-3;
+        for m in [diag, DMat3::ZERO, DMat3::IDENTITY, sheared] {
+            let map = LinearMap::new(m);
+            assert_eq!(map.diagonal.is_some(), m != sheared);
+            for v in vs {
+                assert_eq!(map.apply(v), m * v, "{m} {v}");
+            }
+        }
     }
 }
