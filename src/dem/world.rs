@@ -619,10 +619,14 @@ impl World {
                         torque,
                         scratch,
                     } = block;
-                    force.clear();
-                    force.resize(n, DVec3::ZERO);
-                    torque.clear();
-                    torque.resize(n, DVec3::ZERO);
+                    // Zero from the reduction below, which clears what it reads (one pass
+                    // over the block's arrays, not two): only a new block needs filling.
+                    if force.len() != n {
+                        force.clear();
+                        force.resize(n, DVec3::ZERO);
+                        torque.clear();
+                        torque.resize(n, DVec3::ZERO);
+                    }
                     let mut own = Sums {
                         force,
                         torque,
@@ -634,20 +638,38 @@ impl World {
                     (points, own.fabric, own.slip, own.damping)
                 })
                 .collect();
-            let blocks = &self.blocks;
+            // Each block's arrays as chunks of BODY_CHUNK bodies: chunk c of every block goes
+            // to the task that sums body chunk c.
+            let mut parts_of: Vec<Vec<(&mut [DVec3], &mut [DVec3])>> = self
+                .blocks
+                .iter_mut()
+                .map(|b| {
+                    b.force
+                        .chunks_mut(BODY_CHUNK)
+                        .zip(b.torque.chunks_mut(BODY_CHUNK))
+                        .collect()
+                })
+                .collect();
+            let mut by_chunk: Vec<Vec<(&mut [DVec3], &mut [DVec3])>> =
+                (0..n.div_ceil(BODY_CHUNK)).map(|_| Vec::new()).collect();
+            for block in &mut parts_of {
+                for (c, part) in block.drain(..).enumerate() {
+                    by_chunk[c].push(part);
+                }
+            }
             sums.force
                 .par_chunks_mut(BODY_CHUNK)
                 .zip(sums.torque.par_chunks_mut(BODY_CHUNK))
-                .enumerate()
-                .for_each(|(c, (f, t))| {
-                    let at = c * BODY_CHUNK;
-                    for b in blocks {
-                        let (bf, bt) = (&b.force[at..at + f.len()], &b.torque[at..at + t.len()]);
-                        for (f, bf) in f.iter_mut().zip(bf) {
+                .zip(by_chunk.par_iter_mut())
+                .for_each(|((f, t), blocks)| {
+                    for (bf, bt) in blocks.iter_mut() {
+                        for (f, bf) in f.iter_mut().zip(bf.iter_mut()) {
                             *f += *bf;
+                            *bf = DVec3::ZERO;
                         }
-                        for (t, bt) in t.iter_mut().zip(bt) {
+                        for (t, bt) in t.iter_mut().zip(bt.iter_mut()) {
                             *t += *bt;
+                            *bt = DVec3::ZERO;
                         }
                     }
                 });
@@ -679,13 +701,21 @@ impl World {
         self.stress_from(self.kinetic_sum())
     }
 
-    /// Σ_p m_p v'_p ⊗ v'_p, kg m2/s2, in body order.
+    /// Σ_p m_p v'_p ⊗ v'_p, kg m2/s2: in body order within chunks of [`kinetic_chunk`]
+    /// bodies, the chunks in order (as the step sums it).
     fn kinetic_sum(&self) -> DMat3 {
-        let mut kin = DMat3::ZERO;
-        for b in &self.bodies {
-            kin += kinetic_part(b, &self.kinds[b.kind as usize]);
-        }
-        kin
+        let chunk = |bodies: &[Body]| {
+            let mut kin = DMat3::ZERO;
+            for b in bodies {
+                kin += kinetic_part(b, &self.kinds[b.kind as usize]);
+            }
+            kin
+        };
+        let size = kinetic_chunk(self.bodies.len());
+        self.bodies
+            .chunks(size)
+            .map(chunk)
+            .fold(DMat3::ZERO, |a, b| a + b)
     }
 
     /// The contact and kinetic stress parts, given the kinetic sum.
@@ -818,16 +848,16 @@ impl World {
 
     /// One time step (module doc).
     ///
-    /// Serially and without local damping, the per-body loops are fused: the first half kick
-    /// with the drift, and the second with the kinetic stress and the finite check (the same
+    /// Without local damping, the per-body loops are fused: the first half kick with the
+    /// drift, and the second with the kinetic stress and the finite check (the same
     /// arithmetic per body, in the same order, so the same bits; one pass over the bodies
-    /// instead of two or three).
+    /// instead of two or three). Both run in parallel for many bodies; the kinetic sum then
+    /// goes in fixed chunks ([`kinetic_chunk`]), so it does not depend on the thread count.
     pub fn step(&mut self) -> Result<(), DemError> {
         let dt = self.dt;
         let power_before = self.stress_power;
         let t0 = Instant::now();
-        let fused =
-            self.integrator.local_damping == 0.0 && !parallel(self.bodies.len(), PARALLEL_BODIES);
+        let fused = self.integrator.local_damping == 0.0;
         // Drift.
         let l = self.cell.velocity_gradient;
         let drift = Drift {
@@ -840,15 +870,19 @@ impl World {
         self.motion.resize(self.bodies.len(), Motion::default());
         if fused {
             let (force, torque) = (&self.force, &self.torque);
-            let iter = self
-                .bodies
-                .iter_mut()
-                .zip(&mut self.moved)
-                .zip(&mut self.motion);
-            for (idx, ((b, moved), motion)) in iter.enumerate() {
+            let body = |idx: usize, b: &mut Body, moved: &mut Moved, motion: &mut Motion| {
                 let inverse = &inverses[b.kind as usize];
                 kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
                 drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
+            };
+            let (bodies, moved, motion) = (&mut self.bodies, &mut self.moved, &mut self.motion);
+            if !parallel(bodies.len(), PARALLEL_BODIES) {
+                let iter = bodies.iter_mut().zip(moved).zip(motion).enumerate();
+                iter.for_each(|(idx, ((b, m), w))| body(idx, b, m, w));
+            } else {
+                let iter = bodies.par_iter_mut().zip(moved).zip(motion).enumerate();
+                iter.with_min_len(1024)
+                    .for_each(|(idx, ((b, m), w))| body(idx, b, m, w));
             }
         } else {
             self.kick(0.5 * dt);
@@ -871,23 +905,34 @@ impl World {
             let limit2 = self.speed_limit2();
             let (kinds, inverses) = (&self.kinds, &self.inverses);
             let (force, torque) = (&self.force, &self.torque);
-            let (mut kin, mut blown) = (DMat3::ZERO, None);
-            for (idx, b) in self.bodies.iter_mut().enumerate() {
-                let k = b.kind as usize;
-                kick_body(
-                    b,
-                    force[idx],
-                    torque[idx],
-                    inverses[k].mass,
-                    drift.l,
-                    0.5 * dt,
-                );
-                kin += kinetic_part(b, &kinds[k]);
-                if blown.is_none() && blow_up(b, limit2).is_some() {
-                    blown = Some(idx);
+            // One chunk of bodies from `at`: kick, kinetic sum, first blown body.
+            let chunk = |at: usize, bodies: &mut [Body]| {
+                let (mut kin, mut blown) = (DMat3::ZERO, None);
+                for (idx, b) in (at..).zip(bodies) {
+                    let k = b.kind as usize;
+                    let (f, tq) = (force[idx], torque[idx]);
+                    kick_body(b, f, tq, inverses[k].mass, drift.l, 0.5 * dt);
+                    kin += kinetic_part(b, &kinds[k]);
+                    if blown.is_none() && blow_up(b, limit2).is_some() {
+                        blown = Some(idx);
+                    }
                 }
-            }
-            (kin, blown)
+                (kin, blown)
+            };
+            let size = kinetic_chunk(self.bodies.len());
+            let parts: Vec<(DMat3, Option<usize>)> =
+                if !parallel(self.bodies.len(), PARALLEL_BODIES) {
+                    let chunks = self.bodies.chunks_mut(size).enumerate();
+                    chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
+                } else {
+                    let chunks = self.bodies.par_chunks_mut(size).enumerate();
+                    chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
+                };
+            parts
+                .into_iter()
+                .fold((DMat3::ZERO, None), |(kin, blown), (k, b)| {
+                    (kin + k, blown.or(b))
+                })
         } else {
             self.kick(0.5 * dt);
             (self.kinetic_sum(), None)
@@ -1335,6 +1380,13 @@ impl Default for PairOut {
 const PARALLEL_BODIES: usize = 4_096;
 /// Pairs per block of the blocked force loop, and the pair count from which it is used.
 const PAIR_BLOCK: usize = 8_192;
+/// Bodies per chunk of the kinetic stress sum: one chunk below [`PARALLEL_BODIES`] (the
+/// plain sum in body order), else fixed chunks, summed in parallel when there are threads,
+/// in an order that does not depend on their number.
+fn kinetic_chunk(n: usize) -> usize {
+    if n < PARALLEL_BODIES { n.max(1) } else { 1024 }
+}
+
 /// Bodies per task of the per-body reduction.
 const BODY_CHUNK: usize = 2_048;
 
