@@ -837,7 +837,9 @@ impl World {
             .map(|b| self.kinds[b.kind as usize].mass_kg)
             .sum();
         let u = self.fluctuation_momentum() / mass;
-        if u == DVec3::ZERO {
+        // A non-finite mean comes from a grain that blew up: subtracting it would spread
+        // the NaN to every grain, and the blow-up check would name the wrong one.
+        if u == DVec3::ZERO || !u.is_finite() {
             return;
         }
         for b in &mut self.bodies {

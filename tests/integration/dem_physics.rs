@@ -783,3 +783,59 @@ fn two_threads_give_the_one_thread_answer() {
     let (s1, s2) = (one.measure().stress_pa, two.measure().stress_pa);
     assert!(sandhom::math::frobenius(s1 - s2) < 1e-12 * sandhom::math::frobenius(s1));
 }
+
+#[test]
+fn a_blow_up_stops_the_step_and_names_the_grain() {
+    // 4096 free spheres on a loose lattice (the parallel per-body path) and eight (the
+    // serial one), with and without local damping (the fused and the plain loops): one grain gets
+    // a speed far over the limit, or a non-finite velocity, and the step that sees it fails
+    // naming that grain.
+    let lattice = |n: usize| {
+        let a = 2.5 * R;
+        let mut bodies = Vec::new();
+        for k in 0..n {
+            for j in 0..n {
+                for i in 0..n {
+                    let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a;
+                    bodies.push(Body::at_rest(0, x, DQuat::IDENTITY));
+                }
+            }
+        }
+        (PeriodicCell::cube(n as f64 * a), bodies)
+    };
+    for (n, bad) in [(16, 3000), (16, 4094), (2, 5)] {
+        for local_damping in [0.0, 0.3] {
+            for nan in [false, true] {
+                let (cell, bodies) = lattice(n);
+                let integrator = Integrator {
+                    local_damping,
+                    ..quiet()
+                };
+                let mut w = World::new(
+                    cell,
+                    vec![sphere_kind()],
+                    bodies,
+                    linear(0.5, 0.5),
+                    integrator,
+                )
+                .unwrap();
+                w.run(3).unwrap();
+                if nan {
+                    w.bodies[bad].velocity_ms.y = f64::NAN;
+                } else {
+                    // With a partner of opposite speed after it: no net momentum for the
+                    // local damping's mean removal to spread.
+                    w.bodies[bad].velocity_ms = DVec3::new(0.0, 0.0, 1e7);
+                    w.bodies[bad + 1].velocity_ms = DVec3::new(0.0, 0.0, -1e7);
+                }
+                let err = w.step().unwrap_err().to_string();
+                let what = if nan { "non-finite" } else { "a speed of" };
+                assert!(
+                    err.contains(&format!("grain {bad} has")) && err.contains(what),
+                    "n {n}, damping {local_damping}: {err}"
+                );
+                assert!(err.contains("at step 4"), "{err}");
+            }
+        }
+    }
+}
