@@ -640,20 +640,14 @@ impl World {
                 .collect();
             // Each block's arrays as chunks of BODY_CHUNK bodies: chunk c of every block goes
             // to the task that sums body chunk c.
-            let mut parts_of: Vec<Vec<(&mut [DVec3], &mut [DVec3])>> = self
-                .blocks
-                .iter_mut()
-                .map(|b| {
-                    b.force
-                        .chunks_mut(BODY_CHUNK)
-                        .zip(b.torque.chunks_mut(BODY_CHUNK))
-                        .collect()
-                })
-                .collect();
             let mut by_chunk: Vec<Vec<(&mut [DVec3], &mut [DVec3])>> =
                 (0..n.div_ceil(BODY_CHUNK)).map(|_| Vec::new()).collect();
-            for block in &mut parts_of {
-                for (c, part) in block.drain(..).enumerate() {
+            for b in &mut self.blocks {
+                let parts = b
+                    .force
+                    .chunks_mut(BODY_CHUNK)
+                    .zip(b.torque.chunks_mut(BODY_CHUNK));
+                for (c, part) in parts.enumerate() {
                     by_chunk[c].push(part);
                 }
             }
@@ -851,10 +845,12 @@ impl World {
     /// One time step (module doc).
     ///
     /// Without local damping, the per-body loops are fused: the first half kick with the
-    /// drift, and the second with the kinetic stress and the finite check (the same
-    /// arithmetic per body, in the same order, so the same bits; one pass over the bodies
-    /// instead of two or three). Both run in parallel for many bodies; the kinetic sum then
-    /// goes in fixed chunks ([`kinetic_chunk`]), so it does not depend on the thread count.
+    /// drift, and the second with the kinetic stress and the finite check ([`end_of_step`]);
+    /// the same arithmetic per body, in the same order, so the same bits, in one pass over the
+    /// bodies instead of two or three. (With local damping each kick stays a pass of its own:
+    /// the mean momentum is removed after it.) Both run in parallel for many bodies; the
+    /// kinetic sum then goes in fixed chunks ([`kinetic_chunk`]), so it does not depend on the
+    /// thread count.
     pub fn step(&mut self) -> Result<(), DemError> {
         let dt = self.dt;
         let power_before = self.stress_power;
@@ -872,25 +868,17 @@ impl World {
         self.motion.resize(self.bodies.len(), Motion::default());
         if fused {
             let (force, torque) = (&self.force, &self.torque);
-            let body = |idx: usize, b: &mut Body, moved: &mut Moved, motion: &mut Motion| {
+            let (moved, motion) = (&mut self.moved, &mut self.motion);
+            for_each_body_with(&mut self.bodies, moved, motion, |idx, b, moved, motion| {
                 let inverse = &inverses[b.kind as usize];
                 kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
                 drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
-            };
-            let (bodies, moved, motion) = (&mut self.bodies, &mut self.moved, &mut self.motion);
-            if !parallel(bodies.len(), PARALLEL_BODIES) {
-                let iter = bodies.iter_mut().zip(moved).zip(motion).enumerate();
-                iter.for_each(|(idx, ((b, m), w))| body(idx, b, m, w));
-            } else {
-                let iter = bodies.par_iter_mut().zip(moved).zip(motion).enumerate();
-                iter.with_min_len(1024)
-                    .for_each(|(idx, ((b, m), w))| body(idx, b, m, w));
-            }
+            });
         } else {
             self.kick(0.5 * dt);
             let (kinds, inverses) = (&self.kinds, &self.inverses);
             let (moved, motion) = (&mut self.moved, &mut self.motion);
-            for_each_body_with(&mut self.bodies, moved, motion, |b, moved, motion| {
+            for_each_body_with(&mut self.bodies, moved, motion, |_, b, moved, motion| {
                 let k = b.kind as usize;
                 drift.body(b, &kinds[k], &inverses[k], moved, motion);
             });
@@ -903,41 +891,16 @@ impl World {
         }
         self.compute_forces(dt);
         let t1 = Instant::now();
+        let limit2 = self.speed_limit2();
         let (kinetic, blown) = if fused {
-            let limit2 = self.speed_limit2();
-            let (kinds, inverses) = (&self.kinds, &self.inverses);
-            let (force, torque) = (&self.force, &self.torque);
-            // One chunk of bodies from `at`: kick, kinetic sum, first blown body.
-            let chunk = |at: usize, bodies: &mut [Body]| {
-                let (mut kin, mut blown) = (DMat3::ZERO, None);
-                for (idx, b) in (at..).zip(bodies) {
-                    let k = b.kind as usize;
-                    let (f, tq) = (force[idx], torque[idx]);
-                    kick_body(b, f, tq, inverses[k].mass, drift.l, 0.5 * dt);
-                    kin += kinetic_part(b, &kinds[k]);
-                    if blown.is_none() && blow_up(b, limit2).is_some() {
-                        blown = Some(idx);
-                    }
-                }
-                (kin, blown)
-            };
-            let size = kinetic_chunk(self.bodies.len());
-            let parts: Vec<(DMat3, Option<usize>)> =
-                if !parallel(self.bodies.len(), PARALLEL_BODIES) {
-                    let chunks = self.bodies.chunks_mut(size).enumerate();
-                    chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
-                } else {
-                    let chunks = self.bodies.par_chunks_mut(size).enumerate();
-                    chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
-                };
-            parts
-                .into_iter()
-                .fold((DMat3::ZERO, None), |(kin, blown), (k, b)| {
-                    (kin + k, blown.or(b))
-                })
+            let (inverses, force, torque) = (&self.inverses, &self.force, &self.torque);
+            end_of_step(&mut self.bodies, &self.kinds, limit2, |idx, b| {
+                let inverse = &inverses[b.kind as usize];
+                kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
+            })
         } else {
             self.kick(0.5 * dt);
-            (self.kinetic_sum(), None)
+            end_of_step(&mut self.bodies, &self.kinds, limit2, |_, _| {})
         };
         self.timers.integrate_s += t1.elapsed().as_secs_f64();
         // The kinetic stress changed with the kick: evaluate the power at the step's end.
@@ -948,8 +911,7 @@ impl World {
         self.step += 1;
         match blown {
             Some(body) => Err(self.blow_up_error(body)),
-            None if fused => Ok(()),
-            None => self.check_finite(),
+            None => Ok(()),
         }
     }
 
@@ -965,18 +927,6 @@ impl World {
     pub fn set_velocity_gradient(&mut self, l: DMat3) {
         self.cell.velocity_gradient = l;
         self.stress_power = self.cell.volume_m3() * mat_dot(self.stress(), l);
-    }
-
-    fn check_finite(&self) -> Result<(), DemError> {
-        let limit2 = self.speed_limit2();
-        match self
-            .bodies
-            .iter()
-            .position(|b| blow_up(b, limit2).is_some())
-        {
-            Some(body) => Err(self.blow_up_error(body)),
-            None => Ok(()),
-        }
     }
 
     /// The square of the speed a grain must not reach, (m/s)²: a thousand times the speed
@@ -1417,19 +1367,20 @@ fn for_each_body_with<A: Send, B: Send>(
     bodies: &mut [Body],
     a: &mut [A],
     b: &mut [B],
-    f: impl Fn(&mut Body, &mut A, &mut B) + Sync,
+    f: impl Fn(usize, &mut Body, &mut A, &mut B) + Sync,
 ) {
     if !parallel(bodies.len(), PARALLEL_BODIES) {
-        for ((body, a), b) in bodies.iter_mut().zip(a).zip(b) {
-            f(body, a, b);
+        for (i, ((body, a), b)) in bodies.iter_mut().zip(a).zip(b).enumerate() {
+            f(i, body, a, b);
         }
     } else {
         bodies
             .par_iter_mut()
             .zip(a.par_iter_mut())
             .zip(b.par_iter_mut())
+            .enumerate()
             .with_min_len(1024)
-            .for_each(|((body, a), b)| f(body, a, b));
+            .for_each(|(i, ((body, a), b))| f(i, body, a, b));
     }
 }
 
@@ -1458,6 +1409,41 @@ fn body_fabric(force: &[DVec3], motion: &[Motion]) -> DMat3 {
             .collect();
         parts.into_iter().fold(DMat3::ZERO, |a, b| a + b)
     }
+}
+
+/// The end of a step over the bodies, in chunks of [`kinetic_chunk`] (in parallel for many
+/// bodies): `kick` each body (given its index), then add it to the kinetic sum Σ m v' ⊗ v'
+/// (summed as [`World::kinetic_sum`] sums it) and find the first that blew up ([`blow_up`]).
+fn end_of_step(
+    bodies: &mut [Body],
+    kinds: &[GrainKind],
+    limit2: f64,
+    kick: impl Fn(usize, &mut Body) + Sync,
+) -> (DMat3, Option<usize>) {
+    let chunk = |at: usize, bodies: &mut [Body]| {
+        let (mut kin, mut blown) = (DMat3::ZERO, None);
+        for (idx, b) in (at..).zip(bodies) {
+            kick(idx, b);
+            kin += kinetic_part(b, &kinds[b.kind as usize]);
+            if blown.is_none() && blow_up(b, limit2).is_some() {
+                blown = Some(idx);
+            }
+        }
+        (kin, blown)
+    };
+    let size = kinetic_chunk(bodies.len());
+    let parts: Vec<(DMat3, Option<usize>)> = if !parallel(bodies.len(), PARALLEL_BODIES) {
+        let chunks = bodies.chunks_mut(size).enumerate();
+        chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
+    } else {
+        let chunks = bodies.par_chunks_mut(size).enumerate();
+        chunks.map(|(c, ch)| chunk(c * size, ch)).collect()
+    };
+    parts
+        .into_iter()
+        .fold((DMat3::ZERO, None), |(kin, blown), (k, b)| {
+            (kin + k, blown.or(b))
+        })
 }
 
 /// Half kick of one body without local damping: v' += (F/m − L v') dt/2, L_w += τ dt/2.
