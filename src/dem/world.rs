@@ -599,8 +599,7 @@ impl World {
         if self.pairs.len() < PAIR_BLOCK {
             // Small: one block, no pool hand-offs, each pair added as it is done.
             let mut scratch = std::mem::take(&mut self.scratch);
-            self.contact_points =
-                ctx.run_forces(&mut scratch, &mut self.pairs, |key, out| sums.add(key, out));
+            self.contact_points = ctx.run_forces(&mut scratch, &mut self.pairs, &mut sums);
             self.scratch = scratch;
         } else {
             // Fixed blocks of the pair list, each summed in pair order into its own arrays,
@@ -634,7 +633,7 @@ impl World {
                         slip: 0.0,
                         damping: 0.0,
                     };
-                    let points = ctx.run_forces(scratch, pairs, |key, out| own.add(key, out));
+                    let points = ctx.run_forces(scratch, pairs, &mut own);
                     (points, own.fabric, own.slip, own.damping)
                 })
                 .collect();
@@ -989,6 +988,7 @@ struct Sums<'a> {
 }
 
 impl Sums<'_> {
+    #[inline(always)]
     fn add(&mut self, key: &PairKey, o: &PairOut) {
         let (i, j) = (key.i as usize, key.j as usize);
         self.force[i] -= o.f;
@@ -1014,47 +1014,38 @@ struct Block {
 struct Scratch {
     found: Vec<Touch>,
     next: Vec<PointState>,
-    /// Per pair of the run: what the geometry pass hands the force pass (sphere pairs).
-    geometry: Vec<SphereGeometry>,
-    /// Indices into the run: touching sphere pairs, and pairs of other shapes.
-    touching: Vec<u32>,
+    /// Indices into the run of the pairs of other shapes.
     shaped: Vec<u32>,
 }
 
-/// A touching sphere pair between the two passes of [`PairContext::run_forces`].
+/// A touching sphere pair in the lanes, waiting for its force: what the torques and the
+/// fabric need of it.
 #[derive(Debug, Clone, Copy, Default)]
-struct SphereGeometry {
-    /// The normal the tangential spring was stored in.
-    n_old: DVec3,
-    /// Velocity of j's material minus i's at the contact point, m/s.
-    v_rel: DVec3,
-    /// The image shift H n, m.
-    shift: DVec3,
+struct Waiting {
+    /// Its index in the run.
+    pair: u32,
     /// Distances of the contact point from the two centres, m.
     ai: f64,
     aj: f64,
-    /// Root of the reduced mass of the pair's kinds, kg^½.
-    sqrt_m_eff: f64,
+    /// The image shift H n, m.
+    shift: DVec3,
 }
 
 impl PairContext<'_> {
-    /// Narrow phase and force laws for a run of pairs, each pair's result handed to `emit`
-    /// (its key and what it contributes; at most once per pair). Returns
-    /// the number of contact points.
+    /// Narrow phase and force laws for a run of pairs, each pair's result added to `sums`
+    /// (at most once per pair). Returns the number of contact points.
     ///
-    /// Sphere pairs go in two passes: geometry (which touch, normal, overlap, relative velocity
-    /// at the contact point), then the force law for the touching ones. One pass did both, and
-    /// its body was longer than the processor's reorder window: a pair's chain of square
-    /// root, divisions and spring update then ran alone. Split, the passes overlap pairs, and
-    /// the second runs over touching pairs only (no mispredicted "touching?" branch). Measured
-    /// on 1000 spheres: 1.12x; splitting further (touch test apart, or the sums apart) did
-    /// not pay. Pairs of other shapes go to [`PairContext::shaped_pair`].
-    fn run_forces(
-        &self,
-        scratch: &mut Scratch,
-        pairs: &mut [Pair],
-        mut emit: impl FnMut(&PairKey, &PairOut),
-    ) -> usize {
+    /// Sphere pairs: the geometry (which touch, normal, overlap, relative velocity at the
+    /// contact point) goes straight into the [`LANES`] of the force law; each full set of lanes
+    /// is run and handed out at once ([`PairContext::run_lanes`]), while its pairs are still in
+    /// the first-level cache. (One scalar pass doing geometry and force law per pair was 1.12x
+    /// slower: its body was longer than the processor's reorder window. Two passes over the
+    /// run, geometry into a per-pair buffer then the lanes, were 1.03x slower on 1,000 spheres
+    /// (8 rounds, paired) and the same on 10,000; strips of 64-512 pairs through those two
+    /// passes, and the square roots in a vector pass of their own, were slower still.) Pairs
+    /// of other shapes go to [`PairContext::shaped_pair`], after the spheres.
+    fn run_forces(&self, scratch: &mut Scratch, pairs: &mut [Pair], sums: &mut Sums) -> usize {
+        let mut emit = |key: &PairKey, out: &PairOut| sums.add(key, out);
         let PairContext {
             h,
             lh,
@@ -1062,15 +1053,16 @@ impl PairContext<'_> {
             n_kinds,
             model,
             motion,
-            dt,
             ..
         } = *self;
-        scratch
-            .geometry
-            .resize(pairs.len(), SphereGeometry::default());
-        scratch.touching.clear();
         scratch.shaped.clear();
-        for (k, pair) in pairs.iter_mut().enumerate() {
+        // Touching sphere pairs go into the lanes as they are found; a full set of lanes is
+        // run and handed out at once, while its pairs are still in the cache.
+        let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
+        let mut waiting = [Waiting::default(); LANES];
+        let (mut count, mut points) = (0, 0);
+        for k in 0..pairs.len() {
+            let pair = &mut pairs[k];
             let (mi, mj) = (&motion[pair.key.i as usize], &motion[pair.key.j as usize]);
             let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
             let Some((ri, rj)) = kp.spheres else {
@@ -1109,11 +1101,11 @@ impl PairContext<'_> {
                 radius_m: kp.sphere_r_star,
                 feature: (0, 0),
             };
-            let n_old = match pair.points.first_mut() {
+            let (n_old, ft) = match pair.points.first_mut() {
                 Some(p) => {
                     let n_old = p.touch.normal;
                     p.touch = t;
-                    n_old
+                    (n_old, p.tangential_n)
                 }
                 None => {
                     pair.points.push(PointState {
@@ -1122,77 +1114,36 @@ impl PairContext<'_> {
                         touch: t,
                         force_n: DVec3::ZERO,
                     });
-                    normal
+                    (normal, DVec3::ZERO)
                 }
             };
-            scratch.geometry[k] = SphereGeometry {
+            let v_rel = vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal);
+            lanes.set(
+                count,
+                normal,
                 n_old,
-                v_rel: vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal),
-                shift: xj - mj.x,
+                v_rel,
+                ft,
+                overlap,
+                kp.sphere_r_star,
+                kp.sqrt_m_eff,
+            );
+            waiting[count] = Waiting {
+                pair: k as u32,
                 ai,
                 aj,
-                sqrt_m_eff: kp.sqrt_m_eff,
+                shift: xj - mj.x,
             };
-            scratch.touching.push(k as u32);
-        }
-        // Pass 2: the force law, LANES touching pairs at a time (vector instructions).
-        let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
-        for block in scratch.touching.chunks(LANES) {
-            // Full blocks overwrite every lane; the last one idles the rest.
-            if block.len() < LANES {
-                lanes.idle_from(block.len());
-            }
-            for (l, &k) in block.iter().enumerate() {
-                let g = &scratch.geometry[k as usize];
-                let p = &pairs[k as usize].points[0];
-                let t = &p.touch;
-                lanes.set(
-                    l,
-                    t.normal,
-                    g.n_old,
-                    g.v_rel,
-                    p.tangential_n,
-                    t.overlap_m,
-                    t.radius_m,
-                    g.sqrt_m_eff,
-                );
-            }
-            model.force_lanes(dt, &lanes, &mut done);
-            for (l, &k) in block.iter().enumerate() {
-                let k = k as usize;
-                let g = &scratch.geometry[k];
-                let pair = &mut pairs[k];
-                let p = &mut pair.points[0];
-                let (f, slip, damping) = if done.exact[l] {
-                    p.tangential_n = done.tangential(l);
-                    (done.force(l), done.slip[l], done.damping[l])
-                } else {
-                    // The normal turned too far for the vector branch: the scalar law.
-                    let pf = model.force(
-                        &p.touch,
-                        g.n_old,
-                        g.v_rel,
-                        g.sqrt_m_eff,
-                        dt,
-                        &mut p.tangential_n,
-                    );
-                    (pf.force_n, pf.slip_j, pf.damping_j)
-                };
-                p.force_n = f;
-                // Both torques are along n × f (one cross product for the two grains).
-                let nf = p.touch.normal.cross(f);
-                let out = PairOut {
-                    f,
-                    ti: -g.ai * nf,
-                    tj: -g.aj * nf,
-                    shift: g.shift,
-                    slip,
-                    damping,
-                };
-                emit(&pair.key, &out);
+            count += 1;
+            if count == LANES {
+                points += self.run_lanes(&lanes, &mut done, &waiting, pairs, &mut emit);
+                count = 0;
             }
         }
-        let mut points = scratch.touching.len();
+        if count > 0 {
+            lanes.idle_from(count);
+            points += self.run_lanes(&lanes, &mut done, &waiting[..count], pairs, &mut emit);
+        }
         let shaped = std::mem::take(&mut scratch.shaped);
         for &k in &shaped {
             let k = k as usize;
@@ -1203,6 +1154,53 @@ impl PairContext<'_> {
         }
         scratch.shaped = shaped;
         points
+    }
+
+    /// The force law on a set of lanes of touching sphere pairs (vector instructions), each
+    /// pair's result stored in its history and handed to `emit`. Returns the pairs done.
+    #[inline(always)]
+    fn run_lanes(
+        &self,
+        lanes: &Lanes,
+        done: &mut LanesOut,
+        waiting: &[Waiting],
+        pairs: &mut [Pair],
+        emit: &mut impl FnMut(&PairKey, &PairOut),
+    ) -> usize {
+        let (model, dt) = (self.model, self.dt);
+        model.force_lanes(dt, lanes, done);
+        for (l, w) in waiting.iter().enumerate() {
+            let pair = &mut pairs[w.pair as usize];
+            let p = &mut pair.points[0];
+            let (f, slip, damping) = if done.exact[l] {
+                p.tangential_n = done.tangential(l);
+                (done.force(l), done.slip[l], done.damping[l])
+            } else {
+                // The normal turned too far for the vector branch: the scalar law.
+                let pf = model.force(
+                    &p.touch,
+                    lanes.n_old(l),
+                    lanes.v(l),
+                    lanes.sqrt_m[l],
+                    dt,
+                    &mut p.tangential_n,
+                );
+                (pf.force_n, pf.slip_j, pf.damping_j)
+            };
+            p.force_n = f;
+            // Both torques are along n × f (one cross product for the two grains).
+            let nf = p.touch.normal.cross(f);
+            let out = PairOut {
+                f,
+                ti: -w.ai * nf,
+                tj: -w.aj * nf,
+                shift: w.shift,
+                slip,
+                damping,
+            };
+            emit(&pair.key, &out);
+        }
+        waiting.len()
     }
 
     /// The force of a pair that is not two spheres: every touching pair of sub-shapes, each

@@ -355,6 +355,17 @@ impl Lanes {
     }
 }
 
+impl Lanes {
+    /// The old normal of lane `l`.
+    pub fn n_old(&self, l: usize) -> DVec3 {
+        DVec3::new(self.n_old[0][l], self.n_old[1][l], self.n_old[2][l])
+    }
+    /// The relative velocity of lane `l`.
+    pub fn v(&self, l: usize) -> DVec3 {
+        DVec3::new(self.v[0][l], self.v[1][l], self.v[2][l])
+    }
+}
+
 impl LanesOut {
     /// All zero, to be overwritten by [`ContactModel::force_lanes`].
     pub fn zeroed() -> Self {
