@@ -219,7 +219,27 @@ fn rodrigues(f: DVec3, a: DVec3, b: DVec3, c: f64) -> DVec3 {
 
 /// Damping ratio ζ that gives restitution `e` for `f = x^p + 2 ζ sqrt(p) x^((p-1)/2) x'`
 /// (dimensionless: unit mass, unit stiffness, unit impact speed), force cut at zero.
+///
+/// The bisection integrates about 60 impacts (about 0.1 s), and every contact model calls
+/// this: results are kept for the process, keyed by the bits of `e` and `p`.
 pub fn damping_ratio_for(e: f64, p: f64) -> f64 {
+    use std::sync::Mutex;
+    static KNOWN: Mutex<Vec<((u64, u64), f64)>> = Mutex::new(Vec::new());
+    let key = (e.to_bits(), p.to_bits());
+    let known = |k: &Vec<((u64, u64), f64)>| k.iter().find(|(q, _)| *q == key).map(|(_, z)| *z);
+    if let Some(z) = known(&KNOWN.lock().unwrap_or_else(|e| e.into_inner())) {
+        return z;
+    }
+    let z = bisect_damping_ratio(e, p);
+    KNOWN
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .push((key, z));
+    z
+}
+
+/// [`damping_ratio_for`] without the memory.
+fn bisect_damping_ratio(e: f64, p: f64) -> f64 {
     if e >= 1.0 {
         return 0.0;
     }
@@ -525,6 +545,21 @@ mod tests {
                 assert!((restitution_of(z, p) - e).abs() < 1e-6, "e {e} p {p}");
             }
         }
+    }
+
+    #[test]
+    fn a_remembered_damping_ratio_is_the_one_for_its_own_restitution_and_law() {
+        // Interleaved, so an entry found under the wrong key would show.
+        for _ in 0..2 {
+            for (e, p) in [(0.5, 1.0), (0.5, 1.5), (0.7, 1.0)] {
+                assert_eq!(
+                    damping_ratio_for(e, p),
+                    bisect_damping_ratio(e, p),
+                    "{e} {p}"
+                );
+            }
+        }
+        assert_ne!(damping_ratio_for(0.5, 1.0), damping_ratio_for(0.5, 1.5));
     }
 
     #[test]
