@@ -1045,7 +1045,6 @@ impl PairContext<'_> {
     /// passes, and the square roots in a vector pass of their own, were slower still.) Pairs
     /// of other shapes go to [`PairContext::shaped_pair`], after the spheres.
     fn run_forces(&self, scratch: &mut Scratch, pairs: &mut [Pair], sums: &mut Sums) -> usize {
-        let mut emit = |key: &PairKey, out: &PairOut| sums.add(key, out);
         let PairContext {
             h,
             lh,
@@ -1056,8 +1055,6 @@ impl PairContext<'_> {
             ..
         } = *self;
         scratch.shaped.clear();
-        // Touching sphere pairs go into the lanes as they are found; a full set of lanes is
-        // run and handed out at once, while its pairs are still in the cache.
         let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
         let mut waiting = [Waiting::default(); LANES];
         let (mut count, mut points) = (0, 0);
@@ -1080,7 +1077,7 @@ impl PairContext<'_> {
                         slip: released_energy(model, &p),
                         ..PairOut::default()
                     };
-                    emit(&pair.key, &out);
+                    sums.add(&pair.key, &out);
                 }
                 continue;
             }
@@ -1136,20 +1133,20 @@ impl PairContext<'_> {
             };
             count += 1;
             if count == LANES {
-                points += self.run_lanes(&lanes, &mut done, &waiting, pairs, &mut emit);
+                points += self.run_lanes(&lanes, &mut done, &waiting, pairs, sums);
                 count = 0;
             }
         }
         if count > 0 {
             lanes.idle_from(count);
-            points += self.run_lanes(&lanes, &mut done, &waiting[..count], pairs, &mut emit);
+            points += self.run_lanes(&lanes, &mut done, &waiting[..count], pairs, sums);
         }
         let shaped = std::mem::take(&mut scratch.shaped);
         for &k in &shaped {
             let k = k as usize;
             let mut out = PairOut::default();
             self.shaped_pair(scratch, &mut pairs[k], &mut out);
-            emit(&pairs[k].key, &out);
+            sums.add(&pairs[k].key, &out);
             points += pairs[k].points.len();
         }
         scratch.shaped = shaped;
@@ -1157,7 +1154,7 @@ impl PairContext<'_> {
     }
 
     /// The force law on a set of lanes of touching sphere pairs (vector instructions), each
-    /// pair's result stored in its history and handed to `emit`. Returns the pairs done.
+    /// pair's result stored in its history and added to `sums`. Returns the pairs done.
     #[inline(always)]
     fn run_lanes(
         &self,
@@ -1165,7 +1162,7 @@ impl PairContext<'_> {
         done: &mut LanesOut,
         waiting: &[Waiting],
         pairs: &mut [Pair],
-        emit: &mut impl FnMut(&PairKey, &PairOut),
+        sums: &mut Sums,
     ) -> usize {
         let (model, dt) = (self.model, self.dt);
         model.force_lanes(dt, lanes, done);
@@ -1198,7 +1195,7 @@ impl PairContext<'_> {
                 slip,
                 damping,
             };
-            emit(&pair.key, &out);
+            sums.add(&pair.key, &out);
         }
         waiting.len()
     }

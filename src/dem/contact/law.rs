@@ -226,10 +226,11 @@ pub fn damping_ratio_for(e: f64, p: f64) -> f64 {
     use std::sync::Mutex;
     static KNOWN: Mutex<Vec<((u64, u64), f64)>> = Mutex::new(Vec::new());
     let key = (e.to_bits(), p.to_bits());
-    let known = |k: &Vec<((u64, u64), f64)>| k.iter().find(|(q, _)| *q == key).map(|(_, z)| *z);
-    if let Some(z) = known(&KNOWN.lock().unwrap_or_else(|e| e.into_inner())) {
+    let known = KNOWN.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(&(_, z)) = known.iter().find(|(q, _)| *q == key) {
         return z;
     }
+    drop(known);
     let z = bisect_damping_ratio(e, p);
     KNOWN
         .lock()
@@ -373,9 +374,7 @@ impl Lanes {
         self.radius[l] = radius;
         self.sqrt_m[l] = sqrt_m;
     }
-}
 
-impl Lanes {
     /// The old normal of lane `l`.
     pub fn n_old(&self, l: usize) -> DVec3 {
         DVec3::new(self.n_old[0][l], self.n_old[1][l], self.n_old[2][l])
