@@ -32,14 +32,13 @@ use std::time::Instant;
 
 use glam::{DMat3, DVec3, I64Vec3};
 use rayon::prelude::*;
-use smallvec::SmallVec;
 
 use super::body::{Body, BodyShape, GrainKind, renormalized, rotate_free, rotation_by};
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
 use super::contact::geometry::{Placed, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
-use super::contact::{ContactModel, Touch};
+use super::contact::{ContactModel, Overlap, Touch};
 use super::stress::Ledger;
 use crate::math::outer;
 
@@ -73,8 +72,8 @@ pub struct PointState {
     pub feature: (u16, u16),
     /// Stored tangential force on j, N.
     pub tangential_n: DVec3,
-    /// The touch as of the last force computation.
-    pub touch: Touch,
+    /// The overlap as of the last force computation.
+    pub overlap: Overlap,
     /// Force on j at the last computation, N.
     pub force_n: DVec3,
 }
@@ -89,12 +88,104 @@ pub struct ContactHistory {
     pub points: Vec<((u16, u16), DVec3)>,
 }
 
-/// A candidate pair with the contact points it currently has (one inline: spheres never
-/// need the heap).
+/// A candidate pair with the contact points it currently has.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pair {
     pub key: PairKey,
-    pub points: SmallVec<[PointState; 1]>,
+    pub points: Points,
+}
+
+/// The contact points of a pair, read as a slice: one inline (a sphere pair never has more,
+/// nor do most others), or all on the heap. The sphere force loop reaches its one point
+/// without the slice ([`Points::sole`]): through a `SmallVec` it cost 18 instructions more a
+/// contact (callgrind).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Points {
+    /// The only point, when `more` is empty.
+    one: Option<PointState>,
+    /// Every point, when there are several (then `one` is `None`).
+    more: Vec<PointState>,
+}
+
+impl Points {
+    pub fn push(&mut self, p: PointState) {
+        if self.more.is_empty() && self.one.is_none() {
+            self.one = Some(p);
+        } else {
+            self.more.extend(self.one.take());
+            self.more.push(p);
+        }
+    }
+
+    pub fn pop(&mut self) -> Option<PointState> {
+        self.more.pop().or_else(|| self.one.take())
+    }
+
+    /// Make these points `points` (the heap's buffer is kept for the next time).
+    pub fn set(&mut self, points: &[PointState]) {
+        self.more.clear();
+        if let [p] = points {
+            self.one = Some(*p);
+        } else {
+            self.one = None;
+            self.more.extend_from_slice(points);
+        }
+    }
+
+    /// The first point, made by `new` if there is none.
+    #[inline(always)]
+    pub fn sole(&mut self, new: impl FnOnce() -> PointState) -> &mut PointState {
+        if self.more.is_empty() {
+            self.one.get_or_insert_with(new)
+        } else {
+            &mut self.more[0]
+        }
+    }
+}
+
+impl std::ops::Deref for Points {
+    type Target = [PointState];
+    fn deref(&self) -> &[PointState] {
+        match &self.one {
+            Some(p) => std::slice::from_ref(p),
+            None => &self.more,
+        }
+    }
+}
+
+impl std::ops::DerefMut for Points {
+    fn deref_mut(&mut self) -> &mut [PointState] {
+        match &mut self.one {
+            Some(p) => std::slice::from_mut(p),
+            None => &mut self.more,
+        }
+    }
+}
+
+impl<'a> IntoIterator for &'a Points {
+    type Item = &'a PointState;
+    type IntoIter = std::slice::Iter<'a, PointState>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl<'a> IntoIterator for &'a mut Points {
+    type Item = &'a mut PointState;
+    type IntoIter = std::slice::IterMut<'a, PointState>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter_mut()
+    }
+}
+
+impl FromIterator<PointState> for Points {
+    fn from_iter<I: IntoIterator<Item = PointState>>(iter: I) -> Self {
+        let mut out = Points::default();
+        for p in iter {
+            out.push(p);
+        }
+        out
+    }
 }
 
 /// Wall-clock time per stage, seconds, cumulated.
@@ -166,6 +257,9 @@ pub struct World {
     contact_points: usize,
     /// `motion` does not match the bodies (the drift writes it; a rebuild wraps positions).
     motion_stale: bool,
+    /// How many pairs at the head of `pairs` are within the cell (image n = 0); the rest
+    /// cross its boundary (the rebuild sorts them so).
+    pairs_within: usize,
     /// Per grain kind: 1/m and 1/I, so the per-body loops multiply.
     inverses: Vec<Inverse>,
 }
@@ -312,6 +406,7 @@ impl World {
             kind_pairs: Vec::new(),
             scratch: Scratch::default(),
             motion_stale: true,
+            pairs_within: 0,
             contact_points: 0,
             inverses: Vec::new(),
         };
@@ -342,12 +437,10 @@ impl World {
                     feature,
                     tangential_n,
                     // The old normal is not saved: zero makes the first turn a projection.
-                    touch: Touch {
-                        point: DVec3::ZERO,
+                    overlap: Overlap {
                         normal: DVec3::ZERO,
-                        overlap_m: 0.0,
+                        depth_m: 0.0,
                         radius_m: r_min,
-                        feature,
                     },
                     force_n: DVec3::ZERO,
                 })
@@ -442,7 +535,7 @@ impl World {
         let mut released = 0.0;
         for pair in &mut self.pairs {
             for p in &mut pair.points {
-                released += model.recap(&p.touch, &mut p.tangential_n);
+                released += model.recap(&p.overlap, &mut p.tangential_n);
             }
         }
         self.ledger.dissipated_friction_j += released;
@@ -453,8 +546,7 @@ impl World {
     fn rebuild(&mut self) {
         let t0 = Instant::now();
         let basis = self.cell.reduce();
-        let mut old: HashMap<PairKey, SmallVec<[PointState; 1]>> =
-            HashMap::with_capacity(self.pairs.len());
+        let mut old: HashMap<PairKey, Points> = HashMap::with_capacity(self.pairs.len());
         let mut wrapped_by = vec![I64Vec3::ZERO; self.bodies.len()];
         for (b, k) in self.bodies.iter_mut().zip(wrapped_by.iter_mut()) {
             let (x, shift) = self.cell.wrap(b.position_m);
@@ -481,7 +573,7 @@ impl World {
             .map(|b| self.kinds[b.kind as usize].half_extents(b.orientation))
             .collect();
         let mut keys = broad::candidate_pairs(&self.cell, &centres, &extents, self.margin);
-        // Pairs across the boundary last (the force loop branches on the image once).
+        // Pairs across the boundary last (the force loop runs them apart).
         keys.sort_by_key(|k| k.n.0 != [0; 3]);
         // Boxes overlap more often than bounding spheres: keep pairs that can touch within
         // the margin (half the candidates of a dense sphere packing).
@@ -500,6 +592,7 @@ impl World {
                 key,
             })
             .collect();
+        self.pairs_within = self.pairs.partition_point(|p| p.key.n.0 == [0; 3]);
         // Histories of pairs the broad phase no longer lists: their springs are released.
         for points in old.values() {
             for p in points {
@@ -586,20 +679,15 @@ impl World {
             motion,
             dt,
         };
-        let mut sums = Sums {
-            force: &mut self.force,
-            torque: &mut self.torque,
-            fabric: DMat3::ZERO,
-            slip: 0.0,
-            damping: 0.0,
-        };
+        let mut sums = Sums::new(&mut self.force, &mut self.torque);
         sums.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
         sums.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
         let t_pairs = Instant::now();
         if self.pairs.len() < PAIR_BLOCK {
             // Small: one block, no pool hand-offs, each pair added as it is done.
             let mut scratch = std::mem::take(&mut self.scratch);
-            self.contact_points = ctx.run_forces(&mut scratch, &mut self.pairs, &mut sums);
+            self.contact_points =
+                ctx.run_forces(&mut scratch, &mut self.pairs, self.pairs_within, &mut sums);
             self.scratch = scratch;
         } else {
             // Fixed blocks of the pair list, each summed in pair order into its own arrays,
@@ -612,7 +700,8 @@ impl World {
                 .pairs
                 .par_chunks_mut(PAIR_BLOCK)
                 .zip(self.blocks.par_iter_mut())
-                .map(|(pairs, block)| {
+                .enumerate()
+                .map(|(b, (pairs, block))| {
                     let Block {
                         force,
                         torque,
@@ -626,14 +715,9 @@ impl World {
                         torque.clear();
                         torque.resize(n, DVec3::ZERO);
                     }
-                    let mut own = Sums {
-                        force,
-                        torque,
-                        fabric: DMat3::ZERO,
-                        slip: 0.0,
-                        damping: 0.0,
-                    };
-                    let points = ctx.run_forces(scratch, pairs, &mut own);
+                    let mut own = Sums::new(force, torque);
+                    let within = self.pairs_within.saturating_sub(b * PAIR_BLOCK);
+                    let points = ctx.run_forces(scratch, pairs, within, &mut own);
                     (points, own.fabric, own.slip, own.damping)
                 })
                 .collect();
@@ -698,11 +782,11 @@ impl World {
     /// bodies, the chunks in order (as the step sums it).
     fn kinetic_sum(&self) -> DMat3 {
         let chunk = |bodies: &[Body]| {
-            let mut kin = DMat3::ZERO;
+            let mut kin = KineticSum::default();
             for b in bodies {
-                kin += kinetic_part(b, &self.kinds[b.kind as usize]);
+                kin.add(b, &self.kinds[b.kind as usize]);
             }
-            kin
+            kin.matrix()
         };
         let size = kinetic_chunk(self.bodies.len());
         self.bodies
@@ -756,7 +840,7 @@ impl World {
             .iter()
             .flat_map(|p| &p.points)
             .map(|p| {
-                let (_, _, kt, e_n) = self.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                let (_, _, kt, e_n) = self.model.stiffness(p.overlap.depth_m, p.overlap.radius_m);
                 e_n + p.tangential_n.length_squared() / (2.0 * kt)
             })
             .sum()
@@ -954,7 +1038,7 @@ impl World {
             .flat_map(|p| &p.points)
             .map(|p| {
                 self.model
-                    .max_stiffness(p.touch.overlap_m, p.touch.radius_m)
+                    .max_stiffness(p.overlap.depth_m, p.overlap.radius_m)
             })
             .fold(self.k_max, f64::max);
         if k > self.k_max {
@@ -987,7 +1071,17 @@ struct Sums<'a> {
     damping: f64,
 }
 
-impl Sums<'_> {
+impl<'a> Sums<'a> {
+    fn new(force: &'a mut [DVec3], torque: &'a mut [DVec3]) -> Self {
+        Self {
+            force,
+            torque,
+            fabric: DMat3::ZERO,
+            slip: 0.0,
+            damping: 0.0,
+        }
+    }
+
     #[inline(always)]
     fn add(&mut self, key: &PairKey, o: &PairOut) {
         let (i, j) = (key.i as usize, key.j as usize);
@@ -1018,17 +1112,18 @@ struct Scratch {
     shaped: Vec<u32>,
 }
 
-/// A touching sphere pair in the lanes, waiting for its force: what the torques and the
-/// fabric need of it.
-#[derive(Debug, Clone, Copy, Default)]
-struct Waiting {
-    /// Its index in the run.
-    pair: u32,
+/// A touching sphere pair in the lanes, waiting for its force: its contact point's memory,
+/// and what the sums, the torques and the fabric need of it.
+struct Waiting<'p> {
+    point: &'p mut PointState,
+    /// The two grains.
+    i: u32,
+    j: u32,
     /// Distances of the contact point from the two centres, m.
     ai: f64,
     aj: f64,
-    /// The image shift H n, m.
-    shift: DVec3,
+    /// The image shift H n (m) of a pair across the boundary.
+    shift: Option<DVec3>,
 }
 
 impl PairContext<'_> {
@@ -1044,29 +1139,79 @@ impl PairContext<'_> {
     /// (8 rounds, paired) and the same on 10,000; strips of 64-512 pairs through those two
     /// passes, and the square roots in a vector pass of their own, were slower still.) Pairs
     /// of other shapes go to [`PairContext::shaped_pair`], after the spheres.
-    fn run_forces(&self, scratch: &mut Scratch, pairs: &mut [Pair], sums: &mut Sums) -> usize {
+    ///
+    /// The first `within` pairs are within the cell, the rest across its boundary: each part
+    /// has a loop of its own ([`PairContext::sphere_pairs`]), with no image arithmetic or
+    /// branch in the first (together 6% fewer instructions a step on 1,000 spheres).
+    fn run_forces(
+        &self,
+        scratch: &mut Scratch,
+        pairs: &mut [Pair],
+        within: usize,
+        sums: &mut Sums,
+    ) -> usize {
+        scratch.shaped.clear();
+        let (within, across) = pairs.split_at_mut(within.min(pairs.len()));
+        let shaped = &mut scratch.shaped;
+        let mut points = 0;
+        if let [kp] = self.kind_pairs {
+            // One grain kind: what the law needs of the pair's kinds is the same for all.
+            let kp = |_: &Motion, _: &Motion| *kp;
+            points += self.sphere_pairs::<false>(within, 0, shaped, sums, kp);
+            points += self.sphere_pairs::<true>(across, within.len(), shaped, sums, kp);
+        } else {
+            let (table, n) = (self.kind_pairs, self.n_kinds);
+            let kp = |mi: &Motion, mj: &Motion| table[mi.kind as usize * n + mj.kind as usize];
+            points += self.sphere_pairs::<false>(within, 0, shaped, sums, kp);
+            points += self.sphere_pairs::<true>(across, within.len(), shaped, sums, kp);
+        }
+        let shaped = std::mem::take(&mut scratch.shaped);
+        for &k in &shaped {
+            let k = k as usize;
+            let mut out = PairOut::default();
+            self.shaped_pair(scratch, &mut pairs[k], &mut out);
+            sums.add(&pairs[k].key, &out);
+            points += pairs[k].points.len();
+        }
+        scratch.shaped = shaped;
+        points
+    }
+
+    /// The sphere pairs of a run (module doc of [`PairContext::run_forces`]), all within the
+    /// cell or all `ACROSS` its boundary (so neither loop branches on the image); the other
+    /// pairs' indices (plus `offset`) go to `shaped`. `kind_pair` gives the [`KindPair`] of
+    /// two grains. Returns the contact points.
+    #[inline(always)]
+    fn sphere_pairs<const ACROSS: bool>(
+        &self,
+        pairs: &mut [Pair],
+        offset: usize,
+        shaped: &mut Vec<u32>,
+        sums: &mut Sums,
+        kind_pair: impl Fn(&Motion, &Motion) -> KindPair,
+    ) -> usize {
         let PairContext {
             h,
             lh,
-            kind_pairs,
-            n_kinds,
             model,
             motion,
             ..
         } = *self;
-        scratch.shaped.clear();
         let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
-        let mut waiting = [Waiting::default(); LANES];
+        let mut waiting: [Option<Waiting>; LANES] = std::array::from_fn(|_| None);
         let (mut count, mut points) = (0, 0);
-        for k in 0..pairs.len() {
-            let pair = &mut pairs[k];
+        for (k, pair) in pairs.iter_mut().enumerate() {
             let (mi, mj) = (&motion[pair.key.i as usize], &motion[pair.key.j as usize]);
-            let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
+            let kp = kind_pair(mi, mj);
             let Some((ri, rj)) = kp.spheres else {
-                scratch.shaped.push(k as u32);
+                shaped.push((offset + k) as u32);
                 continue;
             };
-            let (xj, vj0) = image_of(mj, pair.key, h, lh);
+            let (xj, vj0) = if ACROSS {
+                image_of(mj, pair.key, h, lh)
+            } else {
+                (mj.x, mj.v)
+            };
             let xi = mi.x;
             let d = xj - xi;
             let reach = ri + rj;
@@ -1091,29 +1236,20 @@ impl PairContext<'_> {
             // The contact point sits a_i = r_i − δ/2 from x_i along n and a_j from x_j against
             // it, so the rotations enter the relative velocity as −(a_i ω_i + a_j ω_j) × n.
             let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
-            let t = Touch {
-                point: xi + normal * ai,
+            let t = Overlap {
                 normal,
-                overlap_m: overlap,
+                depth_m: overlap,
                 radius_m: kp.sphere_r_star,
+            };
+            let Pair { key, points: pts } = pair;
+            let point = pts.sole(|| PointState {
                 feature: (0, 0),
-            };
-            let (n_old, ft) = match pair.points.first_mut() {
-                Some(p) => {
-                    let n_old = p.touch.normal;
-                    p.touch = t;
-                    (n_old, p.tangential_n)
-                }
-                None => {
-                    pair.points.push(PointState {
-                        feature: (0, 0),
-                        tangential_n: DVec3::ZERO,
-                        touch: t,
-                        force_n: DVec3::ZERO,
-                    });
-                    (normal, DVec3::ZERO)
-                }
-            };
+                tangential_n: DVec3::ZERO,
+                overlap: t,
+                force_n: DVec3::ZERO,
+            });
+            let (n_old, ft) = (point.overlap.normal, point.tangential_n);
+            point.overlap = t;
             let v_rel = vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal);
             lanes.set(
                 count,
@@ -1125,31 +1261,24 @@ impl PairContext<'_> {
                 kp.sphere_r_star,
                 kp.sqrt_m_eff,
             );
-            waiting[count] = Waiting {
-                pair: k as u32,
+            waiting[count] = Some(Waiting {
+                point,
+                i: key.i,
+                j: key.j,
                 ai,
                 aj,
-                shift: xj - mj.x,
-            };
+                shift: ACROSS.then(|| xj - mj.x),
+            });
             count += 1;
             if count == LANES {
-                points += self.run_lanes(&lanes, &mut done, &waiting, pairs, sums);
+                points += self.run_lanes(&lanes, &mut done, &mut waiting, sums);
                 count = 0;
             }
         }
         if count > 0 {
             lanes.idle_from(count);
-            points += self.run_lanes(&lanes, &mut done, &waiting[..count], pairs, sums);
+            points += self.run_lanes(&lanes, &mut done, &mut waiting[..count], sums);
         }
-        let shaped = std::mem::take(&mut scratch.shaped);
-        for &k in &shaped {
-            let k = k as usize;
-            let mut out = PairOut::default();
-            self.shaped_pair(scratch, &mut pairs[k], &mut out);
-            sums.add(&pairs[k].key, &out);
-            points += pairs[k].points.len();
-        }
-        scratch.shaped = shaped;
         points
     }
 
@@ -1160,22 +1289,22 @@ impl PairContext<'_> {
         &self,
         lanes: &Lanes,
         done: &mut LanesOut,
-        waiting: &[Waiting],
-        pairs: &mut [Pair],
+        waiting: &mut [Option<Waiting>],
         sums: &mut Sums,
     ) -> usize {
         let (model, dt) = (self.model, self.dt);
         model.force_lanes(dt, lanes, done);
-        for (l, w) in waiting.iter().enumerate() {
-            let pair = &mut pairs[w.pair as usize];
-            let p = &mut pair.points[0];
+        for (l, w) in waiting.iter_mut().enumerate() {
+            // Always set by the caller (an entry is overwritten before it is read again).
+            let Some(w) = w.as_mut() else { continue };
+            let p = &mut *w.point;
             let (f, slip, damping) = if done.exact[l] {
                 p.tangential_n = done.tangential(l);
                 (done.force(l), done.slip[l], done.damping[l])
             } else {
                 // The normal turned too far for the vector branch: the scalar law.
                 let pf = model.force(
-                    &p.touch,
+                    &p.overlap,
                     lanes.n_old(l),
                     lanes.v(l),
                     lanes.sqrt_m[l],
@@ -1186,16 +1315,17 @@ impl PairContext<'_> {
             };
             p.force_n = f;
             // Both torques are along n × f (one cross product for the two grains).
-            let nf = p.touch.normal.cross(f);
-            let out = PairOut {
-                f,
-                ti: -w.ai * nf,
-                tj: -w.aj * nf,
-                shift: w.shift,
-                slip,
-                damping,
-            };
-            sums.add(&pair.key, &out);
+            let nf = p.overlap.normal.cross(f);
+            let (i, j) = (w.i as usize, w.j as usize);
+            sums.force[i] -= f;
+            sums.torque[i] -= w.ai * nf;
+            sums.force[j] += f;
+            sums.torque[j] -= w.aj * nf;
+            if let Some(shift) = w.shift {
+                sums.fabric += outer(f, shift);
+            }
+            sums.slip += slip;
+            sums.damping += damping;
         }
         waiting.len()
     }
@@ -1223,7 +1353,7 @@ impl PairContext<'_> {
         let apply = |t: &Touch, n_old: DVec3, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
             let vi = mi.v + mi.w.cross(t.point - xi);
             let vj = vj0 + mj.w.cross(t.point - xj);
-            let pf = model.force(t, n_old, vj - vi, kp.sqrt_m_eff, dt, ft);
+            let pf = model.force(&t.overlap(), n_old, vj - vi, kp.sqrt_m_eff, dt, ft);
             let f = pf.force_n;
             out.f += f;
             out.tj += (t.point - xj).cross(f);
@@ -1246,13 +1376,13 @@ impl PairContext<'_> {
                 .iter()
                 .find(|p| p.feature == t.feature)
                 .map_or((DVec3::ZERO, t.normal), |p| {
-                    (p.tangential_n, p.touch.normal)
+                    (p.tangential_n, p.overlap.normal)
                 });
             let f = apply(t, n_old, &mut ft, out);
             next.push(PointState {
                 feature: t.feature,
                 tangential_n: ft,
-                touch: *t,
+                overlap: t.overlap(),
                 force_n: f,
             });
         }
@@ -1262,8 +1392,7 @@ impl PairContext<'_> {
                 out.slip += released_energy(model, p);
             }
         }
-        pair.points.clear();
-        pair.points.extend_from_slice(next);
+        pair.points.set(next);
     }
 }
 
@@ -1282,7 +1411,7 @@ fn image_of(mj: &Motion, key: PairKey, h: DMat3, lh: DMat3) -> (DVec3, DVec3) {
 
 /// The energy of a contact point's tangential spring, released when the point opens.
 fn released_energy(model: &ContactModel, p: &PointState) -> f64 {
-    let (_, _, kt, _) = model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+    let (_, _, kt, _) = model.stiffness(p.overlap.depth_m, p.overlap.radius_m);
     p.tangential_n.length_squared() / (2.0 * kt)
 }
 
@@ -1416,15 +1545,15 @@ fn end_of_step(
     kick: impl Fn(usize, &mut Body) + Sync,
 ) -> (DMat3, Option<usize>) {
     let chunk = |at: usize, bodies: &mut [Body]| {
-        let (mut kin, mut blown) = (DMat3::ZERO, None);
+        let (mut kin, mut blown) = (KineticSum::default(), None);
         for (idx, b) in (at..).zip(bodies) {
             kick(idx, b);
-            kin += kinetic_part(b, &kinds[b.kind as usize]);
-            if blown.is_none() && blow_up(b, limit2).is_some() {
+            kin.add(b, &kinds[b.kind as usize]);
+            if blown.is_none() && may_have_blown(b, limit2) && blow_up(b, limit2).is_some() {
                 blown = Some(idx);
             }
         }
-        (kin, blown)
+        (kin.matrix(), blown)
     };
     let size = kinetic_chunk(bodies.len());
     let parts: Vec<(DMat3, Option<usize>)> = if !parallel(bodies.len(), PARALLEL_BODIES) {
@@ -1448,10 +1577,44 @@ fn kick_body(b: &mut Body, f: DVec3, tq: DVec3, inv_mass: f64, l: LinearMap, dt_
     b.angular_momentum += tq * dt_half;
 }
 
-/// One body's share of the kinetic stress sum, m v' ⊗ v'.
+/// A sum of m v' ⊗ v' over bodies, kept as its six distinct entries: the same bits as the
+/// full matrices' sum (v_a v_b m and v_b v_a m are the same number), in two thirds of the
+/// arithmetic.
+#[derive(Clone, Copy, Default)]
+struct KineticSum([f64; 6]);
+
+impl KineticSum {
+    /// Add one body's m v' ⊗ v'.
+    #[inline(always)]
+    fn add(&mut self, b: &Body, k: &GrainKind) {
+        let (v, m) = (b.velocity_ms, k.mass_kg);
+        let terms = [
+            v.x * v.x,
+            v.x * v.y,
+            v.x * v.z,
+            v.y * v.y,
+            v.y * v.z,
+            v.z * v.z,
+        ];
+        for (s, t) in self.0.iter_mut().zip(terms) {
+            *s += t * m;
+        }
+    }
+
+    fn matrix(self) -> DMat3 {
+        let [xx, xy, xz, yy, yz, zz] = self.0;
+        DMat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz])
+    }
+}
+
+/// Whether [`blow_up`] may find something wrong with a body: true whenever it does (a
+/// non-finite velocity makes |v|² NaN or infinite, and a sum is finite only if every term
+/// is), in a third of its instructions (its six finiteness tests were 35 of a sphere's 144
+/// at the end of a step).
 #[inline(always)]
-fn kinetic_part(b: &Body, k: &GrainKind) -> DMat3 {
-    outer(b.velocity_ms, b.velocity_ms) * k.mass_kg
+fn may_have_blown(b: &Body, limit2: f64) -> bool {
+    let (x, v2) = (b.position_m, b.velocity_ms.length_squared());
+    v2 > limit2 || v2.is_nan() || !(x.x + x.y + x.z).is_finite()
 }
 
 /// What is wrong with a body that blew up: a non-finite state, or a speed whose square is
@@ -1497,9 +1660,7 @@ impl Drift {
             b.orientation = renormalized(rotation_by(w * dt) * b.orientation);
             w
         } else {
-            let w = b.angular_velocity(k.inertia_kgm2);
-            b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
-            w
+            turn_free(b, k, dt)
         };
         moved.displacement_m += fluctuation;
         if !matches!(k.shape, BodyShape::Sphere { .. }) {
@@ -1509,6 +1670,16 @@ impl Drift {
         // What the force loop reads, while the body is at hand.
         *m = motion_of(b, k, inverse, self.l);
     }
+}
+
+/// The free rotation of a body of anisotropic inertia over `dt`; returns its angular
+/// velocity at the start, rad/s. Out of line: inlined, it cost the per-body loop of spheres
+/// 13 instructions a body (callgrind).
+#[inline(never)]
+fn turn_free(b: &mut Body, k: &GrainKind, dt: f64) -> DVec3 {
+    let w = b.angular_velocity(k.inertia_kgm2);
+    b.orientation = rotate_free(b.orientation, b.angular_momentum, k.inertia_kgm2, dt);
+    w
 }
 
 /// A matrix of the integrator (L, I + L dt, I + L dt/2) applied to vectors, with a path for a
@@ -1586,6 +1757,44 @@ impl SignumOrZero for DVec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`Points`] hold one point inline or several on the heap, and read back what they
+    /// were given either way.
+    #[test]
+    fn points_read_as_the_slice_they_were_given() {
+        let point = |k: u16| PointState {
+            feature: (k, 0),
+            tangential_n: DVec3::splat(k as f64),
+            overlap: Overlap {
+                normal: DVec3::Z,
+                depth_m: 1e-6,
+                radius_m: 1e-3,
+            },
+            force_n: DVec3::ZERO,
+        };
+        let features = |p: &Points| p.iter().map(|q| q.feature.0).collect::<Vec<_>>();
+        let mut p = Points::default();
+        assert!(p.is_empty());
+        p.sole(|| point(7)).tangential_n = DVec3::X;
+        assert_eq!(features(&p), [7]);
+        assert_eq!(p[0].tangential_n, DVec3::X);
+        // An existing point is the sole one: `new` is not called.
+        assert_eq!(p.sole(|| unreachable!()).feature.0, 7);
+        p.push(point(8));
+        p.push(point(9));
+        assert_eq!(features(&p), [7, 8, 9]);
+        assert_eq!(p.sole(|| unreachable!()).feature.0, 7);
+        assert_eq!(p.pop().map(|q| q.feature.0), Some(9));
+        p.set(&[point(1)]);
+        assert_eq!(features(&p), [1]);
+        p.set(&[point(2), point(3)]);
+        assert_eq!(features(&p), [2, 3]);
+        p.set(&[]);
+        assert!(p.is_empty() && p.pop().is_none());
+        let q: Points = [point(4), point(5)].into_iter().collect();
+        assert_eq!(features(&q), [4, 5]);
+        assert_eq!(q.len(), 2);
+    }
 
     /// The diagonal path of [`LinearMap`] gives the full product's values, and a matrix with
     /// any off-diagonal entry takes the full product.

@@ -113,8 +113,8 @@ pub fn affine_stiffness(world: &World) -> [f64; 6] {
         let l = world.bodies[p.key.j as usize].position_m + world.cell.shift(p.key.n.vec())
             - world.bodies[p.key.i as usize].position_m;
         for q in &p.points {
-            let (_, kn, _, _) = world.model.stiffness(q.touch.overlap_m, q.touch.radius_m);
-            let n = q.touch.normal;
+            let (_, kn, _, _) = world.model.stiffness(q.overlap.depth_m, q.overlap.radius_m);
+            let n = q.overlap.normal;
             for (c, &(a, b)) in COMPONENTS.iter().enumerate() {
                 k[c] += kn * (n[a] * l[b]).powi(2);
             }

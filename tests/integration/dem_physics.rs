@@ -170,7 +170,7 @@ fn oblique_impact_slides_and_sticks_where_impulse_theory_says() {
             }
             continue;
         };
-        let fn_ = p.force_n.dot(p.touch.normal);
+        let fn_ = p.force_n.dot(p.overlap.normal);
         impulse += fn_ * w.dt;
         tangential += p.tangential_n.length() * w.dt;
         // (The dashpot can make the very first steps stick; the stop that counts comes after
@@ -461,7 +461,7 @@ fn lowering_the_friction_mid_run_recaps_every_spring_and_keeps_the_ledger() {
             .iter()
             .flat_map(|p| &p.points)
             .map(|p| {
-                let (f_el, ..) = w.model.stiffness(p.touch.overlap_m, p.touch.radius_m);
+                let (f_el, ..) = w.model.stiffness(p.overlap.depth_m, p.overlap.radius_m);
                 p.tangential_n.length() / f_el.max(1e-300)
             })
             .fold(0.0f64, f64::max)

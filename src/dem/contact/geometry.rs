@@ -29,6 +29,30 @@ pub struct Touch {
     pub feature: (u16, u16),
 }
 
+impl Touch {
+    /// What the force law reads of this touch, and what its contact point keeps.
+    #[inline(always)]
+    pub fn overlap(&self) -> Overlap {
+        Overlap {
+            normal: self.normal,
+            depth_m: self.overlap_m,
+            radius_m: self.radius_m,
+        }
+    }
+}
+
+/// A touch as the force law reads it and a contact point remembers it between steps: the
+/// contact point itself is not kept (the next step finds it again).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Overlap {
+    /// Unit normal from i to j.
+    pub normal: DVec3,
+    /// Overlap, m (> 0).
+    pub depth_m: f64,
+    /// Effective radius of curvature R*, m.
+    pub radius_m: f64,
+}
+
 /// A grain placed in the world: its shape, centroid and orientation.
 #[derive(Clone, Copy)]
 pub struct Placed<'a> {

@@ -29,7 +29,7 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::geometry::Touch;
+use super::geometry::Overlap;
 
 /// The force law and its stiffness parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -128,7 +128,7 @@ impl ContactModel {
     #[inline]
     pub fn force(
         &self,
-        t: &Touch,
+        t: &Overlap,
         n_old: DVec3,
         v_rel: DVec3,
         sqrt_m_eff: f64,
@@ -136,7 +136,7 @@ impl ContactModel {
         ft: &mut DVec3,
     ) -> PointForce {
         let n = t.normal;
-        let (f_el, kn, kt, _) = self.stiffness(t.overlap_m, t.radius_m);
+        let (f_el, kn, kt, _) = self.stiffness(t.depth_m, t.radius_m);
         let vn = v_rel.dot(n);
         let c = match self.law {
             Law::Linear { .. } => self.linear_damping_root * sqrt_m_eff,
@@ -170,8 +170,8 @@ impl ContactModel {
     /// Re-cap a stored tangential force after a change of friction (the viewer's slider):
     /// returns the energy released by the slip, J — all the spring energy above the new cap,
     /// `(|f_t|² − cap²) / (2 k_t)`, since nothing moves while the cap drops.
-    pub fn recap(&self, t: &Touch, ft: &mut DVec3) -> f64 {
-        let (f_el, _, kt, _) = self.stiffness(t.overlap_m, t.radius_m);
+    pub fn recap(&self, t: &Overlap, ft: &mut DVec3) -> f64 {
+        let (f_el, _, kt, _) = self.stiffness(t.depth_m, t.radius_m);
         let cap = self.friction * f_el;
         let m = ft.length();
         if m > cap {
@@ -611,12 +611,10 @@ mod tests {
                 let mut out = LanesOut::zeroed();
                 model.force_lanes(dt, &lanes, &mut out);
                 for (l, &(n, n_old, v, ft, overlap, radius, sqrt_m)) in cases.iter().enumerate() {
-                    let touch = Touch {
-                        point: DVec3::ZERO,
+                    let touch = Overlap {
                         normal: n,
-                        overlap_m: overlap,
+                        depth_m: overlap,
                         radius_m: radius,
-                        feature: (0, 0),
                     };
                     let mut ft_scalar = ft;
                     let pf = model.force(&touch, n_old, v, sqrt_m, dt, &mut ft_scalar);

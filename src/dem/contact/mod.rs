@@ -4,5 +4,5 @@
 pub mod geometry;
 pub mod law;
 
-pub use geometry::Touch;
+pub use geometry::{Overlap, Touch};
 pub use law::{ContactModel, Law, PointForce};
