@@ -101,44 +101,60 @@ pub struct Pair {
 /// contact (callgrind).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Points {
-    /// The only point, when `more` is empty.
+    /// The only point, when `more` holds none.
     one: Option<PointState>,
-    /// Every point, when there are several (then `one` is `None`).
-    more: Vec<PointState>,
+    /// Every point, when there are several (then `one` is `None`). The box is a thin
+    /// pointer: a pair is 16 bytes shorter than with a bare `Vec` (144 instead of 160; 3%
+    /// faster on 10,000 spheres), and it keeps its buffer for the pairs that do have more.
+    #[allow(clippy::box_collection)]
+    more: Option<Box<Vec<PointState>>>,
 }
 
 impl Points {
+    fn more_is_empty(&self) -> bool {
+        self.more.as_ref().is_none_or(|m| m.is_empty())
+    }
+
     pub fn push(&mut self, p: PointState) {
-        if self.more.is_empty() && self.one.is_none() {
+        if self.one.is_none() && self.more_is_empty() {
             self.one = Some(p);
         } else {
-            self.more.extend(self.one.take());
-            self.more.push(p);
+            let more = self.more.get_or_insert_with(Box::default);
+            more.extend(self.one.take());
+            more.push(p);
         }
     }
 
     pub fn pop(&mut self) -> Option<PointState> {
-        self.more.pop().or_else(|| self.one.take())
+        self.more
+            .as_mut()
+            .and_then(|m| m.pop())
+            .or_else(|| self.one.take())
     }
 
     /// Make these points `points` (the heap's buffer is kept for the next time).
     pub fn set(&mut self, points: &[PointState]) {
-        self.more.clear();
+        if let Some(m) = &mut self.more {
+            m.clear();
+        }
         if let [p] = points {
             self.one = Some(*p);
         } else {
             self.one = None;
-            self.more.extend_from_slice(points);
+            if !points.is_empty() {
+                self.more
+                    .get_or_insert_with(Box::default)
+                    .extend_from_slice(points);
+            }
         }
     }
 
     /// The first point, made by `new` if there is none.
     #[inline(always)]
     pub fn sole(&mut self, new: impl FnOnce() -> PointState) -> &mut PointState {
-        if self.more.is_empty() {
-            self.one.get_or_insert_with(new)
-        } else {
-            &mut self.more[0]
+        match &mut self.more {
+            Some(m) if !m.is_empty() => &mut m[0],
+            _ => self.one.get_or_insert_with(new),
         }
     }
 }
@@ -146,18 +162,20 @@ impl Points {
 impl std::ops::Deref for Points {
     type Target = [PointState];
     fn deref(&self) -> &[PointState] {
-        match &self.one {
-            Some(p) => std::slice::from_ref(p),
-            None => &self.more,
+        match (&self.one, &self.more) {
+            (Some(p), _) => std::slice::from_ref(p),
+            (None, Some(m)) => m,
+            (None, None) => &[],
         }
     }
 }
 
 impl std::ops::DerefMut for Points {
     fn deref_mut(&mut self) -> &mut [PointState] {
-        match &mut self.one {
-            Some(p) => std::slice::from_mut(p),
-            None => &mut self.more,
+        match (&mut self.one, &mut self.more) {
+            (Some(p), _) => std::slice::from_mut(p),
+            (None, Some(m)) => m,
+            (None, None) => &mut [],
         }
     }
 }
