@@ -82,8 +82,7 @@ pub fn sym_eigen_from(m: DMat3, start: DMat3) -> ([f64; 3], DMat3) {
             }
         }
     }
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let order = ascending([a[0][0], a[1][1], a[2][2]]);
     let values = order.map(|k| a[k][k]);
     let col = |k: usize| DVec3::new(q[0][k], q[1][k], q[2][k]);
     let mut vectors = start * DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
@@ -190,8 +189,7 @@ fn sym_eigen_lanes_body(
     }
     std::array::from_fn(|l| {
         let d = [a[0][0][l], a[1][1][l], a[2][2][l]];
-        let mut order = [0usize, 1, 2];
-        order.sort_by(|&i, &j| d[i].total_cmp(&d[j]));
+        let order = ascending(d);
         let col = |k: usize| DVec3::new(q[0][k][l], q[1][k][l], q[2][k][l]);
         let mut vectors = start[l] * DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
         if vectors.determinant() < 0.0 {
@@ -199,6 +197,27 @@ fn sym_eigen_lanes_body(
         }
         (order.map(|k| d[k]), vectors)
     })
+}
+
+/// The indices of `d` in ascending order (`total_cmp`, ties in index order): the order a
+/// stable `sort_by` gives, in three compare-and-swaps without a branch. In the MPM's
+/// eigen-solves the slice sort cost about 90 instructions a particle and step (callgrind).
+#[inline(always)]
+pub fn ascending(d: [f64; 3]) -> [usize; 3] {
+    // `total_cmp`'s key (the bits, with the magnitude flipped for negatives) next to the
+    // index, so each compare-and-swap is two selects.
+    let key = |x: f64| {
+        let b = x.to_bits() as i64;
+        b ^ ((((b >> 63) as u64) >> 1) as i64)
+    };
+    let mut o = [(key(d[0]), 0usize), (key(d[1]), 1), (key(d[2]), 2)];
+    for (a, b) in [(0, 1), (1, 2), (0, 1)] {
+        let (x, y) = (o[a], o[b]);
+        let swap = y.0 < x.0;
+        o[a] = if swap { y } else { x };
+        o[b] = if swap { x } else { y };
+    }
+    o.map(|(_, i)| i)
 }
 
 /// The matrix as rows of plain arrays, row-major (for JSON and CSV output).
@@ -232,6 +251,31 @@ pub fn has_avx2() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`ascending`] is the order of a stable sort, ties, signed zeros and NaN included.
+    #[test]
+    fn ascending_is_the_stable_sort_order() {
+        let values = [
+            -1.0,
+            0.0,
+            -0.0,
+            1.0,
+            2.0,
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+        ];
+        for &a in &values {
+            for &b in &values {
+                for &c in &values {
+                    let d = [a, b, c];
+                    let mut order = [0usize, 1, 2];
+                    order.sort_by(|&i, &j| d[i].total_cmp(&d[j]));
+                    assert_eq!(ascending(d), order, "{d:?}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_warm_started_eigen_solve_finds_the_same_decomposition() {
