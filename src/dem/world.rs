@@ -275,9 +275,6 @@ pub struct World {
     contact_points: usize,
     /// `motion` does not match the bodies (the drift writes it; a rebuild wraps positions).
     motion_stale: bool,
-    /// How many pairs at the head of `pairs` are within the cell (image n = 0); the rest
-    /// cross its boundary (the rebuild sorts them so).
-    pairs_within: usize,
     /// Per grain kind: 1/m and 1/I, so the per-body loops multiply.
     inverses: Vec<Inverse>,
 }
@@ -424,7 +421,6 @@ impl World {
             kind_pairs: Vec::new(),
             scratch: Scratch::default(),
             motion_stale: true,
-            pairs_within: 0,
             contact_points: 0,
             inverses: Vec::new(),
         };
@@ -610,7 +606,6 @@ impl World {
                 key,
             })
             .collect();
-        self.pairs_within = self.pairs.partition_point(|p| p.key.n.0 == [0; 3]);
         // Histories of pairs the broad phase no longer lists: their springs are released.
         for points in old.values() {
             for p in points {
@@ -700,12 +695,14 @@ impl World {
         let mut sums = Sums::new(&mut self.force, &mut self.torque);
         sums.force.iter_mut().for_each(|f| *f = DVec3::ZERO);
         sums.torque.iter_mut().for_each(|t| *t = DVec3::ZERO);
+        // The rebuild puts the pairs within the cell first.
+        let pairs_within = self.pairs.partition_point(|p| p.key.n.0 == [0; 3]);
         let t_pairs = Instant::now();
         if self.pairs.len() < PAIR_BLOCK {
             // Small: one block, no pool hand-offs, each pair added as it is done.
             let mut scratch = std::mem::take(&mut self.scratch);
             self.contact_points =
-                ctx.run_forces(&mut scratch, &mut self.pairs, self.pairs_within, &mut sums);
+                ctx.run_forces(&mut scratch, &mut self.pairs, pairs_within, &mut sums);
             self.scratch = scratch;
         } else {
             // Fixed blocks of the pair list, each summed in pair order into its own arrays,
@@ -734,7 +731,7 @@ impl World {
                         torque.resize(n, DVec3::ZERO);
                     }
                     let mut own = Sums::new(force, torque);
-                    let within = self.pairs_within.saturating_sub(b * PAIR_BLOCK);
+                    let within = pairs_within.saturating_sub(b * PAIR_BLOCK);
                     let points = ctx.run_forces(scratch, pairs, within, &mut own);
                     (points, own.fabric, own.slip, own.damping)
                 })
@@ -1334,6 +1331,8 @@ impl PairContext<'_> {
             p.force_n = f;
             // Both torques are along n × f (one cross product for the two grains).
             let nf = p.overlap.normal.cross(f);
+            // Sums::add's sums, with the torques' minus signs folded into subtractions
+            // (through a shared helper taking −a n × f they cost 4.5 instructions a contact).
             let (i, j) = (w.i as usize, w.j as usize);
             sums.force[i] -= f;
             sums.torque[i] -= w.ai * nf;
