@@ -14,7 +14,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use super::constitutive;
-use super::{Solver, weights};
+use super::{Node, Solver, weights};
 use crate::math::EIGEN_LANES;
 
 pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
@@ -23,7 +23,8 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
     let (nx, ny) = (nodes[0], nodes[1]);
     let inv_dx = 1.0 / p.dx_m;
     let dt = s.dt;
-    let grid_v = &s.grid.momentum;
+    let grid = &s.grid.nodes[..];
+    let avx2 = crate::math::has_avx2();
     let material = &s.material;
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
@@ -36,34 +37,7 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
         .zip(parts.fe.par_iter_mut())
         .with_min_len(256)
         .for_each(|(((x, v), c), fe)| {
-            let r = (*x - p.origin_m) * inv_dx;
-            let (bx, wx, fx) = weights(r.x);
-            let (by, wy, fy) = weights(r.y);
-            let (bz, wz, fz) = weights(r.z);
-            // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
-            // Σ w v (i − f) column by column, each offset taken once per axis.
-            let mut nv = DVec3::ZERO;
-            let mut cols = [DVec3::ZERO; 3];
-            for (k, wzk) in wz.iter().enumerate() {
-                let dz = k as f64 - fz;
-                for (j, wyj) in wy.iter().enumerate() {
-                    let dy = j as f64 - fy;
-                    let row = nx * ((by as usize + j) + ny * (bz as usize + k)) + bx as usize;
-                    let wyz = wyj * wzk;
-                    let mut sum_v = DVec3::ZERO;
-                    let mut sum_vx = DVec3::ZERO;
-                    for (i, wxi) in wx.iter().enumerate() {
-                        let gv = grid_v[row + i] * wxi;
-                        sum_v += gv;
-                        sum_vx += gv * (i as f64 - fx);
-                    }
-                    nv += sum_v * wyz;
-                    cols[0] += sum_vx * wyz;
-                    cols[1] += sum_v * (wyz * dy);
-                    cols[2] += sum_v * (wyz * dz);
-                }
-            }
-            let nc = DMat3::from_cols(cols[0], cols[1], cols[2]) * (4.0 * inv_dx);
+            let (nv, nc) = gather(grid, *x, Frame { p, nx, ny, inv_dx }, avx2);
             *v = nv;
             *c = nc;
             *x += nv * dt;
@@ -105,4 +79,64 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
         })
         .sum();
     (dissipated, t0.elapsed().as_secs_f64())
+}
+
+#[derive(Clone, Copy)]
+struct Frame {
+    p: super::Params,
+    nx: usize,
+    ny: usize,
+    inv_dx: f64,
+}
+
+/// The velocity and affine field C at `x` from the grid velocities.
+#[inline(always)]
+fn gather(grid: &[Node], x: DVec3, f: Frame, avx2: bool) -> (DVec3, DMat3) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        #[target_feature(enable = "avx2")]
+        fn wide(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
+            gather_body(grid, x, f)
+        }
+        // SAFETY: the processor has AVX2.
+        return unsafe { wide(grid, x, f) };
+    }
+    let _ = avx2;
+    gather_body(grid, x, f)
+}
+
+/// [`gather`]'s sums, compiled plain and with AVX2 (`math::has_avx2`): the 3-vector sums
+/// of the velocity lanes of each node's 4-wide vector (lane 3, the mass, is carried along
+/// and dropped), so both builds give the same bits.
+#[inline(always)]
+fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
+    let r = (x - f.p.origin_m) * f.inv_dx;
+    let (bx, wx, fx) = weights(r.x);
+    let (by, wy, fy) = weights(r.y);
+    let (bz, wz, fz) = weights(r.z);
+    // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
+    // Σ w v (i − f) column by column, each offset taken once per axis.
+    let zero = Node::default();
+    let (mut nv, mut cols) = (zero, [zero; 3]);
+    let dx = [0, 1, 2].map(|i| i as f64 - fx);
+    for (k, wzk) in wz.iter().enumerate() {
+        let dz = k as f64 - fz;
+        for (j, wyj) in wy.iter().enumerate() {
+            let dy = j as f64 - fy;
+            let row = f.nx * ((by as usize + j) + f.ny * (bz as usize + k)) + bx as usize;
+            let wyz = wyj * wzk;
+            let (mut sum_v, mut sum_vx) = (zero, zero);
+            for i in 0..3 {
+                let gv = grid[row + i].scale(wx[i]);
+                sum_v = sum_v.add(gv);
+                sum_vx = sum_vx.add(gv.scale(dx[i]));
+            }
+            nv = nv.add(sum_v.scale(wyz));
+            cols[0] = cols[0].add(sum_vx.scale(wyz));
+            cols[1] = cols[1].add(sum_v.scale(wyz * dy));
+            cols[2] = cols[2].add(sum_v.scale(wyz * dz));
+        }
+    }
+    let c = DMat3::from_cols(cols[0].momentum(), cols[1].momentum(), cols[2].momentum());
+    (nv.momentum(), c * (4.0 * f.inv_dx))
 }

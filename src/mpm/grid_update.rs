@@ -7,8 +7,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::Solver;
 use super::collider::friction_response;
+use super::{Node, Solver};
 
 pub fn update(s: &mut Solver) {
     let p = s.params;
@@ -16,19 +16,19 @@ pub fn update(s: &mut Solver) {
     let dt = s.dt;
     let t_next = s.time_s + dt;
     let colliders = &s.colliders;
-    let mass = &s.grid.mass;
     s.grid
-        .momentum
+        .nodes
         .par_iter_mut()
         .enumerate()
         .with_min_len(4096)
-        .for_each(|(n, mv)| {
-            let m = mass[n];
+        .for_each(|(n, node)| {
+            let m = node.mass();
             if m <= 0.0 {
-                *mv = DVec3::ZERO;
+                *node = Node::default();
                 return;
             }
-            let mut v = (*mv / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
+            let mut v =
+                (node.momentum() / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
             let (i, j, k) = (
                 n % nodes[0],
                 (n / nodes[0]) % nodes[1],
@@ -50,6 +50,6 @@ pub fn update(s: &mut Solver) {
                     v = friction_response(v, DVec3::ZERO, n_wall, p.wall_friction);
                 }
             }
-            *mv = v;
+            *node = Node::new(v, m);
         });
 }

@@ -130,12 +130,41 @@ pub struct Timers {
     pub constitutive_s: f64,
 }
 
-/// The grid's node arrays.
+/// One grid node: momentum (velocity after the grid update) in lanes 0–2 and mass in lane 3,
+/// side by side and 32-byte aligned, so a transfer moves a node as one 4-wide vector
+/// (one AVX2 register, two SSE2 ones): P2G adds `w (m_p v + affine d, m_p)` in one go.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(32))]
+pub struct Node(pub [f64; 4]);
+
+impl Node {
+    pub fn mass(&self) -> f64 {
+        self.0[3]
+    }
+    /// Momentum after P2G, velocity after the grid update.
+    pub fn momentum(&self) -> DVec3 {
+        DVec3::new(self.0[0], self.0[1], self.0[2])
+    }
+    #[inline(always)]
+    pub(crate) fn new(v: DVec3, w: f64) -> Self {
+        Self([v.x, v.y, v.z, w])
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        let (a, b) = (self.0, o.0);
+        Self([a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]])
+    }
+    #[inline(always)]
+    fn scale(self, s: f64) -> Self {
+        let a = self.0;
+        Self([a[0] * s, a[1] * s, a[2] * s, a[3] * s])
+    }
+}
+
+/// The grid's nodes, x fastest, then y, then z.
 #[derive(Debug, Clone, Default)]
 pub struct Grid {
-    pub mass: Vec<f64>,
-    /// Momentum after P2G, velocity after the grid update.
-    pub momentum: Vec<DVec3>,
+    pub nodes: Vec<Node>,
 }
 
 /// The solver.
@@ -180,8 +209,7 @@ impl Solver {
             colliders,
             particles,
             grid: Grid {
-                mass: vec![0.0; n],
-                momentum: vec![DVec3::ZERO; n],
+                nodes: vec![Node::default(); n],
             },
             time_s: 0.0,
             step: 0,

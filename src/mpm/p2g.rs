@@ -15,7 +15,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::{Solver, weights};
+use super::{Node, Particles, Solver, weights};
 
 const BLOCK: i64 = 4;
 
@@ -28,24 +28,32 @@ pub struct Scratch {
 }
 
 #[derive(Clone, Copy)]
-struct Shared {
-    mass: *mut f64,
-    momentum: *mut DVec3,
-}
-// SAFETY: writes through these pointers go to disjoint node sets per concurrently processed
-// block (module doc), and the arrays outlive the parallel section.
+struct Shared(*mut Node);
+// SAFETY: writes through this pointer go to disjoint node sets per concurrently processed
+// block (module doc), and the array outlives the parallel section.
 unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
+
+/// What every particle's scatter needs.
+#[derive(Clone, Copy)]
+struct Consts {
+    origin: DVec3,
+    dx: f64,
+    inv_dx: f64,
+    stress_k: f64,
+    m_p: f64,
+    nx: usize,
+    ny: usize,
+}
 
 pub fn particle_to_grid(s: &mut Solver) {
     let p = s.params;
     let nodes = p.nodes();
-    let (nx, ny) = (nodes[0], nodes[1]);
-    s.grid.mass.par_iter_mut().for_each(|m| *m = 0.0);
     s.grid
-        .momentum
+        .nodes
         .par_iter_mut()
-        .for_each(|m| *m = DVec3::ZERO);
+        .with_min_len(4096)
+        .for_each(|n| *n = Node::default());
     let nb = p.cells.map(|c| (c as i64 / BLOCK + 1) as usize);
     let blocks = nb[0] * nb[1] * nb[2];
     let inv_dx = 1.0 / p.dx_m;
@@ -76,13 +84,17 @@ pub fn particle_to_grid(s: &mut Solver) {
         sc.order[fill[b as usize] as usize] = i as u32;
         fill[b as usize] += 1;
     }
-    let shared = Shared {
-        mass: s.grid.mass.as_mut_ptr(),
-        momentum: s.grid.momentum.as_mut_ptr(),
+    let shared = Shared(s.grid.nodes.as_mut_ptr());
+    let k = Consts {
+        origin: p.origin_m,
+        dx: p.dx_m,
+        inv_dx,
+        stress_k: -s.dt * parts.volume_m3 * 4.0 * inv_dx * inv_dx,
+        m_p: parts.mass_kg,
+        nx: nodes[0],
+        ny: nodes[1],
     };
-    let dt = s.dt;
-    let stress_k = -dt * parts.volume_m3 * 4.0 * inv_dx * inv_dx;
-    let m_p = parts.mass_kg;
+    let avx2 = crate::math::has_avx2();
     let (order, starts) = (&sc.order, &sc.starts);
     for colour in 0..8usize {
         let mine: Vec<usize> = (0..blocks)
@@ -93,38 +105,102 @@ pub fn particle_to_grid(s: &mut Solver) {
             .filter(|&b| starts[b + 1] > starts[b])
             .collect();
         mine.par_iter().for_each(|&b| {
-            let sh = shared;
-            for &pi in &order[starts[b] as usize..starts[b + 1] as usize] {
-                let i = pi as usize;
-                let x = parts.x[i];
-                let r = (x - p.origin_m) * inv_dx;
-                let (bx, wx, fx) = weights(r.x);
-                let (by, wy, fy) = weights(r.y);
-                let (bz, wz, fz) = weights(r.z);
-                let affine = (parts.c[i] * m_p + parts.tau[i] * stress_k) * p.dx_m;
-                let mv = parts.v[i] * m_p;
-                // (m v)_p + affine (x_i − x_p) with x_i − x_p = dx (a − fx, b − fy, c − fz):
-                // each axis's term added once per stencil row.
-                for (c, wzc) in wz.iter().enumerate() {
-                    let along_z = mv + affine.z_axis * (c as f64 - fz);
-                    for (b2, wyb) in wy.iter().enumerate() {
-                        let along_y = along_z + affine.y_axis * (b2 as f64 - fy);
-                        let wyz = wyb * wzc;
-                        let row = nx * ((by as usize + b2) + ny * (bz as usize + c)) + bx as usize;
-                        for (a, wxa) in wx.iter().enumerate() {
-                            let w = wxa * wyz;
-                            let node = row + a;
-                            let value = along_y + affine.x_axis * (a as f64 - fx);
-                            // SAFETY: see `Shared`; node < nodes (particles stay 2 cells
-                            // inside the grid, checked every step).
-                            unsafe {
-                                *sh.mass.add(node) += w * m_p;
-                                *sh.momentum.add(node) += value * w;
-                            }
-                        }
+            let block = &order[starts[b] as usize..starts[b + 1] as usize];
+            // SAFETY: see `Shared` (one block's nodes are written by this task only).
+            unsafe { scatter(parts, block, k, shared, avx2) }
+        });
+    }
+}
+
+/// How many particles ahead [`scatter`] asks for a particle's state. A block's particles
+/// lie in memory by creation order, so the state reads jump and the hardware prefetcher
+/// does not follow them; without the hint, P2G waited on them (perf: 30% of its samples at
+/// the loads of C and τ, which come from L3).
+const PREFETCH_AHEAD: usize = 8;
+
+/// Ask for the cache lines of particle `i`'s state that P2G reads.
+#[inline(always)]
+fn prefetch(parts: &Particles, i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        fn lines<T>(v: &[T], i: usize) {
+            let start = v[i..].as_ptr() as *const i8;
+            // SAFETY: a prefetch does not access memory; both addresses lie in `v[i]`.
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(start);
+                _mm_prefetch::<_MM_HINT_T0>(start.add(size_of::<T>() - 1));
+            }
+        }
+        lines(&parts.x, i);
+        lines(&parts.v, i);
+        lines(&parts.c, i);
+        lines(&parts.tau, i);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (parts, i);
+}
+
+/// Scatter the particles `block` (indices into `parts`) to the grid, in their order.
+///
+/// # Safety
+/// No other thread writes the nodes of this block's stencils meanwhile, and every
+/// particle's stencil lies on the grid.
+unsafe fn scatter(parts: &Particles, block: &[u32], k: Consts, grid: Shared, avx2: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        #[target_feature(enable = "avx2")]
+        unsafe fn wide(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
+            // SAFETY: the caller's.
+            unsafe { scatter_body(parts, block, k, grid) }
+        }
+        // SAFETY: the processor has AVX2; the rest is the caller's.
+        return unsafe { wide(parts, block, k, grid) };
+    }
+    let _ = avx2;
+    // SAFETY: the caller's.
+    unsafe { scatter_body(parts, block, k, grid) }
+}
+
+/// [`scatter`]'s loop, compiled plain and with AVX2 (`math::has_avx2`). The node sums are
+/// the same products and sums in the same order as the 3-vector form, lane 3 carrying the
+/// mass (its affine entries are zero), so both builds give the same bits.
+#[inline(always)]
+unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
+    for (at, &pi) in block.iter().enumerate() {
+        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
+            prefetch(parts, ahead as usize);
+        }
+        let i = pi as usize;
+        let r = (parts.x[i] - k.origin) * k.inv_dx;
+        let (bx, wx, fx) = weights(r.x);
+        let (by, wy, fy) = weights(r.y);
+        let (bz, wz, fz) = weights(r.z);
+        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
+        let (ax, ay, az) = (
+            Node::new(affine.x_axis, 0.0),
+            Node::new(affine.y_axis, 0.0),
+            Node::new(affine.z_axis, 0.0),
+        );
+        // (m v, m)_p + affine (x_i − x_p) with x_i − x_p = dx (a − fx, b − fy, c − fz):
+        // each axis's term once per stencil row, the x terms once per particle.
+        let mv = Node::new(parts.v[i] * k.m_p, k.m_p);
+        let along_x = [0, 1, 2].map(|a| ax.scale(a as f64 - fx));
+        for (c, wzc) in wz.iter().enumerate() {
+            let along_z = mv.add(az.scale(c as f64 - fz));
+            for (b, wyb) in wy.iter().enumerate() {
+                let along_y = along_z.add(ay.scale(b as f64 - fy));
+                let wyz = wyb * wzc;
+                let row = k.nx * ((by as usize + b) + k.ny * (bz as usize + c)) + bx as usize;
+                for a in 0..3 {
+                    let w = wx[a] * wyz;
+                    // SAFETY: the caller's (node < nodes).
+                    unsafe {
+                        let n = grid.0.add(row + a);
+                        *n = (*n).add(along_y.add(along_x[a]).scale(w));
                     }
                 }
             }
-        });
+        }
     }
 }

@@ -83,8 +83,8 @@ fn transfers_conserve_mass_and_momentum() {
     let m_particles = s.particles.mass_kg * s.particles.len() as f64;
     s.dt = sandhom::mpm::timestep::time_step(&s);
     sandhom::mpm::p2g::particle_to_grid(&mut s);
-    let m_grid: f64 = s.grid.mass.iter().sum();
-    let p_grid: DVec3 = s.grid.momentum.iter().copied().sum();
+    let m_grid: f64 = s.grid.nodes.iter().map(|n| n.mass()).sum();
+    let p_grid: DVec3 = s.grid.nodes.iter().map(|n| n.momentum()).sum();
     assert!(
         ((m_grid - m_particles) / m_particles).abs() < 1e-12,
         "{m_grid} vs {m_particles}"
