@@ -115,15 +115,15 @@ fn mpm(b: MpmBench) -> Result<()> {
             }
         }
     }
-    let material = Material {
-        density_kgm3: rho,
-        elastic: Elastic::Constant {
+    let material = Material::new(
+        rho,
+        Elastic::Constant {
             bulk_pa: e / (3.0 * (1.0 - 2.0 * nu)),
             shear_pa: e / (2.0 * (1.0 + nu)),
         },
-        surface: Surface::matched_drucker_prager(30.0, 0.0),
-        dilatancy_angle_deg: 0.0,
-    };
+        Surface::matched_drucker_prager(30.0, 0.0),
+        0.0,
+    );
     let particles = Particles::at_rest(pos, spacing.powi(3), rho);
     let floor = Collider {
         shape: Shape::Plane {

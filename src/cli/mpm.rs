@@ -57,7 +57,7 @@ pub fn run(a: MpmArgs) -> Result<()> {
     let particles = Particles::at_rest(
         setup.positions,
         setup.particle_volume_m3,
-        material.density_kgm3,
+        material.density_kgm3(),
     );
     if particles.is_empty() {
         return Err(InputError(

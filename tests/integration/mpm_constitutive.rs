@@ -13,15 +13,15 @@ const B: f64 = 2e7;
 const MU: f64 = 1e7;
 
 fn material(surface: Surface, psi: f64) -> Material {
-    Material {
-        density_kgm3: 1600.0,
-        elastic: Elastic::Constant {
+    Material::new(
+        1600.0,
+        Elastic::Constant {
             bulk_pa: B,
             shear_pa: MU,
         },
         surface,
-        dilatancy_angle_deg: psi,
-    }
+        psi,
+    )
 }
 
 /// ½ Δs · D⁻¹ Δs for the isotropic stiffness.

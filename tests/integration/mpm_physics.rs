@@ -13,18 +13,18 @@ const B: f64 = 1.667e7;
 const MU: f64 = 7.69e6;
 
 fn sand(phi: f64, c: f64) -> Material {
-    Material {
-        density_kgm3: RHO,
-        elastic: Elastic::Constant {
+    Material::new(
+        RHO,
+        Elastic::Constant {
             bulk_pa: B,
             shear_pa: MU,
         },
-        surface: Surface::MohrCoulomb {
+        Surface::MohrCoulomb {
             friction_angle_deg: phi,
             cohesion_pa: c,
         },
-        dilatancy_angle_deg: 0.0,
-    }
+        0.0,
+    )
 }
 
 fn block(lo: DVec3, hi: DVec3, spacing: f64) -> Vec<DVec3> {

@@ -25,27 +25,89 @@ use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
 
-/// A material ready for the solver.
+/// A material ready for the solver. Built by [`Material::new`], which also works out the
+/// constants the return mapping asks of every plastic particle ([`Angles`]); the fields are
+/// read-only for that reason.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Material {
-    pub density_kgm3: f64,
-    pub elastic: Elastic,
-    pub surface: Surface,
-    pub dilatancy_angle_deg: f64,
+    density_kgm3: f64,
+    elastic: Elastic,
+    surface: Surface,
+    dilatancy_angle_deg: f64,
+    angles: Angles,
+}
+
+/// The trigonometry of a material's angles, worked out once: a sine or cosine per particle
+/// and step (the Mohr–Coulomb yield value, the plastic potential's ψ) cost as much as the
+/// rest of an elastic particle's yield check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Angles {
+    /// sin ψ.
+    pub sin_psi: f64,
+    /// (sin φ, cos φ) of a Mohr–Coulomb surface (zeros for the others).
+    pub mohr_coulomb: (f64, f64),
+    /// The hydrostatic stress of the surface's apex (Pa, compression positive), if any.
+    pub apex_pa: Option<f64>,
+}
+
+impl Angles {
+    pub fn of(surface: &Surface, dilatancy_angle_deg: f64) -> Self {
+        let mohr_coulomb = match *surface {
+            Surface::MohrCoulomb {
+                friction_angle_deg, ..
+            } => friction_angle_deg.to_radians().sin_cos(),
+            _ => (0.0, 0.0),
+        };
+        Self {
+            sin_psi: dilatancy_angle_deg.to_radians().sin(),
+            mohr_coulomb,
+            apex_pa: return_map::apex_pressure(surface),
+        }
+    }
 }
 
 impl Material {
+    pub fn new(
+        density_kgm3: f64,
+        elastic: Elastic,
+        surface: Surface,
+        dilatancy_angle_deg: f64,
+    ) -> Self {
+        Self {
+            density_kgm3,
+            elastic,
+            angles: Angles::of(&surface, dilatancy_angle_deg),
+            surface,
+            dilatancy_angle_deg,
+        }
+    }
+
     /// From a checked card.
     pub fn from_card(card: &MaterialCard) -> Self {
-        Self {
-            density_kgm3: card.density_kgm3,
-            elastic: Elastic::from_card(&card.elasticity),
-            surface: card
-                .yield_surface
+        Self::new(
+            card.density_kgm3,
+            Elastic::from_card(&card.elasticity),
+            card.yield_surface
                 .surface()
                 .expect("a checked card has its surface"),
-            dilatancy_angle_deg: card.dilatancy_angle_deg,
-        }
+            card.dilatancy_angle_deg,
+        )
+    }
+
+    pub fn density_kgm3(&self) -> f64 {
+        self.density_kgm3
+    }
+    pub fn elastic(&self) -> &Elastic {
+        &self.elastic
+    }
+    pub fn surface(&self) -> &Surface {
+        &self.surface
+    }
+    pub fn dilatancy_angle_deg(&self) -> f64 {
+        self.dilatancy_angle_deg
+    }
+    pub fn angles(&self) -> &Angles {
+        &self.angles
     }
 
     /// The P-wave speed sqrt((B + 4/3 μ)/ρ) at the stiffest moduli, m/s.
@@ -224,15 +286,15 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn sand(surface: Surface) -> Material {
-        Material {
-            density_kgm3: 1600.0,
-            elastic: Elastic::Constant {
+        Material::new(
+            1600.0,
+            Elastic::Constant {
                 bulk_pa: 2e7,
                 shear_pa: 1e7,
             },
             surface,
-            dilatancy_angle_deg: 0.0,
-        }
+            0.0,
+        )
     }
 
     fn close(a: DMat3, b: DMat3, scale: f64) -> bool {

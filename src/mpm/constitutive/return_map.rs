@@ -28,7 +28,7 @@
 //! The plastic dissipation of the step, per unit volume, is `s_new · (e_tr − e_new)` in
 //! principal values (backward Euler of τ : ∇v_P, supplement D).
 
-use super::Material;
+use super::{Angles, Material};
 use crate::fit::{Principal, Surface};
 
 /// Which branch of the return was taken.
@@ -67,17 +67,41 @@ fn axpy(s: [f64; 3], a: f64, v: [f64; 3]) -> [f64; 3] {
     [s[0] + a * v[0], s[1] + a * v[1], s[2] + a * v[2]]
 }
 
-fn yield_13(surface: &Surface, s: [f64; 3], i: usize, k: usize) -> (f64, [f64; 3]) {
+fn yield_13(surface: &Surface, a: &Angles, s: [f64; 3], i: usize, k: usize) -> (f64, [f64; 3]) {
     // The function of the pair (s_i major, s_k minor), its gradient placed at i and k.
-    let (f, g) = surface.value_and_gradient(Principal {
-        s1: s[i],
-        s2: 0.5 * (s[i] + s[k]),
-        s3: s[k],
-    });
+    let (f, g) = value_and_gradient(
+        surface,
+        a,
+        Principal {
+            s1: s[i],
+            s2: 0.5 * (s[i] + s[k]),
+            s3: s[k],
+        },
+    );
     let mut out = [0.0; 3];
     out[i] = g[0];
     out[k] = g[2];
     (f, out)
+}
+
+/// [`Surface::value_and_gradient`], Mohr–Coulomb's with the material's sin φ and cos φ.
+fn value_and_gradient(surface: &Surface, a: &Angles, s: Principal) -> (f64, [f64; 3]) {
+    match *surface {
+        Surface::MohrCoulomb { cohesion_pa, .. } => {
+            let (sn, cs) = a.mohr_coulomb;
+            let f = (s.s1 - s.s3) - 2.0 * cohesion_pa * cs - (s.s1 + s.s3) * sn;
+            (f, [1.0 - sn, 0.0, -1.0 - sn])
+        }
+        _ => surface.value_and_gradient(s),
+    }
+}
+
+/// [`Surface::value`], Mohr–Coulomb's with the material's sin φ and cos φ.
+fn value(surface: &Surface, a: &Angles, s: Principal) -> f64 {
+    match *surface {
+        Surface::MohrCoulomb { .. } => value_and_gradient(surface, a, s).0,
+        _ => surface.value(s),
+    }
 }
 
 /// The hydrostatic stress of the surface's apex (Pa, compression positive), if it has one.
@@ -105,9 +129,21 @@ pub fn return_sorted(
     mu: f64,
     s_tr: [f64; 3],
 ) -> ([f64; 3], Case) {
+    return_sorted_with(surface, &Angles::of(surface, psi_deg), bulk, mu, s_tr)
+}
+
+/// [`return_sorted`] with the material's [`Angles`].
+fn return_sorted_with(
+    surface: &Surface,
+    angles: &Angles,
+    bulk: f64,
+    mu: f64,
+    s_tr: [f64; 3],
+) -> ([f64; 3], Case) {
     let lambda = bulk - 2.0 * mu / 3.0;
     let p_tr = (s_tr[0] + s_tr[1] + s_tr[2]) / 3.0;
-    let apex = apex_pressure(surface);
+    let apex = angles.apex_pa;
+    let sp = angles.sin_psi;
     let at_apex = |p: f64| ([p, p, p], Case::Apex);
     if let Surface::DruckerPrager { slope, cohesion_pa } = *surface {
         let q_tr = Principal {
@@ -117,7 +153,6 @@ pub fn return_sorted(
         }
         .q();
         let f_tr = q_tr - slope * p_tr - cohesion_pa;
-        let sp = psi_deg.to_radians().sin();
         let m_psi = 6.0 * sp / (3.0 - sp);
         let dg = f_tr / (3.0 * mu + bulk * slope * m_psi);
         let q = q_tr - 3.0 * mu * dg;
@@ -128,7 +163,6 @@ pub fn return_sorted(
         let k = q / q_tr;
         return (s_tr.map(|x| p + k * (x - p_tr)), Case::Plane);
     }
-    let sp = psi_deg.to_radians().sin();
     let ng_a = [1.0 - sp, 0.0, -1.0 - sp];
     let dn_a = stiff(lambda, mu, ng_a);
     let past_apex = |s: [f64; 3]| {
@@ -136,14 +170,14 @@ pub fn return_sorted(
     };
 
     // 1. Main plane.
-    let (f_tr, grad) = yield_13(surface, s_tr, 0, 2);
+    let (f_tr, grad) = yield_13(surface, angles, s_tr, 0, 2);
     let dg = match surface {
         Surface::MohrCoulomb { .. } => Some(f_tr / dot(grad, dn_a)),
         _ => {
             // f decreases along s_tr − Δγ D n_g; the circle radius vanishes at r_tr / (2μ).
             // If it is still positive there (the circle's centre is past the apex while the
             // mean stress is not), no point of this plane is reached: try the edges.
-            let path = |g: f64| yield_13(surface, axpy(s_tr, -g, dn_a), 0, 2);
+            let path = |g: f64| yield_13(surface, angles, axpy(s_tr, -g, dn_a), 0, 2);
             let g_max = 0.5 * (s_tr[0] - s_tr[2]) / (2.0 * mu);
             if path(g_max).0 > 0.0 {
                 None
@@ -185,7 +219,7 @@ pub fn return_sorted(
             (axpy(s_tr, -g_max, dn_a), g_max)
         }
     };
-    if s[0] >= s[1] && s[1] >= s[2] && !past_apex(s) && surface_zero(surface, s, p_tr) {
+    if s[0] >= s[1] && s[1] >= s[2] && !past_apex(s) && surface_zero(surface, angles, s, p_tr) {
         return (s, Case::Plane);
     }
 
@@ -210,8 +244,8 @@ pub fn return_sorted(
     let mut ok = false;
     for _ in 0..60 {
         let st = at(ga, gb);
-        let (fa, na) = yield_13(surface, st, 0, 2);
-        let (fb, nb) = yield_13(surface, st, pair_b.0, pair_b.1);
+        let (fa, na) = yield_13(surface, angles, st, 0, 2);
+        let (fb, nb) = yield_13(surface, angles, st, pair_b.0, pair_b.1);
         let (j11, j12) = (dot(na, dn_a), dot(na, dn_b));
         let (j21, j22) = (dot(nb, dn_a), dot(nb, dn_b));
         let det = j11 * j22 - j12 * j21;
@@ -253,18 +287,18 @@ pub fn return_sorted(
 }
 
 /// Whether `s` is on the surface (to the solver's tolerance).
-fn surface_zero(surface: &Surface, s: [f64; 3], p_tr: f64) -> bool {
-    yield_13(surface, s, 0, 2).0.abs() <= 1e-8 * p_tr.abs().max(1e3)
+fn surface_zero(surface: &Surface, angles: &Angles, s: [f64; 3], p_tr: f64) -> bool {
+    yield_13(surface, angles, s, 0, 2).0.abs() <= 1e-8 * p_tr.abs().max(1e3)
 }
 
 /// The full return from principal Hencky strains (tension positive, any order).
 pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
     let e_tr = eps.map(|x| -x);
     let s_tr = m.elastic.stress(e_tr);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| s_tr[b].total_cmp(&s_tr[a]));
+    // Descending, ties in index order: the ascending order of the negated values.
+    let order = crate::math::ascending(s_tr.map(|x| -x));
     let sorted = order.map(|i| s_tr[i]);
-    let f = m.surface.value(Principal {
+    let f = value(&m.surface, &m.angles, Principal {
         s1: sorted[0],
         s2: sorted[1],
         s3: sorted[2],
@@ -279,7 +313,7 @@ pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
         };
     }
     let (b, mu) = m.elastic.moduli(e_tr);
-    let (s_sorted, case) = return_sorted(&m.surface, m.dilatancy_angle_deg, b, mu, sorted);
+    let (s_sorted, case) = return_sorted_with(&m.surface, &m.angles, b, mu, sorted);
     let mut s_new = [0.0; 3];
     for (k, &i) in order.iter().enumerate() {
         s_new[i] = s_sorted[k];
