@@ -94,20 +94,65 @@ struct Frame {
 fn gather(grid: &[Node], x: DVec3, f: Frame, avx2: bool) -> (DVec3, DMat3) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
-        #[target_feature(enable = "avx2")]
-        fn wide(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
-            gather_body(grid, x, f)
-        }
         // SAFETY: the processor has AVX2.
-        return unsafe { wide(grid, x, f) };
+        return unsafe { gather_avx2(grid, x, f) };
     }
     let _ = avx2;
     gather_body(grid, x, f)
 }
 
-/// [`gather`]'s sums, compiled plain and with AVX2 (`math::has_avx2`): the 3-vector sums
-/// of the velocity lanes of each node's 4-wide vector (lane 3, the mass, is carried along
-/// and dropped), so both builds give the same bits.
+/// [`gather_body`] in AVX2 registers, one node a register: the same products and sums in
+/// the same order (no fused multiply-adds), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
+    use std::arch::x86_64::*;
+    let r = (x - f.p.origin_m) * f.inv_dx;
+    let (bx, wx, fx) = weights(r.x);
+    let (by, wy, fy) = weights(r.y);
+    let (bz, wz, fz) = weights(r.z);
+    let (bx, by, bz) = (bx as usize, by as usize, bz as usize);
+    // The stencil's last node is on the grid, so every node is.
+    assert!(f.nx * ((by + 2) + f.ny * (bz + 2)) + bx + 2 < grid.len());
+    let base = grid.as_ptr() as *const f64;
+    let wxv = wx.map(|w| _mm256_set1_pd(w));
+    let dxv = [0, 1, 2].map(|i| _mm256_set1_pd(i as f64 - fx));
+    let zero = _mm256_setzero_pd();
+    let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
+    for (k, &wzk) in wz.iter().enumerate() {
+        let dz = k as f64 - fz;
+        for (j, &wyj) in wy.iter().enumerate() {
+            let dy = j as f64 - fy;
+            let row = f.nx * ((by + j) + f.ny * (bz + k)) + bx;
+            let wyz = wyj * wzk;
+            let (mut sum_v, mut sum_vx) = (zero, zero);
+            for i in 0..3 {
+                // SAFETY: row + i is at most the stencil's last node (asserted above), and
+                // a Node is four f64 aligned to 32 bytes.
+                let g = unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
+                let gv = _mm256_mul_pd(g, wxv[i]);
+                sum_v = _mm256_add_pd(sum_v, gv);
+                sum_vx = _mm256_add_pd(sum_vx, _mm256_mul_pd(gv, dxv[i]));
+            }
+            let w = _mm256_set1_pd(wyz);
+            nv = _mm256_add_pd(nv, _mm256_mul_pd(sum_v, w));
+            c0 = _mm256_add_pd(c0, _mm256_mul_pd(sum_vx, w));
+            c1 = _mm256_add_pd(c1, _mm256_mul_pd(sum_v, _mm256_set1_pd(wyz * dy)));
+            c2 = _mm256_add_pd(c2, _mm256_mul_pd(sum_v, _mm256_set1_pd(wyz * dz)));
+        }
+    }
+    let out = |v: __m256d| {
+        let mut a = Node::default();
+        // SAFETY: a Node is four f64 aligned to 32 bytes.
+        unsafe { _mm256_store_pd(a.0.as_mut_ptr(), v) };
+        a.momentum()
+    };
+    let c = DMat3::from_cols(out(c0), out(c1), out(c2));
+    (out(nv), c * (4.0 * f.inv_dx))
+}
+
+/// [`gather`]'s sums without AVX2: the 3-vector sums of the velocity lanes of each node's
+/// 4-wide vector (lane 3, the mass, is carried along and dropped).
 #[inline(always)]
 fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
     let r = (x - f.p.origin_m) * f.inv_dx;

@@ -118,6 +118,55 @@ pub fn particle_to_grid(s: &mut Solver) {
 /// the loads of C and τ, which come from L3).
 const PREFETCH_AHEAD: usize = 8;
 
+/// [`scatter_body`] in AVX2 registers, one node a register: the same products and sums in
+/// the same order (no fused multiply-adds), so the same bits.
+///
+/// # Safety
+/// The processor has AVX2; the rest as [`scatter`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
+    use std::arch::x86_64::*;
+    let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
+    for (at, &pi) in block.iter().enumerate() {
+        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
+            prefetch(parts, ahead as usize);
+        }
+        let i = pi as usize;
+        let r = (parts.x[i] - k.origin) * k.inv_dx;
+        let (bx, wx, fx) = weights(r.x);
+        let (by, wy, fy) = weights(r.y);
+        let (bz, wz, fz) = weights(r.z);
+        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
+        let (ax, ay, az) = (
+            quad(affine.x_axis, 0.0),
+            quad(affine.y_axis, 0.0),
+            quad(affine.z_axis, 0.0),
+        );
+        let mv = quad(parts.v[i] * k.m_p, k.m_p);
+        let along_x = [0, 1, 2].map(|a| _mm256_mul_pd(ax, _mm256_set1_pd(a as f64 - fx)));
+        for (c, wzc) in wz.iter().enumerate() {
+            let along_z = _mm256_add_pd(mv, _mm256_mul_pd(az, _mm256_set1_pd(c as f64 - fz)));
+            for (b, wyb) in wy.iter().enumerate() {
+                let along_y =
+                    _mm256_add_pd(along_z, _mm256_mul_pd(ay, _mm256_set1_pd(b as f64 - fy)));
+                let wyz = wyb * wzc;
+                let row = k.nx * ((by as usize + b) + k.ny * (bz as usize + c)) + bx as usize;
+                for (a, ax_a) in along_x.iter().enumerate() {
+                    let w = _mm256_set1_pd(wx[a] * wyz);
+                    let add = _mm256_mul_pd(_mm256_add_pd(along_y, *ax_a), w);
+                    // SAFETY: the caller's (node < nodes); a Node is four f64 aligned to 32
+                    // bytes.
+                    unsafe {
+                        let n = grid.0.add(row + a) as *mut f64;
+                        _mm256_store_pd(n, _mm256_add_pd(_mm256_load_pd(n), add));
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Ask for the cache lines of particle `i`'s state that P2G reads.
 #[inline(always)]
 fn prefetch(parts: &Particles, i: usize) {
@@ -149,22 +198,16 @@ fn prefetch(parts: &Particles, i: usize) {
 unsafe fn scatter(parts: &Particles, block: &[u32], k: Consts, grid: Shared, avx2: bool) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
-        #[target_feature(enable = "avx2")]
-        unsafe fn wide(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
-            // SAFETY: the caller's.
-            unsafe { scatter_body(parts, block, k, grid) }
-        }
         // SAFETY: the processor has AVX2; the rest is the caller's.
-        return unsafe { wide(parts, block, k, grid) };
+        return unsafe { scatter_avx2(parts, block, k, grid) };
     }
     let _ = avx2;
     // SAFETY: the caller's.
     unsafe { scatter_body(parts, block, k, grid) }
 }
 
-/// [`scatter`]'s loop, compiled plain and with AVX2 (`math::has_avx2`). The node sums are
-/// the same products and sums in the same order as the 3-vector form, lane 3 carrying the
-/// mass (its affine entries are zero), so both builds give the same bits.
+/// [`scatter`]'s loop without AVX2. The node sums are the products and sums of the 3-vector
+/// form in its order, lane 3 carrying the mass (its affine entries are zero).
 #[inline(always)]
 unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
     for (at, &pi) in block.iter().enumerate() {

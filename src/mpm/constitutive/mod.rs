@@ -23,7 +23,7 @@ use crate::fit::Surface;
 use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;
-pub use return_map::{Case, Returned, return_map};
+pub use return_map::{Case, Returned, Trial, return_map};
 
 /// A material ready for the solver. Built by [`Material::new`], which also works out the
 /// constants the return mapping asks of every plastic particle ([`Angles`]); the fields are
@@ -198,8 +198,32 @@ pub fn update_lanes(
         *a = f.transpose() * *f;
     }
     let eig = sym_eigen_lanes(&ftf, basis, EIGEN_TOLERANCE_MPM);
+    // The rest of update_given, stage by stage across the lanes: each stage's lanes are
+    // independent chains of square roots, divisions and logarithms the processor overlaps,
+    // where one particle after the other left it waiting on each. The same operations in
+    // the same order per particle as update_given, so the same bits.
+    let mut regular = [false; EIGEN_LANES];
     for (l, &(w, v)) in eig.iter().enumerate() {
-        keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]));
+        regular[l] = renew_basis(fe_trial[l], w, v, &mut basis[l]);
+    }
+    let mut a = [DMat3::ZERO; EIGEN_LANES];
+    let mut eps = [[0.0; 3]; EIGEN_LANES];
+    for l in 0..EIGEN_LANES {
+        if regular[l] {
+            let (w, v) = eig[l];
+            a[l] = fe_trial[l] * v;
+            eps[l] = w.map(|x| 0.5 * x.ln());
+        }
+    }
+    let trial: [Trial; EIGEN_LANES] = std::array::from_fn(|l| Trial::of(m, eps[l]));
+    for l in 0..EIGEN_LANES {
+        let (w, v) = eig[l];
+        let u = if regular[l] {
+            finish_regular(fe_trial[l], trial[l].returned(m), a[l], w, v)
+        } else {
+            update_degenerate(m, fe_trial[l], svd_given(fe_trial[l], w, v))
+        };
+        keep(l, u);
     }
 }
 
@@ -215,18 +239,30 @@ const TINY_STRETCH2: f64 = 1e-8;
 /// normalisations and Gram–Schmidt of U (and their chain of square roots and divisions),
 /// exact for the stretches of sand (σ ≈ 1); degenerate F_E go through [`svd_given`].
 fn update_given(m: &Material, fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> Update {
+    if !renew_basis(fe_trial, w, v, basis) {
+        return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
+    }
+    let a = fe_trial * v;
+    finish_regular(fe_trial, return_map(m, w.map(|x| 0.5 * x.ln())), a, w, v)
+}
+
+/// The particle's next start basis from the eigenvectors `v` (re-orthonormalised); whether
+/// the stretches are regular enough for the update without U (else [`svd_given`]).
+#[inline(always)]
+fn renew_basis(fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> bool {
     let b0 = v.x_axis.normalize();
     let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
     *basis = DMat3::from_cols(b0, b1, b0.cross(b1));
     // Written to send NaN to the explicit path too.
-    let regular = w.iter().all(|&x| x > TINY_STRETCH2) && fe_trial.determinant() > 0.0;
-    if !regular {
-        return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
-    }
-    let a = fe_trial * v;
+    w.iter().all(|&x| x > TINY_STRETCH2) && fe_trial.determinant() > 0.0
+}
+
+/// [`finish`] of a regular update with `a = F_E V` (see [`update_given`]).
+#[inline(always)]
+fn finish_regular(fe_trial: DMat3, r: Returned, a: DMat3, w: [f64; 3], v: DMat3) -> Update {
     finish(
         fe_trial,
-        return_map(m, w.map(|x| 0.5 * x.ln())),
+        r,
         |e| scale_columns(a, std::array::from_fn(|k| e[k].exp() / w[k].sqrt())) * v.transpose(),
         |s| scale_columns(a, std::array::from_fn(|k| s[k] / w[k])) * a.transpose(),
     )
