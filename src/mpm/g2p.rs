@@ -185,3 +185,52 @@ fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
     let c = DMat3::from_cols(cols[0].momentum(), cols[1].momentum(), cols[2].momentum());
     (nv.momentum(), c * (4.0 * f.inv_dx))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The AVX2 gather and the plain one give the same velocity and C, bit for bit.
+    #[test]
+    fn the_avx2_gather_is_the_plain_one() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (n, dx) = (12usize, 0.1);
+        let grid: Vec<Node> = (0..(n + 1).pow(3))
+            .map(|_| Node(std::array::from_fn(|_| rng.random_range(-1.0..1.0))))
+            .collect();
+        let p = super::super::Params {
+            origin_m: DVec3::ZERO,
+            dx_m: dx,
+            cells: [n; 3],
+            gravity_ms2: DVec3::ZERO,
+            cfl: 0.5,
+            wall_friction: 0.0,
+            damping_per_s: 0.0,
+        };
+        let f = Frame {
+            p,
+            nx: n + 1,
+            ny: n + 1,
+            inv_dx: 1.0 / dx,
+        };
+        for _ in 0..500 {
+            let mut c = || rng.random_range(2.0 * dx..(n as f64 - 2.0) * dx);
+            let x = DVec3::new(c(), c(), c());
+            let (va, ca) = gather(&grid, x, f, true);
+            let (vb, cb) = gather(&grid, x, f, false);
+            assert_eq!(
+                va.to_array().map(f64::to_bits),
+                vb.to_array().map(f64::to_bits)
+            );
+            assert_eq!(
+                ca.to_cols_array().map(f64::to_bits),
+                cb.to_cols_array().map(f64::to_bits)
+            );
+        }
+    }
+}

@@ -247,3 +247,56 @@ unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DMat3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The AVX2 scatter and the plain one give the same grid, bit for bit (CI's machines
+    /// have AVX2, so the solver's tests run only the first).
+    #[test]
+    fn the_avx2_scatter_is_the_plain_one() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (n, dx) = (12usize, 0.1);
+        let mut x = |lo: f64| rng.random_range(lo..(n as f64 - 2.0) * dx);
+        let positions: Vec<DVec3> = (0..500)
+            .map(|_| DVec3::new(x(2.0 * dx), x(2.0 * dx), x(2.0 * dx)))
+            .collect();
+        let mut parts = Particles::at_rest(positions, 1e-4, 1600.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut m =
+            |s: f64| DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-s..s)));
+        for i in 0..parts.len() {
+            parts.c[i] = m(3.0);
+            parts.tau[i] = m(1e4);
+            parts.v[i] = m(1.0).x_axis;
+        }
+        let k = Consts {
+            origin: DVec3::ZERO,
+            dx,
+            inv_dx: 1.0 / dx,
+            stress_k: -1e-4 * 1e-4 * 4.0 / (dx * dx),
+            m_p: parts.mass_kg,
+            nx: n + 1,
+            ny: n + 1,
+        };
+        let order: Vec<u32> = (0..parts.len() as u32).collect();
+        let mut grids = [true, false].map(|avx2| {
+            let mut g = vec![Node::default(); (n + 1).pow(3)];
+            // SAFETY: one thread; every stencil is on the grid (particles 2 cells inside).
+            unsafe { scatter(&parts, &order, k, Shared(g.as_mut_ptr()), avx2) };
+            g
+        });
+        let plain = grids[1].clone();
+        assert!(plain.iter().any(|n| n.mass() > 0.0));
+        for (a, b) in grids[0].iter_mut().zip(&plain) {
+            assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));
+        }
+    }
+}

@@ -23,7 +23,7 @@ use crate::fit::Surface;
 use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;
-pub use return_map::{Case, Returned, Trial, return_map};
+pub use return_map::{Case, Returned, return_map};
 
 /// A material ready for the solver. Built by [`Material::new`], which also works out the
 /// constants the return mapping asks of every plastic particle ([`Angles`]); the fields are
@@ -198,32 +198,8 @@ pub fn update_lanes(
         *a = f.transpose() * *f;
     }
     let eig = sym_eigen_lanes(&ftf, basis, EIGEN_TOLERANCE_MPM);
-    // The rest of update_given, stage by stage across the lanes: each stage's lanes are
-    // independent chains of square roots, divisions and logarithms the processor overlaps,
-    // where one particle after the other left it waiting on each. The same operations in
-    // the same order per particle as update_given, so the same bits.
-    let mut regular = [false; EIGEN_LANES];
     for (l, &(w, v)) in eig.iter().enumerate() {
-        regular[l] = renew_basis(fe_trial[l], w, v, &mut basis[l]);
-    }
-    let mut a = [DMat3::ZERO; EIGEN_LANES];
-    let mut eps = [[0.0; 3]; EIGEN_LANES];
-    for l in 0..EIGEN_LANES {
-        if regular[l] {
-            let (w, v) = eig[l];
-            a[l] = fe_trial[l] * v;
-            eps[l] = w.map(|x| 0.5 * x.ln());
-        }
-    }
-    let trial: [Trial; EIGEN_LANES] = std::array::from_fn(|l| Trial::of(m, eps[l]));
-    for l in 0..EIGEN_LANES {
-        let (w, v) = eig[l];
-        let u = if regular[l] {
-            finish_regular(fe_trial[l], trial[l].returned(m), a[l], w, v)
-        } else {
-            update_degenerate(m, fe_trial[l], svd_given(fe_trial[l], w, v))
-        };
-        keep(l, u);
+        keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]));
     }
 }
 
