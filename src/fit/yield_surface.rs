@@ -40,6 +40,14 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// The Mohr–Coulomb yield function and its gradient in (s1, s2, s3), given (sin φ, cos φ)
+/// (the MPM works them out once per material).
+#[inline]
+pub fn mohr_coulomb(s: Principal, cohesion_pa: f64, (sn, cs): (f64, f64)) -> (f64, [f64; 3]) {
+    let f = (s.s1 - s.s3) - 2.0 * cohesion_pa * cs - (s.s1 + s.s3) * sn;
+    (f, [1.0 - sn, 0.0, -1.0 - sn])
+}
+
 /// A yield point in compression-positive principal stresses, s1 ≥ s2 ≥ s3 (Pa).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Principal {
@@ -133,11 +141,7 @@ impl Surface {
             Self::MohrCoulomb {
                 friction_angle_deg,
                 cohesion_pa,
-            } => {
-                let (sn, cs) = friction_angle_deg.to_radians().sin_cos();
-                let f = (s.s1 - s.s3) - 2.0 * cohesion_pa * cs - (s.s1 + s.s3) * sn;
-                (f, [1.0 - sn, 0.0, -1.0 - sn])
-            }
+            } => mohr_coulomb(s, cohesion_pa, friction_angle_deg.to_radians().sin_cos()),
             Self::DruckerPrager { slope, cohesion_pa } => {
                 let q = s.q();
                 let f = q - slope * s.p() - cohesion_pa;

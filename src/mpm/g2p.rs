@@ -14,7 +14,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use super::constitutive;
-use super::{Node, Solver, weights};
+use super::{Node, Solver, Stencil};
 use crate::math::EIGEN_LANES;
 
 pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
@@ -107,13 +107,10 @@ fn gather(grid: &[Node], x: DVec3, f: Frame, avx2: bool) -> (DVec3, DMat3) {
 #[target_feature(enable = "avx2")]
 fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
     use std::arch::x86_64::*;
-    let r = (x - f.p.origin_m) * f.inv_dx;
-    let (bx, wx, fx) = weights(r.x);
-    let (by, wy, fy) = weights(r.y);
-    let (bz, wz, fz) = weights(r.z);
-    let (bx, by, bz) = (bx as usize, by as usize, bz as usize);
+    let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
+    let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
     // The stencil's last node is on the grid, so every node is.
-    assert!(f.nx * ((by + 2) + f.ny * (bz + 2)) + bx + 2 < grid.len());
+    assert!(st.row(2, 2, f.nx, f.ny) + 2 < grid.len());
     let base = grid.as_ptr() as *const f64;
     let wxv = wx.map(|w| _mm256_set1_pd(w));
     let dxv = [0, 1, 2].map(|i| _mm256_set1_pd(i as f64 - fx));
@@ -123,7 +120,7 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
         let dz = k as f64 - fz;
         for (j, &wyj) in wy.iter().enumerate() {
             let dy = j as f64 - fy;
-            let row = f.nx * ((by + j) + f.ny * (bz + k)) + bx;
+            let row = st.row(j, k, f.nx, f.ny);
             let wyz = wyj * wzk;
             let (mut sum_v, mut sum_vx) = (zero, zero);
             for i in 0..3 {
@@ -155,10 +152,8 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
 /// 4-wide vector (lane 3, the mass, is carried along and dropped).
 #[inline(always)]
 fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
-    let r = (x - f.p.origin_m) * f.inv_dx;
-    let (bx, wx, fx) = weights(r.x);
-    let (by, wy, fy) = weights(r.y);
-    let (bz, wz, fz) = weights(r.z);
+    let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
+    let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
     // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
     // Σ w v (i − f) column by column, each offset taken once per axis.
     let zero = Node::default();
@@ -168,7 +163,7 @@ fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
         let dz = k as f64 - fz;
         for (j, wyj) in wy.iter().enumerate() {
             let dy = j as f64 - fy;
-            let row = f.nx * ((by as usize + j) + f.ny * (bz as usize + k)) + bx as usize;
+            let row = st.row(j, k, f.nx, f.ny);
             let wyz = wyj * wzk;
             let (mut sum_v, mut sum_vx) = (zero, zero);
             for i in 0..3 {

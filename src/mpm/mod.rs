@@ -306,6 +306,38 @@ pub fn weights(r: f64) -> (i64, [f64; 3], f64) {
     )
 }
 
+/// A particle's 3×3×3 stencil: its base node, and per axis the [`weights`] and the
+/// particle's offset `f` from the base node (in cells).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stencil {
+    pub base: [usize; 3],
+    pub w: [[f64; 3]; 3],
+    pub f: [f64; 3],
+}
+
+impl Stencil {
+    /// The stencil of position `x` on the grid at `origin` with cell size 1/`inv_dx`. The
+    /// particle must be inside the grid (`Solver::check_inside`), so the base is not negative.
+    #[inline(always)]
+    pub fn at(x: DVec3, origin: DVec3, inv_dx: f64) -> Self {
+        let r = (x - origin) * inv_dx;
+        let (bx, wx, fx) = weights(r.x);
+        let (by, wy, fy) = weights(r.y);
+        let (bz, wz, fz) = weights(r.z);
+        Self {
+            base: [bx as usize, by as usize, bz as usize],
+            w: [wx, wy, wz],
+            f: [fx, fy, fz],
+        }
+    }
+
+    /// The index of the first node of stencil row (j, k) on a grid `nx` × `ny` nodes across.
+    #[inline(always)]
+    pub fn row(&self, j: usize, k: usize, nx: usize, ny: usize) -> usize {
+        nx * ((self.base[1] + j) + ny * (self.base[2] + k)) + self.base[0]
+    }
+}
+
 /// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes
 /// (it has no rounding instruction before SSE4.1): truncate, then step down for negatives.
 /// Exact: the same value as `f64::floor` in that range. Measured: `floor` took 2% of an

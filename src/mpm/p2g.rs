@@ -12,10 +12,10 @@
 //! other. The sum at a node is taken in a fixed order (colour, then block, then particle in
 //! sorted order), so the result does not depend on the number of threads.
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
-use super::{Node, Particles, Solver, weights};
+use super::{Node, Particles, Solver, Stencil};
 
 const BLOCK: i64 = 4;
 
@@ -118,6 +118,27 @@ pub fn particle_to_grid(s: &mut Solver) {
 /// the loads of C and τ, which come from L3).
 const PREFETCH_AHEAD: usize = 8;
 
+/// Each particle of `block` in order, with its stencil, its affine momentum matrix
+/// `(m_p C_p − Δt V_p⁰ (4/dx²) τ_p) dx` and its momentum `m_p v_p`, asking for the state of
+/// the particle [`PREFETCH_AHEAD`] later meanwhile. Inlined into both builds of the scatter.
+#[inline(always)]
+fn for_each_particle(
+    parts: &Particles,
+    block: &[u32],
+    k: Consts,
+    mut scatter: impl FnMut(Stencil, DMat3, DVec3),
+) {
+    for (at, &pi) in block.iter().enumerate() {
+        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
+            prefetch(parts, ahead as usize);
+        }
+        let i = pi as usize;
+        let st = Stencil::at(parts.x[i], k.origin, k.inv_dx);
+        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
+        scatter(st, affine, parts.v[i] * k.m_p);
+    }
+}
+
 /// [`scatter_body`] in AVX2 registers, one node a register: the same products and sums in
 /// the same order (no fused multiply-adds), so the same bits.
 ///
@@ -128,22 +149,14 @@ const PREFETCH_AHEAD: usize = 8;
 unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
     use std::arch::x86_64::*;
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
-    for (at, &pi) in block.iter().enumerate() {
-        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
-            prefetch(parts, ahead as usize);
-        }
-        let i = pi as usize;
-        let r = (parts.x[i] - k.origin) * k.inv_dx;
-        let (bx, wx, fx) = weights(r.x);
-        let (by, wy, fy) = weights(r.y);
-        let (bz, wz, fz) = weights(r.z);
-        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
+    for_each_particle(parts, block, k, |st, affine, mv| {
+        let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
             quad(affine.x_axis, 0.0),
             quad(affine.y_axis, 0.0),
             quad(affine.z_axis, 0.0),
         );
-        let mv = quad(parts.v[i] * k.m_p, k.m_p);
+        let mv = quad(mv, k.m_p);
         let along_x = [0, 1, 2].map(|a| _mm256_mul_pd(ax, _mm256_set1_pd(a as f64 - fx)));
         for (c, wzc) in wz.iter().enumerate() {
             let along_z = _mm256_add_pd(mv, _mm256_mul_pd(az, _mm256_set1_pd(c as f64 - fz)));
@@ -151,7 +164,7 @@ unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 let along_y =
                     _mm256_add_pd(along_z, _mm256_mul_pd(ay, _mm256_set1_pd(b as f64 - fy)));
                 let wyz = wyb * wzc;
-                let row = k.nx * ((by as usize + b) + k.ny * (bz as usize + c)) + bx as usize;
+                let row = st.row(b, c, k.nx, k.ny);
                 for (a, ax_a) in along_x.iter().enumerate() {
                     let w = _mm256_set1_pd(wx[a] * wyz);
                     let add = _mm256_mul_pd(_mm256_add_pd(along_y, *ax_a), w);
@@ -164,7 +177,7 @@ unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 }
             }
         }
-    }
+    });
 }
 
 /// Ask for the cache lines of particle `i`'s state that P2G reads.
@@ -210,16 +223,8 @@ unsafe fn scatter(parts: &Particles, block: &[u32], k: Consts, grid: Shared, avx
 /// form in its order, lane 3 carrying the mass (its affine entries are zero).
 #[inline(always)]
 unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
-    for (at, &pi) in block.iter().enumerate() {
-        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
-            prefetch(parts, ahead as usize);
-        }
-        let i = pi as usize;
-        let r = (parts.x[i] - k.origin) * k.inv_dx;
-        let (bx, wx, fx) = weights(r.x);
-        let (by, wy, fy) = weights(r.y);
-        let (bz, wz, fz) = weights(r.z);
-        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
+    for_each_particle(parts, block, k, |st, affine, mv| {
+        let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
             Node::new(affine.x_axis, 0.0),
             Node::new(affine.y_axis, 0.0),
@@ -227,14 +232,14 @@ unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared
         );
         // (m v, m)_p + affine (x_i − x_p) with x_i − x_p = dx (a − fx, b − fy, c − fz):
         // each axis's term once per stencil row, the x terms once per particle.
-        let mv = Node::new(parts.v[i] * k.m_p, k.m_p);
+        let mv = Node::new(mv, k.m_p);
         let along_x = [0, 1, 2].map(|a| ax.scale(a as f64 - fx));
         for (c, wzc) in wz.iter().enumerate() {
             let along_z = mv.add(az.scale(c as f64 - fz));
             for (b, wyb) in wy.iter().enumerate() {
                 let along_y = along_z.add(ay.scale(b as f64 - fy));
                 let wyz = wyb * wzc;
-                let row = k.nx * ((by as usize + b) + k.ny * (bz as usize + c)) + bx as usize;
+                let row = st.row(b, c, k.nx, k.ny);
                 for a in 0..3 {
                     let w = wx[a] * wyz;
                     // SAFETY: the caller's (node < nodes).
@@ -245,13 +250,12 @@ unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 }
             }
         }
-    }
+    });
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DMat3;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -287,15 +291,14 @@ mod tests {
             ny: n + 1,
         };
         let order: Vec<u32> = (0..parts.len() as u32).collect();
-        let mut grids = [true, false].map(|avx2| {
+        let [wide, plain] = [true, false].map(|avx2| {
             let mut g = vec![Node::default(); (n + 1).pow(3)];
             // SAFETY: one thread; every stencil is on the grid (particles 2 cells inside).
             unsafe { scatter(&parts, &order, k, Shared(g.as_mut_ptr()), avx2) };
             g
         });
-        let plain = grids[1].clone();
         assert!(plain.iter().any(|n| n.mass() > 0.0));
-        for (a, b) in grids[0].iter_mut().zip(&plain) {
+        for (a, b) in wide.iter().zip(&plain) {
             assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));
         }
     }

@@ -26,8 +26,8 @@ pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
 
 /// A material ready for the solver. Built by [`Material::new`], which also works out the
-/// constants the return mapping asks of every plastic particle ([`Angles`]); the fields are
-/// read-only for that reason.
+/// trigonometry the yield check and the return mapping would otherwise redo per particle
+/// ([`Angles`]); the fields are read-only so that it cannot go stale.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Material {
     density_kgm3: f64,
@@ -41,7 +41,7 @@ pub struct Material {
 /// and step (the Mohr–Coulomb yield value, the plastic potential's ψ) cost as much as the
 /// rest of an elastic particle's yield check.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Angles {
+pub(crate) struct Angles {
     /// sin ψ.
     pub sin_psi: f64,
     /// (sin φ, cos φ) of a Mohr–Coulomb surface (zeros for the others).
@@ -51,7 +51,7 @@ pub struct Angles {
 }
 
 impl Angles {
-    pub fn of(surface: &Surface, dilatancy_angle_deg: f64) -> Self {
+    pub(crate) fn of(surface: &Surface, dilatancy_angle_deg: f64) -> Self {
         let mohr_coulomb = match *surface {
             Surface::MohrCoulomb {
                 friction_angle_deg, ..
@@ -105,9 +105,6 @@ impl Material {
     }
     pub fn dilatancy_angle_deg(&self) -> f64 {
         self.dilatancy_angle_deg
-    }
-    pub fn angles(&self) -> &Angles {
-        &self.angles
     }
 
     /// The P-wave speed sqrt((B + 4/3 μ)/ρ) at the stiffest moduli, m/s.
@@ -215,30 +212,18 @@ const TINY_STRETCH2: f64 = 1e-8;
 /// normalisations and Gram–Schmidt of U (and their chain of square roots and divisions),
 /// exact for the stretches of sand (σ ≈ 1); degenerate F_E go through [`svd_given`].
 fn update_given(m: &Material, fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> Update {
-    if !renew_basis(fe_trial, w, v, basis) {
-        return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
-    }
-    let a = fe_trial * v;
-    finish_regular(fe_trial, return_map(m, w.map(|x| 0.5 * x.ln())), a, w, v)
-}
-
-/// The particle's next start basis from the eigenvectors `v` (re-orthonormalised); whether
-/// the stretches are regular enough for the update without U (else [`svd_given`]).
-#[inline(always)]
-fn renew_basis(fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> bool {
     let b0 = v.x_axis.normalize();
     let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
     *basis = DMat3::from_cols(b0, b1, b0.cross(b1));
     // Written to send NaN to the explicit path too.
-    w.iter().all(|&x| x > TINY_STRETCH2) && fe_trial.determinant() > 0.0
-}
-
-/// [`finish`] of a regular update with `a = F_E V` (see [`update_given`]).
-#[inline(always)]
-fn finish_regular(fe_trial: DMat3, r: Returned, a: DMat3, w: [f64; 3], v: DMat3) -> Update {
+    let regular = w.iter().all(|&x| x > TINY_STRETCH2) && fe_trial.determinant() > 0.0;
+    if !regular {
+        return update_degenerate(m, fe_trial, svd_given(fe_trial, w, v));
+    }
+    let a = fe_trial * v;
     finish(
         fe_trial,
-        r,
+        return_map(m, w.map(|x| 0.5 * x.ln())),
         |e| scale_columns(a, std::array::from_fn(|k| e[k].exp() / w[k].sqrt())) * v.transpose(),
         |s| scale_columns(a, std::array::from_fn(|k| s[k] / w[k])) * a.transpose(),
     )

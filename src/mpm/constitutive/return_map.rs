@@ -88,9 +88,7 @@ fn yield_13(surface: &Surface, a: &Angles, s: [f64; 3], i: usize, k: usize) -> (
 fn value_and_gradient(surface: &Surface, a: &Angles, s: Principal) -> (f64, [f64; 3]) {
     match *surface {
         Surface::MohrCoulomb { cohesion_pa, .. } => {
-            let (sn, cs) = a.mohr_coulomb;
-            let f = (s.s1 - s.s3) - 2.0 * cohesion_pa * cs - (s.s1 + s.s3) * sn;
-            (f, [1.0 - sn, 0.0, -1.0 - sn])
+            crate::fit::yield_surface::mohr_coulomb(s, cohesion_pa, a.mohr_coulomb)
         }
         _ => surface.value_and_gradient(s),
     }
@@ -291,92 +289,44 @@ fn surface_zero(surface: &Surface, angles: &Angles, s: [f64; 3], p_tr: f64) -> b
     yield_13(surface, angles, s, 0, 2).0.abs() <= 1e-8 * p_tr.abs().max(1e3)
 }
 
-/// The elastic trial of principal Hencky strains (tension positive, any order): the
-/// first half of [`return_map`], which [`Trial::returned`] completes.
-#[derive(Debug, Clone, Copy)]
-pub struct Trial {
-    eps: [f64; 3],
-    /// Compression-positive trial strains and stresses, in the given order.
-    e_tr: [f64; 3],
-    s_tr: [f64; 3],
-    /// The stresses' order, descending, and the sorted stresses.
-    order: [usize; 3],
-    sorted: [f64; 3],
-    /// The yield function at the trial stress.
-    f: f64,
-}
-
-impl Trial {
-    #[inline]
-    pub fn of(m: &Material, eps: [f64; 3]) -> Self {
-        let e_tr = eps.map(|x| -x);
-        let s_tr = m.elastic.stress(e_tr);
-        // Descending, ties in index order: the ascending order of the negated values.
-        let order = crate::math::ascending(s_tr.map(|x| -x));
-        let sorted = order.map(|i| s_tr[i]);
-        let f = value(
-            &m.surface,
-            &m.angles,
-            Principal {
-                s1: sorted[0],
-                s2: sorted[1],
-                s3: sorted[2],
-            },
-        );
-        Self {
-            eps,
-            e_tr,
-            s_tr,
-            order,
-            sorted,
-            f,
-        }
-    }
-
-    /// Inside or on the surface: the trial is the answer.
-    pub fn is_elastic(&self) -> bool {
-        self.f <= 0.0
-    }
-
-    /// The returned state.
-    #[inline]
-    pub fn returned(&self, m: &Material) -> Returned {
-        let Self {
-            eps,
-            e_tr,
-            s_tr,
-            order,
-            sorted,
-            ..
-        } = *self;
-        if self.is_elastic() {
-            return Returned {
-                strain: eps,
-                stress_pa: s_tr.map(|x| -x),
-                dissipation_jm3: 0.0,
-                plastic_strain: 0.0,
-                case: Case::Elastic,
-            };
-        }
-        let (b, mu) = m.elastic.moduli(e_tr);
-        let (s_sorted, case) = return_sorted_with(&m.surface, &m.angles, b, mu, sorted);
-        let mut s_new = [0.0; 3];
-        for (k, &i) in order.iter().enumerate() {
-            s_new[i] = s_sorted[k];
-        }
-        let e_new = m.elastic.strain(s_new);
-        let de = [e_tr[0] - e_new[0], e_tr[1] - e_new[1], e_tr[2] - e_new[2]];
-        Returned {
-            strain: e_new.map(|x| -x),
-            stress_pa: s_new.map(|x| -x),
-            dissipation_jm3: dot(s_new, de),
-            plastic_strain: dot(de, de).sqrt(),
-            case,
-        }
-    }
-}
-
 /// The full return from principal Hencky strains (tension positive, any order).
 pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
-    Trial::of(m, eps).returned(m)
+    let e_tr = eps.map(|x| -x);
+    let s_tr = m.elastic.stress(e_tr);
+    // Descending, ties in index order: the ascending order of the negated values.
+    let order = crate::math::ascending(s_tr.map(|x| -x));
+    let sorted = order.map(|i| s_tr[i]);
+    let f = value(
+        &m.surface,
+        &m.angles,
+        Principal {
+            s1: sorted[0],
+            s2: sorted[1],
+            s3: sorted[2],
+        },
+    );
+    if f <= 0.0 {
+        return Returned {
+            strain: eps,
+            stress_pa: s_tr.map(|x| -x),
+            dissipation_jm3: 0.0,
+            plastic_strain: 0.0,
+            case: Case::Elastic,
+        };
+    }
+    let (b, mu) = m.elastic.moduli(e_tr);
+    let (s_sorted, case) = return_sorted_with(&m.surface, &m.angles, b, mu, sorted);
+    let mut s_new = [0.0; 3];
+    for (k, &i) in order.iter().enumerate() {
+        s_new[i] = s_sorted[k];
+    }
+    let e_new = m.elastic.strain(s_new);
+    let de = [e_tr[0] - e_new[0], e_tr[1] - e_new[1], e_tr[2] - e_new[2]];
+    Returned {
+        strain: e_new.map(|x| -x),
+        stress_pa: s_new.map(|x| -x),
+        dissipation_jm3: dot(s_new, de),
+        plastic_strain: dot(de, de).sqrt(),
+        case,
+    }
 }
