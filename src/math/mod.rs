@@ -6,6 +6,8 @@
 //! time for the MPM ([`sym_eigen_lanes`]), and the run-time choice of vector builds
 //! ([`has_avx2`]) the lane kernels share.
 
+pub mod lanes;
+
 use glam::{DMat3, DVec3};
 
 /// Outer product `a ⊗ b` (the matrix whose (i, j) entry is `a_i b_j`).
@@ -187,7 +189,9 @@ fn sym_eigen_lanes_body(
             }
         }
     }
-    std::array::from_fn(|l| {
+    // A loop, not `std::array::from_fn`: its closure was not inlined into the AVX2 build.
+    let mut out = [([0.0; 3], DMat3::ZERO); L];
+    for (l, out) in out.iter_mut().enumerate() {
         let d = [a[0][0][l], a[1][1][l], a[2][2][l]];
         let order = ascending(d);
         let col = |k: usize| DVec3::new(q[0][k][l], q[1][k][l], q[2][k][l]);
@@ -195,8 +199,9 @@ fn sym_eigen_lanes_body(
         if vectors.determinant() < 0.0 {
             vectors.z_axis = -vectors.z_axis;
         }
-        (order.map(|k| d[k]), vectors)
-    })
+        *out = ([d[order[0]], d[order[1]], d[order[2]]], vectors);
+    }
+    out
 }
 
 /// The indices of `d` in ascending order (`total_cmp`, ties in index order): the order a

@@ -1,0 +1,331 @@
+//! Four f64 lanes ([`F4`]) for branch-free kernels that run several particles side by side,
+//! with the natural logarithm and the exponential written lane-wise ([`F4::ln`], [`F4::exp`]):
+//! libm's are calls, one value at a time, which no vector build can take apart.
+//!
+//! Each operation is a loop over the four lanes, `#[inline(always)]`, so a kernel written
+//! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to
+//! one AVX2 instruction an operation (see [`super::has_avx2`]), and to SSE2 pairs otherwise.
+//! The operations are IEEE adds, multiplies, divides and square roots, without fused
+//! multiply-adds, so both builds give the same bits.
+//!
+//! `ln` and `exp` follow fdlibm's `__ieee754_log` and `__ieee754_exp` (Sun Microsystems'
+//! freely distributable reductions and minimax polynomials), restricted to the arguments the
+//! kernels meet: `ln` to positive normal numbers, `exp` to |x| < 700. Both are within one
+//! unit in the last place of the exact value (tested against libm).
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Four f64 lanes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C, align(32))]
+pub struct F4(pub [f64; 4]);
+
+/// A lane mask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct M4(pub [bool; 4]);
+
+macro_rules! lanewise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                let (a, b) = (self.0, o.0);
+                F4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+            }
+        }
+        impl $tr<f64> for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: f64) -> F4 {
+                self $op F4::splat(o)
+            }
+        }
+        impl $tr<F4> for f64 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                F4::splat(self) $op o
+            }
+        }
+    };
+}
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl Neg for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn neg(self) -> F4 {
+        let a = self.0;
+        F4([-a[0], -a[1], -a[2], -a[3]])
+    }
+}
+
+impl std::ops::Not for M4 {
+    type Output = M4;
+    #[inline(always)]
+    fn not(self) -> M4 {
+        let a = self.0;
+        M4([!a[0], !a[1], !a[2], !a[3]])
+    }
+}
+
+impl M4 {
+    #[inline(always)]
+    pub fn and(self, o: M4) -> M4 {
+        let (a, b) = (self.0, o.0);
+        M4([a[0] & b[0], a[1] & b[1], a[2] & b[2], a[3] & b[3]])
+    }
+    #[inline(always)]
+    pub fn or(self, o: M4) -> M4 {
+        let (a, b) = (self.0, o.0);
+        M4([a[0] | b[0], a[1] | b[1], a[2] | b[2], a[3] | b[3]])
+    }
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        self.0.iter().any(|&x| x)
+    }
+}
+
+/// Lane-wise comparison.
+macro_rules! compare {
+    ($name:ident, $op:tt) => {
+        #[inline(always)]
+        pub fn $name(self, o: F4) -> M4 {
+            let (a, b) = (self.0, o.0);
+            M4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+        }
+    };
+}
+
+impl F4 {
+    #[inline(always)]
+    pub fn splat(x: f64) -> F4 {
+        F4([x; 4])
+    }
+    /// `[f(0), f(1), f(2), f(3)]`. (Kernels avoid `std::array::from_fn` and `map`: their
+    /// closures are not inlined into a target-feature function, perf showed them as calls.)
+    #[inline(always)]
+    pub fn from_fn(mut f: impl FnMut(usize) -> f64) -> F4 {
+        F4([f(0), f(1), f(2), f(3)])
+    }
+    /// `f` of each lane.
+    #[inline(always)]
+    pub fn each(self, mut f: impl FnMut(f64) -> f64) -> F4 {
+        let a = self.0;
+        F4([f(a[0]), f(a[1]), f(a[2]), f(a[3])])
+    }
+    compare!(lt, <);
+    compare!(le, <=);
+    compare!(gt, >);
+    /// `if m { a } else { b }`, lane by lane.
+    #[inline(always)]
+    pub fn select(m: M4, a: F4, b: F4) -> F4 {
+        let mut o = b.0;
+        for ((o, &m), &a) in o.iter_mut().zip(&m.0).zip(&a.0) {
+            if m {
+                *o = a;
+            }
+        }
+        F4(o)
+    }
+    #[inline(always)]
+    pub fn sqrt(self) -> F4 {
+        self.each(f64::sqrt)
+    }
+    #[inline(always)]
+    pub fn abs(self) -> F4 {
+        self.each(f64::abs)
+    }
+    #[inline(always)]
+    pub fn max(self, o: F4) -> F4 {
+        // Spelled as a select: `f64::max` has NaN rules that do not vectorize as one op.
+        F4::select(self.gt(o), self, o)
+    }
+    #[inline(always)]
+    pub fn min(self, o: F4) -> F4 {
+        F4::select(self.lt(o), self, o)
+    }
+    #[inline(always)]
+    fn bits(self) -> [u64; 4] {
+        let a = self.0;
+        [
+            a[0].to_bits(),
+            a[1].to_bits(),
+            a[2].to_bits(),
+            a[3].to_bits(),
+        ]
+    }
+    #[inline(always)]
+    fn from_bits(b: [u64; 4]) -> F4 {
+        F4([
+            f64::from_bits(b[0]),
+            f64::from_bits(b[1]),
+            f64::from_bits(b[2]),
+            f64::from_bits(b[3]),
+        ])
+    }
+
+    /// The natural logarithm of positive normal numbers (fdlibm's reduction
+    /// `x = 2^k (1 + f)`, `1 + f` in [√2/2, √2), and its degree-14 minimax polynomial in
+    /// `s = f / (2 + f)`). Other arguments give unspecified finite or non-finite values.
+    #[inline(always)]
+    #[allow(clippy::excessive_precision)] // fdlibm's constants, digits as published
+    pub fn ln(self) -> F4 {
+        const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+        const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+        const LG: [f64; 7] = [
+            6.666_666_666_666_735_130e-1,
+            3.999_999_999_940_941_908e-1,
+            2.857_142_874_366_239_149e-1,
+            2.222_219_843_214_978_396e-1,
+            1.818_357_216_161_805_012e-1,
+            1.531_383_769_920_937_332e-1,
+            1.479_819_860_511_658_591e-1,
+        ];
+        const MANTISSA: u64 = (1 << 52) - 1;
+        const ONE: u64 = 0x3ff0_0000_0000_0000;
+        // 2^52 as a double: or-ing an integer below 2^52 into its mantissa and taking 2^52
+        // away converts it exactly, without a (scalar, before AVX-512) i64 -> f64 convert.
+        const TWO52: u64 = 0x4330_0000_0000_0000;
+        let b = self.bits();
+        let (mut m, mut biased) = ([0u64; 4], [0u64; 4]);
+        for l in 0..4 {
+            m[l] = (b[l] & MANTISSA) | ONE;
+            biased[l] = TWO52 | (b[l] >> 52);
+        }
+        let m = F4::from_bits(m);
+        let biased = F4::from_bits(biased) - f64::from_bits(TWO52);
+        let high = m.gt(F4::splat(std::f64::consts::SQRT_2));
+        let m = F4::select(high, m * 0.5, m);
+        let k = biased - F4::select(high, F4::splat(1022.0), F4::splat(1023.0));
+        let f = m - 1.0;
+        let s = f / (f + 2.0);
+        let z = s * s;
+        let w = z * z;
+        let t1 = w * (LG[1] + w * (LG[3] + w * LG[5]));
+        let t2 = z * (LG[0] + w * (LG[2] + w * (LG[4] + w * LG[6])));
+        let r = t2 + t1;
+        let hfsq = 0.5 * f * f;
+        k * LN2_HI - ((hfsq - (s * (hfsq + r) + k * LN2_LO)) - f)
+    }
+
+    /// e^x for |x| < 700 (fdlibm's reduction `x = k ln 2 + r`, |r| ≤ ln 2 / 2, and its
+    /// degree-10 rational approximation of e^r). Other arguments give unspecified values.
+    #[inline(always)]
+    #[allow(clippy::excessive_precision)] // fdlibm's constants, digits as published
+    pub fn exp(self) -> F4 {
+        const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
+        const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+        const INV_LN2: f64 = std::f64::consts::LOG2_E;
+        const P: [f64; 5] = [
+            1.666_666_666_666_660_190_37e-1,
+            -2.777_777_777_701_559_338_42e-3,
+            6.613_756_321_437_934_361_17e-5,
+            -1.653_390_220_546_525_153_90e-6,
+            4.138_136_797_057_238_460_39e-8,
+        ];
+        // 1.5 · 2^52: adding it rounds to the nearest integer, which then sits in the low
+        // bits of the sum (no f64 -> i64 convert).
+        const ROUND: f64 = 6_755_399_441_055_744.0;
+        let t = self * INV_LN2 + ROUND;
+        let k = t - ROUND;
+        let hi = self - k * LN2_HI;
+        let lo = k * LN2_LO;
+        let r = hi - lo;
+        let rr = r * r;
+        let c = r - rr * (P[0] + rr * (P[1] + rr * (P[2] + rr * (P[3] + rr * P[4]))));
+        let y = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi);
+        // 2^k from k's bits: k + 1023 in the exponent field.
+        let mut two_k = t.bits();
+        for b in &mut two_k {
+            *b = (b.wrapping_sub(ROUND.to_bits()).wrapping_add(1023)) << 52;
+        }
+        let two_k = F4::from_bits(two_k);
+        y * two_k
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Distance in units in the last place.
+    fn ulps(a: f64, b: f64) -> u64 {
+        (a.to_bits() as i64).abs_diff(b.to_bits() as i64)
+    }
+
+    fn worst(f: impl Fn(F4) -> F4, g: impl Fn(f64) -> f64, xs: &[f64]) -> (u64, f64) {
+        let mut worst = (0, 0.0);
+        for c in xs.chunks(4) {
+            let x = F4::from_fn(|l| c[l % c.len()]);
+            let y = f(x);
+            for l in 0..4 {
+                let u = ulps(y.0[l], g(x.0[l]));
+                if u > worst.0 {
+                    worst = (u, x.0[l]);
+                }
+            }
+        }
+        worst
+    }
+
+    /// Within one ulp of libm over the stretches of the MPM (near 1) and far beyond.
+    #[test]
+    fn ln_is_libm_ln_to_one_ulp() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut xs: Vec<f64> = (0..200_000)
+            .map(|_| 10f64.powf(rng.random_range(-300.0..300.0)))
+            .collect();
+        xs.extend((0..200_000).map(|_| 1.0 + rng.random_range(-1e-2..1e-2)));
+        xs.extend((0..20_000).map(|_| 1.0 + rng.random_range(-1e-12..1e-12)));
+        xs.extend([
+            1.0,
+            2.0,
+            0.5,
+            std::f64::consts::SQRT_2,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+        ]);
+        let (u, at) = worst(F4::ln, f64::ln, &xs);
+        assert!(u <= 1, "{u} ulps at {at:e}");
+        assert_eq!(F4::splat(1.0).ln().0, [0.0; 4]);
+    }
+
+    #[test]
+    fn exp_is_libm_exp_to_one_ulp() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut xs: Vec<f64> = (0..200_000)
+            .map(|_| rng.random_range(-699.0..699.0))
+            .collect();
+        xs.extend((0..200_000).map(|_| rng.random_range(-1e-2..1e-2)));
+        xs.extend((0..20_000).map(|_| rng.random_range(-1e-12..1e-12)));
+        xs.extend([
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            std::f64::consts::LN_2,
+            0.5 * std::f64::consts::LN_2,
+        ]);
+        let (u, at) = worst(F4::exp, f64::exp, &xs);
+        assert!(u <= 1, "{u} ulps at {at:e}");
+        assert_eq!(F4::splat(0.0).exp().0, [1.0; 4]);
+    }
+
+    #[test]
+    fn selects_and_compares_go_lane_by_lane() {
+        let a = F4([1.0, -2.0, 3.0, f64::NAN]);
+        let b = F4::splat(0.0);
+        assert_eq!(a.gt(b), M4([true, false, true, false]));
+        assert_eq!(F4::select(a.gt(b), a, b).0[..3], [1.0, 0.0, 3.0]);
+        assert_eq!(a.max(b).0[..3], [1.0, 0.0, 3.0]);
+        assert_eq!(a.min(b).0[..3], [0.0, -2.0, 0.0]);
+        assert!(a.gt(b).any() && !M4::default().any());
+    }
+}
