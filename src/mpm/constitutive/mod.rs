@@ -14,6 +14,7 @@
 //! that accuracy).
 
 pub mod hencky;
+mod lanes;
 pub mod return_map;
 
 use glam::{DMat3, DVec3};
@@ -35,6 +36,8 @@ pub struct Material {
     surface: Surface,
     dilatancy_angle_deg: f64,
     angles: Angles,
+    /// The four-lane update, if it applies to this material ([`lanes`]).
+    kernel: Option<lanes::Kernel>,
 }
 
 /// The trigonometry of a material's angles, worked out once: a sine or cosine per particle
@@ -73,13 +76,16 @@ impl Material {
         surface: Surface,
         dilatancy_angle_deg: f64,
     ) -> Self {
-        Self {
+        let mut m = Self {
             density_kgm3,
             elastic,
             angles: Angles::of(&surface, dilatancy_angle_deg),
             surface,
             dilatancy_angle_deg,
-        }
+            kernel: None,
+        };
+        m.kernel = lanes::Kernel::of(&m);
+        m
     }
 
     /// From a checked card.
@@ -181,8 +187,10 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 /// column; the constitutive pass then took 15% longer).
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
-/// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`,
-/// the bulk of the work, go side by side ([`sym_eigen_lanes`]); the rest per particle.
+/// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`
+/// go side by side ([`sym_eigen_lanes`]), and so does the rest for the materials the lane
+/// kernel covers ([`lanes`]: constant moduli, Drucker–Prager or Mohr–Coulomb); the lanes it
+/// hands back, and every lane of other materials, take the scalar update.
 /// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
 pub fn update_lanes(
     m: &Material,
@@ -195,14 +203,21 @@ pub fn update_lanes(
         *a = f.transpose() * *f;
     }
     let eig = sym_eigen_lanes(&ftf, basis, EIGEN_TOLERANCE_MPM);
-    for (l, &(w, v)) in eig.iter().enumerate() {
-        keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]));
+    let done = match m.kernel {
+        Some(k) => lanes::update(k, fe_trial, &eig, basis),
+        None => [None; EIGEN_LANES],
+    };
+    for (l, (&(w, v), u)) in eig.iter().zip(done).enumerate() {
+        match u {
+            Some(u) => keep(l, u),
+            None => keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l])),
+        }
     }
 }
 
 /// Below this squared singular value (or with det F_E ≤ 0) the update takes the explicit
 /// SVD ([`svd_given`]), whose U stays a rotation however degenerate F_E is.
-const TINY_STRETCH2: f64 = 1e-8;
+pub(super) const TINY_STRETCH2: f64 = 1e-8;
 
 /// The update from the eigen-decomposition `(w, v)` of `F_Eᵀ F_E`.
 ///
@@ -211,7 +226,13 @@ const TINY_STRETCH2: f64 = 1e-8;
 /// `A diag(e^{ε_i} / σ_i) Vᵀ`, and `ε_i = ½ ln σ_i²` needs no square root. This skips the
 /// normalisations and Gram–Schmidt of U (and their chain of square roots and divisions),
 /// exact for the stretches of sand (σ ≈ 1); degenerate F_E go through [`svd_given`].
-fn update_given(m: &Material, fe_trial: DMat3, w: [f64; 3], v: DMat3, basis: &mut DMat3) -> Update {
+pub(super) fn update_given(
+    m: &Material,
+    fe_trial: DMat3,
+    w: [f64; 3],
+    v: DMat3,
+    basis: &mut DMat3,
+) -> Update {
     let b0 = v.x_axis.normalize();
     let b1 = (v.y_axis - b0 * b0.dot(v.y_axis)).normalize();
     *basis = DMat3::from_cols(b0, b1, b0.cross(b1));

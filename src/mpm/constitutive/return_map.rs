@@ -284,6 +284,53 @@ fn return_sorted_with(
     at_apex(apex.unwrap_or(p_tr))
 }
 
+/// The constants of linear Mohr–Coulomb's returns with constant moduli (sorted frame), which
+/// [`return_sorted_with`] works out per return: the main plane's `D n_g` and
+/// `j11 = n_f · D n_g`, and per edge (compression, extension) the second plane's `D n_g` and
+/// the rest of the 2×2 Jacobian. For the lane kernel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct LinearMc {
+    pub dn_a: [f64; 3],
+    pub j11: f64,
+    pub edges: [Edge; 2],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Edge {
+    pub dn_b: [f64; 3],
+    pub j12: f64,
+    pub j21: f64,
+    pub j22: f64,
+}
+
+impl LinearMc {
+    pub(super) fn of(bulk: f64, mu: f64, angles: &Angles) -> Self {
+        let lambda = bulk - 2.0 * mu / 3.0;
+        let sp = angles.sin_psi;
+        let sn = angles.mohr_coulomb.0;
+        let dn_a = stiff(lambda, mu, [1.0 - sp, 0.0, -1.0 - sp]);
+        let na = [1.0 - sn, 0.0, -1.0 - sn];
+        // The second active pair's potential and yield gradients, as in `return_sorted_with`.
+        let edge = |ng_b: [f64; 3], nb: [f64; 3]| {
+            let dn_b = stiff(lambda, mu, ng_b);
+            Edge {
+                dn_b,
+                j12: dot(na, dn_b),
+                j21: dot(nb, dn_a),
+                j22: dot(nb, dn_b),
+            }
+        };
+        Self {
+            dn_a,
+            j11: dot(na, dn_a),
+            edges: [
+                edge([1.0 - sp, -1.0 - sp, 0.0], [1.0 - sn, -1.0 - sn, 0.0]),
+                edge([0.0, 1.0 - sp, -1.0 - sp], [0.0, 1.0 - sn, -1.0 - sn]),
+            ],
+        }
+    }
+}
+
 /// Whether `s` is on the surface (to the solver's tolerance).
 fn surface_zero(surface: &Surface, angles: &Angles, s: [f64; 3], p_tr: f64) -> bool {
     yield_13(surface, angles, s, 0, 2).0.abs() <= 1e-8 * p_tr.abs().max(1e3)

@@ -1,0 +1,634 @@
+//! The constitutive update of four particles side by side, for the materials scenes use most:
+//! constant moduli with a Drucker–Prager or a Mohr–Coulomb surface.
+//!
+//! The same update as [`super::update_given`] (the module doc of [`super`]: Hencky strains
+//! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
+//! F_E rebuilt in `A = F_E V` without forming U), written branch-free over [`F4`] lanes, with
+//! lane-wise `ln` and `exp` ([`F4::ln`], [`F4::exp`]) instead of libm's calls:
+//!
+//! - every lane: the renewed basis, the trial stress `s = B e_v 1 + 2μ d` (compression
+//!   positive), the yield test, τ = `A diag(τ_i / σ_i²) Aᵀ`;
+//! - Drucker–Prager's radial return and its apex, every lane (selects, no branch);
+//! - Mohr–Coulomb's return, every lane: the major, middle and minor stress picked by masks
+//!   (the scalar return's order, ties included); the main plane, then the edge it crossed,
+//!   whose two active planes are one 2×2 linear solve for linear Mohr–Coulomb (constant
+//!   Jacobian, [`LinearMc`]), then the apex, each accepted where the scalar return accepts it;
+//! - a returned F_E as `A diag(e^{Δe_i}) Vᵀ`: with `Δe = e_tr − e_new` (the plastic strain
+//!   increment), `e^{ε_new,i} / σ_i = e^{Δe_i}`, so no square root of σ².
+//!
+//! A lane the kernel does not finish goes back to the caller (`None`), which runs the scalar
+//! update on it: degenerate stretches ([`super::TINY_STRETCH2`]), which take the explicit SVD.
+//! The results agree with the scalar update to round-off (test), not bit for bit: the scalar
+//! update divides `S(‖d‖)/‖d‖` for the shear term and takes libm's logarithm.
+
+use glam::DMat3;
+
+use super::return_map::LinearMc;
+use super::{Case, Elastic, Material, TINY_STRETCH2, Update};
+use crate::fit::Surface;
+use crate::math::EIGEN_LANES;
+use crate::math::lanes::{F4, M4};
+
+const L: usize = EIGEN_LANES;
+const _: () = assert!(L == 4, "the lane kernel is written for F4");
+
+/// What the kernel needs of a material it applies to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Kernel {
+    bulk: f64,
+    shear: f64,
+    surface: Yield,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Yield {
+    /// `q − slope p − cohesion`; `m_psi` the potential's slope 6 sin ψ / (3 − sin ψ);
+    /// `apex` the apex's mean stress (compression positive) if there is one.
+    DruckerPrager {
+        slope: f64,
+        cohesion_pa: f64,
+        m_psi: f64,
+        apex: Option<f64>,
+    },
+    /// `(s1 − s3) − 2 c cos φ − (s1 + s3) sin φ`, and the constants of its returns
+    /// (linear: each is one linear solve).
+    MohrCoulomb {
+        two_c_cos: f64,
+        sin: f64,
+        returns: LinearMc,
+        apex: Option<f64>,
+    },
+}
+
+impl Kernel {
+    /// The kernel of `m`, if it applies.
+    pub(super) fn of(m: &Material) -> Option<Self> {
+        let Elastic::Constant { bulk_pa, shear_pa } = m.elastic else {
+            return None;
+        };
+        let surface = match m.surface {
+            Surface::DruckerPrager { slope, cohesion_pa } => {
+                let sp = m.angles.sin_psi;
+                Yield::DruckerPrager {
+                    slope,
+                    cohesion_pa,
+                    m_psi: 6.0 * sp / (3.0 - sp),
+                    apex: m.angles.apex_pa,
+                }
+            }
+            Surface::MohrCoulomb { cohesion_pa, .. } => {
+                let (sin, cos) = m.angles.mohr_coulomb;
+                Yield::MohrCoulomb {
+                    two_c_cos: 2.0 * cohesion_pa * cos,
+                    sin,
+                    returns: LinearMc::of(bulk_pa, shear_pa, &m.angles),
+                    apex: m.angles.apex_pa,
+                }
+            }
+            Surface::NonlinearMc { .. } => return None,
+        };
+        Some(Self {
+            bulk: bulk_pa,
+            shear: shear_pa,
+            surface,
+        })
+    }
+}
+
+/// The updates of four particles from their trial F_E and the eigen-decompositions
+/// `(σ², V)` of `F_Eᵀ F_E`; `None` where the caller must run the scalar update. Renews the
+/// lanes' `basis` (the normalised V) as the scalar update does.
+pub(super) fn update(
+    k: Kernel,
+    fe: &[DMat3; L],
+    eig: &[([f64; 3], DMat3); L],
+    basis: &mut [DMat3; L],
+) -> [Option<Update>; L] {
+    #[cfg(target_arch = "x86_64")]
+    if crate::math::has_avx2() {
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            k: Kernel,
+            fe: &[DMat3; L],
+            eig: &[([f64; 3], DMat3); L],
+            basis: &mut [DMat3; L],
+        ) -> [Option<Update>; L] {
+            body(k, fe, eig, basis)
+        }
+        // SAFETY: the processor has AVX2.
+        return unsafe { avx2(k, fe, eig, basis) };
+    }
+    body(k, fe, eig, basis)
+}
+
+/// The returned stresses of the lanes and which return each took.
+struct Kinds {
+    s_new: V3,
+    plastic: M4,
+    apex: M4,
+    compression: M4,
+    extension: M4,
+}
+
+/// A 3-vector of lanes.
+type V3 = [F4; 3];
+/// A 3×3 matrix of lanes, by columns: `m[c][r]`.
+type M3 = [V3; 3];
+
+#[inline(always)]
+fn dot(a: V3, b: V3) -> F4 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+fn scale(a: V3, s: F4) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+// The kernel is written with loops, not `std::array::from_fn` or `map`: their closures are not
+// inlined into the target-feature build (perf showed them as calls, in SSE2).
+
+#[inline(always)]
+fn lanes_of(m: [DMat3; L]) -> M3 {
+    let mut o = [[F4::default(); 3]; 3];
+    for (l, m) in m.iter().enumerate() {
+        let a = m.to_cols_array_2d();
+        for c in 0..3 {
+            for r in 0..3 {
+                o[c][r].0[l] = a[c][r];
+            }
+        }
+    }
+    o
+}
+
+#[inline(always)]
+fn lane(m: &M3, l: usize) -> DMat3 {
+    let mut a = [[0.0; 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            a[c][r] = m[c][r].0[l];
+        }
+    }
+    DMat3::from_cols_array_2d(&a)
+}
+
+/// `a b` (column c of the product is `a` times column c of `b`).
+#[inline(always)]
+fn mul(a: &M3, b: &M3) -> M3 {
+    let mut o = [[F4::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = a[0][r] * b[c][0] + a[1][r] * b[c][1] + a[2][r] * b[c][2];
+        }
+    }
+    o
+}
+
+/// `a diag(d) bᵀ`.
+#[inline(always)]
+fn sandwich(a: &M3, d: V3, b: &M3) -> M3 {
+    let ad = [scale(a[0], d[0]), scale(a[1], d[1]), scale(a[2], d[2])];
+    let mut o = [[F4::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = ad[0][r] * b[0][c] + ad[1][r] * b[1][c] + ad[2][r] * b[2][c];
+        }
+    }
+    o
+}
+
+#[inline(always)]
+fn body(
+    k: Kernel,
+    fe: &[DMat3; L],
+    eig: &[([f64; 3], DMat3); L],
+    basis: &mut [DMat3; L],
+) -> [Option<Update>; L] {
+    let f = lanes_of(*fe);
+    let v = lanes_of([eig[0].1, eig[1].1, eig[2].1, eig[3].1]);
+    let mut w = [F4::default(); 3];
+    for (l, (wl, _)) in eig.iter().enumerate() {
+        for i in 0..3 {
+            w[i].0[l] = wl[i];
+        }
+    }
+
+    // The next step's start basis: V orthonormalised.
+    let b0 = scale(v[0], 1.0 / dot(v[0], v[0]).sqrt());
+    let b1 = {
+        let t = dot(b0, v[1]);
+        let u = [
+            v[1][0] - b0[0] * t,
+            v[1][1] - b0[1] * t,
+            v[1][2] - b0[2] * t,
+        ];
+        scale(u, 1.0 / dot(u, u).sqrt())
+    };
+    let b2 = [
+        b0[1] * b1[2] - b0[2] * b1[1],
+        b0[2] * b1[0] - b0[0] * b1[2],
+        b0[0] * b1[1] - b0[1] * b1[0],
+    ];
+    let renewed = [b0, b1, b2];
+    for (l, b) in basis.iter_mut().enumerate() {
+        *b = lane(&renewed, l);
+    }
+
+    let det = dot(
+        f[0],
+        [
+            f[1][1] * f[2][2] - f[1][2] * f[2][1],
+            f[1][2] * f[2][0] - f[1][0] * f[2][2],
+            f[1][0] * f[2][1] - f[1][1] * f[2][0],
+        ],
+    );
+    let tiny = F4::splat(TINY_STRETCH2);
+    let regular = tiny
+        .lt(w[0])
+        .and(tiny.lt(w[1]))
+        .and(tiny.lt(w[2]))
+        .and(F4::splat(0.0).lt(det));
+
+    // Trial state, compression positive: e = −½ ln σ², s = B e_v + 2μ d.
+    let e: V3 = [-0.5 * w[0].ln(), -0.5 * w[1].ln(), -0.5 * w[2].ln()];
+    let ev = e[0] + e[1] + e[2];
+    let third = ev * (1.0 / 3.0);
+    let s_of = |x: F4| k.bulk * ev + 2.0 * k.shear * (x - third);
+    let s: V3 = [s_of(e[0]), s_of(e[1]), s_of(e[2])];
+
+    let kinds = match k.surface {
+        Yield::DruckerPrager {
+            slope,
+            cohesion_pa,
+            m_psi,
+            apex,
+        } => {
+            let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
+            let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
+            let q = (0.5 * (a * a + b * b + c * c)).sqrt();
+            let yield_value = q - slope * p - cohesion_pa;
+            let plastic = F4::splat(0.0).lt(yield_value);
+            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
+            let q_new = q - 3.0 * k.shear * dg;
+            let p_new = p + k.bulk * m_psi * dg;
+            let past = match apex {
+                Some(a) => p_new.lt(F4::splat(a)),
+                None => M4::default(),
+            };
+            let to_apex = q_new.le(F4::splat(0.0)).or(past);
+            let p_apex = apex.map_or(p_new, F4::splat);
+            let ratio = q_new / q;
+            let back = |x: F4| {
+                let r = F4::select(to_apex, p_apex, p_new + ratio * (x - p));
+                F4::select(plastic, r, x)
+            };
+            let s_new: V3 = [back(s[0]), back(s[1]), back(s[2])];
+            Kinds {
+                plastic,
+                apex: plastic.and(to_apex),
+                compression: M4::default(),
+                extension: M4::default(),
+                s_new,
+            }
+        }
+        Yield::MohrCoulomb {
+            two_c_cos,
+            sin,
+            returns: r,
+            apex,
+        } => {
+            // Each lane's major, middle and minor stress as masks on the three components:
+            // the descending order with ties in index order (the scalar return's).
+            let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
+            let (f0, f1) = (m01.and(m02), (!m01).and(m12));
+            let first = [f0, f1, !f0.or(f1)];
+            let (l1, l2) = ((!m12).and(m01), m02.and(m12));
+            let last = [!l1.or(l2), l1, l2];
+            let mid_of = |k: usize| !first[k].or(last[k]);
+            let mid = [mid_of(0), mid_of(1), mid_of(2)];
+            let pick = |m: [M4; 3]| F4::select(m[0], s[0], F4::select(m[1], s[1], s[2]));
+            let (t1, t2, t3) = (pick(first), pick(mid), pick(last));
+            let yield_of = |a: F4, c: F4| (a - c) - two_c_cos - (a + c) * sin;
+            let fa = yield_of(t1, t3);
+            let outside = F4::splat(0.0).lt(fa);
+            let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
+            let past = |a: F4, b: F4, c: F4| match apex {
+                Some(x) => ((a + b + c) * (1.0 / 3.0)).lt(F4::splat(x - 1e-9 * x.abs().max(1.0))),
+                None => M4::default(),
+            };
+            // 1. The main plane: valid if the order survives, on the surface, not past the apex.
+            let dg = fa / r.j11;
+            let dn = r.dn_a;
+            let (p1, p2, p3) = (t1 - dg * dn[0], t2 - dg * dn[1], t3 - dg * dn[2]);
+            let plane = p2
+                .le(p1)
+                .and(p3.le(p2))
+                .and(
+                    yield_of(p1, p3)
+                        .abs()
+                        .le(p_tr.abs().max(F4::splat(1e3)) * 1e-8),
+                )
+                .and(!past(p1, p2, p3));
+            // 2. The edge it crossed (s1 = s2 in extension, s2 = s3 in compression), both planes
+            // active: J (Δγ_a, Δγ_b) = (f_a, f_b) at the trial state.
+            let extension = p1.lt(p2);
+            let [ec, ee] = r.edges;
+            let e_of = |c: f64, e: f64| F4::select(extension, F4::splat(e), F4::splat(c));
+            let (j12, j21, j22) = (
+                e_of(ec.j12, ee.j12),
+                e_of(ec.j21, ee.j21),
+                e_of(ec.j22, ee.j22),
+            );
+            let fb = F4::select(extension, yield_of(t2, t3), yield_of(t1, t2));
+            let det = r.j11 * j22 - j12 * j21;
+            let ga = (fa * j22 - fb * j12) / det;
+            let gb = (r.j11 * fb - j21 * fa) / det;
+            let dnb_of = |i: usize| e_of(ec.dn_b[i], ee.dn_b[i]);
+            let dnb = [dnb_of(0), dnb_of(1), dnb_of(2)];
+            let e1 = (t1 - ga * dn[0]) - gb * dnb[0];
+            let e2 = (t2 - ga * dn[1]) - gb * dnb[1];
+            let e3 = (t3 - ga * dn[2]) - gb * dnb[2];
+            // The two equal principal stresses exactly so.
+            let (m12e, m23e) = ((e1 + e2) * 0.5, (e2 + e3) * 0.5);
+            let e1 = F4::select(extension, m12e, e1);
+            let e2 = F4::select(extension, m12e, m23e);
+            let e3 = F4::select(extension, e3, m23e);
+            let slack = dg.abs() * -1e-12;
+            let edge = slack.le(ga).and(slack.le(gb)).and(!past(e1, e2, e3));
+            // 3. The apex.
+            let a = apex.map_or(p_tr, F4::splat);
+            let sorted =
+                |plane_v: F4, edge_v: F4| F4::select(plane, plane_v, F4::select(edge, edge_v, a));
+            let (n1, n2, n3) = (sorted(p1, e1), sorted(p2, e2), sorted(p3, e3));
+            let back = |k: usize| {
+                let v = F4::select(first[k], n1, F4::select(last[k], n3, n2));
+                F4::select(outside, v, s[k])
+            };
+            let s_new: V3 = [back(0), back(1), back(2)];
+            let corner = outside.and(!plane);
+            Kinds {
+                plastic: outside,
+                apex: corner.and(!edge),
+                compression: corner.and(edge).and(!extension),
+                extension: corner.and(edge).and(extension),
+                s_new,
+            }
+        }
+    };
+
+    let (s_new, plastic) = (kinds.s_new, kinds.plastic);
+    // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
+    let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
+    let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / (2.0 * k.shear));
+    let de_of = |e: F4, s: F4| {
+        F4::select(
+            plastic,
+            e - (pn * inv_3b + (s - pn) * inv_2mu),
+            F4::splat(0.0),
+        )
+    };
+    let de: V3 = [
+        de_of(e[0], s_new[0]),
+        de_of(e[1], s_new[1]),
+        de_of(e[2], s_new[2]),
+    ];
+    let dissipation = dot(s_new, de);
+    let plastic_strain = dot(de, de).sqrt();
+
+    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), F_E = A diag(e^{Δe_i}) Vᵀ.
+    let a = mul(&f, &v);
+    let tau = sandwich(
+        &a,
+        [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
+        &a,
+    );
+    let fe_new = sandwich(&a, [de[0].exp(), de[1].exp(), de[2].exp()], &v);
+
+    let mut out = [None; L];
+    for (l, out) in out.iter_mut().enumerate() {
+        if !regular.0[l] {
+            continue;
+        }
+        let case = if !plastic.0[l] {
+            Case::Elastic
+        } else if kinds.apex.0[l] {
+            Case::Apex
+        } else if kinds.compression.0[l] {
+            Case::EdgeCompression
+        } else if kinds.extension.0[l] {
+            Case::EdgeExtension
+        } else {
+            Case::Plane
+        };
+        *out = Some(Update {
+            fe: if plastic.0[l] {
+                lane(&fe_new, l)
+            } else {
+                fe[l]
+            },
+            tau: lane(&tau, l),
+            dissipation_jm3: dissipation.0[l],
+            plastic_strain: plastic_strain.0[l],
+            case,
+        });
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::collections::HashMap;
+
+    fn material(surface: Surface, psi_deg: f64) -> Material {
+        Material::new(
+            1600.0,
+            Elastic::Constant {
+                bulk_pa: 2e7,
+                shear_pa: 1e7,
+            },
+            surface,
+            psi_deg,
+        )
+    }
+
+    /// Random trial F_E: stretches from sand's (1e-4) to far beyond (0.3), some degenerate.
+    fn trial(rng: &mut ChaCha8Rng) -> DMat3 {
+        if rng.random_range(0..20) == 0 {
+            return DMat3::from_diagonal(DVec3::new(1.0, 1.0, rng.random_range(-1.0..1e-5)));
+        }
+        loop {
+            let size = 10f64.powf(rng.random_range(-4.0..-0.5));
+            let g = DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-size..size)));
+            let f = DMat3::IDENTITY + g;
+            if f.determinant() > 0.0 {
+                return f;
+            }
+        }
+    }
+
+    fn differ(a: DMat3, b: DMat3) -> f64 {
+        (a - b)
+            .to_cols_array()
+            .iter()
+            .fold(0.0, |m, x| m.max(x.abs()))
+    }
+
+    /// The kernel's lanes are the scalar update to round-off — every case, both surfaces,
+    /// with and without cohesion and dilatancy, Mohr–Coulomb's plane, edges and apex — and
+    /// hand back only the degenerate stretches.
+    #[test]
+    fn the_lanes_are_the_scalar_update() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut cases: HashMap<String, usize> = HashMap::new();
+        for (surface, psi) in [
+            (Surface::matched_drucker_prager(30.0, 0.0), 0.0),
+            (Surface::matched_drucker_prager(35.0, 2e4), 10.0),
+            (
+                Surface::MohrCoulomb {
+                    friction_angle_deg: 30.0,
+                    cohesion_pa: 0.0,
+                },
+                0.0,
+            ),
+            (
+                Surface::MohrCoulomb {
+                    friction_angle_deg: 40.0,
+                    cohesion_pa: 5e4,
+                },
+                20.0,
+            ),
+        ] {
+            let m = material(surface, psi);
+            let k = Kernel::of(&m).expect("constant moduli, DP or MC");
+            for _ in 0..3000 {
+                let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
+                let start: [DMat3; L] = std::array::from_fn(|_| {
+                    DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::new(
+                        rng.random_range(-0.1..0.1),
+                        rng.random_range(-0.1..0.1),
+                        rng.random_range(-0.1..0.1),
+                    )))
+                });
+                let ftf = fe.map(|f| f.transpose() * f);
+                let eig =
+                    crate::math::sym_eigen_lanes(&ftf, &start, super::super::EIGEN_TOLERANCE_MPM);
+                let mut basis = start;
+                let lanes = update(k, &fe, &eig, &mut basis);
+                for l in 0..L {
+                    let mut b = start[l];
+                    let scalar = super::super::update_given(&m, fe[l], eig[l].0, eig[l].1, &mut b);
+                    let Some(u) = lanes[l] else {
+                        let degenerate = eig[l].0.iter().any(|&w| w <= TINY_STRETCH2)
+                            || fe[l].determinant() <= 0.0;
+                        assert!(degenerate, "handed back: {:?}", scalar.case);
+                        *cases.entry("handed back".into()).or_default() += 1;
+                        continue;
+                    };
+                    assert!(differ(basis[l], b) < 1e-14, "{} vs {}", basis[l], b);
+                    assert_eq!(u.case, scalar.case, "F = {}", fe[l]);
+                    let scale = scalar
+                        .tau
+                        .to_cols_array()
+                        .iter()
+                        .fold(1e3f64, |a, x| a.max(x.abs()));
+                    assert!(
+                        differ(u.tau, scalar.tau) <= 1e-9 * scale,
+                        "{} vs {}",
+                        u.tau,
+                        scalar.tau
+                    );
+                    assert!(
+                        differ(u.fe, scalar.fe) <= 1e-12,
+                        "{} vs {}",
+                        u.fe,
+                        scalar.fe
+                    );
+                    let d = scalar.dissipation_jm3.abs().max(1e-3);
+                    assert!((u.dissipation_jm3 - scalar.dissipation_jm3).abs() <= 1e-8 * d);
+                    assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 1e-12);
+                    *cases.entry(format!("{:?}", u.case)).or_default() += 1;
+                }
+            }
+        }
+        println!("{cases:?}");
+        for c in [
+            "Elastic",
+            "Plane",
+            "EdgeCompression",
+            "EdgeExtension",
+            "Apex",
+            "handed back",
+        ] {
+            assert!(cases.get(c).copied().unwrap_or(0) > 100, "{c}: {cases:?}");
+        }
+    }
+
+    /// The AVX2 build gives the plain build's bits.
+    #[test]
+    fn the_avx2_lanes_are_the_plain_ones() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        for surface in [
+            Surface::matched_drucker_prager(30.0, 1e3),
+            Surface::MohrCoulomb {
+                friction_angle_deg: 30.0,
+                cohesion_pa: 0.0,
+            },
+        ] {
+            let m = material(surface, 5.0);
+            let k = Kernel::of(&m).unwrap();
+            for _ in 0..2000 {
+                let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
+                let ftf = fe.map(|f| f.transpose() * f);
+                let eig = crate::math::sym_eigen_lanes(&ftf, &[DMat3::IDENTITY; L], 1e-12);
+                let (mut b1, mut b2) = ([DMat3::IDENTITY; L], [DMat3::IDENTITY; L]);
+                let vector = update(k, &fe, &eig, &mut b1);
+                let plain = body(k, &fe, &eig, &mut b2);
+                for l in 0..L {
+                    // Bitwise (NaN-free: compare the bits).
+                    let bits = |u: Option<Update>| {
+                        u.map(|u| {
+                            (
+                                u.fe.to_cols_array().map(f64::to_bits),
+                                u.tau.to_cols_array().map(f64::to_bits),
+                                u.dissipation_jm3.to_bits(),
+                                u.case,
+                            )
+                        })
+                    };
+                    assert_eq!(bits(vector[l]), bits(plain[l]));
+                    assert_eq!(
+                        b1[l].to_cols_array().map(f64::to_bits),
+                        b2[l].to_cols_array().map(f64::to_bits)
+                    );
+                }
+            }
+        }
+    }
+
+    /// Materials the kernel does not cover run the scalar update.
+    #[test]
+    fn curves_and_nonlinear_surfaces_have_no_kernel() {
+        let m = Material::new(
+            1600.0,
+            Elastic::Constant {
+                bulk_pa: 2e7,
+                shear_pa: 1e7,
+            },
+            Surface::NonlinearMc {
+                a: 1.0,
+                tension_pa: 1e3,
+                exponent: 0.8,
+            },
+            0.0,
+        );
+        assert!(Kernel::of(&m).is_none());
+    }
+}
