@@ -5,8 +5,9 @@
 //!   F_E ← (I + Δt C_p) F_E, then the return mapping (constitutive)
 //! ```
 //!
-//! in parallel over particles (each writes only its own state). Returns the plastic
-//! dissipation of the step (J) and the time spent in the constitutive update.
+//! in parallel over particles (each writes only its own state). Reports the plastic
+//! dissipation of the step (J), the time spent in the constitutive update and the first
+//! particle that left the grid ([`Transferred`]).
 
 use std::time::Instant;
 
@@ -17,7 +18,8 @@ use super::constitutive;
 use super::{Node, Solver, Stencil};
 use crate::math::EIGEN_LANES;
 
-pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
+/// The step's transfers and constitutive update (module doc).
+pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let p = s.params;
     let nodes = p.nodes();
     let (nx, ny) = (nodes[0], nodes[1]);
@@ -28,21 +30,25 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
     let material = &s.material;
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
-    // Transfers: velocity, affine field, position, trial F_E.
-    parts
+    // Transfers: velocity, affine field, position, trial F_E; and the first particle whose
+    // new position is off the grid (`Solver::outside`), here rather than in a pass of its own.
+    let outside = parts
         .x
         .par_iter_mut()
         .zip(parts.v.par_iter_mut())
         .zip(parts.c.par_iter_mut())
         .zip(parts.fe.par_iter_mut())
+        .enumerate()
         .with_min_len(256)
-        .for_each(|(((x, v), c), fe)| {
+        .filter_map(|(i, (((x, v), c), fe))| {
             let (nv, nc) = gather(grid, *x, Frame { p, nx, ny, inv_dx }, avx2);
             *v = nv;
             *c = nc;
             *x += nv * dt;
             *fe = (DMat3::IDENTITY + nc * dt) * *fe;
-        });
+            super::outside(&p, *x).then_some(i)
+        })
+        .min();
     // The constitutive update, timed as its own pass.
     let t0 = Instant::now();
     // EIGEN_LANES particles at a time (their eigen-solves side by side), the last few alone.
@@ -78,7 +84,21 @@ pub fn grid_to_particle(s: &mut Solver) -> (f64, f64) {
             dissipated
         })
         .sum();
-    (dissipated, t0.elapsed().as_secs_f64())
+    Transferred {
+        dissipated_j: dissipated,
+        constitutive_s: t0.elapsed().as_secs_f64(),
+        outside,
+    }
+}
+
+/// What [`grid_to_particle`] reports.
+pub struct Transferred {
+    /// The plastic dissipation of the step, J.
+    pub dissipated_j: f64,
+    /// The time spent in the constitutive update, s.
+    pub constitutive_s: f64,
+    /// The first particle (by index) whose stencil left the grid, if any.
+    pub outside: Option<usize>,
 }
 
 #[derive(Clone, Copy)]

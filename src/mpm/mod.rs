@@ -226,25 +226,26 @@ impl Solver {
     /// boundary layer.
     fn check_inside(&self) -> Result<(), MpmError> {
         let p = &self.params;
-        for (i, x) in self.particles.x.iter().enumerate() {
-            let r = (*x - p.origin_m) / p.dx_m;
-            let bad =
-                !r.is_finite() || (0..3).any(|k| r[k] < 2.0 || r[k] > (p.cells[k] as f64 - 2.0));
-            if bad {
-                return Err(MpmError::BlowUp {
-                    step: self.step,
-                    time_s: self.time_s,
-                    particle: i,
-                    what: if r.is_finite() {
-                        format!("left the grid (at {x:?} m)")
-                    } else {
-                        "a non-finite position".into()
-                    },
-                    cfl: p.cfl,
-                });
-            }
+        match self.particles.x.iter().position(|x| outside(p, *x)) {
+            Some(i) => Err(self.left_the_grid(i)),
+            None => Ok(()),
         }
-        Ok(())
+    }
+
+    /// The error of particle `i` found [`outside`].
+    fn left_the_grid(&self, i: usize) -> MpmError {
+        let x = self.particles.x[i];
+        MpmError::BlowUp {
+            step: self.step,
+            time_s: self.time_s,
+            particle: i,
+            what: if x.is_finite() {
+                format!("left the grid (at {x:?} m)")
+            } else {
+                "a non-finite position".into()
+            },
+            cfl: self.params.cfl,
+        }
     }
 
     /// One step (module doc).
@@ -255,15 +256,18 @@ impl Solver {
         let t1 = Instant::now();
         grid_update::update(self);
         let t2 = Instant::now();
-        let (dissipated, constitutive_s) = g2p::grid_to_particle(self);
+        let done = g2p::grid_to_particle(self);
         self.timers.p2g_s += (t1 - t0).as_secs_f64();
         self.timers.grid_s += (t2 - t1).as_secs_f64();
         self.timers.g2p_s += t2.elapsed().as_secs_f64();
-        self.timers.constitutive_s += constitutive_s;
-        self.dissipated_j += dissipated;
+        self.timers.constitutive_s += done.constitutive_s;
+        self.dissipated_j += done.dissipated_j;
         self.time_s += self.dt;
         self.step += 1;
-        self.check_inside()
+        match done.outside {
+            Some(i) => Err(self.left_the_grid(i)),
+            None => Ok(()),
+        }
     }
 
     /// Kinetic energy of the particles, J.
@@ -287,6 +291,14 @@ impl Solver {
         let n = self.params.nodes();
         i + n[0] * (j + n[1] * k)
     }
+}
+
+/// Whether a particle at `x` is off the grid (or not finite): its 3x3x3 stencil must lie on
+/// the grid, away from the boundary layer.
+#[inline(always)]
+pub(crate) fn outside(p: &Params, x: DVec3) -> bool {
+    let r = (x - p.origin_m) / p.dx_m;
+    !r.is_finite() || (0..3).any(|k| r[k] < 2.0 || r[k] > (p.cells[k] as f64 - 2.0))
 }
 
 /// Quadratic B-spline weights and their base node along one axis for grid coordinate `r`
