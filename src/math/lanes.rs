@@ -20,9 +20,10 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 #[repr(C, align(32))]
 pub struct F4(pub [f64; 4]);
 
-/// A lane mask.
+/// A lane mask: all ones (true) or zero (false) per lane, the form vector compares give and
+/// selects take (as `[bool; 4]` the masks broke the kernels' vectorization into scalar code).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct M4(pub [bool; 4]);
+pub struct M4([u64; 4]);
 
 macro_rules! lanewise {
     ($tr:ident, $f:ident, $op:tt) => {
@@ -86,7 +87,15 @@ impl M4 {
     }
     #[inline(always)]
     pub fn any(self) -> bool {
-        self.0.iter().any(|&x| x)
+        (self.0[0] | self.0[1] | self.0[2] | self.0[3]) != 0
+    }
+    /// Lane `l`'s value.
+    #[inline(always)]
+    pub fn lane(self, l: usize) -> bool {
+        self.0[l] != 0
+    }
+    pub fn lanes(self) -> [bool; 4] {
+        [self.lane(0), self.lane(1), self.lane(2), self.lane(3)]
     }
 }
 
@@ -96,7 +105,8 @@ macro_rules! compare {
         #[inline(always)]
         pub fn $name(self, o: F4) -> M4 {
             let (a, b) = (self.0, o.0);
-            M4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+            let m = |x: bool| if x { u64::MAX } else { 0 };
+            M4([m(a[0] $op b[0]), m(a[1] $op b[1]), m(a[2] $op b[2]), m(a[3] $op b[3])])
         }
     };
 }
@@ -124,13 +134,12 @@ impl F4 {
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: M4, a: F4, b: F4) -> F4 {
-        let mut o = b.0;
-        for ((o, &m), &a) in o.iter_mut().zip(&m.0).zip(&a.0) {
-            if m {
-                *o = a;
-            }
+        let (a, b) = (a.bits(), b.bits());
+        let mut o = [0u64; 4];
+        for (l, o) in o.iter_mut().enumerate() {
+            *o = (a[l] & m.0[l]) | (b[l] & !m.0[l]);
         }
-        F4(o)
+        F4::from_bits(o)
     }
     #[inline(always)]
     pub fn sqrt(self) -> F4 {
@@ -322,7 +331,7 @@ mod tests {
     fn selects_and_compares_go_lane_by_lane() {
         let a = F4([1.0, -2.0, 3.0, f64::NAN]);
         let b = F4::splat(0.0);
-        assert_eq!(a.gt(b), M4([true, false, true, false]));
+        assert_eq!(a.gt(b).lanes(), [true, false, true, false]);
         assert_eq!(F4::select(a.gt(b), a, b).0[..3], [1.0, 0.0, 3.0]);
         assert_eq!(a.max(b).0[..3], [1.0, 0.0, 3.0]);
         assert_eq!(a.min(b).0[..3], [0.0, -2.0, 0.0]);

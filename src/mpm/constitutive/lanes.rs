@@ -407,22 +407,22 @@ fn body(
 
     let mut out = [None; L];
     for (l, out) in out.iter_mut().enumerate() {
-        if !regular.0[l] {
+        if !regular.lane(l) {
             continue;
         }
-        let case = if !plastic.0[l] {
+        let case = if !plastic.lane(l) {
             Case::Elastic
-        } else if kinds.apex.0[l] {
+        } else if kinds.apex.lane(l) {
             Case::Apex
-        } else if kinds.compression.0[l] {
+        } else if kinds.compression.lane(l) {
             Case::EdgeCompression
-        } else if kinds.extension.0[l] {
+        } else if kinds.extension.lane(l) {
             Case::EdgeExtension
         } else {
             Case::Plane
         };
         *out = Some(Update {
-            fe: if plastic.0[l] {
+            fe: if plastic.lane(l) {
                 lane(&fe_new, l)
             } else {
                 fe[l]
