@@ -9,6 +9,8 @@
 //! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
 //! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
+//! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the update after the
+//! eigen-solve runs four particles side by side (module `lanes`), to round-off the same.
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -189,7 +191,7 @@ pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
 /// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`
 /// go side by side ([`sym_eigen_lanes`]), and so does the rest for the materials the lane
-/// kernel covers ([`lanes`]: constant moduli, Drucker–Prager or Mohr–Coulomb); the lanes it
+/// kernel covers (module `lanes`: constant moduli, Drucker–Prager or Mohr–Coulomb); the lanes it
 /// hands back, and every lane of other materials, take the scalar update.
 /// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
 pub fn update_lanes(
