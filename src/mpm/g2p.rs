@@ -51,39 +51,51 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .min();
     // The constitutive update, timed as its own pass.
     let t0 = Instant::now();
-    // EIGEN_LANES particles at a time (their eigen-solves side by side), the last few alone.
+    // EIGEN_LANES particles at a time (their eigen-solves side by side), the last few alone,
+    // in fixed runs of SUM_RUN particles: each run sums its dissipation in particle order and
+    // the runs' sums are added in order, so the total does not depend on the thread count.
     const L: usize = EIGEN_LANES;
-    let dissipated = parts
+    const SUM_RUN: usize = 256 * L;
+    let runs: Vec<f64> = parts
         .fe
-        .par_chunks_mut(L)
-        .zip(parts.tau.par_chunks_mut(L))
-        .zip(parts.plastic.par_chunks_mut(L))
-        .zip(parts.basis.par_chunks_mut(L))
-        .with_min_len(64)
+        .par_chunks_mut(SUM_RUN)
+        .zip(parts.tau.par_chunks_mut(SUM_RUN))
+        .zip(parts.plastic.par_chunks_mut(SUM_RUN))
+        .zip(parts.basis.par_chunks_mut(SUM_RUN))
         .map(|(((fe, tau), plastic), basis)| {
             let mut dissipated = 0.0;
-            let mut keep =
-                |fe: &mut DMat3, tau: &mut DMat3, plastic: &mut f64, u: constitutive::Update| {
+            for (((fe, tau), plastic), basis) in fe
+                .chunks_mut(L)
+                .zip(tau.chunks_mut(L))
+                .zip(plastic.chunks_mut(L))
+                .zip(basis.chunks_mut(L))
+            {
+                let mut keep = |fe: &mut DMat3,
+                                tau: &mut DMat3,
+                                plastic: &mut f64,
+                                u: constitutive::Update| {
                     *fe = u.fe;
                     *tau = u.tau;
                     *plastic += u.plastic_strain;
                     dissipated += u.dissipation_jm3 * vol;
                 };
-            let trial: Result<[DMat3; L], _> = (&*fe).try_into();
-            match (trial, <&mut [DMat3; L]>::try_from(&mut *basis)) {
-                (Ok(f), Ok(b)) => constitutive::update_lanes(material, &f, b, |k, u| {
-                    keep(&mut fe[k], &mut tau[k], &mut plastic[k], u)
-                }),
-                _ => {
-                    for (k, b) in basis.iter_mut().enumerate() {
-                        let u = constitutive::update_from(material, fe[k], b);
-                        keep(&mut fe[k], &mut tau[k], &mut plastic[k], u);
+                let trial: Result<[DMat3; L], _> = (&*fe).try_into();
+                match (trial, <&mut [DMat3; L]>::try_from(&mut *basis)) {
+                    (Ok(f), Ok(b)) => constitutive::update_lanes(material, &f, b, |k, u| {
+                        keep(&mut fe[k], &mut tau[k], &mut plastic[k], u)
+                    }),
+                    _ => {
+                        for (k, b) in basis.iter_mut().enumerate() {
+                            let u = constitutive::update_from(material, fe[k], b);
+                            keep(&mut fe[k], &mut tau[k], &mut plastic[k], u);
+                        }
                     }
                 }
             }
             dissipated
         })
-        .sum();
+        .collect();
+    let dissipated = runs.iter().sum();
     Transferred {
         dissipated_j: dissipated,
         constitutive_s: t0.elapsed().as_secs_f64(),

@@ -307,3 +307,49 @@ fn a_rigid_rotation_leaves_the_body_unstressed() {
     );
     assert!(worst < 1e-4 * B, "{worst}");
 }
+
+/// A collapsing column gives the same bits at 1 and 7 threads: positions, F_E, stress and
+/// the plastic dissipation (summed in fixed runs of particles, not in rayon's split order).
+#[test]
+fn a_collapse_gives_the_same_bits_at_any_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let dx = 0.025;
+            let lo = DVec3::splat(3.0 * dx);
+            let spacing = dx / 2.0;
+            let pos = block(lo, lo + DVec3::new(0.2, 0.4, 0.2), spacing);
+            let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
+            let floor = Collider {
+                shape: Shape::Plane {
+                    point_m: [0.0, 3.0 * dx, 0.0],
+                    normal: [0.0, 1.0, 0.0],
+                },
+                motion: Motion::Static,
+                friction: f64::INFINITY,
+            };
+            let p = params(dx, [40, 24, 16], DVec3::new(0.0, -9.81, 0.0));
+            let mut s = Solver::new(p, sand(30.0, 0.0), vec![floor], parts).unwrap();
+            for _ in 0..80 {
+                s.step().unwrap();
+            }
+            s
+        })
+    };
+    let (one, seven) = (run(1), run(7));
+    // Several of the dissipation's runs (1024 particles), split among the threads.
+    assert!(one.particles.len() > 4 * 1024, "{}", one.particles.len());
+    assert!(one.dissipated_j > 0.0, "the collapse has begun");
+    assert_eq!(one.dissipated_j.to_bits(), seven.dissipated_j.to_bits());
+    let bits = |m: &[DMat3]| -> Vec<u64> {
+        m.iter()
+            .flat_map(|m| m.to_cols_array().map(f64::to_bits))
+            .collect()
+    };
+    assert_eq!(bits(&one.particles.fe), bits(&seven.particles.fe));
+    assert_eq!(bits(&one.particles.tau), bits(&seven.particles.tau));
+    assert!(one.particles.x == seven.particles.x);
+}
