@@ -112,10 +112,11 @@ impl Elastic {
         let d = e.map(|x| x - ev / 3.0);
         let nd = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let p = self.pressure(ev);
-        let s = if nd > 0.0 {
-            self.deviatoric(nd) / nd
-        } else {
-            0.0
+        let s = match self {
+            // S(x)/x is 2μ: no division, no rounding of (2μ x)/x.
+            Self::Constant { shear_pa, .. } => 2.0 * shear_pa,
+            Self::Curves { .. } if nd > 0.0 => self.deviatoric(nd) / nd,
+            Self::Curves { .. } => 0.0,
         };
         d.map(|di| p + s * di)
     }
