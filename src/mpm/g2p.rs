@@ -55,7 +55,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // in fixed runs of SUM_RUN particles: each run sums its dissipation in particle order and
     // the runs' sums are added in order, so the total does not depend on the thread count.
     const L: usize = EIGEN_LANES;
-    const SUM_RUN: usize = 256 * L;
+    const SUM_RUN: usize = 64 * L;
     let runs: Vec<f64> = parts
         .fe
         .par_chunks_mut(SUM_RUN)

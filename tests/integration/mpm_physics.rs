@@ -340,8 +340,8 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
         })
     };
     let (one, seven) = (run(1), run(7));
-    // Several of the dissipation's runs (1024 particles), split among the threads.
-    assert!(one.particles.len() > 4 * 1024, "{}", one.particles.len());
+    // Many of the dissipation's runs (256 particles), split among the threads.
+    assert!(one.particles.len() > 16 * 256, "{}", one.particles.len());
     assert!(one.dissipated_j > 0.0, "the collapse has begun");
     assert_eq!(one.dissipated_j.to_bits(), seven.dissipated_j.to_bits());
     let bits = |m: &[DMat3]| -> Vec<u64> {
