@@ -45,7 +45,17 @@ use serde::{Deserialize, Serialize};
 #[inline]
 pub fn mohr_coulomb(s: Principal, cohesion_pa: f64, (sn, cs): (f64, f64)) -> (f64, [f64; 3]) {
     let f = (s.s1 - s.s3) - 2.0 * cohesion_pa * cs - (s.s1 + s.s3) * sn;
-    (f, [1.0 - sn, 0.0, -1.0 - sn])
+    (f, mohr_coulomb_planes(sn)[0])
+}
+
+/// The gradients of the Mohr–Coulomb function `(s_i − s_k) − (s_i + s_k) sin φ` of the pairs
+/// (major, minor), (major, middle) and (middle, minor), in sorted principal stresses: the
+/// main plane and the two planes met at its compression and extension edges. With sin ψ for
+/// sin φ, the flow directions of the plastic potential.
+#[inline]
+pub fn mohr_coulomb_planes(sin: f64) -> [[f64; 3]; 3] {
+    let (a, b) = (1.0 - sin, -1.0 - sin);
+    [[a, 0.0, b], [a, b, 0.0], [0.0, a, b]]
 }
 
 /// A yield point in compression-positive principal stresses, s1 ≥ s2 ≥ s3 (Pa).

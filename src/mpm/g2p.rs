@@ -31,7 +31,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
     // Transfers: velocity, affine field, position, trial F_E; and the first particle whose
-    // new position is off the grid (`Solver::outside`), here rather than in a pass of its own.
+    // new position is off the grid (`super::outside`), here rather than in a pass of its own.
     let outside = parts
         .x
         .par_iter_mut()

@@ -40,6 +40,18 @@ fn block(lo: DVec3, hi: DVec3, spacing: f64) -> Vec<DVec3> {
     out
 }
 
+/// A rough (no-slip) floor at height `y`.
+fn sticky_floor(y: f64) -> Collider {
+    Collider {
+        shape: Shape::Plane {
+            point_m: [0.0, y, 0.0],
+            normal: [0.0, 1.0, 0.0],
+        },
+        motion: Motion::Static,
+        friction: f64::INFINITY,
+    }
+}
+
 fn params(dx: f64, cells: [usize; 3], gravity: DVec3) -> Params {
     Params {
         origin_m: DVec3::ZERO,
@@ -243,14 +255,7 @@ fn layer_speed(tilt_deg: f64) -> f64 {
     let t = tilt_deg.to_radians();
     // Tilting the plane = tilting gravity toward +x; the floor is sticky.
     let g = DVec3::new(9.81 * t.sin(), -9.81 * t.cos(), 0.0);
-    let floor = Collider {
-        shape: Shape::Plane {
-            point_m: [0.0, 3.0 * dx, 0.0],
-            normal: [0.0, 1.0, 0.0],
-        },
-        motion: Motion::Static,
-        friction: f64::INFINITY,
-    };
+    let floor = sticky_floor(3.0 * dx);
     let uphill: Vec<usize> = (0..parts.len())
         .filter(|&i| parts.x[i].x < lo.x + 0.4)
         .collect();
@@ -323,14 +328,7 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
             let spacing = dx / 2.0;
             let pos = block(lo, lo + DVec3::new(0.2, 0.4, 0.2), spacing);
             let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
-            let floor = Collider {
-                shape: Shape::Plane {
-                    point_m: [0.0, 3.0 * dx, 0.0],
-                    normal: [0.0, 1.0, 0.0],
-                },
-                motion: Motion::Static,
-                friction: f64::INFINITY,
-            };
+            let floor = sticky_floor(3.0 * dx);
             let p = params(dx, [40, 24, 16], DVec3::new(0.0, -9.81, 0.0));
             let mut s = Solver::new(p, sand(30.0, 0.0), vec![floor], parts).unwrap();
             for _ in 0..80 {

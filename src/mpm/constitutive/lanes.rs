@@ -438,23 +438,12 @@ fn body(
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::{differ, sand_psi as material};
     use super::*;
     use glam::DVec3;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
     use std::collections::HashMap;
-
-    fn material(surface: Surface, psi_deg: f64) -> Material {
-        Material::new(
-            1600.0,
-            Elastic::Constant {
-                bulk_pa: 2e7,
-                shear_pa: 1e7,
-            },
-            surface,
-            psi_deg,
-        )
-    }
 
     /// Random trial F_E: stretches from sand's (1e-4) to far beyond (0.3), some degenerate.
     fn trial(rng: &mut ChaCha8Rng) -> DMat3 {
@@ -469,13 +458,6 @@ mod tests {
                 return f;
             }
         }
-    }
-
-    fn differ(a: DMat3, b: DMat3) -> f64 {
-        (a - b)
-            .to_cols_array()
-            .iter()
-            .fold(0.0, |m, x| m.max(x.abs()))
     }
 
     /// The kernel's lanes are the scalar update to round-off — every case, both surfaces,

@@ -305,7 +305,8 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn sand(surface: Surface) -> Material {
+    /// Sand with constant moduli (the lane tests share it).
+    pub(super) fn sand_psi(surface: Surface, psi_deg: f64) -> Material {
         Material::new(
             1600.0,
             Elastic::Constant {
@@ -313,15 +314,24 @@ mod tests {
                 shear_pa: 1e7,
             },
             surface,
-            0.0,
+            psi_deg,
         )
     }
 
-    fn close(a: DMat3, b: DMat3, scale: f64) -> bool {
+    fn sand(surface: Surface) -> Material {
+        sand_psi(surface, 0.0)
+    }
+
+    /// The largest entry of `a − b` in magnitude (the lane tests share it).
+    pub(super) fn differ(a: DMat3, b: DMat3) -> f64 {
         (a - b)
             .to_cols_array()
             .iter()
-            .all(|d| d.abs() <= 1e-9 * scale)
+            .fold(0.0, |m, x| m.max(x.abs()))
+    }
+
+    fn close(a: DMat3, b: DMat3, scale: f64) -> bool {
+        differ(a, b) <= 1e-9 * scale
     }
 
     /// The update without U (stress and F_E from A = F_E V) is the update through the
@@ -418,18 +428,8 @@ mod tests {
                 let mut b = start[l];
                 let tight = update_from(&m, fe[l], &mut b);
                 assert_eq!(tight.case, loose[l].case);
-                worst_tau = worst_tau.max(
-                    (tight.tau - loose[l].tau)
-                        .to_cols_array()
-                        .iter()
-                        .fold(0.0, |a, x| a.max(x.abs())),
-                );
-                worst_fe = worst_fe.max(
-                    (tight.fe - loose[l].fe)
-                        .to_cols_array()
-                        .iter()
-                        .fold(0.0, |a, x| a.max(x.abs())),
-                );
+                worst_tau = worst_tau.max(differ(tight.tau, loose[l].tau));
+                worst_fe = worst_fe.max(differ(tight.fe, loose[l].fe));
             }
         }
         println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");

@@ -29,6 +29,7 @@
 //! principal values (backward Euler of τ : ∇v_P, supplement D).
 
 use super::{Angles, Material};
+use crate::fit::yield_surface::mohr_coulomb_planes;
 use crate::fit::{Principal, Surface};
 
 /// Which branch of the return was taken.
@@ -161,8 +162,8 @@ fn return_sorted_with(
         let k = q / q_tr;
         return (s_tr.map(|x| p + k * (x - p_tr)), Case::Plane);
     }
-    let ng_a = [1.0 - sp, 0.0, -1.0 - sp];
-    let dn_a = stiff(lambda, mu, ng_a);
+    let flows = mohr_coulomb_planes(sp);
+    let dn_a = stiff(lambda, mu, flows[0]);
     let past_apex = |s: [f64; 3]| {
         apex.is_some_and(|a| (s[0] + s[1] + s[2]) / 3.0 < a - 1e-9 * a.abs().max(1.0))
     };
@@ -223,17 +224,9 @@ fn return_sorted_with(
 
     // 2. The edge crossed: a second active pair.
     let (case, pair_b, ng_b) = if s[1] > s[0] {
-        (
-            Case::EdgeExtension,
-            (1usize, 2usize),
-            [0.0, 1.0 - sp, -1.0 - sp],
-        )
+        (Case::EdgeExtension, (1usize, 2usize), flows[2])
     } else {
-        (
-            Case::EdgeCompression,
-            (0usize, 1usize),
-            [1.0 - sp, -1.0 - sp, 0.0],
-        )
+        (Case::EdgeCompression, (0usize, 1usize), flows[1])
     };
     let dn_b = stiff(lambda, mu, ng_b);
     let at = |ga: f64, gb: f64| axpy(axpy(s_tr, -ga, dn_a), -gb, dn_b);
@@ -306,27 +299,24 @@ pub(super) struct Edge {
 impl LinearMc {
     pub(super) fn of(bulk: f64, mu: f64, angles: &Angles) -> Self {
         let lambda = bulk - 2.0 * mu / 3.0;
-        let sp = angles.sin_psi;
-        let sn = angles.mohr_coulomb.0;
-        let dn_a = stiff(lambda, mu, [1.0 - sp, 0.0, -1.0 - sp]);
-        let na = [1.0 - sn, 0.0, -1.0 - sn];
-        // The second active pair's potential and yield gradients, as in `return_sorted_with`.
+        // The potential's flow directions and the yield function's gradients, as in
+        // `return_sorted_with`: main plane, compression edge's second plane, extension's.
+        let ng = mohr_coulomb_planes(angles.sin_psi);
+        let nf = mohr_coulomb_planes(angles.mohr_coulomb.0);
+        let dn_a = stiff(lambda, mu, ng[0]);
         let edge = |ng_b: [f64; 3], nb: [f64; 3]| {
             let dn_b = stiff(lambda, mu, ng_b);
             Edge {
                 dn_b,
-                j12: dot(na, dn_b),
+                j12: dot(nf[0], dn_b),
                 j21: dot(nb, dn_a),
                 j22: dot(nb, dn_b),
             }
         };
         Self {
             dn_a,
-            j11: dot(na, dn_a),
-            edges: [
-                edge([1.0 - sp, -1.0 - sp, 0.0], [1.0 - sn, -1.0 - sn, 0.0]),
-                edge([0.0, 1.0 - sp, -1.0 - sp], [0.0, 1.0 - sn, -1.0 - sn]),
-            ],
+            j11: dot(nf[0], dn_a),
+            edges: [edge(ng[1], nf[1]), edge(ng[2], nf[2])],
         }
     }
 }
