@@ -85,6 +85,11 @@ impl M4 {
         let (a, b) = (self.0, o.0);
         M4([a[0] | b[0], a[1] | b[1], a[2] | b[2], a[3] | b[3]])
     }
+    /// No lane true.
+    #[inline(always)]
+    pub fn none(self) -> bool {
+        !self.any()
+    }
     #[inline(always)]
     pub fn any(self) -> bool {
         (self.0[0] | self.0[1] | self.0[2] | self.0[3]) != 0
@@ -129,8 +134,24 @@ impl F4 {
         F4([f(a[0]), f(a[1]), f(a[2]), f(a[3])])
     }
     compare!(lt, <);
+    /// `self < o` in `f64::total_cmp`'s order (the bits, magnitude flipped for negatives:
+    /// −0 before +0, NaN at the ends), lane by lane.
+    #[inline(always)]
+    pub fn total_lt(self, o: F4) -> M4 {
+        let key = |b: u64| {
+            let b = b as i64;
+            b ^ ((((b >> 63) as u64) >> 1) as i64)
+        };
+        let (a, b) = (self.bits(), o.bits());
+        let mut m = [0u64; 4];
+        for l in 0..4 {
+            m[l] = if key(a[l]) < key(b[l]) { u64::MAX } else { 0 };
+        }
+        M4(m)
+    }
     compare!(le, <=);
     compare!(gt, >);
+    compare!(eq, ==);
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: M4, a: F4, b: F4) -> F4 {
@@ -144,6 +165,16 @@ impl F4 {
     #[inline(always)]
     pub fn sqrt(self) -> F4 {
         self.each(f64::sqrt)
+    }
+    /// `f64::signum` of each lane for non-NaN lanes (±1 by the sign bit, zeros included);
+    /// NaN lanes give ±1 too.
+    #[inline(always)]
+    pub fn signum(self) -> F4 {
+        let mut b = self.bits();
+        for b in &mut b {
+            *b = (*b & (1 << 63)) | 1f64.to_bits();
+        }
+        F4::from_bits(b)
     }
     #[inline(always)]
     pub fn abs(self) -> F4 {
@@ -256,6 +287,100 @@ impl F4 {
         let two_k = F4::from_bits(two_k);
         y * two_k
     }
+}
+
+/// A 3-vector of lanes.
+pub type V3 = [F4; 3];
+/// A 3×3 matrix of lanes, by columns: `m[c][r]` (glam's layout).
+pub type M3 = [V3; 3];
+
+// The matrix helpers are loops, not `std::array::from_fn` or `map`: their closures are not
+// inlined into the target-feature builds (perf showed them as calls, in SSE2). Each sums in
+// glam's order (`a·b = (a_x b_x + a_y b_y) + a_z b_z`, column c of `a b` is
+// `(a_0 b_c0 + a_1 b_c1) + a_2 b_c2`), so a lane gets the bits glam gives its matrix.
+
+#[inline(always)]
+pub fn dot(a: V3, b: V3) -> F4 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+pub fn scale(a: V3, s: F4) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+/// `a × b` (glam's `DVec3::cross`).
+#[inline(always)]
+pub fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - b[1] * a[2],
+        a[2] * b[0] - b[2] * a[0],
+        a[0] * b[1] - b[0] * a[1],
+    ]
+}
+
+/// The lanes of four matrices.
+#[inline(always)]
+pub fn lanes_of(m: &[glam::DMat3; 4]) -> M3 {
+    let mut o = [[F4::default(); 3]; 3];
+    for (l, m) in m.iter().enumerate() {
+        let a = m.to_cols_array_2d();
+        for c in 0..3 {
+            for r in 0..3 {
+                o[c][r].0[l] = a[c][r];
+            }
+        }
+    }
+    o
+}
+
+/// Lane `l`'s matrix.
+#[inline(always)]
+pub fn lane(m: &M3, l: usize) -> glam::DMat3 {
+    let mut a = [[0.0; 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            a[c][r] = m[c][r].0[l];
+        }
+    }
+    glam::DMat3::from_cols_array_2d(&a)
+}
+
+/// `aᵀ`.
+#[inline(always)]
+pub fn transpose(a: &M3) -> M3 {
+    let mut o = [[F4::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = a[r][c];
+        }
+    }
+    o
+}
+
+/// `a b` (column c of the product is `a` times column c of `b`).
+#[inline(always)]
+pub fn mul(a: &M3, b: &M3) -> M3 {
+    let mut o = [[F4::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = a[0][r] * b[c][0] + a[1][r] * b[c][1] + a[2][r] * b[c][2];
+        }
+    }
+    o
+}
+
+/// `a diag(d) bᵀ`.
+#[inline(always)]
+pub fn sandwich(a: &M3, d: V3, b: &M3) -> M3 {
+    let ad = [scale(a[0], d[0]), scale(a[1], d[1]), scale(a[2], d[2])];
+    let mut o = [[F4::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = ad[0][r] * b[0][c] + ad[1][r] * b[1][c] + ad[2][r] * b[2][c];
+        }
+    }
+    o
 }
 
 #[cfg(test)]

@@ -102,107 +102,124 @@ pub const EIGEN_TOLERANCE: f64 = 1e-17;
 /// Matrices per call of [`sym_eigen_lanes`].
 pub const EIGEN_LANES: usize = 4;
 
-/// [`sym_eigen_from`] for [`EIGEN_LANES`] matrices at once, each with its own start basis.
-///
-/// Cyclic Jacobi is a chain of dependent square roots and divisions: one matrix alone keeps
-/// the processor waiting on each. Here the lanes go through the same rotations side by side
-/// (a branch-free loop the compiler turns into vector instructions, AVX2 where the processor
-/// has it), a lane that has converged taking the identity rotation, so each lane's result
-/// does not depend on the others. The rotation is Golub & Van Loan's symmetric Schur pair
-/// (8.5.2) with the diagonal updated as `a_pp − t a_pr`, `a_rr + t a_pr`. A lane stops when
-/// the sum of its off-diagonal magnitudes is at most `tolerance` times its largest entry
-/// ([`sym_eigen_from`] uses [`EIGEN_TOLERANCE`]).
+/// [`sym_eigen_from`] for [`EIGEN_LANES`] matrices at once, each with its own start basis:
+/// [`sym_eigen_f4`] on the matrices' lanes (AVX2 where the processor has it), each lane's
+/// result the bits [`sym_eigen_f4`] gives it.
 pub fn sym_eigen_lanes(
     m: &[DMat3; EIGEN_LANES],
     start: &[DMat3; EIGEN_LANES],
     tolerance: f64,
 ) -> [([f64; 3], DMat3); EIGEN_LANES] {
+    #[inline(always)]
+    fn body(m: &[DMat3; 4], start: &[DMat3; 4], tolerance: f64) -> [([f64; 3], DMat3); 4] {
+        let (w, v) = sym_eigen_f4(&lanes::lanes_of(m), &lanes::lanes_of(start), tolerance);
+        let mut out = [([0.0; 3], DMat3::ZERO); 4];
+        for (l, out) in out.iter_mut().enumerate() {
+            *out = ([w[0].0[l], w[1].0[l], w[2].0[l]], lanes::lane(&v, l));
+        }
+        out
+    }
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         #[target_feature(enable = "avx2")]
-        fn avx2(
-            m: &[DMat3; EIGEN_LANES],
-            start: &[DMat3; EIGEN_LANES],
-            tolerance: f64,
-        ) -> [([f64; 3], DMat3); EIGEN_LANES] {
-            sym_eigen_lanes_body(m, start, tolerance)
+        fn avx2(m: &[DMat3; 4], start: &[DMat3; 4], tolerance: f64) -> [([f64; 3], DMat3); 4] {
+            body(m, start, tolerance)
         }
         // SAFETY: the processor has AVX2.
         return unsafe { avx2(m, start, tolerance) };
     }
-    sym_eigen_lanes_body(m, start, tolerance)
+    body(m, start, tolerance)
 }
 
+/// The eigen-decompositions of four symmetric matrices `m` (lanes, only the upper triangle
+/// read) started from the orthonormal bases `start`: the values ascending (ties in index
+/// order, as [`ascending`]) and the vectors as columns of a proper rotation, as
+/// [`sym_eigen_from`].
+///
+/// Cyclic Jacobi is a chain of dependent square roots and divisions: one matrix alone keeps
+/// the processor waiting on each. Here the lanes go through the same rotations side by side,
+/// a lane that has converged taking the identity rotation, so each lane's result does not
+/// depend on the others. Everything is lane arithmetic, `startᵀ m start` and `start Q` and
+/// the sort included (one matrix at a time, these took more than the rotations). The rotation
+/// is Golub & Van Loan's symmetric Schur pair (8.5.2) with the diagonal updated as
+/// `a_pp − t a_pr`, `a_rr + t a_pr`. A lane stops when the sum of its off-diagonal magnitudes
+/// is at most `tolerance` times its largest entry ([`sym_eigen_from`] uses
+/// [`EIGEN_TOLERANCE`]). Inline it into a kernel's target-feature build.
 #[inline(always)]
-#[allow(clippy::needless_range_loop)] // lane loops index on purpose: they are what vectorizes
-fn sym_eigen_lanes_body(
-    m: &[DMat3; EIGEN_LANES],
-    start: &[DMat3; EIGEN_LANES],
-    tolerance: f64,
-) -> [([f64; 3], DMat3); EIGEN_LANES] {
-    const L: usize = EIGEN_LANES;
-    // a[i][j][lane] (only i <= j used), q[i][j][lane].
-    let mut a = [[[0.0f64; L]; 3]; 3];
-    let mut q = [[[0.0f64; L]; 3]; 3];
-    let mut scale = [0.0f64; L];
-    for l in 0..L {
-        let s = start[l].transpose() * m[l] * start[l];
-        for i in 0..3 {
-            for j in i..3 {
-                a[i][j][l] = s.col(j)[i];
-                scale[l] = scale[l].max(a[i][j][l].abs());
-            }
-            q[i][i][l] = 1.0;
+#[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
+pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
+    use lanes::{F4, M3};
+    let s = lanes::mul(&lanes::mul(&lanes::transpose(start), m), start);
+    // a[i][j] (only i <= j used), q[i][j]: lanes, written as F4 operations (as plain loops
+    // over the lanes the compiler unrolled them into scalar code, four of each division).
+    let zero = F4::splat(0.0);
+    let mut a = [[zero; 3]; 3];
+    let mut q = [[zero; 3]; 3];
+    let mut scale = zero;
+    for i in 0..3 {
+        for j in i..3 {
+            a[i][j] = s[j][i];
+            scale = scale.max(a[i][j].abs());
         }
+        q[i][i] = F4::splat(1.0);
     }
     for _sweep in 0..50 {
-        let mut done = [false; L];
-        for l in 0..L {
-            let off = a[0][1][l].abs() + a[0][2][l].abs() + a[1][2][l].abs();
-            done[l] = off <= tolerance * scale[l];
-        }
-        if done.iter().all(|&d| d) {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        let done = off.le(scale * tolerance);
+        if (!done).none() {
             break;
         }
         for (p, r, k) in [(0, 1, 2), (0, 2, 1), (1, 2, 0)] {
             // a[min][max] of the pairs (p, k) and (r, k).
             let (pk, rk) = ((p.min(k), p.max(k)), (r.min(k), r.max(k)));
-            for l in 0..L {
-                let (app, arr, apr) = (a[p][p][l], a[r][r][l], a[p][r][l]);
-                let theta = (arr - app) / (2.0 * apr);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let skip = done[l] || apr.abs() <= 1e-300;
-                let t = if skip { 0.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                a[p][p][l] = app - t * apr;
-                a[r][r][l] = arr + t * apr;
-                a[p][r][l] = if skip { apr } else { 0.0 };
-                let (akp, akr) = (a[pk.0][pk.1][l], a[rk.0][rk.1][l]);
-                a[pk.0][pk.1][l] = c * akp - s * akr;
-                a[rk.0][rk.1][l] = s * akp + c * akr;
-                for row in q.iter_mut() {
-                    let (qp, qr) = (row[p][l], row[r][l]);
-                    row[p][l] = c * qp - s * qr;
-                    row[r][l] = s * qp + c * qr;
-                }
+            let (app, arr, apr) = (a[p][p], a[r][r], a[p][r]);
+            let theta = (arr - app) / (apr * 2.0);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = F4::select(theta.eq(zero), F4::splat(1.0), t);
+            let skip = done.or(apr.abs().le(F4::splat(1e-300)));
+            let t = F4::select(skip, zero, t);
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            a[p][p] = app - t * apr;
+            a[r][r] = arr + t * apr;
+            a[p][r] = F4::select(skip, apr, zero);
+            let (akp, akr) = (a[pk.0][pk.1], a[rk.0][rk.1]);
+            a[pk.0][pk.1] = c * akp - s * akr;
+            a[rk.0][rk.1] = s * akp + c * akr;
+            for row in q.iter_mut() {
+                let (qp, qr) = (row[p], row[r]);
+                row[p] = c * qp - s * qr;
+                row[r] = s * qp + c * qr;
             }
         }
     }
-    // A loop, not `std::array::from_fn`: its closure was not inlined into the AVX2 build.
-    let mut out = [([0.0; 3], DMat3::ZERO); L];
-    for (l, out) in out.iter_mut().enumerate() {
-        let d = [a[0][0][l], a[1][1][l], a[2][2][l]];
-        let order = ascending(d);
-        let col = |k: usize| DVec3::new(q[0][k][l], q[1][k][l], q[2][k][l]);
-        let mut vectors = start[l] * DMat3::from_cols(col(order[0]), col(order[1]), col(order[2]));
-        if vectors.determinant() < 0.0 {
-            vectors.z_axis = -vectors.z_axis;
+    let mut qm: M3 = [[zero; 3]; 3];
+    for k in 0..3 {
+        for i in 0..3 {
+            qm[k][i] = q[i][k];
         }
-        *out = ([d[order[0]], d[order[1]], d[order[2]]], vectors);
     }
-    out
+    // The vectors in the start frame's axes, then values and columns sorted together: the
+    // compare-and-swaps of `ascending`, as selects.
+    let mut v = lanes::mul(start, &qm);
+    let mut d = [a[0][0], a[1][1], a[2][2]];
+    for (x, y) in [(0, 1), (1, 2), (0, 1)] {
+        let swap = d[y].total_lt(d[x]);
+        let (dx, dy) = (d[x], d[y]);
+        d[x] = F4::select(swap, dy, dx);
+        d[y] = F4::select(swap, dx, dy);
+        for r in 0..3 {
+            let (vx, vy) = (v[x][r], v[y][r]);
+            v[x][r] = F4::select(swap, vy, vx);
+            v[y][r] = F4::select(swap, vx, vy);
+        }
+    }
+    // A proper rotation (glam's determinant, x · (y × z)).
+    let flip = lanes::dot(v[0], lanes::cross(v[1], v[2])).lt(F4::splat(0.0));
+    for r in 0..3 {
+        v[2][r] = F4::select(flip, -v[2][r], v[2][r]);
+    }
+    (d, v)
 }
 
 /// The indices of `d` in ascending order (`total_cmp`, ties in index order): the order a

@@ -24,10 +24,10 @@
 use glam::DMat3;
 
 use super::return_map::LinearMc;
-use super::{Case, Elastic, Material, TINY_STRETCH2, Update};
+use super::{Case, EIGEN_TOLERANCE_MPM, Elastic, Material, TINY_STRETCH2, Update};
 use crate::fit::Surface;
-use crate::math::EIGEN_LANES;
-use crate::math::lanes::{F4, M4};
+use crate::math::lanes::{F4, M3, M4, V3, dot, lane, lanes_of, mul, sandwich, scale, transpose};
+use crate::math::{EIGEN_LANES, sym_eigen_f4};
 
 const L: usize = EIGEN_LANES;
 const _: () = assert!(L == 4, "the lane kernel is written for F4");
@@ -95,30 +95,97 @@ impl Kernel {
     }
 }
 
-/// The updates of four particles from their trial F_E and the eigen-decompositions
-/// `(σ², V)` of `F_Eᵀ F_E`; `None` where the caller must run the scalar update. Renews the
-/// lanes' `basis` (the normalised V) as the scalar update does.
-pub(super) fn update(
-    k: Kernel,
-    fe: &[DMat3; L],
-    eig: &[([f64; 3], DMat3); L],
-    basis: &mut [DMat3; L],
-) -> [Option<Update>; L] {
+/// What [`update`] gives four particles, in lanes: their eigen-decompositions `(σ², V)` of
+/// `F_Eᵀ F_E` and, with a kernel, their updates ([`Solved::update`]).
+///
+/// Lanes, not four [`Update`]s, because the target-feature build stores them as vectors: when
+/// it took each lane's matrices apart itself, the compiler did the arithmetic that made them
+/// lane by lane in scalar code (the exponentials, F_E and the renewed basis: about 300 scalar
+/// operations a call).
+pub(super) struct Solved {
+    w: V3,
+    v: M3,
+    updated: Option<Updated>,
+}
+
+struct Updated {
+    fe: M3,
+    tau: M3,
+    basis: M3,
+    dissipation: F4,
+    plastic_strain: F4,
+    /// Lanes the kernel finished (not degenerate).
+    regular: M4,
+    plastic: M4,
+    apex: M4,
+    compression: M4,
+    extension: M4,
+}
+
+impl Solved {
+    /// Lane `l`'s eigen-decomposition.
+    pub fn eigen(&self, l: usize) -> ([f64; 3], DMat3) {
+        (
+            [self.w[0].0[l], self.w[1].0[l], self.w[2].0[l]],
+            lane(&self.v, l),
+        )
+    }
+
+    /// Lane `l`'s update and renewed basis (the normalised V, as the scalar update renews
+    /// it), or `None` where the caller must run the scalar update.
+    pub fn update(&self, l: usize) -> Option<(Update, DMat3)> {
+        let u = self.updated.as_ref()?;
+        if !u.regular.lane(l) {
+            return None;
+        }
+        let case = if !u.plastic.lane(l) {
+            Case::Elastic
+        } else if u.apex.lane(l) {
+            Case::Apex
+        } else if u.compression.lane(l) {
+            Case::EdgeCompression
+        } else if u.extension.lane(l) {
+            Case::EdgeExtension
+        } else {
+            Case::Plane
+        };
+        let update = Update {
+            fe: lane(&u.fe, l),
+            tau: lane(&u.tau, l),
+            dissipation_jm3: u.dissipation.0[l],
+            plastic_strain: u.plastic_strain.0[l],
+            case,
+        };
+        Some((update, lane(&u.basis, l)))
+    }
+}
+
+/// The eigen-solves of four particles' `F_Eᵀ F_E` from their trial F_E, started from `basis`
+/// ([`sym_eigen_f4`]), then, with `kernel`, their updates. One target-feature build for both,
+/// so the particles' state goes into lanes once.
+pub(super) fn update(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
     #[cfg(target_arch = "x86_64")]
     if crate::math::has_avx2() {
         #[target_feature(enable = "avx2")]
-        fn avx2(
-            k: Kernel,
-            fe: &[DMat3; L],
-            eig: &[([f64; 3], DMat3); L],
-            basis: &mut [DMat3; L],
-        ) -> [Option<Update>; L] {
-            body(k, fe, eig, basis)
+        fn avx2(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+            solve(kernel, fe, basis)
         }
         // SAFETY: the processor has AVX2.
-        return unsafe { avx2(k, fe, eig, basis) };
+        return unsafe { avx2(kernel, fe, basis) };
     }
-    body(k, fe, eig, basis)
+    solve(kernel, fe, basis)
+}
+
+#[inline(always)]
+fn solve(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+    let f = lanes_of(fe);
+    let ftf = mul(&transpose(&f), &f);
+    let (w, v) = sym_eigen_f4(&ftf, &lanes_of(basis), EIGEN_TOLERANCE_MPM);
+    Solved {
+        w,
+        v,
+        updated: kernel.map(|k| body(k, &f, w, &v)),
+    }
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -130,89 +197,11 @@ struct Kinds {
     extension: M4,
 }
 
-/// A 3-vector of lanes.
-type V3 = [F4; 3];
-/// A 3×3 matrix of lanes, by columns: `m[c][r]`.
-type M3 = [V3; 3];
-
+/// The kernel proper: the updates of the lanes `f` (the trial F_E) from their
+/// eigen-decompositions `(w, v)`.
 #[inline(always)]
-fn dot(a: V3, b: V3) -> F4 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline(always)]
-fn scale(a: V3, s: F4) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-
-// The kernel is written with loops, not `std::array::from_fn` or `map`: their closures are not
-// inlined into the target-feature build (perf showed them as calls, in SSE2).
-
-#[inline(always)]
-fn lanes_of(m: [DMat3; L]) -> M3 {
-    let mut o = [[F4::default(); 3]; 3];
-    for (l, m) in m.iter().enumerate() {
-        let a = m.to_cols_array_2d();
-        for c in 0..3 {
-            for r in 0..3 {
-                o[c][r].0[l] = a[c][r];
-            }
-        }
-    }
-    o
-}
-
-#[inline(always)]
-fn lane(m: &M3, l: usize) -> DMat3 {
-    let mut a = [[0.0; 3]; 3];
-    for c in 0..3 {
-        for r in 0..3 {
-            a[c][r] = m[c][r].0[l];
-        }
-    }
-    DMat3::from_cols_array_2d(&a)
-}
-
-/// `a b` (column c of the product is `a` times column c of `b`).
-#[inline(always)]
-fn mul(a: &M3, b: &M3) -> M3 {
-    let mut o = [[F4::default(); 3]; 3];
-    for c in 0..3 {
-        for r in 0..3 {
-            o[c][r] = a[0][r] * b[c][0] + a[1][r] * b[c][1] + a[2][r] * b[c][2];
-        }
-    }
-    o
-}
-
-/// `a diag(d) bᵀ`.
-#[inline(always)]
-fn sandwich(a: &M3, d: V3, b: &M3) -> M3 {
-    let ad = [scale(a[0], d[0]), scale(a[1], d[1]), scale(a[2], d[2])];
-    let mut o = [[F4::default(); 3]; 3];
-    for c in 0..3 {
-        for r in 0..3 {
-            o[c][r] = ad[0][r] * b[0][c] + ad[1][r] * b[1][c] + ad[2][r] * b[2][c];
-        }
-    }
-    o
-}
-
-#[inline(always)]
-fn body(
-    k: Kernel,
-    fe: &[DMat3; L],
-    eig: &[([f64; 3], DMat3); L],
-    basis: &mut [DMat3; L],
-) -> [Option<Update>; L] {
-    let f = lanes_of(*fe);
-    let v = lanes_of([eig[0].1, eig[1].1, eig[2].1, eig[3].1]);
-    let mut w = [F4::default(); 3];
-    for (l, (wl, _)) in eig.iter().enumerate() {
-        for i in 0..3 {
-            w[i].0[l] = wl[i];
-        }
-    }
+fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
+    let (f, v) = (*f, *v);
 
     // The next step's start basis: V orthonormalised.
     let b0 = scale(v[0], 1.0 / dot(v[0], v[0]).sqrt());
@@ -230,10 +219,6 @@ fn body(
         b0[2] * b1[0] - b0[0] * b1[2],
         b0[0] * b1[1] - b0[1] * b1[0],
     ];
-    let renewed = [b0, b1, b2];
-    for (l, b) in basis.iter_mut().enumerate() {
-        *b = lane(&renewed, l);
-    }
 
     let det = dot(
         f[0],
@@ -404,36 +389,24 @@ fn body(
         &a,
     );
     let fe_new = sandwich(&a, [de[0].exp(), de[1].exp(), de[2].exp()], &v);
-
-    let mut out = [None; L];
-    for (l, out) in out.iter_mut().enumerate() {
-        if !regular.lane(l) {
-            continue;
+    let mut fe_out = f;
+    for c in 0..3 {
+        for r in 0..3 {
+            fe_out[c][r] = F4::select(plastic, fe_new[c][r], f[c][r]);
         }
-        let case = if !plastic.lane(l) {
-            Case::Elastic
-        } else if kinds.apex.lane(l) {
-            Case::Apex
-        } else if kinds.compression.lane(l) {
-            Case::EdgeCompression
-        } else if kinds.extension.lane(l) {
-            Case::EdgeExtension
-        } else {
-            Case::Plane
-        };
-        *out = Some(Update {
-            fe: if plastic.lane(l) {
-                lane(&fe_new, l)
-            } else {
-                fe[l]
-            },
-            tau: lane(&tau, l),
-            dissipation_jm3: dissipation.0[l],
-            plastic_strain: plastic_strain.0[l],
-            case,
-        });
     }
-    out
+    Updated {
+        fe: fe_out,
+        tau,
+        basis: [b0, b1, b2],
+        dissipation,
+        plastic_strain,
+        regular,
+        plastic,
+        apex: kinds.apex,
+        compression: kinds.compression,
+        extension: kinds.extension,
+    }
 }
 
 #[cfg(test)]
@@ -496,22 +469,24 @@ mod tests {
                         rng.random_range(-0.1..0.1),
                     )))
                 });
-                let ftf = fe.map(|f| f.transpose() * f);
-                let eig =
-                    crate::math::sym_eigen_lanes(&ftf, &start, super::super::EIGEN_TOLERANCE_MPM);
-                let mut basis = start;
-                let lanes = update(k, &fe, &eig, &mut basis);
+                let solved = update(Some(k), &fe, &start);
                 for l in 0..L {
                     let mut b = start[l];
-                    let scalar = super::super::update_given(&m, fe[l], eig[l].0, eig[l].1, &mut b);
-                    let Some(u) = lanes[l] else {
-                        let degenerate = eig[l].0.iter().any(|&w| w <= TINY_STRETCH2)
-                            || fe[l].determinant() <= 0.0;
+                    let (w, v) = solved.eigen(l);
+                    // The eigen-solve is the scalar one's (the lanes' own test, in math).
+                    let (w0, _) = crate::math::sym_eigen_from(fe[l].transpose() * fe[l], start[l]);
+                    for i in 0..3 {
+                        assert!((w[i] - w0[i]).abs() <= 1e-12 * w0[i].abs().max(1e-3));
+                    }
+                    let scalar = super::super::update_given(&m, fe[l], w, v, &mut b);
+                    let Some((u, basis)) = solved.update(l) else {
+                        let degenerate =
+                            w.iter().any(|&w| w <= TINY_STRETCH2) || fe[l].determinant() <= 0.0;
                         assert!(degenerate, "handed back: {:?}", scalar.case);
                         *cases.entry("handed back".into()).or_default() += 1;
                         continue;
                     };
-                    assert!(differ(basis[l], b) < 1e-14, "{} vs {}", basis[l], b);
+                    assert!(differ(basis, b) < 1e-14, "{basis} vs {b}");
                     assert_eq!(u.case, scalar.case, "F = {}", fe[l]);
                     let scale = scalar
                         .tau
@@ -550,7 +525,7 @@ mod tests {
         }
     }
 
-    /// The AVX2 build gives the plain build's bits.
+    /// The AVX2 build gives the plain build's bits, eigen-solves included.
     #[test]
     fn the_avx2_lanes_are_the_plain_ones() {
         if !crate::math::has_avx2() {
@@ -568,28 +543,32 @@ mod tests {
             let k = Kernel::of(&m).unwrap();
             for _ in 0..2000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
-                let ftf = fe.map(|f| f.transpose() * f);
-                let eig = crate::math::sym_eigen_lanes(&ftf, &[DMat3::IDENTITY; L], 1e-12);
-                let (mut b1, mut b2) = ([DMat3::IDENTITY; L], [DMat3::IDENTITY; L]);
-                let vector = update(k, &fe, &eig, &mut b1);
-                let plain = body(k, &fe, &eig, &mut b2);
+                let start: [DMat3; L] = std::array::from_fn(|l| {
+                    DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::splat(0.2 * l as f64)))
+                });
+                let vector = update(Some(k), &fe, &start);
+                let plain = solve(Some(k), &fe, &start);
                 for l in 0..L {
+                    let (e1, e2) = (vector.eigen(l), plain.eigen(l));
+                    assert_eq!(e1.0.map(f64::to_bits), e2.0.map(f64::to_bits));
+                    assert_eq!(
+                        e1.1.to_cols_array().map(f64::to_bits),
+                        e2.1.to_cols_array().map(f64::to_bits)
+                    );
                     // Bitwise (NaN-free: compare the bits).
-                    let bits = |u: Option<Update>| {
-                        u.map(|u| {
+                    let bits = |u: Option<(Update, DMat3)>| {
+                        u.map(|(u, b)| {
                             (
                                 u.fe.to_cols_array().map(f64::to_bits),
                                 u.tau.to_cols_array().map(f64::to_bits),
                                 u.dissipation_jm3.to_bits(),
+                                u.plastic_strain.to_bits(),
                                 u.case,
+                                b.to_cols_array().map(f64::to_bits),
                             )
                         })
                     };
-                    assert_eq!(bits(vector[l]), bits(plain[l]));
-                    assert_eq!(
-                        b1[l].to_cols_array().map(f64::to_bits),
-                        b2[l].to_cols_array().map(f64::to_bits)
-                    );
+                    assert_eq!(bits(vector.update(l)), bits(plain.update(l)));
                 }
             }
         }

@@ -23,7 +23,7 @@ use glam::{DMat3, DVec3};
 
 use crate::fit::MaterialCard;
 use crate::fit::Surface;
-use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
+use crate::math::{EIGEN_LANES, sym_eigen_from};
 
 pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
@@ -190,9 +190,9 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
 /// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`
-/// go side by side ([`sym_eigen_lanes`]), and so does the rest for the materials the lane
-/// kernel covers (module `lanes`: constant moduli, Drucker–Prager or Mohr–Coulomb); the lanes it
-/// hands back, and every lane of other materials, take the scalar update.
+/// go side by side ([`crate::math::sym_eigen_f4`]), and so does the rest for the materials
+/// the lane kernel covers (module `lanes`: constant moduli, Drucker–Prager or Mohr–Coulomb);
+/// the lanes it hands back, and every lane of other materials, take the scalar update.
 /// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
 pub fn update_lanes(
     m: &Material,
@@ -200,19 +200,17 @@ pub fn update_lanes(
     basis: &mut [DMat3; EIGEN_LANES],
     mut keep: impl FnMut(usize, Update),
 ) {
-    let mut ftf = [DMat3::ZERO; EIGEN_LANES];
-    for (a, f) in ftf.iter_mut().zip(fe_trial) {
-        *a = f.transpose() * *f;
-    }
-    let eig = sym_eigen_lanes(&ftf, basis, EIGEN_TOLERANCE_MPM);
-    let done = match m.kernel {
-        Some(k) => lanes::update(k, fe_trial, &eig, basis),
-        None => [None; EIGEN_LANES],
-    };
-    for (l, (&(w, v), u)) in eig.iter().zip(done).enumerate() {
-        match u {
-            Some(u) => keep(l, u),
-            None => keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l])),
+    let solved = lanes::update(m.kernel, fe_trial, basis);
+    for l in 0..EIGEN_LANES {
+        match solved.update(l) {
+            Some((u, b)) => {
+                basis[l] = b;
+                keep(l, u)
+            }
+            None => {
+                let (w, v) = solved.eigen(l);
+                keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]))
+            }
         }
     }
 }
