@@ -150,8 +150,7 @@ pub fn sym_eigen_lanes(
 pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
     use lanes::{F4, M3};
     let s = lanes::mul(&lanes::mul(&lanes::transpose(start), m), start);
-    // a[i][j] (only i <= j used), q[i][j]: lanes, written as F4 operations (as plain loops
-    // over the lanes the compiler unrolled them into scalar code, four of each division).
+    // a[i][j] (only i <= j used), q[i][j].
     let zero = F4::splat(0.0);
     let mut a = [[zero; 3]; 3];
     let mut q = [[zero; 3]; 3];
@@ -169,29 +168,9 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
         if (!done).none() {
             break;
         }
-        for (p, r, k) in [(0, 1, 2), (0, 2, 1), (1, 2, 0)] {
-            // a[min][max] of the pairs (p, k) and (r, k).
-            let (pk, rk) = ((p.min(k), p.max(k)), (r.min(k), r.max(k)));
-            let (app, arr, apr) = (a[p][p], a[r][r], a[p][r]);
-            let theta = (arr - app) / (apr * 2.0);
-            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let t = F4::select(theta.eq(zero), F4::splat(1.0), t);
-            let skip = done.or(apr.abs().le(F4::splat(1e-300)));
-            let t = F4::select(skip, zero, t);
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            a[p][p] = app - t * apr;
-            a[r][r] = arr + t * apr;
-            a[p][r] = F4::select(skip, apr, zero);
-            let (akp, akr) = (a[pk.0][pk.1], a[rk.0][rk.1]);
-            a[pk.0][pk.1] = c * akp - s * akr;
-            a[rk.0][rk.1] = s * akp + c * akr;
-            for row in q.iter_mut() {
-                let (qp, qr) = (row[p], row[r]);
-                row[p] = c * qp - s * qr;
-                row[r] = s * qp + c * qr;
-            }
-        }
+        rotate_f4::<0, 1, 2>(&mut a, &mut q, done);
+        rotate_f4::<0, 2, 1>(&mut a, &mut q, done);
+        rotate_f4::<1, 2, 0>(&mut a, &mut q, done);
     }
     let mut qm: M3 = [[zero; 3]; 3];
     for k in 0..3 {
@@ -203,23 +182,67 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
     // compare-and-swaps of `ascending`, as selects.
     let mut v = lanes::mul(start, &qm);
     let mut d = [a[0][0], a[1][1], a[2][2]];
-    for (x, y) in [(0, 1), (1, 2), (0, 1)] {
-        let swap = d[y].total_lt(d[x]);
-        let (dx, dy) = (d[x], d[y]);
-        d[x] = F4::select(swap, dy, dx);
-        d[y] = F4::select(swap, dx, dy);
-        for r in 0..3 {
-            let (vx, vy) = (v[x][r], v[y][r]);
-            v[x][r] = F4::select(swap, vy, vx);
-            v[y][r] = F4::select(swap, vx, vy);
-        }
-    }
+    sort_pair_f4::<0, 1>(&mut d, &mut v);
+    sort_pair_f4::<1, 2>(&mut d, &mut v);
+    sort_pair_f4::<0, 1>(&mut d, &mut v);
     // A proper rotation (glam's determinant, x · (y × z)).
     let flip = lanes::dot(v[0], lanes::cross(v[1], v[2])).lt(F4::splat(0.0));
     for r in 0..3 {
         v[2][r] = F4::select(flip, -v[2][r], v[2][r]);
     }
     (d, v)
+}
+
+// The rotations and the compare-and-swaps take their axes as constants: as loops over
+// index tuples the compiler kept them loops, the lanes in stack memory at run-time indices.
+
+/// [`sym_eigen_f4`]'s Jacobi rotation in the (P, R) plane (K the third axis) of the lanes not
+/// `done`: zeroes `a[P][R]`, turns Q's columns P and R.
+#[inline(always)]
+fn rotate_f4<const P: usize, const R: usize, const K: usize>(
+    a: &mut [[lanes::F4; 3]; 3],
+    q: &mut [[lanes::F4; 3]; 3],
+    done: lanes::M4,
+) {
+    use lanes::F4;
+    let zero = F4::splat(0.0);
+    // a[min][max] of the pairs (P, K) and (R, K).
+    let (pk, rk) = ((P.min(K), P.max(K)), (R.min(K), R.max(K)));
+    let (app, arr, apr) = (a[P][P], a[R][R], a[P][R]);
+    let theta = (arr - app) / (apr * 2.0);
+    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+    let t = F4::select(theta.eq(zero), F4::splat(1.0), t);
+    let skip = done.or(apr.abs().le(F4::splat(1e-300)));
+    let t = F4::select(skip, zero, t);
+    let c = 1.0 / (t * t + 1.0).sqrt();
+    let s = t * c;
+    a[P][P] = app - t * apr;
+    a[R][R] = arr + t * apr;
+    a[P][R] = F4::select(skip, apr, zero);
+    let (akp, akr) = (a[pk.0][pk.1], a[rk.0][rk.1]);
+    a[pk.0][pk.1] = c * akp - s * akr;
+    a[rk.0][rk.1] = s * akp + c * akr;
+    for row in q.iter_mut() {
+        let (qp, qr) = (row[P], row[R]);
+        row[P] = c * qp - s * qr;
+        row[R] = s * qp + c * qr;
+    }
+}
+
+/// [`ascending`]'s compare-and-swap of values X and Y (X < Y), with the columns of `v`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // r indexes two columns
+fn sort_pair_f4<const X: usize, const Y: usize>(d: &mut lanes::V3, v: &mut lanes::M3) {
+    use lanes::F4;
+    let swap = d[Y].total_lt(d[X]);
+    let (dx, dy) = (d[X], d[Y]);
+    d[X] = F4::select(swap, dy, dx);
+    d[Y] = F4::select(swap, dx, dy);
+    for r in 0..3 {
+        let (vx, vy) = (v[X][r], v[Y][r]);
+        v[X][r] = F4::select(swap, vy, vx);
+        v[Y][r] = F4::select(swap, vx, vy);
+    }
 }
 
 /// The indices of `d` in ascending order (`total_cmp`, ties in index order): the order a
