@@ -70,25 +70,23 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                 .zip(plastic.chunks_mut(L))
                 .zip(basis.chunks_mut(L))
             {
-                let mut keep = |fe: &mut DMat3,
-                                tau: &mut DMat3,
-                                plastic: &mut f64,
-                                u: constitutive::Update| {
-                    *fe = u.fe;
-                    *tau = u.tau;
-                    *plastic += u.plastic_strain;
-                    dissipated += u.dissipation_jm3 * vol;
-                };
-                let trial: Result<[DMat3; L], _> = (&*fe).try_into();
-                match (trial, <&mut [DMat3; L]>::try_from(&mut *basis)) {
-                    (Ok(f), Ok(b)) => constitutive::update_lanes(material, &f, b, |k, u| {
-                        keep(&mut fe[k], &mut tau[k], &mut plastic[k], u)
-                    }),
-                    _ => {
-                        for (k, b) in basis.iter_mut().enumerate() {
-                            let u = constitutive::update_from(material, fe[k], b);
-                            keep(&mut fe[k], &mut tau[k], &mut plastic[k], u);
-                        }
+                let lanes = (
+                    <&mut [DMat3; L]>::try_from(&mut *fe),
+                    <&mut [DMat3; L]>::try_from(&mut *tau),
+                    <&mut [DMat3; L]>::try_from(&mut *basis),
+                );
+                if let (Ok(fe), Ok(tau), Ok(basis)) = lanes {
+                    let booked = constitutive::update_lanes(material, fe, tau, basis);
+                    for (p, b) in plastic.iter_mut().zip(booked) {
+                        *p += b.plastic_strain;
+                        dissipated += b.dissipation_jm3 * vol;
+                    }
+                } else {
+                    for k in 0..fe.len() {
+                        let u = constitutive::update_from(material, fe[k], &mut basis[k]);
+                        (fe[k], tau[k]) = (u.fe, u.tau);
+                        plastic[k] += u.plastic_strain;
+                        dissipated += u.dissipation_jm3 * vol;
                     }
                 }
             }

@@ -24,7 +24,7 @@
 use glam::DMat3;
 
 use super::return_map::LinearMc;
-use super::{Case, EIGEN_TOLERANCE_MPM, Elastic, Material, TINY_STRETCH2, Update};
+use super::{Booked, Case, EIGEN_TOLERANCE_MPM, Elastic, Material, TINY_STRETCH2};
 use crate::fit::Surface;
 use crate::math::lanes::{F4, M3, M4, V3, dot, lane, lanes_of, mul, sandwich, scale, transpose};
 use crate::math::{EIGEN_LANES, sym_eigen_f4};
@@ -96,7 +96,7 @@ impl Kernel {
 }
 
 /// What [`update`] gives four particles, in lanes: their eigen-decompositions `(σ², V)` of
-/// `F_Eᵀ F_E` and, with a kernel, their updates ([`Solved::update`]).
+/// `F_Eᵀ F_E` and, with a kernel, their updates ([`Solved::write`]).
 ///
 /// Lanes, not four [`Update`]s, because the target-feature build stores them as vectors: when
 /// it took each lane's matrices apart itself, the compiler did the arithmetic that made them
@@ -131,13 +131,23 @@ impl Solved {
         )
     }
 
-    /// Lane `l`'s update and renewed basis (the normalised V, as the scalar update renews
-    /// it), or `None` where the caller must run the scalar update.
-    pub fn update(&self, l: usize) -> Option<(Update, DMat3)> {
+    /// Lane `l`'s update written to the particle's state: the returned F_E to `fe`, τ to
+    /// `tau`, the renewed basis (the normalised V, as the scalar update renews it) to
+    /// `basis`; or `None`, nothing written, where the caller must run the scalar update.
+    pub fn write(
+        &self,
+        l: usize,
+        fe: &mut DMat3,
+        tau: &mut DMat3,
+        basis: &mut DMat3,
+    ) -> Option<Booked> {
         let u = self.updated.as_ref()?;
         if !u.regular.lane(l) {
             return None;
         }
+        write_lane(&u.fe, l, fe);
+        write_lane(&u.tau, l, tau);
+        write_lane(&u.basis, l, basis);
         let case = if !u.plastic.lane(l) {
             Case::Elastic
         } else if u.apex.lane(l) {
@@ -149,14 +159,22 @@ impl Solved {
         } else {
             Case::Plane
         };
-        let update = Update {
-            fe: lane(&u.fe, l),
-            tau: lane(&u.tau, l),
+        Some(Booked {
             dissipation_jm3: u.dissipation.0[l],
             plastic_strain: u.plastic_strain.0[l],
             case,
-        };
-        Some((update, lane(&u.basis, l)))
+        })
+    }
+}
+
+/// Lane `l` of `m` into `to`, entry by entry.
+#[inline(always)]
+fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
+    for (c, col) in [&mut to.x_axis, &mut to.y_axis, &mut to.z_axis]
+        .into_iter()
+        .enumerate()
+    {
+        (col.x, col.y, col.z) = (m[c][0].0[l], m[c][1].0[l], m[c][2].0[l]);
     }
 }
 
@@ -411,8 +429,23 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
 
 #[cfg(test)]
 mod tests {
+    use super::super::Update;
     use super::super::tests::{differ, sand_psi as material};
     use super::*;
+
+    /// Lane `l`'s update from trial `fe` and its renewed basis, if the kernel finished it.
+    fn taken(s: &Solved, l: usize, fe: DMat3) -> Option<(Update, DMat3)> {
+        let (mut fe, mut tau, mut basis) = (fe, DMat3::ZERO, DMat3::ZERO);
+        let b = s.write(l, &mut fe, &mut tau, &mut basis)?;
+        let u = Update {
+            fe,
+            tau,
+            dissipation_jm3: b.dissipation_jm3,
+            plastic_strain: b.plastic_strain,
+            case: b.case,
+        };
+        Some((u, basis))
+    }
     use glam::DVec3;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -479,7 +512,7 @@ mod tests {
                         assert!((w[i] - w0[i]).abs() <= 1e-12 * w0[i].abs().max(1e-3));
                     }
                     let scalar = super::super::update_given(&m, fe[l], w, v, &mut b);
-                    let Some((u, basis)) = solved.update(l) else {
+                    let Some((u, basis)) = taken(&solved, l, fe[l]) else {
                         let degenerate =
                             w.iter().any(|&w| w <= TINY_STRETCH2) || fe[l].determinant() <= 0.0;
                         assert!(degenerate, "handed back: {:?}", scalar.case);
@@ -548,7 +581,7 @@ mod tests {
                 });
                 let vector = update(Some(k), &fe, &start);
                 let plain = solve(Some(k), &fe, &start);
-                for l in 0..L {
+                for (l, &fe) in fe.iter().enumerate() {
                     let (e1, e2) = (vector.eigen(l), plain.eigen(l));
                     assert_eq!(e1.0.map(f64::to_bits), e2.0.map(f64::to_bits));
                     assert_eq!(
@@ -568,7 +601,8 @@ mod tests {
                             )
                         })
                     };
-                    assert_eq!(bits(vector.update(l)), bits(plain.update(l)));
+                    let (a, b) = (taken(&vector, l, fe), taken(&plain, l, fe));
+                    assert_eq!(bits(a), bits(b));
                 }
             }
         }

@@ -189,28 +189,55 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 /// column; the constitutive pass then took 15% longer).
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
-/// [`update_from`] for [`EIGEN_LANES`] particles at once: the eigen-solves of `F_Eᵀ F_E`
-/// go side by side ([`crate::math::sym_eigen_f4`]), and so does the rest for the materials
-/// the lane kernel covers (module `lanes`: constant moduli, Drucker–Prager or Mohr–Coulomb);
-/// the lanes it hands back, and every lane of other materials, take the scalar update.
-/// Each particle's update goes to `keep(lane, update)` (no array of updates to copy).
+/// [`update_from`] for [`EIGEN_LANES`] particles at once, in place: `fe` holds the trial
+/// F_E and gets the returned one, `tau` gets the stress, `basis` the renewed start basis.
+/// The eigen-solves of `F_Eᵀ F_E` go side by side ([`crate::math::sym_eigen_f4`]), and so
+/// does the rest for the materials the lane kernel covers (module `lanes`: constant moduli,
+/// Drucker–Prager or Mohr–Coulomb); the lanes it hands back, and every lane of other
+/// materials, take the scalar update.
+///
+/// In place because the lanes' results go straight from the lanes to the particle state:
+/// through an [`Update`] on the stack, a matrix was stored one entry at a time and loaded
+/// back two at a time, which the processor cannot forward from the stores (perf: 4–5% of a
+/// step on the copy of the basis alone).
 pub fn update_lanes(
     m: &Material,
-    fe_trial: &[DMat3; EIGEN_LANES],
+    fe: &mut [DMat3; EIGEN_LANES],
+    tau: &mut [DMat3; EIGEN_LANES],
     basis: &mut [DMat3; EIGEN_LANES],
-    mut keep: impl FnMut(usize, Update),
-) {
-    let solved = lanes::update(m.kernel, fe_trial, basis);
-    for l in 0..EIGEN_LANES {
-        match solved.update(l) {
-            Some((u, b)) => {
-                basis[l] = b;
-                keep(l, u)
-            }
+) -> [Booked; EIGEN_LANES] {
+    let solved = lanes::update(m.kernel, fe, basis);
+    let mut booked = [Booked::default(); EIGEN_LANES];
+    for (l, booked) in booked.iter_mut().enumerate() {
+        *booked = match solved.write(l, &mut fe[l], &mut tau[l], &mut basis[l]) {
+            Some(b) => b,
             None => {
                 let (w, v) = solved.eigen(l);
-                keep(l, update_given(m, fe_trial[l], w, v, &mut basis[l]))
+                let u = update_given(m, fe[l], w, v, &mut basis[l]);
+                (fe[l], tau[l]) = (u.fe, u.tau);
+                Booked::of(&u)
             }
+        };
+    }
+    booked
+}
+
+/// What a particle's update books besides its state ([`Update`] without F_E and τ).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Booked {
+    /// Plastic dissipation of the step per unit reference volume, J/m3.
+    pub dissipation_jm3: f64,
+    /// Norm of the plastic Hencky strain increment.
+    pub plastic_strain: f64,
+    pub case: Case,
+}
+
+impl Booked {
+    pub fn of(u: &Update) -> Self {
+        Self {
+            dissipation_jm3: u.dissipation_jm3,
+            plastic_strain: u.plastic_strain,
+            case: u.case,
         }
     }
 }
@@ -420,14 +447,14 @@ mod tests {
                 }
             }
             let mut basis = start;
-            let mut loose = Vec::new();
-            update_lanes(&m, &fe, &mut basis, |_, u| loose.push(u));
+            let (mut loose_fe, mut loose_tau) = (fe, [DMat3::ZERO; EIGEN_LANES]);
+            let loose = update_lanes(&m, &mut loose_fe, &mut loose_tau, &mut basis);
             for l in 0..EIGEN_LANES {
                 let mut b = start[l];
                 let tight = update_from(&m, fe[l], &mut b);
                 assert_eq!(tight.case, loose[l].case);
-                worst_tau = worst_tau.max(differ(tight.tau, loose[l].tau));
-                worst_fe = worst_fe.max(differ(tight.fe, loose[l].fe));
+                worst_tau = worst_tau.max(differ(tight.tau, loose_tau[l]));
+                worst_fe = worst_fe.max(differ(tight.fe, loose_fe[l]));
             }
         }
         println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");

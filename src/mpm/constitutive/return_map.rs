@@ -33,8 +33,9 @@ use crate::fit::yield_surface::mohr_coulomb_planes;
 use crate::fit::{Principal, Surface};
 
 /// Which branch of the return was taken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Case {
+    #[default]
     Elastic,
     Plane,
     EdgeCompression,
