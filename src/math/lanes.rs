@@ -1,6 +1,8 @@
 //! Four f64 lanes ([`F4`]) for branch-free kernels that run several particles side by side,
 //! with the natural logarithm and the exponential written lane-wise ([`F4::ln`], [`F4::exp`]):
-//! libm's are calls, one value at a time, which no vector build can take apart.
+//! libm's are calls, one value at a time, which no vector build can take apart. 3-vectors
+//! ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in glam's order, so
+//! each lane gets the bits glam gives its own matrix.
 //!
 //! Each operation is a loop over the four lanes, `#[inline(always)]`, so a kernel written
 //! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to

@@ -3,7 +3,8 @@
 //! Owns the linear algebra every stage shares: outer products, symmetric parts and the
 //! eigen-decomposition of symmetric 3x3 matrices (cyclic Jacobi, accurate to round-off for
 //! the well-conditioned tensors we meet: inertia, stress, stretch), also four matrices at a
-//! time for the MPM ([`sym_eigen_lanes`]), four-lane arithmetic with its own `ln` and `exp`
+//! time for the MPM ([`sym_eigen_f4`] on lanes, [`sym_eigen_lanes`] on matrices), four-lane
+//! arithmetic with its own `ln` and `exp` and 3-vectors and 3x3 matrices of lanes
 //! ([`lanes`]), and the run-time choice of vector builds ([`has_avx2`]) the lane kernels
 //! share.
 
