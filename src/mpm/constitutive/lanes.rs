@@ -134,6 +134,7 @@ impl Solved {
     /// Lane `l`'s update written to the particle's state: the returned F_E to `fe`, τ to
     /// `tau`, the renewed basis (the normalised V, as the scalar update renews it) to
     /// `basis`; or `None`, nothing written, where the caller must run the scalar update.
+    #[inline(always)]
     pub fn write(
         &self,
         l: usize,

@@ -199,7 +199,9 @@ pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 /// In place because the lanes' results go straight from the lanes to the particle state:
 /// through an [`Update`] on the stack, a matrix was stored one entry at a time and loaded
 /// back two at a time, which the processor cannot forward from the stores (perf: 4–5% of a
-/// step on the copy of the basis alone).
+/// step on the copy of the basis alone; and so for the booked numbers, until
+/// `lanes::Solved::write` was inlined here).
+#[inline]
 pub fn update_lanes(
     m: &Material,
     fe: &mut [DMat3; EIGEN_LANES],
