@@ -324,6 +324,40 @@ mod tests {
         }
     }
 
+    /// The lanes' compare-and-swaps put values and columns in [`ascending`]'s order, ties,
+    /// signed zeros and NaN included, each lane on its own.
+    #[test]
+    fn the_lane_sort_is_ascending() {
+        use lanes::{F4, M3};
+        let values = [-1.0, 0.0, -0.0, 1.0, f64::NAN, -f64::NAN, f64::INFINITY];
+        let mut triples = Vec::new();
+        for &a in &values {
+            for &b in &values {
+                for &c in &values {
+                    triples.push([a, b, c]);
+                }
+            }
+        }
+        for chunk in triples.chunks(4) {
+            let lane = |l: usize| chunk[l % chunk.len()];
+            let mut d = [0, 1, 2].map(|k| F4::from_fn(|l| lane(l)[k]));
+            // Column k holds k + 10 l in every entry, to tell the columns apart.
+            let mut v: M3 = [0, 1, 2].map(|k| [F4::from_fn(|l| (k + 10 * l) as f64); 3]);
+            sort_pair_f4::<0, 1>(&mut d, &mut v);
+            sort_pair_f4::<1, 2>(&mut d, &mut v);
+            sort_pair_f4::<0, 1>(&mut d, &mut v);
+            for l in 0..4 {
+                let order = ascending(lane(l));
+                for k in 0..3 {
+                    assert_eq!(d[k].0[l].to_bits(), lane(l)[order[k]].to_bits());
+                    for entry in &v[k] {
+                        assert_eq!(entry.0[l], (order[k] + 10 * l) as f64, "{:?}", lane(l));
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_warm_started_eigen_solve_finds_the_same_decomposition() {
         let m = DMat3::from_cols(
