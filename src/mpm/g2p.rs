@@ -75,18 +75,20 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     <&mut [DMat3; L]>::try_from(&mut *tau),
                     <&mut [DMat3; L]>::try_from(&mut *basis),
                 );
+                let mut book = |p: &mut f64, b: constitutive::Booked| {
+                    *p += b.plastic_strain;
+                    dissipated += b.dissipation_jm3 * vol;
+                };
                 if let (Ok(fe), Ok(tau), Ok(basis)) = lanes {
                     let booked = constitutive::update_lanes(material, fe, tau, basis);
                     for (p, b) in plastic.iter_mut().zip(booked) {
-                        *p += b.plastic_strain;
-                        dissipated += b.dissipation_jm3 * vol;
+                        book(p, b);
                     }
                 } else {
                     for k in 0..fe.len() {
                         let u = constitutive::update_from(material, fe[k], &mut basis[k]);
                         (fe[k], tau[k]) = (u.fe, u.tau);
-                        plastic[k] += u.plastic_strain;
-                        dissipated += u.dissipation_jm3 * vol;
+                        book(&mut plastic[k], constitutive::Booked::of(&u));
                     }
                 }
             }

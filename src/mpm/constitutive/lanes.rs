@@ -26,7 +26,9 @@ use glam::DMat3;
 use super::return_map::LinearMc;
 use super::{Booked, Case, EIGEN_TOLERANCE_MPM, Elastic, Material, TINY_STRETCH2};
 use crate::fit::Surface;
-use crate::math::lanes::{F4, M3, M4, V3, dot, lane, lanes_of, mul, sandwich, scale, transpose};
+use crate::math::lanes::{
+    F4, M3, M4, V3, cross, dot, lane, lanes_of, mul, sandwich, scale, transpose,
+};
 use crate::math::{EIGEN_LANES, sym_eigen_f4};
 
 const L: usize = EIGEN_LANES;
@@ -100,8 +102,8 @@ impl Kernel {
 ///
 /// Lanes, not four [`Update`]s, because the target-feature build stores them as vectors: when
 /// it took each lane's matrices apart itself, the compiler did the arithmetic that made them
-/// lane by lane in scalar code (the exponentials, F_E and the renewed basis: about 300 scalar
-/// operations a call).
+/// lane by lane in scalar code (the exponentials, F_E and the renewed basis: 531 scalar
+/// arithmetic instructions in the build, 71 with the lanes stored whole).
 pub(super) struct Solved {
     w: V3,
     v: M3,
@@ -233,20 +235,9 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
         ];
         scale(u, 1.0 / dot(u, u).sqrt())
     };
-    let b2 = [
-        b0[1] * b1[2] - b0[2] * b1[1],
-        b0[2] * b1[0] - b0[0] * b1[2],
-        b0[0] * b1[1] - b0[1] * b1[0],
-    ];
+    let b2 = cross(b0, b1);
 
-    let det = dot(
-        f[0],
-        [
-            f[1][1] * f[2][2] - f[1][2] * f[2][1],
-            f[1][2] * f[2][0] - f[1][0] * f[2][2],
-            f[1][0] * f[2][1] - f[1][1] * f[2][0],
-        ],
-    );
+    let det = dot(f[0], cross(f[1], f[2]));
     let tiny = F4::splat(TINY_STRETCH2);
     let regular = tiny
         .lt(w[0])
