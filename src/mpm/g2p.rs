@@ -5,7 +5,8 @@
 //!   F_E ← (I + Δt C_p) F_E, then the return mapping (constitutive)
 //! ```
 //!
-//! in parallel over particles (each writes only its own state). Reports the plastic
+//! in parallel over particles (each writes only its own state), keying each particle by the
+//! block of its new position for the next P2G's sort (`p2g::Keys`). Reports the plastic
 //! dissipation of the step (J), the time spent in the constitutive update and the first
 //! particle that left the grid ([`Transferred`]).
 
@@ -15,6 +16,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use super::constitutive;
+use super::p2g::Keys;
 use super::{Node, Solver, Stencil};
 use crate::math::EIGEN_LANES;
 
@@ -30,32 +32,37 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let material = &s.material;
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
-    // Transfers: velocity, affine field, position, trial F_E; and the first particle whose
-    // new position is off the grid (`super::outside`), here rather than in a pass of its own.
+    // Built once: passed by value, each call stored it to the stack field by field and the
+    // gather loaded it back in wider loads, which store forwarding cannot serve (perf: a
+    // sixth of the gather's samples at that load).
+    let frame = Frame { p, nx, ny, inv_dx };
+    let keys = Keys::new(&p);
+    let block_of = s.scratch.fresh_block_keys(parts.len());
+    // One pass over fixed runs of SUM_RUN particles, each run first transferred, then updated
+    // while its state is still in cache:
+    // - the transfers: velocity, affine field, position, trial F_E; the block of the new
+    //   position, which the next P2G sorts by (`p2g::Scratch`); and the first particle whose
+    //   new position is off the grid (`super::outside`);
+    // - the constitutive update, EIGEN_LANES particles at a time (their eigen-solves side by
+    //   side), the last few alone. Each run sums its dissipation in particle order and the
+    //   runs' sums are added in order, so the total does not depend on the thread count.
+    const L: usize = EIGEN_LANES;
+    const SUM_RUN: usize = 64 * L;
     let outside = parts
         .x
         .par_iter_mut()
         .zip(parts.v.par_iter_mut())
         .zip(parts.c.par_iter_mut())
         .zip(parts.fe.par_iter_mut())
+        .zip(block_of.par_iter_mut())
         .enumerate()
         .with_min_len(256)
-        .filter_map(|(i, (((x, v), c), fe))| {
-            let (nv, nc) = gather(grid, *x, Frame { p, nx, ny, inv_dx }, avx2);
-            *v = nv;
-            *c = nc;
-            *x += nv * dt;
-            *fe = (DMat3::IDENTITY + nc * dt) * *fe;
+        .filter_map(|(i, ((((x, v), c), fe), block))| {
+            *block = transfer(grid, &frame, &keys, dt, [x, v], c, fe, avx2);
             super::outside(&p, *x).then_some(i)
         })
         .min();
-    // The constitutive update, timed as its own pass.
     let t0 = Instant::now();
-    // EIGEN_LANES particles at a time (their eigen-solves side by side), the last few alone,
-    // in fixed runs of SUM_RUN particles: each run sums its dissipation in particle order and
-    // the runs' sums are added in order, so the total does not depend on the thread count.
-    const L: usize = EIGEN_LANES;
-    const SUM_RUN: usize = 64 * L;
     let runs: Vec<f64> = parts
         .fe
         .par_chunks_mut(SUM_RUN)
@@ -95,9 +102,8 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
             dissipated
         })
         .collect();
-    let dissipated = runs.iter().sum();
     Transferred {
-        dissipated_j: dissipated,
+        dissipated_j: runs.iter().sum(),
         constitutive_s: t0.elapsed().as_secs_f64(),
         outside,
     }
@@ -121,28 +127,74 @@ struct Frame {
     inv_dx: f64,
 }
 
-/// The velocity and affine field C at `x` from the grid velocities.
+/// One particle's transfer: its velocity and affine field from the grid ([`gather_body`]), its
+/// position moved by `dt`, its trial F_E `(I + Δt C) F_E`; returns the block key of the new
+/// position (`p2g::Keys`).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn gather(grid: &[Node], x: DVec3, f: Frame, avx2: bool) -> (DVec3, DMat3) {
+fn transfer(
+    grid: &[Node],
+    f: &Frame,
+    keys: &Keys,
+    dt: f64,
+    [x, v]: [&mut DVec3; 2],
+    c: &mut DMat3,
+    fe: &mut DMat3,
+    avx2: bool,
+) -> u32 {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
+        /// In AVX2 registers, so that the key of the new position can be, too: in scalar
+        /// code, its three floors' saturating conversions cost 6% of a step (perf).
+        #[target_feature(enable = "avx2")]
+        fn wide(
+            grid: &[Node],
+            f: &Frame,
+            keys: &Keys,
+            dt: f64,
+            state: [&mut DVec3; 2],
+            c: &mut DMat3,
+            fe: &mut DMat3,
+        ) -> u32 {
+            let gather = |x: DVec3| gather_avx2(grid, x, f);
+            transfer_with(dt, state, c, fe, gather, |x| keys.key_avx2(x))
+        }
         // SAFETY: the processor has AVX2.
-        return unsafe { gather_avx2(grid, x, f) };
+        return unsafe { wide(grid, f, keys, dt, [x, v], c, fe) };
     }
     let _ = avx2;
-    gather_body(grid, x, f)
+    let gather = |x: DVec3| gather_body(grid, x, f);
+    transfer_with(dt, [x, v], c, fe, gather, |x| keys.key(x))
+}
+
+/// [`transfer`] with the given gather and key.
+#[inline(always)]
+fn transfer_with(
+    dt: f64,
+    [x, v]: [&mut DVec3; 2],
+    c: &mut DMat3,
+    fe: &mut DMat3,
+    gather: impl Fn(DVec3) -> (DVec3, DMat3),
+    key: impl Fn(DVec3) -> u32,
+) -> u32 {
+    let (nv, nc) = gather(*x);
+    *v = nv;
+    *c = nc;
+    *x += nv * dt;
+    *fe = (DMat3::IDENTITY + nc * dt) * *fe;
+    key(*x)
 }
 
 /// [`gather_body`] in AVX2 registers, one node a register: the same products and sums in
 /// the same order (no fused multiply-adds), so the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
+fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     use std::arch::x86_64::*;
-    let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
+    let st = Stencil::at_avx2(x, f.p.origin_m, f.inv_dx);
     let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-    // The stencil's last node is on the grid, so every node is.
-    assert!(st.row(2, 2, f.nx, f.ny) + 2 < grid.len());
+    let nodes = f.p.nodes();
+    assert!(st.on(nodes) && grid.len() >= nodes[0] * nodes[1] * nodes[2]);
     let base = grid.as_ptr() as *const f64;
     let wxv = wx.map(|w| _mm256_set1_pd(w));
     let dxv = [0, 1, 2].map(|i| _mm256_set1_pd(i as f64 - fx));
@@ -156,8 +208,8 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
             let wyz = wyj * wzk;
             let (mut sum_v, mut sum_vx) = (zero, zero);
             for i in 0..3 {
-                // SAFETY: row + i is at most the stencil's last node (asserted above), and
-                // a Node is four f64 aligned to 32 bytes.
+                // SAFETY: row + i is a node of the stencil, on the grid (asserted above),
+                // and a Node is four f64 aligned to 32 bytes.
                 let g = unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
                 let gv = _mm256_mul_pd(g, wxv[i]);
                 sum_v = _mm256_add_pd(sum_v, gv);
@@ -180,10 +232,10 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
     (out(nv), c * (4.0 * f.inv_dx))
 }
 
-/// [`gather`]'s sums without AVX2: the 3-vector sums of the velocity lanes of each node's
+/// The velocity and affine field C at `x` from the grid velocities: the 3-vector sums of the velocity lanes of each node's
 /// 4-wide vector (lane 3, the mass, is carried along and dropped).
 #[inline(always)]
-fn gather_body(grid: &[Node], x: DVec3, f: Frame) -> (DVec3, DMat3) {
+fn gather_body(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
     let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
     // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
@@ -219,9 +271,10 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// The AVX2 gather and the plain one give the same velocity and C, bit for bit.
+    /// The AVX2 transfer and the plain one give the same velocity, C, position, F_E and
+    /// block key, bit for bit.
     #[test]
-    fn the_avx2_gather_is_the_plain_one() {
+    fn the_avx2_transfer_is_the_plain_one() {
         if !crate::math::has_avx2() {
             return;
         }
@@ -245,19 +298,39 @@ mod tests {
             ny: n + 1,
             inv_dx: 1.0 / dx,
         };
-        for _ in 0..500 {
-            let mut c = || rng.random_range(2.0 * dx..(n as f64 - 2.0) * dx);
-            let x = DVec3::new(c(), c(), c());
-            let (va, ca) = gather(&grid, x, f, true);
-            let (vb, cb) = gather(&grid, x, f, false);
-            assert_eq!(
-                va.to_array().map(f64::to_bits),
-                vb.to_array().map(f64::to_bits)
-            );
-            assert_eq!(
-                ca.to_cols_array().map(f64::to_bits),
-                cb.to_cols_array().map(f64::to_bits)
-            );
+        let keys = Keys::new(&p);
+        let mut m =
+            || DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+        let states: Vec<_> = (0..500)
+            .map(|_| (m().x_axis * n as f64 * dx, m()))
+            .collect();
+        let mut keys_seen = std::collections::BTreeSet::new();
+        for (x, fe) in states {
+            let x = x
+                .abs()
+                .clamp(DVec3::splat(2.0 * dx), DVec3::splat((n as f64 - 2.0) * dx));
+            let [wide, plain] = [true, false].map(|avx2| {
+                let (mut x, mut v, mut c, mut fe) = (x, DVec3::ZERO, DMat3::ZERO, fe);
+                let key = transfer(
+                    &grid,
+                    &f,
+                    &keys,
+                    0.01,
+                    [&mut x, &mut v],
+                    &mut c,
+                    &mut fe,
+                    avx2,
+                );
+                let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
+                let (x, v) = (
+                    x.to_array().map(f64::to_bits),
+                    v.to_array().map(f64::to_bits),
+                );
+                (x, v, bits(c), bits(fe), key)
+            });
+            assert_eq!(wide, plain);
+            keys_seen.insert(plain.4);
         }
+        assert!(keys_seen.len() > 10, "{keys_seen:?}");
     }
 }

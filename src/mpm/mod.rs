@@ -343,6 +343,56 @@ impl Stencil {
         }
     }
 
+    /// [`Stencil::at`] with the three axes side by side in one AVX2 register: the same
+    /// operations lane by lane (`floor` exact, `powi(2)` one product), so the same stencil for
+    /// every finite position whose base fits an `i32`. Scalar, the floors' saturating
+    /// conversions and the weights took a quarter of each transfer's samples (perf).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn at_avx2(x: DVec3, origin: DVec3, inv_dx: f64) -> Self {
+        use std::arch::x86_64::*;
+        let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
+        let c = _mm256_set1_pd;
+        let r = _mm256_mul_pd(_mm256_sub_pd(quad(x), quad(origin)), c(inv_dx));
+        let base = _mm256_floor_pd(_mm256_sub_pd(r, c(0.5)));
+        let f = _mm256_sub_pd(r, base);
+        let sq = |a: __m256d| _mm256_mul_pd(a, a);
+        let lanes = |v: __m256d| {
+            let mut a = [0.0; 4];
+            // SAFETY: `a` holds four f64 (an unaligned store).
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+            a
+        };
+        let w0 = lanes(_mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(c(1.5), f))));
+        let w1 = lanes(_mm256_sub_pd(c(0.75), sq(_mm256_sub_pd(f, c(1.0)))));
+        let w2 = lanes(_mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(f, c(0.5)))));
+        let b = _mm256_cvttpd_epi32(base);
+        let index = |i: i32| i as i64 as usize;
+        let f = lanes(f);
+        Self {
+            base: [
+                index(_mm_extract_epi32::<0>(b)),
+                index(_mm_extract_epi32::<1>(b)),
+                index(_mm_extract_epi32::<2>(b)),
+            ],
+            w: [
+                [w0[0], w1[0], w2[0]],
+                [w0[1], w1[1], w2[1]],
+                [w0[2], w1[2], w2[2]],
+            ],
+            f: [f[0], f[1], f[2]],
+        }
+    }
+
+    /// Whether every node of the stencil is one of a grid's `nodes` (negative bases, which
+    /// wrap, and those of non-finite positions are not).
+    #[inline(always)]
+    pub fn on(&self, nodes: [usize; 3]) -> bool {
+        let fits = |k: usize| self.base[k] < nodes[k].saturating_sub(2);
+        fits(0) && fits(1) && fits(2)
+    }
+
     /// The index of the first node of stencil row (j, k) on a grid `nx` × `ny` nodes across.
     #[inline(always)]
     pub fn row(&self, j: usize, k: usize, nx: usize, ny: usize) -> usize {

@@ -11,6 +11,12 @@
 //! three indices (8 colours); one colour's blocks run in parallel, colours one after the
 //! other. The sum at a node is taken in a fixed order (colour, then block, then particle in
 //! sorted order), so the result does not depend on the number of threads.
+//!
+//! The blocks come from the last G2P, which keys each particle by the position it moves it
+//! to ([`Keys`]); only before the first step are they worked out here. The race freedom does
+//! not rest on them: each particle's stencil is checked against its block before it is
+//! scattered, and a particle found outside (the positions were changed between steps) sends
+//! P2G back to key and sort every particle afresh.
 
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -18,13 +24,140 @@ use rayon::prelude::*;
 use super::{Node, Particles, Solver, Stencil};
 
 const BLOCK: i64 = 4;
+const _: () = assert!(BLOCK == 4, "Keys::fill divides by BLOCK as a shift by 2");
 
 /// Sorting buffers reused between steps.
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
+    /// Each particle's block ([`Keys`]).
     block_of: Vec<u32>,
+    /// Whether the last G2P wrote `block_of` for the positions it moved the particles to
+    /// ([`Scratch::fresh_block_keys`]), so P2G need not read the positions once more (that
+    /// pass was 3–5% of a step). P2G checks every particle against its block all the same.
+    keys_fresh: bool,
     order: Vec<u32>,
     starts: Vec<u32>,
+}
+
+impl Scratch {
+    /// The block keys of `n` particles, for G2P to write from their new positions
+    /// ([`Keys::key`]); the next P2G sorts by them.
+    pub(super) fn fresh_block_keys(&mut self, n: usize) -> &mut [u32] {
+        self.block_of.resize(n, 0);
+        self.keys_fresh = true;
+        &mut self.block_of
+    }
+
+    /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
+    /// of the `blocks` begins in it.
+    fn sort(&mut self, blocks: usize) {
+        self.starts.clear();
+        self.starts.resize(blocks + 1, 0);
+        for &b in &self.block_of {
+            self.starts[b as usize + 1] += 1;
+        }
+        for b in 0..blocks {
+            self.starts[b + 1] += self.starts[b];
+        }
+        let mut fill = self.starts.clone();
+        self.order.resize(self.block_of.len(), 0);
+        for (i, &b) in self.block_of.iter().enumerate() {
+            self.order[fill[b as usize] as usize] = i as u32;
+            fill[b as usize] += 1;
+        }
+    }
+}
+
+/// Which block a position's stencil falls in: its base node `floor(r − ½)` per axis
+/// (negatives as 0) over [`BLOCK`], clamped to the last block (a particle past the grid is
+/// then stopped by its stencil check, [`for_each_particle`]); blocks x fastest.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Keys {
+    origin: DVec3,
+    inv_dx: f64,
+    /// Blocks along each axis.
+    nb: [usize; 3],
+}
+
+impl Keys {
+    pub(super) fn new(p: &super::Params) -> Self {
+        Self {
+            origin: p.origin_m,
+            inv_dx: 1.0 / p.dx_m,
+            nb: p.cells.map(|c| (c as i64 / BLOCK + 1) as usize),
+        }
+    }
+
+    fn blocks(&self) -> usize {
+        self.nb[0] * self.nb[1] * self.nb[2]
+    }
+
+    /// Block coordinates of block `b`.
+    fn coords(&self, b: usize) -> [usize; 3] {
+        let nb = self.nb;
+        [b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1])]
+    }
+
+    #[inline(always)]
+    fn index(&self, b: [usize; 3]) -> u32 {
+        let nb = self.nb;
+        let at = |k: usize| b[k].min(nb[k] - 1);
+        (at(0) + nb[0] * (at(1) + nb[1] * at(2))) as u32
+    }
+
+    /// The block of position `x`.
+    #[inline(always)]
+    pub(super) fn key(&self, x: DVec3) -> u32 {
+        let r = (x - self.origin) * self.inv_dx;
+        // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
+        let base = |x: f64| ((super::floor(x - 0.5) as i64).max(0) / BLOCK) as usize;
+        self.index([base(r.x), base(r.y), base(r.z)])
+    }
+
+    /// [`Keys::key`] with the three axes side by side in one AVX2 register (the scalar
+    /// form's saturating conversions cost 5% of a step). The same key: the floors are exact
+    /// and `max` gives its second operand, 0, for a NaN base as the scalar conversion does.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn key_avx2(&self, x: DVec3) -> u32 {
+        use std::arch::x86_64::*;
+        let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
+        let r = _mm256_mul_pd(
+            _mm256_sub_pd(quad(x), quad(self.origin)),
+            _mm256_set1_pd(self.inv_dx),
+        );
+        let base = _mm256_max_pd(
+            _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5))),
+            _mm256_setzero_pd(),
+        );
+        let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
+        let at = |k: i32| k as u32 as usize;
+        self.index([
+            at(_mm_extract_epi32::<0>(q)),
+            at(_mm_extract_epi32::<1>(q)),
+            at(_mm_extract_epi32::<2>(q)),
+        ])
+    }
+
+    /// The block of each position `x`, into `out`.
+    fn fill(&self, x: &[DVec3], out: &mut [u32], avx2: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            #[target_feature(enable = "avx2")]
+            fn wide(keys: &Keys, x: &[DVec3], out: &mut [u32]) {
+                for (b, x) in out.iter_mut().zip(x) {
+                    *b = keys.key_avx2(*x);
+                }
+            }
+            // SAFETY: the processor has AVX2.
+            return unsafe { wide(self, x, out) };
+        }
+        let _ = avx2;
+        for (b, x) in out.iter_mut().zip(x) {
+            *b = self.key(*x);
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -44,47 +177,17 @@ struct Consts {
     m_p: f64,
     nx: usize,
     ny: usize,
+    nz: usize,
 }
 
 pub fn particle_to_grid(s: &mut Solver) {
     let p = s.params;
     let nodes = p.nodes();
-    s.grid
-        .nodes
-        .par_iter_mut()
-        .with_min_len(4096)
-        .for_each(|n| *n = Node::default());
-    let nb = p.cells.map(|c| (c as i64 / BLOCK + 1) as usize);
-    let blocks = nb[0] * nb[1] * nb[2];
-    let inv_dx = 1.0 / p.dx_m;
+    let keys = Keys::new(&p);
+    let inv_dx = keys.inv_dx;
     let parts = &s.particles;
     let sc = &mut s.scratch;
-    // Block of each particle.
-    sc.block_of.resize(parts.len(), 0);
-    sc.block_of
-        .par_iter_mut()
-        .zip(parts.x.par_iter())
-        .for_each(|(b, x)| {
-            let r = (*x - p.origin_m) * inv_dx;
-            // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
-            let base = |x: f64| ((super::floor(x - 0.5) as i64).max(0) / BLOCK) as usize;
-            *b = (base(r.x) + nb[0] * (base(r.y) + nb[1] * base(r.z))) as u32;
-        });
-    sc.starts.clear();
-    sc.starts.resize(blocks + 1, 0);
-    for &b in &sc.block_of {
-        sc.starts[b as usize + 1] += 1;
-    }
-    for b in 0..blocks {
-        sc.starts[b + 1] += sc.starts[b];
-    }
-    let mut fill = sc.starts.clone();
-    sc.order.resize(parts.len(), 0);
-    for (i, &b) in sc.block_of.iter().enumerate() {
-        sc.order[fill[b as usize] as usize] = i as u32;
-        fill[b as usize] += 1;
-    }
-    let shared = Shared(s.grid.nodes.as_mut_ptr());
+    let avx2 = crate::math::has_avx2();
     let k = Consts {
         origin: p.origin_m,
         dx: p.dx_m,
@@ -93,23 +196,62 @@ pub fn particle_to_grid(s: &mut Solver) {
         m_p: parts.mass_kg,
         nx: nodes[0],
         ny: nodes[1],
+        nz: nodes[2],
     };
-    let avx2 = crate::math::has_avx2();
+    let fill = |sc: &mut Scratch| {
+        sc.block_of.resize(parts.len(), 0);
+        sc.block_of
+            .par_chunks_mut(4096)
+            .zip(parts.x.par_chunks(4096))
+            .for_each(|(b, x)| keys.fill(x, b, avx2));
+    };
+    let fresh = std::mem::take(&mut sc.keys_fresh) && sc.block_of.len() == parts.len();
+    if !fresh {
+        fill(sc);
+    }
+    sc.sort(keys.blocks());
+    let grid = &mut s.grid.nodes;
+    if !scatter_blocks(parts, sc, keys, k, grid, avx2) {
+        // The positions changed since G2P wrote the keys: sort them afresh.
+        fill(sc);
+        sc.sort(keys.blocks());
+        let done = scatter_blocks(parts, sc, keys, k, grid, avx2);
+        assert!(done, "fresh block keys put a particle outside its block");
+    }
+}
+
+/// Clear `grid` and scatter the particles to it, block by block in colours (module doc), in
+/// the order of `sc`; false, the grid unfinished, if a particle is not in the block it was
+/// sorted into.
+fn scatter_blocks(
+    parts: &Particles,
+    sc: &Scratch,
+    keys: Keys,
+    k: Consts,
+    grid: &mut [Node],
+    avx2: bool,
+) -> bool {
+    assert_eq!(grid.len(), k.nx * k.ny * k.nz);
+    grid.par_iter_mut()
+        .with_min_len(4096)
+        .for_each(|n| *n = Node::default());
+    let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
-    for colour in 0..8usize {
-        let mine: Vec<usize> = (0..blocks)
+    (0..8usize).all(|colour| {
+        let mine: Vec<usize> = (0..keys.blocks())
             .filter(|&b| {
-                let (bx, by, bz) = (b % nb[0], (b / nb[0]) % nb[1], b / (nb[0] * nb[1]));
+                let [bx, by, bz] = keys.coords(b);
                 (bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2) == colour
             })
             .filter(|&b| starts[b + 1] > starts[b])
             .collect();
-        mine.par_iter().for_each(|&b| {
+        mine.par_iter().all(|&b| {
             let block = &order[starts[b] as usize..starts[b + 1] as usize];
-            // SAFETY: see `Shared` (one block's nodes are written by this task only).
-            unsafe { scatter(parts, block, k, shared, avx2) }
-        });
-    }
+            // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by
+            // this task only (`Shared`: `scatter` stops at a particle not in the block).
+            unsafe { scatter(parts, block, keys.coords(b), k, shared, avx2) }
+        })
+    })
 }
 
 /// How many particles ahead [`scatter`] asks for a particle's state. A block's particles
@@ -118,25 +260,44 @@ pub fn particle_to_grid(s: &mut Solver) {
 /// the loads of C and τ, which come from L3).
 const PREFETCH_AHEAD: usize = 8;
 
-/// Each particle of `block` in order, with its stencil, its affine momentum matrix
-/// `(m_p C_p − Δt V_p⁰ (4/dx²) τ_p) dx` and its momentum `m_p v_p`, asking for the state of
-/// the particle [`PREFETCH_AHEAD`] later meanwhile. Inlined into both builds of the scatter.
+/// Each particle of `block` in order, with its stencil (from `stencil`), its affine momentum
+/// matrix `(m_p C_p − Δt V_p⁰ (4/dx²) τ_p) dx` and its momentum `m_p v_p`, asking for the
+/// state of the particle [`PREFETCH_AHEAD`] later meanwhile; false, at the first particle
+/// whose stencil base is not in the block at block coordinates `home` (the rest not given).
+/// Inlined into both builds of the scatter.
+///
+/// # Panics
+/// If a particle's stencil is off the grid (the solver stops a step before that; this keeps
+/// the unchecked node writes in bounds whatever the caller did with the particles).
 #[inline(always)]
 fn for_each_particle(
     parts: &Particles,
     block: &[u32],
+    home: [usize; 3],
     k: Consts,
+    stencil: impl Fn(DVec3) -> Stencil,
     mut scatter: impl FnMut(Stencil, DMat3, DVec3),
-) {
+) -> bool {
+    let b = BLOCK as usize;
     for (at, &pi) in block.iter().enumerate() {
         if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
             prefetch(parts, ahead as usize);
         }
         let i = pi as usize;
-        let st = Stencil::at(parts.x[i], k.origin, k.inv_dx);
+        let st = stencil(parts.x[i]);
+        assert!(
+            st.on([k.nx, k.ny, k.nz]),
+            "particle {i} at {} m: its stencil is off the grid",
+            parts.x[i]
+        );
+        let [hx, hy, hz] = home;
+        if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
+            return false;
+        }
         let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
         scatter(st, affine, parts.v[i] * k.m_p);
     }
+    true
 }
 
 /// [`scatter_body`] in AVX2 registers, one node a register: the same products and sums in
@@ -146,10 +307,17 @@ fn for_each_particle(
 /// The processor has AVX2; the rest as [`scatter`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
+unsafe fn scatter_avx2(
+    parts: &Particles,
+    block: &[u32],
+    home: [usize; 3],
+    k: Consts,
+    grid: Shared,
+) -> bool {
     use std::arch::x86_64::*;
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
-    for_each_particle(parts, block, k, |st, affine, mv| {
+    let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
+    for_each_particle(parts, block, home, k, stencil, |st, affine, mv| {
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
             quad(affine.x_axis, 0.0),
@@ -168,8 +336,8 @@ unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 for (a, ax_a) in along_x.iter().enumerate() {
                     let w = _mm256_set1_pd(wx[a] * wyz);
                     let add = _mm256_mul_pd(_mm256_add_pd(along_y, *ax_a), w);
-                    // SAFETY: the caller's (node < nodes); a Node is four f64 aligned to 32
-                    // bytes.
+                    // SAFETY: the stencil is on the grid (checked) and in the block the
+                    // caller gave this thread; a Node is four f64 aligned to 32 bytes.
                     unsafe {
                         let n = grid.0.add(row + a) as *mut f64;
                         _mm256_store_pd(n, _mm256_add_pd(_mm256_load_pd(n), add));
@@ -177,7 +345,7 @@ unsafe fn scatter_avx2(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 }
             }
         }
-    });
+    })
 }
 
 /// Ask for the cache lines of particle `i`'s state that P2G reads.
@@ -203,27 +371,44 @@ fn prefetch(parts: &Particles, i: usize) {
     let _ = (parts, i);
 }
 
-/// Scatter the particles `block` (indices into `parts`) to the grid, in their order.
+/// Scatter the particles `block` (indices into `parts`) to the grid, in their order, if
+/// they are all in the block at block coordinates `home`; false, stopping at the first that
+/// is not ([`for_each_particle`]).
 ///
 /// # Safety
-/// No other thread writes the nodes of this block's stencils meanwhile, and every
-/// particle's stencil lies on the grid.
-unsafe fn scatter(parts: &Particles, block: &[u32], k: Consts, grid: Shared, avx2: bool) {
+/// `grid` points to `k.nx × k.ny × k.nz` nodes, and no other thread writes the nodes of the
+/// block at `home` (its cells and the two node layers after them) meanwhile. (A stencil off
+/// the grid panics.)
+unsafe fn scatter(
+    parts: &Particles,
+    block: &[u32],
+    home: [usize; 3],
+    k: Consts,
+    grid: Shared,
+    avx2: bool,
+) -> bool {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the processor has AVX2; the rest is the caller's.
-        return unsafe { scatter_avx2(parts, block, k, grid) };
+        return unsafe { scatter_avx2(parts, block, home, k, grid) };
     }
     let _ = avx2;
     // SAFETY: the caller's.
-    unsafe { scatter_body(parts, block, k, grid) }
+    unsafe { scatter_body(parts, block, home, k, grid) }
 }
 
 /// [`scatter`]'s loop without AVX2. The node sums are the products and sums of the 3-vector
 /// form in its order, lane 3 carrying the mass (its affine entries are zero).
 #[inline(always)]
-unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared) {
-    for_each_particle(parts, block, k, |st, affine, mv| {
+unsafe fn scatter_body(
+    parts: &Particles,
+    block: &[u32],
+    home: [usize; 3],
+    k: Consts,
+    grid: Shared,
+) -> bool {
+    let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
+    for_each_particle(parts, block, home, k, stencil, |st, affine, mv| {
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
             Node::new(affine.x_axis, 0.0),
@@ -242,7 +427,8 @@ unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 let row = st.row(b, c, k.nx, k.ny);
                 for a in 0..3 {
                     let w = wx[a] * wyz;
-                    // SAFETY: the caller's (node < nodes).
+                    // SAFETY: the stencil is on the grid (checked) and in the block the
+                    // caller gave this thread.
                     unsafe {
                         let n = grid.0.add(row + a);
                         *n = (*n).add(along_y.add(along_x[a]).scale(w));
@@ -250,7 +436,7 @@ unsafe fn scatter_body(parts: &Particles, block: &[u32], k: Consts, grid: Shared
                 }
             }
         }
-    });
+    })
 }
 
 #[cfg(test)]
@@ -258,6 +444,37 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The AVX2 block keys are the plain ones, for positions on the grid, before its origin
+    /// (negative bases count as 0) and not finite.
+    #[test]
+    fn the_avx2_block_keys_are_the_plain_ones() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (origin, dx, nb) = (DVec3::new(-0.3, 0.1, 0.2), 0.05, [9, 7, 8]);
+        let mut c = |n: usize| rng.random_range(-0.2..(n * 4) as f64 * dx - 0.1);
+        let mut x: Vec<DVec3> = (0..2000)
+            .map(|_| origin + DVec3::new(c(nb[0]), c(nb[1]), c(nb[2])))
+            .collect();
+        x.push(DVec3::new(f64::NAN, 0.5, 0.5));
+        x.push(origin + DVec3::splat(0.5 * dx));
+        let keys = Keys {
+            origin,
+            inv_dx: 1.0 / dx,
+            nb,
+        };
+        let [wide, plain] = [true, false].map(|avx2| {
+            let mut b = vec![0; x.len()];
+            keys.fill(&x, &mut b, avx2);
+            b
+        });
+        let scalar: Vec<u32> = x.iter().map(|x| keys.key(*x)).collect();
+        assert_eq!(plain, scalar);
+        assert_eq!(wide, plain);
+        assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+    }
 
     /// The AVX2 scatter and the plain one give the same grid, bit for bit (CI's machines
     /// have AVX2, so the solver's tests run only the first).
@@ -289,14 +506,51 @@ mod tests {
             m_p: parts.mass_kg,
             nx: n + 1,
             ny: n + 1,
+            nz: n + 1,
         };
-        let order: Vec<u32> = (0..parts.len() as u32).collect();
+        let keys = Keys {
+            origin: DVec3::ZERO,
+            inv_dx: k.inv_dx,
+            nb: [n / 4 + 1; 3],
+        };
+        let mut sc = Scratch::default();
+        keys.fill(&parts.x, sc.fresh_block_keys(parts.len()), false);
+        sc.sort(keys.blocks());
+        let blocks = |b: usize| &sc.order[sc.starts[b] as usize..sc.starts[b + 1] as usize];
         let [wide, plain] = [true, false].map(|avx2| {
             let mut g = vec![Node::default(); (n + 1).pow(3)];
-            // SAFETY: one thread; every stencil is on the grid (particles 2 cells inside).
-            unsafe { scatter(&parts, &order, k, Shared(g.as_mut_ptr()), avx2) };
+            for b in 0..keys.blocks() {
+                // SAFETY: one thread; the grid has k's nodes.
+                let done = unsafe {
+                    scatter(
+                        &parts,
+                        blocks(b),
+                        keys.coords(b),
+                        k,
+                        Shared(g.as_mut_ptr()),
+                        avx2,
+                    )
+                };
+                assert!(done);
+            }
             g
         });
+        // A block's particles given as another's: refused before any is scattered.
+        let b = (0..keys.blocks()).find(|&b| !blocks(b).is_empty()).unwrap();
+        let mut g = vec![Node::default(); (n + 1).pow(3)];
+        let elsewhere = keys.coords((b + 1) % keys.blocks());
+        // SAFETY: as above.
+        let done = unsafe {
+            scatter(
+                &parts,
+                blocks(b),
+                elsewhere,
+                k,
+                Shared(g.as_mut_ptr()),
+                true,
+            )
+        };
+        assert!(!done && g.iter().all(|n| *n == Node::default()));
         assert!(plain.iter().any(|n| n.mass() > 0.0));
         for (a, b) in wide.iter().zip(&plain) {
             assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));

@@ -351,3 +351,37 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
     assert_eq!(bits(&one.particles.tau), bits(&seven.particles.tau));
     assert!(one.particles.x == seven.particles.x);
 }
+
+/// Positions changed between steps (the particles are public): P2G finds the particles no
+/// longer in the block the last G2P sorted them into, sorts afresh, and the step is bit for
+/// bit the step of a new solver started from the same state.
+#[test]
+fn particles_moved_between_steps_are_sorted_afresh() {
+    let dx = 0.025;
+    let lo = DVec3::splat(3.0 * dx);
+    let spacing = dx / 2.0;
+    let pos = block(lo, lo + DVec3::new(0.2, 0.3, 0.2), spacing);
+    let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
+    let floor = sticky_floor(3.0 * dx);
+    let p = params(dx, [40, 24, 24], DVec3::new(0.0, -9.81, 0.0));
+    let mut moved = Solver::new(p, sand(30.0, 0.0), vec![floor.clone()], parts).unwrap();
+    for _ in 0..20 {
+        moved.step().unwrap();
+    }
+    // Off the keys' blocks for many particles (a block is 4 cells across).
+    for x in moved.particles.x.iter_mut() {
+        *x += DVec3::new(1.3 * dx, 0.2 * dx, 2.6 * dx);
+    }
+    let mut fresh = Solver::new(p, sand(30.0, 0.0), vec![floor], moved.particles.clone()).unwrap();
+    moved.step().unwrap();
+    fresh.step().unwrap();
+    let bits = |m: &[DMat3]| -> Vec<u64> {
+        m.iter()
+            .flat_map(|m| m.to_cols_array().map(f64::to_bits))
+            .collect()
+    };
+    assert_eq!(bits(&moved.particles.fe), bits(&fresh.particles.fe));
+    assert_eq!(bits(&moved.particles.tau), bits(&fresh.particles.tau));
+    assert!(moved.particles.x == fresh.particles.x);
+    assert!(moved.particles.v == fresh.particles.v);
+}
