@@ -2,26 +2,24 @@
 //! own walls — at each face of the grid the nodes up to and including the fourth (index 3,
 //! the wall plane x = 3 dx where scenes put material boundaries) lose their velocity into
 //! the face (with the domain wall friction), so material rests on the floor, slides along the
-//! sides and cannot creep into the boundary layer.
+//! sides and cannot creep into the boundary layer. Only the nodes P2G wrote are visited.
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 use super::collider::friction_response;
 use super::{Node, Solver};
 
+/// The update of the nodes the last P2G wrote (`p2g::Scratch::for_each_written_node`; the
+/// others hold no mass and stay zero).
 pub fn update(s: &mut Solver) {
     let p = s.params;
     let nodes = p.nodes();
     let dt = s.dt;
     let t_next = s.time_s + dt;
     let colliders = &s.colliders;
-    s.grid
-        .nodes
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(4096)
-        .for_each(|(n, node)| {
+    let grid = &mut s.grid.nodes;
+    s.scratch
+        .for_each_written_node(grid, nodes, |[i, j, k], node| {
             let m = node.mass();
             if m <= 0.0 {
                 *node = Node::default();
@@ -29,11 +27,6 @@ pub fn update(s: &mut Solver) {
             }
             let mut v =
                 (node.momentum() / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
-            let (i, j, k) = (
-                n % nodes[0],
-                (n / nodes[0]) % nodes[1],
-                n / (nodes[0] * nodes[1]),
-            );
             let x = p.origin_m + DVec3::new(i as f64, j as f64, k as f64) * p.dx_m;
             for c in colliders {
                 v = c.collide(x, t_next, 0.25 * p.dx_m, v);

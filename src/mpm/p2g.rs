@@ -17,6 +17,10 @@
 //! not rest on them: each particle's stencil is checked against its block before it is
 //! scattered, and a particle found outside (the positions were changed between steps) sends
 //! P2G back to key and sort every particle afresh.
+//!
+//! Only the tiles of 4×4×4 nodes the blocks' stencils reach are cleared (the next step) and
+//! updated ([`Scratch::for_each_written_node`]); the rest of the grid stays zero. Clearing and
+//! updating every node cost 7% of a step with the column collapse on a 64³ grid.
 
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -37,6 +41,10 @@ pub struct Scratch {
     keys_fresh: bool,
     order: Vec<u32>,
     starts: Vec<u32>,
+    /// The tiles of 4×4×4 nodes (indexed as the blocks, whose particles write the tile of
+    /// the same index and the next along each axis) the last P2G wrote; every other node of
+    /// the grid is zero. The grid update and the next P2G's clearing visit only these.
+    tiles: Vec<u32>,
 }
 
 impl Scratch {
@@ -46,6 +54,58 @@ impl Scratch {
         self.block_of.resize(n, 0);
         self.keys_fresh = true;
         &mut self.block_of
+    }
+
+    /// `tiles`: those written by the particles of the blocks in `starts` (a block's
+    /// stencils reach the nodes of its tile and of the next tile along each axis).
+    fn find_tiles(&mut self, nb: [usize; 3]) {
+        let starts = &self.starts;
+        let occupied = |b: [usize; 3]| {
+            let i = b[0] + nb[0] * (b[1] + nb[1] * b[2]);
+            starts[i + 1] > starts[i]
+        };
+        self.tiles.clear();
+        for tz in 0..nb[2] {
+            for ty in 0..nb[1] {
+                for tx in 0..nb[0] {
+                    let written = (0..8).any(|d| {
+                        let (dx, dy, dz) = (d & 1, (d >> 1) & 1, d >> 2);
+                        tx >= dx && ty >= dy && tz >= dz && occupied([tx - dx, ty - dy, tz - dz])
+                    });
+                    if written {
+                        self.tiles.push((tx + nb[0] * (ty + nb[1] * tz)) as u32);
+                    }
+                }
+            }
+        }
+    }
+
+    /// `f` on each node (with its grid coordinates) of the tiles the last P2G wrote, tiles in
+    /// parallel; all other nodes of `grid` (`nodes` across) are zero.
+    pub(super) fn for_each_written_node(
+        &self,
+        grid: &mut [Node],
+        nodes: [usize; 3],
+        f: impl Fn([usize; 3], &mut Node) + Sync,
+    ) {
+        assert_eq!(grid.len(), nodes[0] * nodes[1] * nodes[2]);
+        let nt = nodes.map(|n| n.div_ceil(BLOCK as usize));
+        let shared = Shared(grid.as_mut_ptr());
+        self.tiles.par_iter().with_min_len(8).for_each(|&t| {
+            let t = t as usize;
+            let corner = [t % nt[0], (t / nt[0]) % nt[1], t / (nt[0] * nt[1])].map(|c| 4 * c);
+            let end = |a: usize| (corner[a] + 4).min(nodes[a]);
+            for k in corner[2]..end(2) {
+                for j in corner[1]..end(1) {
+                    for i in corner[0]..end(0) {
+                        let n = i + nodes[0] * (j + nodes[1] * k);
+                        // SAFETY: i, j, k are within `nodes`, so n < grid.len() (asserted);
+                        // the tiles are distinct (`find_tiles`), so no other task has node n.
+                        f([i, j, k], unsafe { &mut *shared.node(n) });
+                    }
+                }
+            }
+        });
     }
 
     /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
@@ -167,6 +227,13 @@ struct Shared(*mut Node);
 unsafe impl Send for Shared {}
 unsafe impl Sync for Shared {}
 
+impl Shared {
+    /// Where node `n` is (a method, so that closures take the whole `Shared`).
+    fn node(self, n: usize) -> *mut Node {
+        self.0.wrapping_add(n)
+    }
+}
+
 /// What every particle's scatter needs.
 #[derive(Clone, Copy)]
 struct Consts {
@@ -209,18 +276,24 @@ pub fn particle_to_grid(s: &mut Solver) {
     if !fresh {
         fill(sc);
     }
-    sc.sort(keys.blocks());
     let grid = &mut s.grid.nodes;
+    // The nodes the last step wrote back to zero (the only ones that are not).
+    sc.for_each_written_node(grid, nodes, |_, n| *n = Node::default());
+    assert_eq!(nodes.map(|n| n.div_ceil(BLOCK as usize)), keys.nb);
+    sc.sort(keys.blocks());
+    sc.find_tiles(keys.nb);
     if !scatter_blocks(parts, sc, keys, k, grid, avx2) {
         // The positions changed since G2P wrote the keys: sort them afresh.
+        grid.par_iter_mut().for_each(|n| *n = Node::default());
         fill(sc);
         sc.sort(keys.blocks());
+        sc.find_tiles(keys.nb);
         let done = scatter_blocks(parts, sc, keys, k, grid, avx2);
         assert!(done, "fresh block keys put a particle outside its block");
     }
 }
 
-/// Clear `grid` and scatter the particles to it, block by block in colours (module doc), in
+/// Scatter the particles to the (cleared) `grid`, block by block in colours (module doc), in
 /// the order of `sc`; false, the grid unfinished, if a particle is not in the block it was
 /// sorted into.
 fn scatter_blocks(
@@ -232,9 +305,6 @@ fn scatter_blocks(
     avx2: bool,
 ) -> bool {
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
-    grid.par_iter_mut()
-        .with_min_len(4096)
-        .for_each(|n| *n = Node::default());
     let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
     (0..8usize).all(|colour| {
@@ -474,6 +544,60 @@ mod tests {
         assert_eq!(plain, scalar);
         assert_eq!(wide, plain);
         assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+    }
+
+    /// Every node P2G writes lies in a tile it lists as written: clearing those tiles clears
+    /// the grid, though it visits only some of the tiles.
+    #[test]
+    fn the_written_tiles_hold_every_node_written() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (n, dx) = (24usize, 0.1);
+        // Stencils up to node 13, in the tile after the last occupied block.
+        let mut x = || rng.random_range(2.0 * dx..11.9 * dx);
+        let positions: Vec<DVec3> = (0..3000).map(|_| DVec3::new(x(), x(), x())).collect();
+        let mut parts = Particles::at_rest(positions, 1e-4, 1600.0);
+        parts.v.iter_mut().for_each(|v| *v = DVec3::X);
+        let p = crate::mpm::Params {
+            origin_m: DVec3::ZERO,
+            dx_m: dx,
+            cells: [n; 3],
+            gravity_ms2: DVec3::ZERO,
+            cfl: 0.5,
+            wall_friction: 0.0,
+            damping_per_s: 0.0,
+        };
+        let keys = Keys::new(&p);
+        let k = Consts {
+            origin: DVec3::ZERO,
+            dx,
+            inv_dx: 1.0 / dx,
+            stress_k: 0.0,
+            m_p: parts.mass_kg,
+            nx: n + 1,
+            ny: n + 1,
+            nz: n + 1,
+        };
+        let mut sc = Scratch::default();
+        keys.fill(&parts.x, sc.fresh_block_keys(parts.len()), false);
+        sc.sort(keys.blocks());
+        sc.find_tiles(keys.nb);
+        let mut grid = vec![Node::default(); (n + 1).pow(3)];
+        assert!(scatter_blocks(&parts, &sc, keys, k, &mut grid, false));
+        let beyond = grid
+            .iter()
+            .enumerate()
+            .filter(|(i, g)| i % (n + 1) > 11 && g.mass() > 0.0);
+        assert!(
+            beyond.count() > 0,
+            "no stencil reaches past the occupied blocks"
+        );
+        assert!(
+            sc.tiles.len() < keys.blocks() / 2,
+            "{} tiles",
+            sc.tiles.len()
+        );
+        sc.for_each_written_node(&mut grid, [n + 1; 3], |_, g| *g = Node::default());
+        assert!(grid.iter().all(|g| *g == Node::default()));
     }
 
     /// The AVX2 scatter and the plain one give the same grid, bit for bit (CI's machines
