@@ -398,11 +398,14 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
         [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
         &a,
     );
-    let fe_new = sandwich(&a, [de[0].exp(), de[1].exp(), de[2].exp()], &v);
     let mut fe_out = f;
-    for c in 0..3 {
-        for r in 0..3 {
-            fe_out[c][r] = F4::select(plastic, fe_new[c][r], f[c][r]);
+    // Elastic lanes keep the trial F_E; when all four do, the exponentials are not needed.
+    if plastic.any() {
+        let fe_new = sandwich(&a, [de[0].exp(), de[1].exp(), de[2].exp()], &v);
+        for c in 0..3 {
+            for r in 0..3 {
+                fe_out[c][r] = F4::select(plastic, fe_new[c][r], f[c][r]);
+            }
         }
     }
     Updated {
