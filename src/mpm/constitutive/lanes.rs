@@ -498,6 +498,7 @@ mod tests {
                     )))
                 });
                 let solved = update(Some(k), &fe, &start);
+                let mut elastic = 0;
                 for l in 0..L {
                     let mut b = start[l];
                     let (w, v) = solved.eigen(l);
@@ -537,11 +538,17 @@ mod tests {
                     assert!((u.dissipation_jm3 - scalar.dissipation_jm3).abs() <= 1e-8 * d);
                     assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 1e-12);
                     *cases.entry(format!("{:?}", u.case)).or_default() += 1;
+                    elastic += usize::from(u.case == Case::Elastic);
+                }
+                if elastic == L {
+                    // The kernel's short cut (no exponentials).
+                    *cases.entry("all four elastic".into()).or_default() += 1;
                 }
             }
         }
         println!("{cases:?}");
         for c in [
+            "all four elastic",
             "Elastic",
             "Plane",
             "EdgeCompression",
