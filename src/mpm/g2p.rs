@@ -38,16 +38,9 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let frame = Frame { p, nx, ny, inv_dx };
     let keys = Keys::new(&p);
     let block_of = s.scratch.fresh_block_keys(parts.len());
-    // One pass over fixed runs of SUM_RUN particles, each run first transferred, then updated
-    // while its state is still in cache:
-    // - the transfers: velocity, affine field, position, trial F_E; the block of the new
-    //   position, which the next P2G sorts by (`p2g::Scratch`); and the first particle whose
-    //   new position is off the grid (`super::outside`);
-    // - the constitutive update, EIGEN_LANES particles at a time (their eigen-solves side by
-    //   side), the last few alone. Each run sums its dissipation in particle order and the
-    //   runs' sums are added in order, so the total does not depend on the thread count.
-    const L: usize = EIGEN_LANES;
-    const SUM_RUN: usize = 64 * L;
+    // Transfers: velocity, affine field, position, trial F_E; the block of the new position,
+    // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
+    // position is off the grid (`super::outside`), here rather than in a pass of its own.
     let outside = parts
         .x
         .par_iter_mut()
@@ -62,7 +55,14 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
             super::outside(&p, *x).then_some(i)
         })
         .min();
+    // The constitutive update, timed as its own pass (run inside the transfers' pass, it
+    // measured no faster). EIGEN_LANES particles at a time (their eigen-solves side by side),
+    // the last few alone, in fixed runs of SUM_RUN particles: each run sums its dissipation
+    // in particle order and the runs' sums are added in order, so the total does not depend
+    // on the thread count.
     let t0 = Instant::now();
+    const L: usize = EIGEN_LANES;
+    const SUM_RUN: usize = 64 * L;
     let runs: Vec<f64> = parts
         .fe
         .par_chunks_mut(SUM_RUN)
@@ -232,8 +232,9 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     (out(nv), c * (4.0 * f.inv_dx))
 }
 
-/// The velocity and affine field C at `x` from the grid velocities: the 3-vector sums of the velocity lanes of each node's
-/// 4-wide vector (lane 3, the mass, is carried along and dropped).
+/// The velocity and affine field C at `x` from the grid velocities: the 3-vector sums of the
+/// velocity lanes of each node's 4-wide vector (lane 3, the mass, is carried along and
+/// dropped).
 #[inline(always)]
 fn gather_body(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
@@ -283,15 +284,7 @@ mod tests {
         let grid: Vec<Node> = (0..(n + 1).pow(3))
             .map(|_| Node(std::array::from_fn(|_| rng.random_range(-1.0..1.0))))
             .collect();
-        let p = super::super::Params {
-            origin_m: DVec3::ZERO,
-            dx_m: dx,
-            cells: [n; 3],
-            gravity_ms2: DVec3::ZERO,
-            cfl: 0.5,
-            wall_friction: 0.0,
-            damping_per_s: 0.0,
-        };
+        let p = super::super::Params::cube(n, dx);
         let f = Frame {
             p,
             nx: n + 1,

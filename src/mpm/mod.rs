@@ -69,6 +69,21 @@ impl Params {
     pub fn nodes(&self) -> [usize; 3] {
         self.cells.map(|c| c + 1)
     }
+
+    /// A grid of `n`³ cells of size `dx` from the origin, no gravity, no damping, frictionless
+    /// walls (the transfers' unit tests).
+    #[cfg(test)]
+    pub(crate) fn cube(n: usize, dx: f64) -> Self {
+        Self {
+            origin_m: DVec3::ZERO,
+            dx_m: dx,
+            cells: [n; 3],
+            gravity_ms2: DVec3::ZERO,
+            cfl: 0.5,
+            wall_friction: 0.0,
+            damping_per_s: 0.0,
+        }
+    }
 }
 
 /// Particle state (structure of arrays).
@@ -352,10 +367,8 @@ impl Stencil {
     #[inline]
     pub fn at_avx2(x: DVec3, origin: DVec3, inv_dx: f64) -> Self {
         use std::arch::x86_64::*;
-        let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
         let c = _mm256_set1_pd;
-        let r = _mm256_mul_pd(_mm256_sub_pd(quad(x), quad(origin)), c(inv_dx));
-        let base = _mm256_floor_pd(_mm256_sub_pd(r, c(0.5)));
+        let (r, base) = base_avx2(x, origin, inv_dx);
         let f = _mm256_sub_pd(r, base);
         let sq = |a: __m256d| _mm256_mul_pd(a, a);
         let lanes = |v: __m256d| {
@@ -398,6 +411,23 @@ impl Stencil {
     pub fn row(&self, j: usize, k: usize, nx: usize, ny: usize) -> usize {
         nx * ((self.base[1] + j) + ny * (self.base[2] + k)) + self.base[0]
     }
+}
+
+/// The grid coordinates `r = (x − origin) / dx` of position `x` (lanes x, y, z, 0) and its
+/// stencil's base node `floor(r − ½)` as a float, in AVX2 registers: the first steps of
+/// [`weights`], exact, for [`Stencil::at_avx2`] and the block keys (`p2g::Keys::key_avx2`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn base_avx2(
+    x: DVec3,
+    origin: DVec3,
+    inv_dx: f64,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
+    let r = _mm256_mul_pd(_mm256_sub_pd(quad(x), quad(origin)), _mm256_set1_pd(inv_dx));
+    (r, _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5))))
 }
 
 /// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes

@@ -41,10 +41,11 @@ pub struct Scratch {
     keys_fresh: bool,
     order: Vec<u32>,
     starts: Vec<u32>,
-    /// The tiles of 4×4×4 nodes (indexed as the blocks, whose particles write the tile of
-    /// the same index and the next along each axis) the last P2G wrote; every other node of
-    /// the grid is zero. The grid update and the next P2G's clearing visit only these.
-    tiles: Vec<u32>,
+    /// The tiles of 4×4×4 nodes the last P2G wrote, by tile coordinates (those of the block
+    /// whose cells the tile's nodes start: a block's particles write its tile and the next
+    /// along each axis); every other node of the grid is zero. The grid update and the next
+    /// P2G's clearing visit only these.
+    tiles: Vec<[usize; 3]>,
 }
 
 impl Scratch {
@@ -58,24 +59,21 @@ impl Scratch {
 
     /// `tiles`: those written by the particles of the blocks in `starts` (a block's
     /// stencils reach the nodes of its tile and of the next tile along each axis).
-    fn find_tiles(&mut self, nb: [usize; 3]) {
+    fn find_tiles(&mut self, keys: &Keys) {
         let starts = &self.starts;
         let occupied = |b: [usize; 3]| {
-            let i = b[0] + nb[0] * (b[1] + nb[1] * b[2]);
+            let i = keys.index(b) as usize;
             starts[i + 1] > starts[i]
         };
         self.tiles.clear();
-        for tz in 0..nb[2] {
-            for ty in 0..nb[1] {
-                for tx in 0..nb[0] {
-                    let written = (0..8).any(|d| {
-                        let (dx, dy, dz) = (d & 1, (d >> 1) & 1, d >> 2);
-                        tx >= dx && ty >= dy && tz >= dz && occupied([tx - dx, ty - dy, tz - dz])
-                    });
-                    if written {
-                        self.tiles.push((tx + nb[0] * (ty + nb[1] * tz)) as u32);
-                    }
-                }
+        for b in 0..keys.blocks() {
+            let [tx, ty, tz] = keys.coords(b);
+            let written = (0..8).any(|d| {
+                let (dx, dy, dz) = (d & 1, (d >> 1) & 1, d >> 2);
+                tx >= dx && ty >= dy && tz >= dz && occupied([tx - dx, ty - dy, tz - dz])
+            });
+            if written {
+                self.tiles.push([tx, ty, tz]);
             }
         }
     }
@@ -89,12 +87,10 @@ impl Scratch {
         f: impl Fn([usize; 3], &mut Node) + Sync,
     ) {
         assert_eq!(grid.len(), nodes[0] * nodes[1] * nodes[2]);
-        let nt = nodes.map(|n| n.div_ceil(BLOCK as usize));
         let shared = Shared(grid.as_mut_ptr());
-        self.tiles.par_iter().with_min_len(8).for_each(|&t| {
-            let t = t as usize;
-            let corner = [t % nt[0], (t / nt[0]) % nt[1], t / (nt[0] * nt[1])].map(|c| 4 * c);
-            let end = |a: usize| (corner[a] + 4).min(nodes[a]);
+        self.tiles.par_iter().with_min_len(8).for_each(|&tile| {
+            let corner = tile.map(|c| BLOCK as usize * c);
+            let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
             for k in corner[2]..end(2) {
                 for j in corner[1]..end(1) {
                     for i in corner[0]..end(0) {
@@ -182,15 +178,8 @@ impl Keys {
     #[inline]
     pub(super) fn key_avx2(&self, x: DVec3) -> u32 {
         use std::arch::x86_64::*;
-        let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
-        let r = _mm256_mul_pd(
-            _mm256_sub_pd(quad(x), quad(self.origin)),
-            _mm256_set1_pd(self.inv_dx),
-        );
-        let base = _mm256_max_pd(
-            _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5))),
-            _mm256_setzero_pd(),
-        );
+        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
+        let base = _mm256_max_pd(base, _mm256_setzero_pd());
         let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
         let at = |k: i32| k as u32 as usize;
         self.index([
@@ -247,24 +236,31 @@ struct Consts {
     nz: usize,
 }
 
+impl Consts {
+    /// For the particles `parts` on the grid `p`, with time step `dt`.
+    fn new(p: &super::Params, dt: f64, parts: &Particles) -> Self {
+        let inv_dx = 1.0 / p.dx_m;
+        let [nx, ny, nz] = p.nodes();
+        Self {
+            origin: p.origin_m,
+            dx: p.dx_m,
+            inv_dx,
+            stress_k: -dt * parts.volume_m3 * 4.0 * inv_dx * inv_dx,
+            m_p: parts.mass_kg,
+            nx,
+            ny,
+            nz,
+        }
+    }
+}
+
 pub fn particle_to_grid(s: &mut Solver) {
     let p = s.params;
-    let nodes = p.nodes();
     let keys = Keys::new(&p);
-    let inv_dx = keys.inv_dx;
     let parts = &s.particles;
     let sc = &mut s.scratch;
     let avx2 = crate::math::has_avx2();
-    let k = Consts {
-        origin: p.origin_m,
-        dx: p.dx_m,
-        inv_dx,
-        stress_k: -s.dt * parts.volume_m3 * 4.0 * inv_dx * inv_dx,
-        m_p: parts.mass_kg,
-        nx: nodes[0],
-        ny: nodes[1],
-        nz: nodes[2],
-    };
+    let k = Consts::new(&p, s.dt, parts);
     let fill = |sc: &mut Scratch| {
         sc.block_of.resize(parts.len(), 0);
         sc.block_of
@@ -272,30 +268,33 @@ pub fn particle_to_grid(s: &mut Solver) {
             .zip(parts.x.par_chunks(4096))
             .for_each(|(b, x)| keys.fill(x, b, avx2));
     };
-    let fresh = std::mem::take(&mut sc.keys_fresh) && sc.block_of.len() == parts.len();
-    if !fresh {
+    let mut keyed_here = !(std::mem::take(&mut sc.keys_fresh) && sc.block_of.len() == parts.len());
+    if keyed_here {
         fill(sc);
     }
     let grid = &mut s.grid.nodes;
-    // The nodes the last step wrote back to zero (the only ones that are not).
-    sc.for_each_written_node(grid, nodes, |_, n| *n = Node::default());
-    assert_eq!(nodes.map(|n| n.div_ceil(BLOCK as usize)), keys.nb);
-    sc.sort(keys.blocks());
-    sc.find_tiles(keys.nb);
-    if !scatter_blocks(parts, sc, keys, k, grid, avx2) {
-        // The positions changed since G2P wrote the keys: sort them afresh.
-        grid.par_iter_mut().for_each(|n| *n = Node::default());
-        fill(sc);
+    let nodes = p.nodes();
+    loop {
+        // The nodes written since the last clearing back to zero (the only ones that are not).
+        sc.for_each_written_node(grid, nodes, |_, n| *n = Node::default());
         sc.sort(keys.blocks());
-        sc.find_tiles(keys.nb);
-        let done = scatter_blocks(parts, sc, keys, k, grid, avx2);
-        assert!(done, "fresh block keys put a particle outside its block");
+        sc.find_tiles(&keys);
+        if scatter_blocks(parts, sc, keys, k, grid, avx2) {
+            return;
+        }
+        assert!(
+            !keyed_here,
+            "fresh block keys put a particle outside its block"
+        );
+        // The positions changed since G2P wrote the keys: key and sort them afresh.
+        fill(sc);
+        keyed_here = true;
     }
 }
 
 /// Scatter the particles to the (cleared) `grid`, block by block in colours (module doc), in
-/// the order of `sc`; false, the grid unfinished, if a particle is not in the block it was
-/// sorted into.
+/// the order of `sc`; false, the grid unfinished (written only in `sc`'s tiles), if a
+/// particle is not in the block it was sorted into.
 fn scatter_blocks(
     parts: &Particles,
     sc: &Scratch,
@@ -557,30 +556,12 @@ mod tests {
         let positions: Vec<DVec3> = (0..3000).map(|_| DVec3::new(x(), x(), x())).collect();
         let mut parts = Particles::at_rest(positions, 1e-4, 1600.0);
         parts.v.iter_mut().for_each(|v| *v = DVec3::X);
-        let p = crate::mpm::Params {
-            origin_m: DVec3::ZERO,
-            dx_m: dx,
-            cells: [n; 3],
-            gravity_ms2: DVec3::ZERO,
-            cfl: 0.5,
-            wall_friction: 0.0,
-            damping_per_s: 0.0,
-        };
-        let keys = Keys::new(&p);
-        let k = Consts {
-            origin: DVec3::ZERO,
-            dx,
-            inv_dx: 1.0 / dx,
-            stress_k: 0.0,
-            m_p: parts.mass_kg,
-            nx: n + 1,
-            ny: n + 1,
-            nz: n + 1,
-        };
+        let p = crate::mpm::Params::cube(n, dx);
+        let (keys, k) = (Keys::new(&p), Consts::new(&p, 0.0, &parts));
         let mut sc = Scratch::default();
         keys.fill(&parts.x, sc.fresh_block_keys(parts.len()), false);
         sc.sort(keys.blocks());
-        sc.find_tiles(keys.nb);
+        sc.find_tiles(&keys);
         let mut grid = vec![Node::default(); (n + 1).pow(3)];
         assert!(scatter_blocks(&parts, &sc, keys, k, &mut grid, false));
         let beyond = grid
@@ -622,21 +603,8 @@ mod tests {
             parts.tau[i] = m(1e4);
             parts.v[i] = m(1.0).x_axis;
         }
-        let k = Consts {
-            origin: DVec3::ZERO,
-            dx,
-            inv_dx: 1.0 / dx,
-            stress_k: -1e-4 * 1e-4 * 4.0 / (dx * dx),
-            m_p: parts.mass_kg,
-            nx: n + 1,
-            ny: n + 1,
-            nz: n + 1,
-        };
-        let keys = Keys {
-            origin: DVec3::ZERO,
-            inv_dx: k.inv_dx,
-            nb: [n / 4 + 1; 3],
-        };
+        let p = crate::mpm::Params::cube(n, dx);
+        let (keys, k) = (Keys::new(&p), Consts::new(&p, 1e-4, &parts));
         let mut sc = Scratch::default();
         keys.fill(&parts.x, sc.fresh_block_keys(parts.len()), false);
         sc.sort(keys.blocks());

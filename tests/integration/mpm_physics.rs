@@ -52,6 +52,13 @@ fn sticky_floor(y: f64) -> Collider {
     }
 }
 
+/// The bits of every entry of `m`, for comparing runs that must agree exactly.
+fn bits(m: &[DMat3]) -> Vec<u64> {
+    m.iter()
+        .flat_map(|m| m.to_cols_array().map(f64::to_bits))
+        .collect()
+}
+
 fn params(dx: f64, cells: [usize; 3], gravity: DVec3) -> Params {
     Params {
         origin_m: DVec3::ZERO,
@@ -342,11 +349,6 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
     assert!(one.particles.len() > 16 * 256, "{}", one.particles.len());
     assert!(one.dissipated_j > 0.0, "the collapse has begun");
     assert_eq!(one.dissipated_j.to_bits(), seven.dissipated_j.to_bits());
-    let bits = |m: &[DMat3]| -> Vec<u64> {
-        m.iter()
-            .flat_map(|m| m.to_cols_array().map(f64::to_bits))
-            .collect()
-    };
     assert_eq!(bits(&one.particles.fe), bits(&seven.particles.fe));
     assert_eq!(bits(&one.particles.tau), bits(&seven.particles.tau));
     assert!(one.particles.x == seven.particles.x);
@@ -375,11 +377,6 @@ fn particles_moved_between_steps_are_sorted_afresh() {
     let mut fresh = Solver::new(p, sand(30.0, 0.0), vec![floor], moved.particles.clone()).unwrap();
     moved.step().unwrap();
     fresh.step().unwrap();
-    let bits = |m: &[DMat3]| -> Vec<u64> {
-        m.iter()
-            .flat_map(|m| m.to_cols_array().map(f64::to_bits))
-            .collect()
-    };
     assert_eq!(bits(&moved.particles.fe), bits(&fresh.particles.fe));
     assert_eq!(bits(&moved.particles.tau), bits(&fresh.particles.tau));
     assert!(moved.particles.x == fresh.particles.x);
