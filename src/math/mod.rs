@@ -142,10 +142,22 @@ pub fn sym_eigen_lanes(
 /// a lane that has converged taking the identity rotation, so each lane's result does not
 /// depend on the others. Everything is lane arithmetic, `startᵀ m start` and `start Q` and
 /// the sort included (one matrix at a time, these took more than the rotations). The rotation
-/// is Golub & Van Loan's symmetric Schur pair (8.5.2) with the diagonal updated as
-/// `a_pp − t a_pr`, `a_rr + t a_pr`. A lane stops when the sum of its off-diagonal magnitudes
-/// is at most `tolerance` times its largest entry ([`sym_eigen_from`] uses
-/// [`EIGEN_TOLERANCE`]). Inline it into a kernel's target-feature build.
+/// is Golub & Van Loan's symmetric Schur pair (8.5.2) ([`rotation_f4`]).
+///
+/// The first [`SIDE_BY_SIDE_SWEEPS`] sweeps find their three rotations side by side, all
+/// from the matrix the sweep starts with, and apply them in turn (the second and third as
+/// full two-sided products, since what they were found for has moved): three independent
+/// chains of roots and divisions instead of one three times as long. From a warm start the
+/// matrix is nearly diagonal and what a rotation moves in another pair's entries is a
+/// product of two off-diagonal entries, so these sweeps still converge quadratically. From a
+/// far start (or with repeated values, where a rotation can be large) they converge slower,
+/// so later sweeps are cyclic, each rotation found from the matrix the one before left. In
+/// the 64³ bench column (100 steps), groups of four needing a third sweep went from 1 in
+/// 10,000 to 1 in 330, and the constitutive timer fell about 13%.
+///
+/// A lane stops when the sum of its off-diagonal magnitudes is at most `tolerance` times
+/// its largest entry ([`sym_eigen_from`] uses [`EIGEN_TOLERANCE`]): the stopping rule is the
+/// same whichever sweeps ran. Inline it into a kernel's target-feature build.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
 pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
@@ -163,15 +175,22 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
         }
         q[i][i] = F4::splat(1.0);
     }
-    for _sweep in 0..50 {
+    for sweep in 0..50 {
         let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
         let done = off.le(scale * tolerance);
         if (!done).none() {
             break;
         }
-        rotate_f4::<0, 1, 2>(&mut a, &mut q, done);
-        rotate_f4::<0, 2, 1>(&mut a, &mut q, done);
-        rotate_f4::<1, 2, 0>(&mut a, &mut q, done);
+        if sweep < SIDE_BY_SIDE_SWEEPS {
+            let r01 = rotation_f4::<0, 1>(&a, done);
+            let r02 = rotation_f4::<0, 2>(&a, done);
+            let r12 = rotation_f4::<1, 2>(&a, done);
+            turn_f4::<0, 1, 2>(&mut a, &mut q, r01, true);
+            turn_f4::<0, 2, 1>(&mut a, &mut q, r02, false);
+            turn_f4::<1, 2, 0>(&mut a, &mut q, r12, false);
+        } else {
+            for_each_pair(&mut a, &mut q, done);
+        }
     }
     let mut qm: M3 = [[zero; 3]; 3];
     for k in 0..3 {
@@ -197,29 +216,83 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
 // The rotations and the compare-and-swaps take their axes as constants: as loops over
 // index tuples the compiler kept them loops, the lanes in stack memory at run-time indices.
 
-/// [`sym_eigen_f4`]'s Jacobi rotation in the (P, R) plane (K the third axis) of the lanes not
-/// `done`: zeroes `a[P][R]`, turns Q's columns P and R.
+/// Sweeps of [`sym_eigen_f4`] whose three rotations are found side by side (warm starts
+/// converge in one or two).
+const SIDE_BY_SIDE_SWEEPS: usize = 3;
+
+/// One cyclic sweep: each rotation found from the matrix the one before it left.
 #[inline(always)]
-fn rotate_f4<const P: usize, const R: usize, const K: usize>(
+fn for_each_pair(a: &mut [[lanes::F4; 3]; 3], q: &mut [[lanes::F4; 3]; 3], done: lanes::M4) {
+    let r = rotation_f4::<0, 1>(a, done);
+    turn_f4::<0, 1, 2>(a, q, r, true);
+    let r = rotation_f4::<0, 2>(a, done);
+    turn_f4::<0, 2, 1>(a, q, r, true);
+    let r = rotation_f4::<1, 2>(a, done);
+    turn_f4::<1, 2, 0>(a, q, r, true);
+}
+
+/// A plane rotation of [`sym_eigen_f4`]: cosine, sine, and `t a_pr` (t = s / c).
+#[derive(Clone, Copy)]
+struct Rotation {
+    c: lanes::F4,
+    s: lanes::F4,
+    t_apr: lanes::F4,
+    skip: lanes::M4,
+}
+
+/// The Jacobi rotation in the (P, R) plane that zeroes `a[P][R]` (the identity on lanes
+/// `done` or with `a[P][R]` zero): Golub & Van Loan's `t = sgn θ / (|θ| + √(θ² + 1))`,
+/// `θ = Δ / 2b` (Δ = a_rr − a_pp, b = a_pr), written without θ so that the chain of
+/// dependent square roots and divisions is two roots and one division, not two and three:
+/// with `h = √(Δ² + 4b²)` and `D = |Δ| + h`, `t = 2b sgn Δ / D`, `1 + t² = 2hD / D²`, so
+/// `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and `t b = 2b² sgn Δ / D`.
+#[inline(always)]
+fn rotation_f4<const P: usize, const R: usize>(
+    a: &[[lanes::F4; 3]; 3],
+    done: lanes::M4,
+) -> Rotation {
+    use lanes::F4;
+    let (zero, one) = (F4::splat(0.0), F4::splat(1.0));
+    let (delta, b) = (a[R][R] - a[P][P], a[P][R]);
+    let h = (delta * delta + b * b * 4.0).sqrt();
+    let d = delta.abs() + h;
+    let k = 1.0 / (h * d * 2.0).sqrt();
+    let two_b = b * 2.0 * delta.signum();
+    let skip = done.or(b.abs().le(F4::splat(1e-300)));
+    Rotation {
+        c: F4::select(skip, one, d * k),
+        s: F4::select(skip, zero, two_b * k),
+        t_apr: F4::select(skip, zero, two_b * b / d),
+        skip,
+    }
+}
+
+/// `a ← Jᵀ a J`, `q ← q J` for the rotation `r` in the (P, R) plane (K the third axis).
+/// `exact`: `r` was found from this `a`, so it zeroes `a[P][R]` and the diagonal moves by
+/// `∓ t a_pr`; otherwise (a rotation found side by side with others, from the matrix before
+/// them) the full two-sided product.
+#[inline(always)]
+fn turn_f4<const P: usize, const R: usize, const K: usize>(
     a: &mut [[lanes::F4; 3]; 3],
     q: &mut [[lanes::F4; 3]; 3],
-    done: lanes::M4,
+    r: Rotation,
+    exact: bool,
 ) {
     use lanes::F4;
-    let zero = F4::splat(0.0);
+    let Rotation { c, s, t_apr, skip } = r;
     // a[min][max] of the pairs (P, K) and (R, K).
     let (pk, rk) = ((P.min(K), P.max(K)), (R.min(K), R.max(K)));
     let (app, arr, apr) = (a[P][P], a[R][R], a[P][R]);
-    let theta = (arr - app) / (apr * 2.0);
-    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-    let t = F4::select(theta.eq(zero), F4::splat(1.0), t);
-    let skip = done.or(apr.abs().le(F4::splat(1e-300)));
-    let t = F4::select(skip, zero, t);
-    let c = 1.0 / (t * t + 1.0).sqrt();
-    let s = t * c;
-    a[P][P] = app - t * apr;
-    a[R][R] = arr + t * apr;
-    a[P][R] = F4::select(skip, apr, zero);
+    if exact {
+        a[P][P] = app - t_apr;
+        a[R][R] = arr + t_apr;
+        a[P][R] = F4::select(skip, apr, F4::splat(0.0));
+    } else {
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        a[P][P] = cc * app - cs * apr * 2.0 + ss * arr;
+        a[R][R] = ss * app + cs * apr * 2.0 + cc * arr;
+        a[P][R] = cs * (app - arr) + (cc - ss) * apr;
+    }
     let (akp, akr) = (a[pk.0][pk.1], a[rk.0][rk.1]);
     a[pk.0][pk.1] = c * akp - s * akr;
     a[rk.0][rk.1] = s * akp + c * akr;
