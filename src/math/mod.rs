@@ -245,7 +245,8 @@ struct Rotation {
 /// `θ = Δ / 2b` (Δ = a_rr − a_pp, b = a_pr), written without θ so that the chain of
 /// dependent square roots and divisions is two roots and one division, not two and three:
 /// with `h = √(Δ² + 4b²)` and `D = |Δ| + h`, `t = 2b sgn Δ / D`, `1 + t² = 2hD / D²`, so
-/// `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and `t b = 2b² sgn Δ / D`.
+/// `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and `t b = 2b² sgn Δ / D = h s² sgn Δ`
+/// (no division of its own).
 #[inline(always)]
 fn rotation_f4<const P: usize, const R: usize>(
     a: &[[lanes::F4; 3]; 3],
@@ -257,12 +258,13 @@ fn rotation_f4<const P: usize, const R: usize>(
     let h = (delta * delta + b * b * 4.0).sqrt();
     let d = delta.abs() + h;
     let k = 1.0 / (h * d * 2.0).sqrt();
-    let two_b = b * 2.0 * delta.signum();
+    let sign = delta.signum();
     let skip = done.or(b.abs().le(F4::splat(1e-300)));
+    let s = F4::select(skip, zero, b * 2.0 * sign * k);
     Rotation {
         c: F4::select(skip, one, d * k),
-        s: F4::select(skip, zero, two_b * k),
-        t_apr: F4::select(skip, zero, two_b * b / d),
+        s,
+        t_apr: F4::select(skip, zero, h * s * s * sign),
         skip,
     }
 }
