@@ -192,35 +192,46 @@ fn transfer_with(
 fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     use std::arch::x86_64::*;
     let st = Stencil::at_avx2(x, f.p.origin_m, f.inv_dx);
-    let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
     let nodes = f.p.nodes();
     assert!(st.on(nodes) && grid.len() >= nodes[0] * nodes[1] * nodes[2]);
     let base = grid.as_ptr() as *const f64;
+    let [wx, wy, wz] = st.w;
     let wxv = wx.map(|w| _mm256_set1_pd(w));
-    let dxv = [0, 1, 2].map(|i| _mm256_set1_pd(i as f64 - fx));
+    let (add, mul, set) = (_mm256_add_pd, _mm256_mul_pd, _mm256_set1_pd);
     let zero = _mm256_setzero_pd();
     let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
     for (k, &wzk) in wz.iter().enumerate() {
-        let dz = k as f64 - fz;
+        let (mut t, mut u, mut r) = (zero, zero, zero);
         for (j, &wyj) in wy.iter().enumerate() {
-            let dy = j as f64 - fy;
             let row = st.row(j, k, f.nx, f.ny);
-            let wyz = wyj * wzk;
-            let (mut sum_v, mut sum_vx) = (zero, zero);
-            for i in 0..3 {
-                // SAFETY: row + i is a node of the stencil, on the grid (asserted above),
-                // and a Node is four f64 aligned to 32 bytes.
-                let g = unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
-                let gv = _mm256_mul_pd(g, wxv[i]);
-                sum_v = _mm256_add_pd(sum_v, gv);
-                sum_vx = _mm256_add_pd(sum_vx, _mm256_mul_pd(gv, dxv[i]));
-            }
-            let w = _mm256_set1_pd(wyz);
-            nv = _mm256_add_pd(nv, _mm256_mul_pd(sum_v, w));
-            c0 = _mm256_add_pd(c0, _mm256_mul_pd(sum_vx, w));
-            c1 = _mm256_add_pd(c1, _mm256_mul_pd(sum_v, _mm256_set1_pd(wyz * dy)));
-            c2 = _mm256_add_pd(c2, _mm256_mul_pd(sum_v, _mm256_set1_pd(wyz * dz)));
+            // SAFETY: row + i is a node of the stencil, on the grid (asserted above),
+            // and a Node is four f64 aligned to 32 bytes.
+            let g = |i: usize| unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
+            let (g0, g1, g2) = (mul(g(0), wxv[0]), mul(g(1), wxv[1]), mul(g(2), wxv[2]));
+            let (sum, moment) = (add(add(g0, g1), g2), add(g1, add(g2, g2)));
+            let w = set(wyj);
+            let p = mul(w, sum);
+            (t, r) = if j == 0 {
+                (p, mul(w, moment))
+            } else {
+                (add(t, p), add(r, mul(w, moment)))
+            };
+            u = match j {
+                0 => u,
+                1 => p,
+                _ => add(u, add(p, p)),
+            };
         }
+        let w = set(wzk);
+        let q = mul(w, t);
+        nv = add(nv, q);
+        c0 = add(c0, mul(w, r));
+        c1 = add(c1, mul(w, u));
+        c2 = match k {
+            0 => c2,
+            1 => add(c2, q),
+            _ => add(c2, add(q, q)),
+        };
     }
     let out = |v: __m256d| {
         let mut a = Node::default();
@@ -228,42 +239,71 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
         unsafe { _mm256_store_pd(a.0.as_mut_ptr(), v) };
         a.momentum()
     };
-    let c = DMat3::from_cols(out(c0), out(c1), out(c2));
-    (out(nv), c * (4.0 * f.inv_dx))
+    affine(out(nv), [out(c0), out(c1), out(c2)], st.f, f.inv_dx)
 }
 
 /// The velocity and affine field C at `x` from the grid velocities: the 3-vector sums of the
 /// velocity lanes of each node's 4-wide vector (lane 3, the mass, is carried along and
 /// dropped).
+///
+/// The stencil is a tensor product, so the sums go axis by axis: each row of three nodes
+/// along x to `Σ_i w_i g` and `Σ_i i w_i g`, the rows of a layer along y, then the layers
+/// along z. With `x_i − x_p = dx (i − f)` per axis, `Σ w g (i − f) = Σ w g i − f Σ w g`: the
+/// node offsets are the small integers 0, 1, 2 (additions, no products), and `f` is taken
+/// once at the end ([`affine`]). Against summing `w g (i − f)` node by node this is under
+/// half the vector operations, and its accumulators fit the registers.
 #[inline(always)]
 fn gather_body(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
-    let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-    // C = (4/dx²) Σ w v ⊗ (x_i − x_p) with x_i − x_p = dx (i − f): accumulate
-    // Σ w v (i − f) column by column, each offset taken once per axis.
+    let [wx, wy, wz] = st.w;
     let zero = Node::default();
-    let (mut nv, mut cols) = (zero, [zero; 3]);
-    let dx = [0, 1, 2].map(|i| i as f64 - fx);
-    for (k, wzk) in wz.iter().enumerate() {
-        let dz = k as f64 - fz;
-        for (j, wyj) in wy.iter().enumerate() {
-            let dy = j as f64 - fy;
+    let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
+    for (k, &wzk) in wz.iter().enumerate() {
+        // Layer k: t = Σ_j w_j s_j, u = Σ_j j w_j s_j, r = Σ_j w_j m_j, with the row sums
+        // s = Σ_i w_i g_i and moments m = Σ_i i w_i g_i.
+        let (mut t, mut u, mut r) = (zero, zero, zero);
+        for (j, &wyj) in wy.iter().enumerate() {
             let row = st.row(j, k, f.nx, f.ny);
-            let wyz = wyj * wzk;
-            let (mut sum_v, mut sum_vx) = (zero, zero);
-            for i in 0..3 {
-                let gv = grid[row + i].scale(wx[i]);
-                sum_v = sum_v.add(gv);
-                sum_vx = sum_vx.add(gv.scale(dx[i]));
-            }
-            nv = nv.add(sum_v.scale(wyz));
-            cols[0] = cols[0].add(sum_vx.scale(wyz));
-            cols[1] = cols[1].add(sum_v.scale(wyz * dy));
-            cols[2] = cols[2].add(sum_v.scale(wyz * dz));
+            let g = |i: usize| grid[row + i].scale(wx[i]);
+            let (g0, g1, g2) = (g(0), g(1), g(2));
+            let (sum, moment) = (g0.add(g1).add(g2), g1.add(g2.add(g2)));
+            let p = sum.scale(wyj);
+            (t, r) = if j == 0 {
+                (p, moment.scale(wyj))
+            } else {
+                (t.add(p), r.add(moment.scale(wyj)))
+            };
+            u = match j {
+                0 => u,
+                1 => p,
+                _ => u.add(p.add(p)),
+            };
         }
+        let q = t.scale(wzk);
+        nv = nv.add(q);
+        c0 = c0.add(r.scale(wzk));
+        c1 = c1.add(u.scale(wzk));
+        c2 = match k {
+            0 => c2,
+            1 => c2.add(q),
+            _ => c2.add(q.add(q)),
+        };
     }
-    let c = DMat3::from_cols(cols[0].momentum(), cols[1].momentum(), cols[2].momentum());
-    (nv.momentum(), c * (4.0 * f.inv_dx))
+    affine(
+        nv.momentum(),
+        [c0.momentum(), c1.momentum(), c2.momentum()],
+        st.f,
+        f.inv_dx,
+    )
+}
+
+/// The gathered velocity `v = Σ w g` and `C = (4/dx²) Σ w g ⊗ (x_i − x_p)` from the sums
+/// `moments[a] = Σ w g (i_a)` over the stencil's integer offsets along axis a and the
+/// particle's offsets `f` (in cells) from the stencil's base node.
+#[inline(always)]
+fn affine(v: DVec3, moments: [DVec3; 3], f: [f64; 3], inv_dx: f64) -> (DVec3, DMat3) {
+    let col = |a: usize| moments[a] - v * f[a];
+    (v, DMat3::from_cols(col(0), col(1), col(2)) * (4.0 * inv_dx))
 }
 
 #[cfg(test)]
