@@ -154,11 +154,13 @@ pub fn run(a: MpmArgs) -> Result<()> {
             && t >= next_frame
         {
             next_frame += every;
+            // In creation order, so that row k of every frame is the same particle.
+            let parts = &solver.particles;
             write_frame(
                 &frames_dir,
                 frame_index,
-                &solver.particles.x,
-                &solver.particles.fe,
+                &parts.by_id(&parts.x),
+                &parts.by_id(&parts.fe),
             )
             .with_context(|| format!("writing frame {frame_index}"))?;
             frame_index += 1;

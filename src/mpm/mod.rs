@@ -10,6 +10,10 @@
 //! | grid update | [`grid_update`] | velocities, gravity, colliders with friction, domain walls |
 //! | grid to particle | [`g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
 //!
+//! Every [`REORDER_EVERY`] steps the particles are put in memory in the order P2G visits
+//! them (by block), so that P2G reads their state in runs and G2P's grid reads follow the
+//! grid; a particle's `id` follows it ([`Particles::id`]).
+//!
 //! Units SI. The state is f64 throughout (the constitutive update works on principal
 //! values, where f32 round-off would show in the return mapping's checks).
 
@@ -26,6 +30,11 @@ use glam::{DMat3, DVec3};
 
 pub use collider::{Collider, Motion, Shape};
 pub use constitutive::Material;
+
+/// Steps between two reorderings of the particles in memory by block (`p2g::Scratch::reorder`).
+/// In fewer steps than this a particle moves under a few cells (the CFL number), so the
+/// order stays close to P2G's; the copy costs about what two steps' P2G reads do.
+pub const REORDER_EVERY: u64 = 16;
 
 /// Why a simulation stops.
 #[derive(Debug, thiserror::Error)]
@@ -101,6 +110,10 @@ pub struct Particles {
     pub plastic: Vec<f64>,
     /// Right singular vectors of F_E at the last update: where the next SVD starts.
     pub basis: Vec<DMat3>,
+    /// Each particle's index at creation: the solver keeps the particles in memory in
+    /// block order ([`REORDER_EVERY`]), so the index of a particle changes over a run and
+    /// `id` is what follows it (the frames are written in creation order).
+    pub id: Vec<u32>,
     /// Reference volume and mass of one particle, m3 and kg.
     pub volume_m3: f64,
     pub mass_kg: f64,
@@ -124,9 +137,20 @@ impl Particles {
             tau: vec![DMat3::ZERO; n],
             plastic: vec![0.0; n],
             basis: vec![DMat3::IDENTITY; n],
+            id: (0..n as u32).collect(),
             volume_m3,
             mass_kg: volume_m3 * density_kgm3,
         }
+    }
+    /// `v` (one value a particle, in the particles' present order) in creation order: the
+    /// value of the particle of id k at k.
+    pub fn by_id<T: Copy + Default>(&self, v: &[T]) -> Vec<T> {
+        assert_eq!(v.len(), self.id.len(), "one value a particle");
+        let mut out = vec![T::default(); v.len()];
+        for (&id, &x) in self.id.iter().zip(v) {
+            out[id as usize] = x;
+        }
+        out
     }
     /// Pressure of particle i (compression positive), Pa.
     pub fn pressure(&self, i: usize) -> f64 {
@@ -195,6 +219,9 @@ pub struct Solver {
     /// Plastic dissipation so far, J.
     pub dissipated_j: f64,
     pub timers: Timers,
+    /// Steps between reorderings of the particles in memory ([`REORDER_EVERY`]; 0: never,
+    /// and the particles keep their indices).
+    pub reorder_every: u64,
     scratch: p2g::Scratch,
 }
 
@@ -217,6 +244,21 @@ impl Solver {
                 params.cells
             )));
         }
+        let count = particles.len();
+        let mut seen = vec![false; count];
+        let ids_ok = particles.id.len() == count
+            && particles.id.iter().all(|&i| {
+                let fresh = (i as usize) < count && !seen[i as usize];
+                if fresh {
+                    seen[i as usize] = true;
+                }
+                fresh
+            });
+        if !ids_ok {
+            return Err(MpmError::Invalid(format!(
+                "the particles' ids must be 0..{count} in some order, one each"
+            )));
+        }
         let n: usize = params.nodes().iter().product();
         let s = Self {
             params,
@@ -231,6 +273,7 @@ impl Solver {
             dt: 0.0,
             dissipated_j: 0.0,
             timers: Timers::default(),
+            reorder_every: REORDER_EVERY,
             scratch: p2g::Scratch::default(),
         };
         s.check_inside()?;
@@ -253,7 +296,7 @@ impl Solver {
         MpmError::BlowUp {
             step: self.step,
             time_s: self.time_s,
-            particle: i,
+            particle: self.particles.id[i] as usize,
             what: if x.is_finite() {
                 format!("left the grid (at {x:?} m)")
             } else {
@@ -279,10 +322,15 @@ impl Solver {
         self.dissipated_j += done.dissipated_j;
         self.time_s += self.dt;
         self.step += 1;
-        match done.outside {
-            Some(i) => Err(self.left_the_grid(i)),
-            None => Ok(()),
+        if let Some(i) = done.outside {
+            return Err(self.left_the_grid(i));
         }
+        if self.reorder_every > 0 && self.step.is_multiple_of(self.reorder_every) {
+            let t = Instant::now();
+            self.scratch.reorder(&mut self.particles);
+            self.timers.p2g_s += t.elapsed().as_secs_f64();
+        }
+        Ok(())
     }
 
     /// Kinetic energy of the particles, J.

@@ -46,6 +46,16 @@ pub struct Scratch {
     /// along each axis); every other node of the grid is zero. The grid update and the next
     /// P2G's clearing visit only these.
     tiles: Vec<[usize; 3]>,
+    /// Spare buffers for [`Scratch::reorder`], one a type, swapped with the particles'.
+    spare: Spare,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Spare {
+    vec3: Vec<DVec3>,
+    mat3: Vec<DMat3>,
+    f64: Vec<f64>,
+    u32: Vec<u32>,
 }
 
 impl Scratch {
@@ -106,6 +116,40 @@ impl Scratch {
 
     /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
     /// of the `blocks` begins in it.
+    /// Put the particles (and their block keys) in memory in the order of the last sort, so
+    /// that a block's particles are next to each other. The sort is stable, so a block's
+    /// particles keep their order; the sums at a node change order (and round differently)
+    /// only where particles have changed block since, as does the dissipation's sum.
+    ///
+    /// A block's particles were scattered through memory in creation order: P2G read each
+    /// particle's state from its own cache lines, and the prefetches waited for fill buffers.
+    /// Reordered every 16 steps, P2G took about 10% less time with the reordering's copies
+    /// counted (64³ bench column, 1 thread).
+    pub(super) fn reorder(&mut self, parts: &mut Particles) {
+        if self.order.len() != parts.len() {
+            return;
+        }
+        fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, spare: &mut Vec<T>, order: &[u32]) {
+            spare.clear();
+            spare.par_extend(order.par_iter().map(|&i| v[i as usize]));
+            std::mem::swap(v, spare);
+        }
+        let (o, sp) = (&self.order[..], &mut self.spare);
+        permute(&mut parts.x, &mut sp.vec3, o);
+        permute(&mut parts.v, &mut sp.vec3, o);
+        permute(&mut parts.c, &mut sp.mat3, o);
+        permute(&mut parts.fe, &mut sp.mat3, o);
+        permute(&mut parts.tau, &mut sp.mat3, o);
+        permute(&mut parts.basis, &mut sp.mat3, o);
+        permute(&mut parts.plastic, &mut sp.f64, o);
+        permute(&mut parts.id, &mut sp.u32, o);
+        permute(&mut self.block_of, &mut sp.u32, o);
+        // The keys are the particles' own, reordered with them; the sort is now the identity.
+        for (k, i) in self.order.iter_mut().enumerate() {
+            *i = k as u32;
+        }
+    }
+
     fn sort(&mut self, blocks: usize) {
         self.starts.clear();
         self.starts.resize(blocks + 1, 0);

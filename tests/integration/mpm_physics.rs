@@ -263,15 +263,22 @@ fn layer_speed(tilt_deg: f64) -> f64 {
     // Tilting the plane = tilting gravity toward +x; the floor is sticky.
     let g = DVec3::new(9.81 * t.sin(), -9.81 * t.cos(), 0.0);
     let floor = sticky_floor(3.0 * dx);
-    let uphill: Vec<usize> = (0..parts.len())
-        .filter(|&i| parts.x[i].x < lo.x + 0.4)
-        .collect();
+    // By id: the solver reorders the particles in memory as it goes.
+    let uphill: Vec<bool> = parts.x.iter().map(|x| x.x < lo.x + 0.4).collect();
     let mut s = Solver::new(params(dx, cells, g), sand(30.0, 0.0), vec![floor], parts).unwrap();
     while s.time_s < 0.4 {
         s.step().unwrap();
     }
     // The uphill half, away from the free downhill end.
-    uphill.iter().map(|&i| s.particles.v[i].x).sum::<f64>() / uphill.len() as f64
+    let p = &s.particles;
+    let (sum, n) = p.v.iter().zip(&p.id).fold((0.0, 0), |(sum, n), (v, &id)| {
+        if uphill[id as usize] {
+            (sum + v.x, n + 1)
+        } else {
+            (sum, n)
+        }
+    });
+    sum / n as f64
 }
 
 #[test]
@@ -381,4 +388,88 @@ fn particles_moved_between_steps_are_sorted_afresh() {
     assert_eq!(bits(&moved.particles.tau), bits(&fresh.particles.tau));
     assert!(moved.particles.x == fresh.particles.x);
     assert!(moved.particles.v == fresh.particles.v);
+}
+
+/// The solver reorders its particles in memory by block every few steps; `id` follows each
+/// particle, and the run is the run without reordering up to round-off (the node sums of
+/// particles that changed block are taken in another order).
+#[test]
+fn reordered_particles_are_followed_by_id() {
+    let dx = 0.025;
+    let lo = DVec3::splat(3.0 * dx);
+    let spacing = dx / 2.0;
+    let start = block(lo, lo + DVec3::new(0.2, 0.4, 0.2), spacing);
+    let run = |every: u64| {
+        let mut parts = Particles::at_rest(start.clone(), spacing.powi(3), RHO);
+        // Sheared at up to 3 m/s, so that many particles cross into other blocks.
+        for (v, x) in parts.v.iter_mut().zip(&parts.x) {
+            *v = DVec3::new(3.0 * (x.y - lo.y) / 0.4, 0.0, 1.0);
+        }
+        let floor = sticky_floor(3.0 * dx);
+        let p = params(dx, [40, 28, 20], DVec3::new(0.0, -9.81, 0.0));
+        let mut s = Solver::new(p, sand(30.0, 0.0), vec![floor], parts).unwrap();
+        s.reorder_every = every;
+        for _ in 0..100 {
+            s.step().unwrap();
+        }
+        s
+    };
+    let (kept, reordered) = (run(0), run(4));
+    let ids = &reordered.particles.id;
+    assert!(
+        kept.particles
+            .id
+            .iter()
+            .enumerate()
+            .all(|(k, &i)| i as usize == k)
+    );
+    let moved = ids
+        .iter()
+        .enumerate()
+        .filter(|&(k, &i)| i as usize != k)
+        .count();
+    assert!(
+        moved > ids.len() / 2,
+        "{moved} of {} particles reordered",
+        ids.len()
+    );
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    assert!(
+        sorted.iter().enumerate().all(|(k, &i)| i as usize == k),
+        "a permutation"
+    );
+    let p = &reordered.particles;
+    let (x, fe) = (p.by_id(&p.x), p.by_id(&p.fe));
+    let worst = |d: &dyn Fn(usize) -> f64| (0..x.len()).map(d).fold(0.0, f64::max);
+    let travel = worst(&|k| (kept.particles.x[k] - start[k]).length());
+    let dx_worst = worst(&|k| (x[k] - kept.particles.x[k]).length());
+    let fe_worst = worst(&|k| sandhom::math::frobenius(fe[k] - kept.particles.fe[k]));
+    println!(
+        "after 100 steps: largest travel {travel:.3e} m; reordered against kept: positions \
+         {dx_worst:.3e} m, F_E {fe_worst:.3e}"
+    );
+    assert!(travel > 0.5 * dx, "{travel} m");
+    assert!(dx_worst < 1e-12, "{dx_worst} m");
+    assert!(fe_worst < 1e-12, "{fe_worst}");
+}
+
+#[test]
+fn particles_whose_ids_are_not_a_permutation_are_refused() {
+    let dx = 0.05;
+    let mut parts = Particles::at_rest(
+        block(DVec3::splat(0.3), DVec3::splat(0.5), dx / 2.0),
+        (dx / 2.0f64).powi(3),
+        RHO,
+    );
+    parts.id[1] = parts.id[0];
+    let err = Solver::new(
+        params(dx, [16, 16, 16], DVec3::ZERO),
+        sand(30.0, 0.0),
+        vec![],
+        parts,
+    )
+    .err()
+    .expect("a repeated id is refused");
+    assert!(err.to_string().contains("ids"), "{err}");
 }
