@@ -32,8 +32,8 @@ pub use collider::{Collider, Motion, Shape};
 pub use constitutive::Material;
 
 /// Steps between two reorderings of the particles in memory by block (`p2g::Scratch::reorder`).
-/// In fewer steps than this a particle moves under a few cells (the CFL number), so the
-/// order stays close to P2G's; the copy costs about what two steps' P2G reads do.
+/// A particle moves under a cell a step (the CFL number), so between two reorderings the
+/// order stays close to P2G's.
 pub const REORDER_EVERY: u64 = 16;
 
 /// Why a simulation stops.
