@@ -152,8 +152,8 @@ pub fn sym_eigen_lanes(
 /// product of two off-diagonal entries, so these sweeps still converge quadratically. From a
 /// far start (or with repeated values, where a rotation can be large) they converge slower,
 /// so later sweeps are cyclic, each rotation found from the matrix the one before left. In
-/// the 64³ bench column (100 steps), groups of four needing a third sweep went from 1 in
-/// 10,000 to 1 in 330, and the constitutive timer fell about 13%.
+/// the 64³ bench column (100 steps, four side-by-side sweeps), groups of four needing a
+/// third sweep went from 1 in 10,000 to 1 in 330, and the constitutive timer fell about 13%.
 ///
 /// A lane stops when the sum of its off-diagonal magnitudes is at most `tolerance` times
 /// its largest entry ([`sym_eigen_from`] uses [`EIGEN_TOLERANCE`]): the stopping rule is the
@@ -246,7 +246,8 @@ struct Rotation {
 /// dependent square roots and divisions is two roots and one division, not two and three:
 /// with `h = √(Δ² + 4b²)` and `D = |Δ| + h`, `t = 2b sgn Δ / D`, `1 + t² = 2hD / D²`, so
 /// `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and `t b = 2b² sgn Δ / D = h s² sgn Δ`
-/// (no division of its own).
+/// (no division of its own). Unlike θ, the squares need the entries' magnitudes between about
+/// 1e-150 and 1e150 (the MPM's `F_Eᵀ F_E` is near the identity).
 #[inline(always)]
 fn rotation_f4<const P: usize, const R: usize>(
     a: &[[lanes::F4; 3]; 3],

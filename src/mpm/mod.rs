@@ -162,6 +162,7 @@ impl Particles {
 /// Wall-clock time per stage and counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct Timers {
+    /// P2G, the sort and the reordering of the particles in memory included.
     pub p2g_s: f64,
     pub grid_s: f64,
     pub g2p_s: f64,

@@ -114,17 +114,15 @@ impl Scratch {
         });
     }
 
-    /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
-    /// of the `blocks` begins in it.
     /// Put the particles (and their block keys) in memory in the order of the last sort, so
     /// that a block's particles are next to each other. The sort is stable, so a block's
     /// particles keep their order; the sums at a node change order (and round differently)
     /// only where particles have changed block since, as does the dissipation's sum.
     ///
-    /// A block's particles were scattered through memory in creation order: P2G read each
-    /// particle's state from its own cache lines, and the prefetches waited for fill buffers.
-    /// Reordered every 16 steps, P2G took about 10% less time with the reordering's copies
-    /// counted (64³ bench column, 1 thread).
+    /// In creation order a block's particles lie scattered through memory, so P2G reads each
+    /// particle's state from cache lines of its own (perf put an eighth of the scatter's
+    /// samples on the prefetches of that state). Reordered every 16 steps, P2G took about
+    /// 10% less time, the copies counted (64³ bench column, 1 thread).
     pub(super) fn reorder(&mut self, parts: &mut Particles) {
         if self.order.len() != parts.len() {
             return;
@@ -150,6 +148,8 @@ impl Scratch {
         }
     }
 
+    /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
+    /// of the `blocks` begins in it.
     fn sort(&mut self, blocks: usize) {
         self.starts.clear();
         self.starts.resize(blocks + 1, 0);
