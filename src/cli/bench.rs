@@ -80,11 +80,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
 /// elasticity E = 3.537e5 Pa, ν = 0.3, ρ = 2200 kg/m3, Drucker–Prager φ = 30° without
 /// cohesion, CFL 0.3, gravity, sticky floor (the peer's default).
 fn mpm(b: MpmBench) -> Result<()> {
+    super::dem::in_pool(b.threads, || mpm_in_pool(b))
+}
+
+fn mpm_in_pool(b: MpmBench) -> Result<()> {
     use glam::DVec3;
     use sandhom::fit::Surface;
     use sandhom::mpm::constitutive::Elastic;
     use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver};
-    super::dem::init_threads(b.threads)?;
     let ppa = (b.particles_per_cell as f64).cbrt().round() as usize;
     if ppa.pow(3) != b.particles_per_cell || ppa == 0 {
         return Err(super::InputError(format!(
@@ -175,7 +178,10 @@ fn mpm(b: MpmBench) -> Result<()> {
 /// kt/kn = 0.3, compaction at mu = 0 to 100 kPa), then triaxial loading at mu = 0.5 at the
 /// peer's strain rate (inertial number 2.5e-4).
 fn dem(b: DemBench) -> Result<()> {
-    super::dem::init_threads(b.threads)?;
+    super::dem::in_pool(b.threads, || dem_in_pool(b))
+}
+
+fn dem_in_pool(b: DemBench) -> Result<()> {
     let shape = match b.shape {
         BenchShape::Sphere => "sphere",
         BenchShape::Hexapod => "hexapod",

@@ -77,7 +77,26 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// Set the rayon pool size once per process.
+/// Run `f` from a worker of a rayon pool of `threads` workers (default: one a core), so that
+/// the parallel loops it starts begin inside the pool. Started from the main thread (a
+/// global pool), each loop handed its work over and put the caller to sleep until done:
+/// with the MPM's dozen or so loops a step, at 1 thread, the kernel's scheduling took 15% of
+/// the samples of the 32³ bench (perf).
+pub fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
+    if threads == Some(0) {
+        return Err(super::InputError("--threads must be at least 1".into()).into());
+    }
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        pool = pool.num_threads(n);
+    }
+    pool.build()
+        .map_err(|e| anyhow::anyhow!("starting {threads:?} worker threads: {e}"))?
+        .install(f)
+}
+
+/// Set the global rayon pool's size once per process (for the viewer, whose event loop keeps
+/// the main thread; the batch commands run [`in_pool`]).
 pub fn init_threads(threads: Option<usize>) -> Result<()> {
     if let Some(n) = threads {
         if n == 0 {
@@ -92,8 +111,11 @@ pub fn init_threads(threads: Option<usize>) -> Result<()> {
 }
 
 pub fn run(a: DemArgs) -> Result<()> {
+    in_pool(a.run.threads, || run_in_pool(a))
+}
+
+fn run_in_pool(a: DemArgs) -> Result<()> {
     let a = a.run;
-    init_threads(a.threads)?;
     let scene = DemScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));
     let (mut series, mut recorder) = a.open_outputs()?;

@@ -16,7 +16,7 @@ use sandhom::viz::Recorder;
 use serde_json::json;
 
 use super::InputError;
-use super::dem::{init_threads, progress};
+use super::dem::{in_pool, progress};
 
 #[derive(Args)]
 pub struct MpmArgs {
@@ -49,7 +49,10 @@ fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
 }
 
 pub fn run(a: MpmArgs) -> Result<()> {
-    init_threads(a.threads)?;
+    in_pool(a.threads, || run_in_pool(a))
+}
+
+fn run_in_pool(a: MpmArgs) -> Result<()> {
     let scene = MpmScene::load(&a.scene, &a.sets)?;
     let card = MaterialCard::load(&a.material)?;
     let material = Material::from_card(&card);

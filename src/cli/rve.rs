@@ -16,7 +16,7 @@ use sandhom::viz::{LabelledPoint, Recorder};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::dem::{RunArgs, init_threads, measurement_json, progress};
+use super::dem::{RunArgs, in_pool, measurement_json, progress};
 
 #[derive(Args)]
 pub struct RveArgs {
@@ -224,9 +224,12 @@ pub fn run_test(
 }
 
 pub fn run(a: RveArgs) -> Result<()> {
+    in_pool(a.run.threads, || run_in_pool(a))
+}
+
+fn run_in_pool(a: RveArgs) -> Result<()> {
     let packing = a.packing;
     let a = a.run;
-    init_threads(a.threads)?;
     let scene = RveScene::load(&a.scene, &a.sets)?;
     let mut recorder = match &a.rrd {
         Some(path) => {
