@@ -14,6 +14,11 @@
 //! them (by block), so that P2G reads their state in runs and G2P's grid reads follow the
 //! grid; a particle's `id` follows it ([`Particles::id`]).
 //!
+//! The stages are rayon loops: step the solver from a worker of the pool that runs them
+//! (`ThreadPool::install`, as the CLI does). From any other thread each loop hands its work
+//! to the pool and sleeps until it is done; at 1 thread on the 64³ bench that cost a
+//! quarter of the step.
+//!
 //! Units SI. The state is f64 throughout (the constitutive update works on principal
 //! values, where f32 round-off would show in the return mapping's checks).
 
