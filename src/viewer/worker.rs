@@ -341,15 +341,25 @@ impl Worker {
         let handle = std::thread::Builder::new()
             .name("sandhom-sim".into())
             .spawn(move || {
-                sim.reset(settings);
-                if let Some(path) = sim.options.record_at_start.clone() {
-                    sim.start_recording(path);
+                let body = move || {
+                    sim.reset(settings);
+                    if let Some(path) = sim.options.record_at_start.clone() {
+                        sim.start_recording(path);
+                    }
+                    sim.running = sim.options.run_at_start;
+                    if sim.options.rerun_at_start {
+                        sim.apply(Command::OpenRerun);
+                    }
+                    sim.run();
+                };
+                // From a worker of a pool of the global pool's size, so that the steps'
+                // parallel loops start inside the pool instead of handing their work over
+                // and sleeping (`cli::dem::in_pool`).
+                let size = rayon::current_num_threads();
+                match rayon::ThreadPoolBuilder::new().num_threads(size).build() {
+                    Ok(pool) => pool.install(body),
+                    Err(_) => body(),
                 }
-                sim.running = sim.options.run_at_start;
-                if sim.options.rerun_at_start {
-                    sim.apply(Command::OpenRerun);
-                }
-                sim.run();
             })?;
         Ok(Self {
             tx,
