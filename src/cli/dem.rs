@@ -77,37 +77,27 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// Run `f` from a worker of a rayon pool of `threads` workers (default: one a core), so that
+/// Run `f` from a worker of a rayon pool of `threads` workers ([`thread_count`]), so that
 /// the parallel loops it starts begin inside the pool. Started from the main thread (a
 /// global pool), each loop handed its work over and put the caller to sleep until done:
 /// with the MPM's dozen or so loops a step, at 1 thread, the kernel's scheduling took 15% of
 /// the samples of the 32³ bench (perf).
 pub fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
-    if threads == Some(0) {
-        return Err(super::InputError("--threads must be at least 1".into()).into());
-    }
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = threads {
-        pool = pool.num_threads(n);
-    }
-    pool.build()
-        .map_err(|e| anyhow::anyhow!("starting {threads:?} worker threads: {e}"))?
+    let n = thread_count(threads)?;
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| anyhow::anyhow!("starting {n} worker threads: {e}"))?
         .install(f)
 }
 
-/// Set the global rayon pool's size once per process (for the viewer, whose event loop keeps
-/// the main thread; the batch commands run [`in_pool`]).
-pub fn init_threads(threads: Option<usize>) -> Result<()> {
-    if let Some(n) = threads {
-        if n == 0 {
-            return Err(super::InputError("--threads must be at least 1".into()).into());
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .ok();
+/// `--threads` as a rayon pool size: at least 1 if given, else 0 (rayon's default, one a
+/// core).
+pub fn thread_count(threads: Option<usize>) -> Result<usize> {
+    match threads {
+        Some(0) => Err(super::InputError("--threads must be at least 1".into()).into()),
+        n => Ok(n.unwrap_or(0)),
     }
-    Ok(())
 }
 
 pub fn run(a: DemArgs) -> Result<()> {

@@ -8,7 +8,7 @@ use clap::Args;
 use sandhom::scene::rve::RveScene;
 use sandhom::viewer::WorkerOptions;
 
-use super::dem::init_threads;
+use super::dem::thread_count;
 
 #[derive(Args)]
 pub struct ViewArgs {
@@ -43,7 +43,7 @@ pub struct ViewArgs {
 const VIEW_SCENE: &str = include_str!("../../scenes/view_spheres.toml");
 
 pub fn run(a: ViewArgs) -> Result<()> {
-    init_threads(a.threads)?;
+    let threads = thread_count(a.threads)?;
     let (scene, base) = match &a.scene {
         Some(path) => (
             RveScene::load(path, &a.sets)?,
@@ -65,6 +65,7 @@ pub fn run(a: ViewArgs) -> Result<()> {
         record_at_start: a.rrd,
         run_at_start: a.run,
         rerun_at_start: a.rerun,
+        threads,
     };
     let exit_after = match a.exit_after {
         Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),

@@ -253,12 +253,9 @@ impl Solver {
         let count = particles.len();
         let mut seen = vec![false; count];
         let ids_ok = particles.id.len() == count
-            && particles.id.iter().all(|&i| {
-                let fresh = (i as usize) < count && !seen[i as usize];
-                if fresh {
-                    seen[i as usize] = true;
-                }
-                fresh
+            && (particles.id.iter()).all(|&i| {
+                seen.get_mut(i as usize)
+                    .is_some_and(|s| !std::mem::replace(s, true))
             });
         if !ids_ok {
             return Err(MpmError::Invalid(format!(

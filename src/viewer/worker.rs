@@ -293,6 +293,8 @@ pub struct WorkerOptions {
     pub run_at_start: bool,
     /// Press "Open in Rerun" at once.
     pub rerun_at_start: bool,
+    /// Workers of the simulation's rayon pool (0: one a core).
+    pub threads: usize,
 }
 
 /// The handle the window holds: commands in, frames out. Dropping it stops the thread.
@@ -338,6 +340,10 @@ impl Worker {
             last_publish: Instant::now() - Duration::from_secs(1),
             last_estimate: Instant::now(),
         };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(sim.options.threads)
+            .build()
+            .map_err(std::io::Error::other)?;
         let handle = std::thread::Builder::new()
             .name("sandhom-sim".into())
             .spawn(move || {
@@ -352,14 +358,9 @@ impl Worker {
                     }
                     sim.run();
                 };
-                // From a worker of a pool of the global pool's size, so that the steps'
-                // parallel loops start inside the pool instead of handing their work over
-                // and sleeping (`cli::dem::in_pool`).
-                let size = rayon::current_num_threads();
-                match rayon::ThreadPoolBuilder::new().num_threads(size).build() {
-                    Ok(pool) => pool.install(body),
-                    Err(_) => body(),
-                }
+                // From a worker of the pool, so that the steps' parallel loops start inside
+                // it instead of handing their work over and sleeping (`cli::dem::in_pool`).
+                pool.install(body)
             })?;
         Ok(Self {
             tx,

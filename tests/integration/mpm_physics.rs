@@ -327,6 +327,21 @@ fn a_rigid_rotation_leaves_the_body_unstressed() {
     assert!(worst < 1e-4 * B, "{worst}");
 }
 
+/// Cell size of [`small_column`].
+const COLUMN_DX: f64 = 0.025;
+
+/// A column of `sand(30, 0)` 0.2 m wide and deep and `height` tall, at rest on a sticky
+/// floor, 2 particles a cell across, under gravity on a grid of `cells` of [`COLUMN_DX`].
+fn small_column(height: f64, cells: [usize; 3]) -> Solver {
+    let dx = COLUMN_DX;
+    let lo = DVec3::splat(3.0 * dx);
+    let spacing = dx / 2.0;
+    let pos = block(lo, lo + DVec3::new(0.2, height, 0.2), spacing);
+    let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
+    let p = params(dx, cells, DVec3::new(0.0, -9.81, 0.0));
+    Solver::new(p, sand(30.0, 0.0), vec![sticky_floor(3.0 * dx)], parts).unwrap()
+}
+
 /// A collapsing column gives the same bits at 1 and 7 threads: positions, F_E, stress and
 /// the plastic dissipation (summed in fixed runs of particles, not in rayon's split order).
 #[test]
@@ -337,14 +352,7 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            let dx = 0.025;
-            let lo = DVec3::splat(3.0 * dx);
-            let spacing = dx / 2.0;
-            let pos = block(lo, lo + DVec3::new(0.2, 0.4, 0.2), spacing);
-            let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
-            let floor = sticky_floor(3.0 * dx);
-            let p = params(dx, [40, 24, 16], DVec3::new(0.0, -9.81, 0.0));
-            let mut s = Solver::new(p, sand(30.0, 0.0), vec![floor], parts).unwrap();
+            let mut s = small_column(0.4, [40, 24, 16]);
             for _ in 0..80 {
                 s.step().unwrap();
             }
@@ -366,14 +374,8 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
 /// bit the step of a new solver started from the same state.
 #[test]
 fn particles_moved_between_steps_are_sorted_afresh() {
-    let dx = 0.025;
-    let lo = DVec3::splat(3.0 * dx);
-    let spacing = dx / 2.0;
-    let pos = block(lo, lo + DVec3::new(0.2, 0.3, 0.2), spacing);
-    let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
-    let floor = sticky_floor(3.0 * dx);
-    let p = params(dx, [40, 24, 24], DVec3::new(0.0, -9.81, 0.0));
-    let mut moved = Solver::new(p, sand(30.0, 0.0), vec![floor.clone()], parts).unwrap();
+    let dx = COLUMN_DX;
+    let mut moved = small_column(0.3, [40, 24, 24]);
     for _ in 0..20 {
         moved.step().unwrap();
     }
@@ -381,7 +383,13 @@ fn particles_moved_between_steps_are_sorted_afresh() {
     for x in moved.particles.x.iter_mut() {
         *x += DVec3::new(1.3 * dx, 0.2 * dx, 2.6 * dx);
     }
-    let mut fresh = Solver::new(p, sand(30.0, 0.0), vec![floor], moved.particles.clone()).unwrap();
+    let mut fresh = Solver::new(
+        moved.params,
+        sand(30.0, 0.0),
+        moved.colliders.clone(),
+        moved.particles.clone(),
+    )
+    .unwrap();
     moved.step().unwrap();
     fresh.step().unwrap();
     assert_eq!(bits(&moved.particles.fe), bits(&fresh.particles.fe));
@@ -395,19 +403,15 @@ fn particles_moved_between_steps_are_sorted_afresh() {
 /// particles that changed block are taken in another order).
 #[test]
 fn reordered_particles_are_followed_by_id() {
-    let dx = 0.025;
-    let lo = DVec3::splat(3.0 * dx);
-    let spacing = dx / 2.0;
-    let start = block(lo, lo + DVec3::new(0.2, 0.4, 0.2), spacing);
+    let (height, cells) = (0.4, [40, 28, 20]);
+    let start = small_column(height, cells).particles.x;
     let run = |every: u64| {
-        let mut parts = Particles::at_rest(start.clone(), spacing.powi(3), RHO);
+        let mut s = small_column(height, cells);
         // Sheared at up to 3 m/s, so that many particles cross into other blocks.
-        for (v, x) in parts.v.iter_mut().zip(&parts.x) {
-            *v = DVec3::new(3.0 * (x.y - lo.y) / 0.4, 0.0, 1.0);
+        let (p, floor) = (&mut s.particles, 3.0 * COLUMN_DX);
+        for (v, x) in p.v.iter_mut().zip(&p.x) {
+            *v = DVec3::new(3.0 * (x.y - floor) / height, 0.0, 1.0);
         }
-        let floor = sticky_floor(3.0 * dx);
-        let p = params(dx, [40, 28, 20], DVec3::new(0.0, -9.81, 0.0));
-        let mut s = Solver::new(p, sand(30.0, 0.0), vec![floor], parts).unwrap();
         s.reorder_every = every;
         for _ in 0..100 {
             s.step().unwrap();
@@ -416,13 +420,8 @@ fn reordered_particles_are_followed_by_id() {
     };
     let (kept, reordered) = (run(0), run(4));
     let ids = &reordered.particles.id;
-    assert!(
-        kept.particles
-            .id
-            .iter()
-            .enumerate()
-            .all(|(k, &i)| i as usize == k)
-    );
+    let identity = |ids: &[u32]| ids.iter().enumerate().all(|(k, &i)| i as usize == k);
+    assert!(identity(&kept.particles.id));
     let moved = ids
         .iter()
         .enumerate()
@@ -435,10 +434,7 @@ fn reordered_particles_are_followed_by_id() {
     );
     let mut sorted = ids.clone();
     sorted.sort_unstable();
-    assert!(
-        sorted.iter().enumerate().all(|(k, &i)| i as usize == k),
-        "a permutation"
-    );
+    assert!(identity(&sorted), "a permutation");
     let p = &reordered.particles;
     let (x, fe) = (p.by_id(&p.x), p.by_id(&p.fe));
     let worst = |d: &dyn Fn(usize) -> f64| (0..x.len()).map(d).fold(0.0, f64::max);
@@ -449,7 +445,7 @@ fn reordered_particles_are_followed_by_id() {
         "after 100 steps: largest travel {travel:.3e} m; reordered against kept: positions \
          {dx_worst:.3e} m, F_E {fe_worst:.3e}"
     );
-    assert!(travel > 0.5 * dx, "{travel} m");
+    assert!(travel > 0.5 * COLUMN_DX, "{travel} m");
     assert!(dx_worst < 1e-12, "{dx_worst} m");
     assert!(fe_worst < 1e-12, "{fe_worst}");
 }

@@ -39,6 +39,7 @@ fn options(dir: &Path) -> WorkerOptions {
         record_at_start: None,
         run_at_start: false,
         rerun_at_start: false,
+        threads: 0,
     }
 }
 
