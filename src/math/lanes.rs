@@ -1,12 +1,15 @@
-//! Four f64 lanes ([`F4`]) for branch-free kernels that run several particles side by side,
-//! with the natural logarithm and the exponential written lane-wise ([`F4::ln`], [`F4::exp`]):
-//! libm's are calls, one value at a time, which no vector build can take apart. 3-vectors
-//! ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in glam's order, so
-//! each lane gets the bits glam gives its own matrix.
+//! Lanes for branch-free kernels that run several particles side by side: four f64 ([`F4`])
+//! or eight f32 ([`F8`]), each one AVX2 register, both [`Lane`]s, with the natural logarithm
+//! and the exponential of F4 written lane-wise ([`F4::ln`], [`F4::exp`]): libm's are calls,
+//! one value at a time, which no vector build can take apart. 3-vectors ([`V3`]) and 3x3
+//! matrices ([`M3`]) of lanes, with products that sum in glam's order, so each f64 lane gets
+//! the bits glam gives its own matrix.
 //!
-//! Each operation is a loop over the four lanes, `#[inline(always)]`, so a kernel written
+//! Each operation is spelled out lane by lane, `#[inline(always)]`, so a kernel written
 //! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to
 //! one AVX2 instruction an operation (see [`super::has_avx2`]), and to SSE2 pairs otherwise.
+//! (Written as loops over the lanes, the operations made each closure of a kernel look
+//! large enough to the inliner that it stayed a call, in SSE2.)
 //! The operations are IEEE adds, multiplies, divides and square roots, without fused
 //! multiply-adds, so both builds give the same bits.
 //!
@@ -17,112 +20,309 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-/// Four f64 lanes.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[repr(C, align(32))]
-pub struct F4(pub [f64; 4]);
+/// What the kernels need of a lane type ([`F4`], [`F8`]): IEEE arithmetic lane by lane,
+/// with `f64` constants (rounded to the lane's precision), compares into masks, selects.
+/// The Jacobi rotations of [`super::sym_eigen_f4`] and [`super::sym_eigen_near_diagonal`]
+/// and the matrix helpers below are written once against it.
+pub trait Lane:
+    Copy
+    + Default
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    type Mask: Copy + Default + std::ops::Not<Output = Self::Mask>;
+    /// Below this magnitude an off-diagonal entry is taken as zero by the Jacobi rotations
+    /// (their squares must stay normal).
+    const TINY: f64;
+    fn splat(x: f64) -> Self;
+    fn lt(self, o: Self) -> Self::Mask;
+    fn le(self, o: Self) -> Self::Mask;
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn none(m: Self::Mask) -> bool;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    fn signum(self) -> Self;
+    fn max(self, o: Self) -> Self;
+}
 
-/// A lane mask: all ones (true) or zero (false) per lane, the form vector compares give and
-/// selects take (as `[bool; 4]` the masks broke the kernels' vectorization into scalar code).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct M4([u64; 4]);
+/// A lane type of `$n` lanes of `$t` (bits `$u`) and its mask type (all ones or zero per
+/// lane, the form vector compares give and selects take: as `[bool; N]` the masks broke the
+/// kernels' vectorization into scalar code).
+macro_rules! lane_type {
+    ($name:ident, $mask:ident, $t:ty, $u:ty, $n:literal, [$($i:literal)*], $tiny:expr, $doc:literal) => {
+        #[doc = $doc]
+        #[derive(Debug, Clone, Copy, PartialEq, Default)]
+        #[repr(C, align(32))]
+        pub struct $name(pub [$t; $n]);
 
-macro_rules! lanewise {
-    ($tr:ident, $f:ident, $op:tt) => {
-        impl $tr for F4 {
-            type Output = F4;
+        /// A lane mask of
+        #[doc = concat!("[`", stringify!($name), "`].")]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+        pub struct $mask([$u; $n]);
+
+        lane_type!(@op $name, $t, [$($i)*], Add, add, +);
+        lane_type!(@op $name, $t, [$($i)*], Sub, sub, -);
+        lane_type!(@op $name, $t, [$($i)*], Mul, mul, *);
+        lane_type!(@op $name, $t, [$($i)*], Div, div, /);
+
+        impl Neg for $name {
+            type Output = $name;
             #[inline(always)]
-            fn $f(self, o: F4) -> F4 {
+            fn neg(self) -> $name {
+                let a = self.0;
+                $name([$(-a[$i]),*])
+            }
+        }
+
+        impl std::ops::Not for $mask {
+            type Output = $mask;
+            #[inline(always)]
+            fn not(self) -> $mask {
+                let a = self.0;
+                $mask([$(!a[$i]),*])
+            }
+        }
+
+        impl $mask {
+            #[inline(always)]
+            pub fn and(self, o: $mask) -> $mask {
                 let (a, b) = (self.0, o.0);
-                F4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+                $mask([$(a[$i] & b[$i]),*])
+            }
+            #[inline(always)]
+            pub fn or(self, o: $mask) -> $mask {
+                let (a, b) = (self.0, o.0);
+                $mask([$(a[$i] | b[$i]),*])
+            }
+            /// No lane true.
+            #[inline(always)]
+            pub fn none(self) -> bool {
+                !self.any()
+            }
+            #[inline(always)]
+            pub fn any(self) -> bool {
+                (0 $(| self.0[$i])*) != 0
+            }
+            /// Lane `l`'s value.
+            #[inline(always)]
+            pub fn lane(self, l: usize) -> bool {
+                self.0[l] != 0
+            }
+            pub fn lanes(self) -> [bool; $n] {
+                [$(self.lane($i)),*]
             }
         }
-        impl $tr<f64> for F4 {
-            type Output = F4;
+
+        impl $name {
             #[inline(always)]
-            fn $f(self, o: f64) -> F4 {
-                self $op F4::splat(o)
+            pub fn splat(x: $t) -> $name {
+                $name([x; $n])
+            }
+            lane_type!(@compare $name, $mask, $u, [$($i)*], lt, <);
+            lane_type!(@compare $name, $mask, $u, [$($i)*], le, <=);
+            lane_type!(@compare $name, $mask, $u, [$($i)*], gt, >);
+            lane_type!(@compare $name, $mask, $u, [$($i)*], eq, ==);
+            /// `if m { a } else { b }`, lane by lane.
+            #[inline(always)]
+            pub fn select(m: $mask, a: $name, b: $name) -> $name {
+                let (a, b, m) = (a.bits(), b.bits(), m.0);
+                $name::from_bits([$((a[$i] & m[$i]) | (b[$i] & !m[$i])),*])
+            }
+            #[inline(always)]
+            pub fn sqrt(self) -> $name {
+                let a = self.0;
+                $name([$(a[$i].sqrt()),*])
+            }
+            /// `signum` of each lane for non-NaN lanes (±1 by the sign bit, zeros included);
+            /// NaN lanes give ±1 too.
+            #[inline(always)]
+            pub fn signum(self) -> $name {
+                const SIGN: $u = 1 << (<$u>::BITS - 1);
+                const ONE: $u = (1.0 as $t).to_bits();
+                let b = self.bits();
+                $name::from_bits([$((b[$i] & SIGN) | ONE),*])
+            }
+            #[inline(always)]
+            pub fn abs(self) -> $name {
+                let a = self.0;
+                $name([$(a[$i].abs()),*])
+            }
+            #[inline(always)]
+            pub fn max(self, o: $name) -> $name {
+                // Spelled as a select: `max` has NaN rules that do not vectorize as one op.
+                $name::select(self.gt(o), self, o)
+            }
+            #[inline(always)]
+            pub fn min(self, o: $name) -> $name {
+                $name::select(self.lt(o), self, o)
+            }
+            #[inline(always)]
+            fn bits(self) -> [$u; $n] {
+                let a = self.0;
+                [$(a[$i].to_bits()),*]
+            }
+            #[inline(always)]
+            fn from_bits(b: [$u; $n]) -> $name {
+                $name([$(<$t>::from_bits(b[$i])),*])
             }
         }
-        impl $tr<F4> for f64 {
-            type Output = F4;
+
+        impl Lane for $name {
+            type Mask = $mask;
+            const TINY: f64 = $tiny;
             #[inline(always)]
-            fn $f(self, o: F4) -> F4 {
-                F4::splat(self) $op o
+            fn splat(x: f64) -> Self {
+                $name::splat(x as $t)
+            }
+            #[inline(always)]
+            fn lt(self, o: Self) -> $mask {
+                $name::lt(self, o)
+            }
+            #[inline(always)]
+            fn le(self, o: Self) -> $mask {
+                $name::le(self, o)
+            }
+            #[inline(always)]
+            fn select(m: $mask, a: Self, b: Self) -> Self {
+                $name::select(m, a, b)
+            }
+            #[inline(always)]
+            fn and(a: $mask, b: $mask) -> $mask {
+                a.and(b)
+            }
+            #[inline(always)]
+            fn or(a: $mask, b: $mask) -> $mask {
+                a.or(b)
+            }
+            #[inline(always)]
+            fn none(m: $mask) -> bool {
+                m.none()
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $name::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $name::abs(self)
+            }
+            #[inline(always)]
+            fn signum(self) -> Self {
+                $name::signum(self)
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                $name::max(self, o)
             }
         }
     };
-}
-lanewise!(Add, add, +);
-lanewise!(Sub, sub, -);
-lanewise!(Mul, mul, *);
-lanewise!(Div, div, /);
-
-impl Neg for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn neg(self) -> F4 {
-        let a = self.0;
-        F4([-a[0], -a[1], -a[2], -a[3]])
-    }
-}
-
-impl std::ops::Not for M4 {
-    type Output = M4;
-    #[inline(always)]
-    fn not(self) -> M4 {
-        let a = self.0;
-        M4([!a[0], !a[1], !a[2], !a[3]])
-    }
-}
-
-impl M4 {
-    #[inline(always)]
-    pub fn and(self, o: M4) -> M4 {
-        let (a, b) = (self.0, o.0);
-        M4([a[0] & b[0], a[1] & b[1], a[2] & b[2], a[3] & b[3]])
-    }
-    #[inline(always)]
-    pub fn or(self, o: M4) -> M4 {
-        let (a, b) = (self.0, o.0);
-        M4([a[0] | b[0], a[1] | b[1], a[2] | b[2], a[3] | b[3]])
-    }
-    /// No lane true.
-    #[inline(always)]
-    pub fn none(self) -> bool {
-        !self.any()
-    }
-    #[inline(always)]
-    pub fn any(self) -> bool {
-        (self.0[0] | self.0[1] | self.0[2] | self.0[3]) != 0
-    }
-    /// Lane `l`'s value.
-    #[inline(always)]
-    pub fn lane(self, l: usize) -> bool {
-        self.0[l] != 0
-    }
-    pub fn lanes(self) -> [bool; 4] {
-        [self.lane(0), self.lane(1), self.lane(2), self.lane(3)]
-    }
-}
-
-/// Lane-wise comparison.
-macro_rules! compare {
-    ($name:ident, $op:tt) => {
+    (@op $name:ident, $t:ty, [$($i:literal)*], $tr:ident, $f:ident, $op:tt) => {
+        impl $tr for $name {
+            type Output = $name;
+            #[inline(always)]
+            fn $f(self, o: $name) -> $name {
+                let (a, b) = (self.0, o.0);
+                $name([$(a[$i] $op b[$i]),*])
+            }
+        }
+        impl $tr<f64> for $name {
+            type Output = $name;
+            #[inline(always)]
+            fn $f(self, o: f64) -> $name {
+                self $op $name::splat(o as $t)
+            }
+        }
+        impl $tr<$name> for f64 {
+            type Output = $name;
+            #[inline(always)]
+            fn $f(self, o: $name) -> $name {
+                $name::splat(self as $t) $op o
+            }
+        }
+    };
+    (@compare $name:ident, $mask:ident, $u:ty, [$($i:literal)*], $f:ident, $op:tt) => {
+        /// Lane-wise comparison.
         #[inline(always)]
-        pub fn $name(self, o: F4) -> M4 {
+        pub fn $f(self, o: $name) -> $mask {
             let (a, b) = (self.0, o.0);
-            let m = |x: bool| if x { u64::MAX } else { 0 };
-            M4([m(a[0] $op b[0]), m(a[1] $op b[1]), m(a[2] $op b[2]), m(a[3] $op b[3])])
+            $mask([$(if a[$i] $op b[$i] { <$u>::MAX } else { 0 }),*])
         }
     };
+}
+
+lane_type!(F4, M4, f64, u64, 4, [0 1 2 3], 1e-300, "Four f64 lanes.");
+lane_type!(
+    F8,
+    M8,
+    f32,
+    u32,
+    8,
+    [0 1 2 3 4 5 6 7],
+    1e-18,
+    "Eight f32 lanes (one AVX2 register): the constitutive kernel's middle, where the \
+     work is on strains relative to the identity (module `mpm::constitutive::lanes`)."
+);
+
+impl F8 {
+    /// Four lanes from `lo` and four from `hi`, rounded to f32.
+    #[inline(always)]
+    pub fn join(lo: F4, hi: F4) -> F8 {
+        let mut a = [0.0f32; 8];
+        for l in 0..4 {
+            a[l] = lo.0[l] as f32;
+            a[l + 4] = hi.0[l] as f32;
+        }
+        F8(a)
+    }
+    /// The low and high four lanes, as f64 (exact).
+    #[inline(always)]
+    pub fn halves(self) -> [F4; 2] {
+        let mut h = [F4::default(); 2];
+        for l in 0..4 {
+            h[0].0[l] = self.0[l] as f64;
+            h[1].0[l] = self.0[l + 4] as f64;
+        }
+        h
+    }
+}
+
+impl M8 {
+    /// Lanes 0–3.
+    #[inline(always)]
+    pub fn low(self) -> M4 {
+        M4(std::array::from_fn(|l| {
+            if self.0[l] != 0 { u64::MAX } else { 0 }
+        }))
+    }
+    /// Lanes 4–7.
+    #[inline(always)]
+    pub fn high(self) -> M4 {
+        M4(std::array::from_fn(|l| {
+            if self.0[l + 4] != 0 { u64::MAX } else { 0 }
+        }))
+    }
+    /// Lanes 0–3 from `lo`, 4–7 from `hi`.
+    #[inline(always)]
+    pub fn join(lo: M4, hi: M4) -> M8 {
+        let mut a = [0u32; 8];
+        for l in 0..4 {
+            a[l] = lo.0[l] as u32;
+            a[l + 4] = hi.0[l] as u32;
+        }
+        M8(a)
+    }
 }
 
 impl F4 {
-    #[inline(always)]
-    pub fn splat(x: f64) -> F4 {
-        F4([x; 4])
-    }
     /// `[f(0), f(1), f(2), f(3)]`. (Kernels avoid `std::array::from_fn` and `map`: their
     /// closures are not inlined into a target-feature function, perf showed them as calls.)
     #[inline(always)]
@@ -135,7 +335,6 @@ impl F4 {
         let a = self.0;
         F4([f(a[0]), f(a[1]), f(a[2]), f(a[3])])
     }
-    compare!(lt, <);
     /// `self < o` in `f64::total_cmp`'s order (the bits, magnitude flipped for negatives:
     /// −0 before +0, NaN at the ends), lane by lane.
     #[inline(always)]
@@ -150,65 +349,6 @@ impl F4 {
             m[l] = if key(a[l]) < key(b[l]) { u64::MAX } else { 0 };
         }
         M4(m)
-    }
-    compare!(le, <=);
-    compare!(gt, >);
-    compare!(eq, ==);
-    /// `if m { a } else { b }`, lane by lane.
-    #[inline(always)]
-    pub fn select(m: M4, a: F4, b: F4) -> F4 {
-        let (a, b) = (a.bits(), b.bits());
-        let mut o = [0u64; 4];
-        for (l, o) in o.iter_mut().enumerate() {
-            *o = (a[l] & m.0[l]) | (b[l] & !m.0[l]);
-        }
-        F4::from_bits(o)
-    }
-    #[inline(always)]
-    pub fn sqrt(self) -> F4 {
-        self.each(f64::sqrt)
-    }
-    /// `f64::signum` of each lane for non-NaN lanes (±1 by the sign bit, zeros included);
-    /// NaN lanes give ±1 too.
-    #[inline(always)]
-    pub fn signum(self) -> F4 {
-        let mut b = self.bits();
-        for b in &mut b {
-            *b = (*b & (1 << 63)) | 1f64.to_bits();
-        }
-        F4::from_bits(b)
-    }
-    #[inline(always)]
-    pub fn abs(self) -> F4 {
-        self.each(f64::abs)
-    }
-    #[inline(always)]
-    pub fn max(self, o: F4) -> F4 {
-        // Spelled as a select: `f64::max` has NaN rules that do not vectorize as one op.
-        F4::select(self.gt(o), self, o)
-    }
-    #[inline(always)]
-    pub fn min(self, o: F4) -> F4 {
-        F4::select(self.lt(o), self, o)
-    }
-    #[inline(always)]
-    fn bits(self) -> [u64; 4] {
-        let a = self.0;
-        [
-            a[0].to_bits(),
-            a[1].to_bits(),
-            a[2].to_bits(),
-            a[3].to_bits(),
-        ]
-    }
-    #[inline(always)]
-    fn from_bits(b: [u64; 4]) -> F4 {
-        F4([
-            f64::from_bits(b[0]),
-            f64::from_bits(b[1]),
-            f64::from_bits(b[2]),
-            f64::from_bits(b[3]),
-        ])
     }
 
     /// The natural logarithm of positive normal numbers (fdlibm's reduction
@@ -292,9 +432,9 @@ impl F4 {
 }
 
 /// A 3-vector of lanes.
-pub type V3 = [F4; 3];
+pub type V3<T = F4> = [T; 3];
 /// A 3×3 matrix of lanes, by columns: `m[c][r]` (glam's layout).
-pub type M3 = [V3; 3];
+pub type M3<T = F4> = [V3<T>; 3];
 
 // The matrix helpers are loops, not `std::array::from_fn` or `map`: their closures are not
 // inlined into the target-feature builds (perf showed them as calls, in SSE2). Each sums in
@@ -302,23 +442,47 @@ pub type M3 = [V3; 3];
 // `(a_0 b_c0 + a_1 b_c1) + a_2 b_c2`), so a lane gets the bits glam gives its matrix.
 
 #[inline(always)]
-pub fn dot(a: V3, b: V3) -> F4 {
+pub fn dot<T: Lane>(a: V3<T>, b: V3<T>) -> T {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 #[inline(always)]
-pub fn scale(a: V3, s: F4) -> V3 {
+pub fn scale<T: Lane>(a: V3<T>, s: T) -> V3<T> {
     [a[0] * s, a[1] * s, a[2] * s]
 }
 
 /// `a × b` (glam's `DVec3::cross`).
 #[inline(always)]
-pub fn cross(a: V3, b: V3) -> V3 {
+pub fn cross<T: Lane>(a: V3<T>, b: V3<T>) -> V3<T> {
     [
         a[1] * b[2] - b[1] * a[2],
         a[2] * b[0] - b[2] * a[0],
         a[0] * b[1] - b[0] * a[1],
     ]
+}
+
+/// Each of `m`, converted lane by lane (F8 from two F4 halves: [`F8::join`]).
+#[inline(always)]
+pub fn join(lo: &M3, hi: &M3) -> M3<F8> {
+    let mut o = [[F8::default(); 3]; 3];
+    for c in 0..3 {
+        for r in 0..3 {
+            o[c][r] = F8::join(lo[c][r], hi[c][r]);
+        }
+    }
+    o
+}
+
+/// The two F4 halves of `m` ([`F8::halves`]).
+#[inline(always)]
+pub fn halves(m: &M3<F8>) -> [M3; 2] {
+    let mut o = [[[F4::default(); 3]; 3]; 2];
+    for c in 0..3 {
+        for r in 0..3 {
+            [o[0][c][r], o[1][c][r]] = m[c][r].halves();
+        }
+    }
+    o
 }
 
 /// The lanes of four matrices.
@@ -350,8 +514,8 @@ pub fn lane(m: &M3, l: usize) -> glam::DMat3 {
 
 /// `aᵀ`.
 #[inline(always)]
-pub fn transpose(a: &M3) -> M3 {
-    let mut o = [[F4::default(); 3]; 3];
+pub fn transpose<T: Lane>(a: &M3<T>) -> M3<T> {
+    let mut o = [[T::default(); 3]; 3];
     for c in 0..3 {
         for r in 0..3 {
             o[c][r] = a[r][c];
@@ -362,8 +526,8 @@ pub fn transpose(a: &M3) -> M3 {
 
 /// `a b` (column c of the product is `a` times column c of `b`).
 #[inline(always)]
-pub fn mul(a: &M3, b: &M3) -> M3 {
-    let mut o = [[F4::default(); 3]; 3];
+pub fn mul<T: Lane>(a: &M3<T>, b: &M3<T>) -> M3<T> {
+    let mut o = [[T::default(); 3]; 3];
     for c in 0..3 {
         for r in 0..3 {
             o[c][r] = a[0][r] * b[c][0] + a[1][r] * b[c][1] + a[2][r] * b[c][2];
@@ -374,9 +538,9 @@ pub fn mul(a: &M3, b: &M3) -> M3 {
 
 /// `a diag(d) bᵀ`.
 #[inline(always)]
-pub fn sandwich(a: &M3, d: V3, b: &M3) -> M3 {
+pub fn sandwich<T: Lane>(a: &M3<T>, d: V3<T>, b: &M3<T>) -> M3<T> {
     let ad = [scale(a[0], d[0]), scale(a[1], d[1]), scale(a[2], d[2])];
-    let mut o = [[F4::default(); 3]; 3];
+    let mut o = [[T::default(); 3]; 3];
     for c in 0..3 {
         for r in 0..3 {
             o[c][r] = ad[0][r] * b[0][c] + ad[1][r] * b[1][c] + ad[2][r] * b[2][c];

@@ -3,8 +3,9 @@
 //! Owns the linear algebra every stage shares: outer products, symmetric parts and the
 //! eigen-decomposition of symmetric 3x3 matrices (cyclic Jacobi, accurate to round-off for
 //! the well-conditioned tensors we meet: inertia, stress, stretch), also four matrices at a
-//! time for the MPM ([`sym_eigen_f4`] on lanes, [`sym_eigen_lanes`] on matrices), four-lane
-//! arithmetic with its own `ln` and `exp` and 3-vectors and 3x3 matrices of lanes
+//! time for the MPM ([`sym_eigen_f4`] on lanes, [`sym_eigen_lanes`] on matrices) and its
+//! Jacobi sweeps for lanes of either precision ([`sym_eigen_near_diagonal`]), lane
+//! arithmetic (f64 with its own `ln` and `exp`, f32) and 3-vectors and 3x3 matrices of lanes
 //! ([`lanes`]), and the run-time choice of vector builds ([`has_avx2`]) the lane kernels
 //! share.
 
@@ -142,7 +143,7 @@ pub fn sym_eigen_lanes(
 /// a lane that has converged taking the identity rotation, so each lane's result does not
 /// depend on the others. Everything is lane arithmetic, `startᵀ m start` and `start Q` and
 /// the sort included (one matrix at a time, these took more than the rotations). The rotation
-/// is Golub & Van Loan's symmetric Schur pair (8.5.2) ([`rotation_f4`]).
+/// is Golub & Van Loan's symmetric Schur pair (8.5.2) ([`rotation`]).
 ///
 /// The first [`SIDE_BY_SIDE_SWEEPS`] sweeps find their three rotations side by side, all
 /// from the matrix the sweep starts with, and apply them in turn (the second and third as
@@ -163,45 +164,11 @@ pub fn sym_eigen_lanes(
 pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
     use lanes::{F4, M3};
     let s = lanes::mul(&lanes::mul(&lanes::transpose(start), m), start);
-    // a[i][j] (only i <= j used), q[i][j].
-    let zero = F4::splat(0.0);
-    let mut a = [[zero; 3]; 3];
-    let mut q = [[zero; 3]; 3];
-    let mut scale = zero;
-    for i in 0..3 {
-        for j in i..3 {
-            a[i][j] = s[j][i];
-            scale = scale.max(a[i][j].abs());
-        }
-        q[i][i] = F4::splat(1.0);
-    }
-    for sweep in 0..50 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        let done = off.le(scale * tolerance);
-        if (!done).none() {
-            break;
-        }
-        if sweep < SIDE_BY_SIDE_SWEEPS {
-            let r01 = rotation_f4::<0, 1>(&a, done);
-            let r02 = rotation_f4::<0, 2>(&a, done);
-            let r12 = rotation_f4::<1, 2>(&a, done);
-            turn_f4::<0, 1, 2>(&mut a, &mut q, r01, true);
-            turn_f4::<0, 2, 1>(&mut a, &mut q, r02, false);
-            turn_f4::<1, 2, 0>(&mut a, &mut q, r12, false);
-        } else {
-            for_each_pair(&mut a, &mut q, done);
-        }
-    }
-    let mut qm: M3 = [[zero; 3]; 3];
-    for k in 0..3 {
-        for i in 0..3 {
-            qm[k][i] = q[i][k];
-        }
-    }
+    let (d, qm) = sym_eigen_near_diagonal(&s, tolerance);
     // The vectors in the start frame's axes, then values and columns sorted together: the
     // compare-and-swaps of `ascending`, as selects.
-    let mut v = lanes::mul(start, &qm);
-    let mut d = [a[0][0], a[1][1], a[2][2]];
+    let mut v: M3 = lanes::mul(start, &qm);
+    let mut d = d;
     sort_pair_f4::<0, 1>(&mut d, &mut v);
     sort_pair_f4::<1, 2>(&mut d, &mut v);
     sort_pair_f4::<0, 1>(&mut d, &mut v);
@@ -213,6 +180,55 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
     (d, v)
 }
 
+/// The Jacobi sweeps of [`sym_eigen_f4`] on the lanes of `s` (only the upper triangle
+/// read), from the identity: the values in the order of the diagonal they come from
+/// (unsorted) and the vectors as the columns of `Q`, a product of plane rotations (so a
+/// proper rotation), `s = Q diag(values) Qᵀ`. For lanes of any precision ([`lanes::Lane`]):
+/// the entries' magnitudes must keep their squares normal (with f32, normalise `s` first).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
+pub fn sym_eigen_near_diagonal<T: lanes::Lane>(
+    s: &lanes::M3<T>,
+    tolerance: f64,
+) -> (lanes::V3<T>, lanes::M3<T>) {
+    // a[i][j] (only i <= j used), q[i][j].
+    let zero = T::splat(0.0);
+    let mut a = [[zero; 3]; 3];
+    let mut q = [[zero; 3]; 3];
+    let mut scale = zero;
+    for i in 0..3 {
+        for j in i..3 {
+            a[i][j] = s[j][i];
+            scale = scale.max(a[i][j].abs());
+        }
+        q[i][i] = T::splat(1.0);
+    }
+    for sweep in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        let done = off.le(scale * tolerance);
+        if T::none(!done) {
+            break;
+        }
+        if sweep < SIDE_BY_SIDE_SWEEPS {
+            let r01 = rotation::<T, 0, 1>(&a, done);
+            let r02 = rotation::<T, 0, 2>(&a, done);
+            let r12 = rotation::<T, 1, 2>(&a, done);
+            turn::<T, 0, 1, 2>(&mut a, &mut q, r01, true);
+            turn::<T, 0, 2, 1>(&mut a, &mut q, r02, false);
+            turn::<T, 1, 2, 0>(&mut a, &mut q, r12, false);
+        } else {
+            for_each_pair(&mut a, &mut q, done);
+        }
+    }
+    let mut qm = [[zero; 3]; 3];
+    for k in 0..3 {
+        for i in 0..3 {
+            qm[k][i] = q[i][k];
+        }
+    }
+    ([a[0][0], a[1][1], a[2][2]], qm)
+}
+
 // The rotations and the compare-and-swaps take their axes as constants: as loops over
 // index tuples the compiler kept them loops, the lanes in stack memory at run-time indices.
 
@@ -222,50 +238,50 @@ const SIDE_BY_SIDE_SWEEPS: usize = 3;
 
 /// One cyclic sweep: each rotation found from the matrix the one before it left.
 #[inline(always)]
-fn for_each_pair(a: &mut [[lanes::F4; 3]; 3], q: &mut [[lanes::F4; 3]; 3], done: lanes::M4) {
-    let r = rotation_f4::<0, 1>(a, done);
-    turn_f4::<0, 1, 2>(a, q, r, true);
-    let r = rotation_f4::<0, 2>(a, done);
-    turn_f4::<0, 2, 1>(a, q, r, true);
-    let r = rotation_f4::<1, 2>(a, done);
-    turn_f4::<1, 2, 0>(a, q, r, true);
+fn for_each_pair<T: lanes::Lane>(a: &mut [[T; 3]; 3], q: &mut [[T; 3]; 3], done: T::Mask) {
+    let r = rotation::<T, 0, 1>(a, done);
+    turn::<T, 0, 1, 2>(a, q, r, true);
+    let r = rotation::<T, 0, 2>(a, done);
+    turn::<T, 0, 2, 1>(a, q, r, true);
+    let r = rotation::<T, 1, 2>(a, done);
+    turn::<T, 1, 2, 0>(a, q, r, true);
 }
 
 /// A plane rotation of [`sym_eigen_f4`]: cosine, sine, and `t a_pr` (t = s / c).
 #[derive(Clone, Copy)]
-struct Rotation {
-    c: lanes::F4,
-    s: lanes::F4,
-    t_apr: lanes::F4,
-    skip: lanes::M4,
+struct Rotation<T: lanes::Lane> {
+    c: T,
+    s: T,
+    t_apr: T,
+    skip: T::Mask,
 }
 
 /// The Jacobi rotation in the (P, R) plane that zeroes `a[P][R]` (the identity on lanes
-/// `done` or with `a[P][R]` zero): Golub & Van Loan's `t = sgn θ / (|θ| + √(θ² + 1))`,
-/// `θ = Δ / 2b` (Δ = a_rr − a_pp, b = a_pr), written without θ so that the chain of
-/// dependent square roots and divisions is two roots and one division, not two and three:
-/// with `h = √(Δ² + 4b²)` and `D = |Δ| + h`, `t = 2b sgn Δ / D`, `1 + t² = 2hD / D²`, so
-/// `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and `t b = 2b² sgn Δ / D = h s² sgn Δ`
-/// (no division of its own). Unlike θ, the squares need the entries' magnitudes between about
-/// 1e-150 and 1e150 (the MPM's `F_Eᵀ F_E` is near the identity).
+/// `done` or with `a[P][R]` below [`lanes::Lane::TINY`]): Golub & Van Loan's
+/// `t = sgn θ / (|θ| + √(θ² + 1))`, `θ = Δ / 2b` (Δ = a_rr − a_pp, b = a_pr), written without
+/// θ so that the chain of dependent square roots and divisions is two roots and one
+/// division, not two and three: with `h = √(Δ² + 4b²)` and `D = |Δ| + h`, `t = 2b sgn Δ / D`,
+/// `1 + t² = 2hD / D²`, so `c = D k`, `s = 2b sgn Δ k` with `k = 1 / √(2hD)`, and
+/// `t b = 2b² sgn Δ / D = h s² sgn Δ` (no division of its own). Unlike θ, the squares need
+/// the entries' magnitudes between about 1e-150 and 1e150 in f64 (the MPM's `F_Eᵀ F_E` is
+/// near the identity), 1e-18 and 1e18 in f32.
 #[inline(always)]
-fn rotation_f4<const P: usize, const R: usize>(
-    a: &[[lanes::F4; 3]; 3],
-    done: lanes::M4,
-) -> Rotation {
-    use lanes::F4;
-    let (zero, one) = (F4::splat(0.0), F4::splat(1.0));
+fn rotation<T: lanes::Lane, const P: usize, const R: usize>(
+    a: &[[T; 3]; 3],
+    done: T::Mask,
+) -> Rotation<T> {
+    let (zero, one) = (T::splat(0.0), T::splat(1.0));
     let (delta, b) = (a[R][R] - a[P][P], a[P][R]);
     let h = (delta * delta + b * b * 4.0).sqrt();
     let d = delta.abs() + h;
-    let k = 1.0 / (h * d * 2.0).sqrt();
+    let k = T::splat(1.0) / (h * d * 2.0).sqrt();
     let sign = delta.signum();
-    let skip = done.or(b.abs().le(F4::splat(1e-300)));
-    let s = F4::select(skip, zero, b * 2.0 * sign * k);
+    let skip = T::or(done, b.abs().le(T::splat(T::TINY)));
+    let s = T::select(skip, zero, b * 2.0 * sign * k);
     Rotation {
-        c: F4::select(skip, one, d * k),
+        c: T::select(skip, one, d * k),
         s,
-        t_apr: F4::select(skip, zero, h * s * s * sign),
+        t_apr: T::select(skip, zero, h * s * s * sign),
         skip,
     }
 }
@@ -275,13 +291,12 @@ fn rotation_f4<const P: usize, const R: usize>(
 /// `∓ t a_pr`; otherwise (a rotation found side by side with others, from the matrix before
 /// them) the full two-sided product.
 #[inline(always)]
-fn turn_f4<const P: usize, const R: usize, const K: usize>(
-    a: &mut [[lanes::F4; 3]; 3],
-    q: &mut [[lanes::F4; 3]; 3],
-    r: Rotation,
+fn turn<T: lanes::Lane, const P: usize, const R: usize, const K: usize>(
+    a: &mut [[T; 3]; 3],
+    q: &mut [[T; 3]; 3],
+    r: Rotation<T>,
     exact: bool,
 ) {
-    use lanes::F4;
     let Rotation { c, s, t_apr, skip } = r;
     // a[min][max] of the pairs (P, K) and (R, K).
     let (pk, rk) = ((P.min(K), P.max(K)), (R.min(K), R.max(K)));
@@ -289,7 +304,7 @@ fn turn_f4<const P: usize, const R: usize, const K: usize>(
     if exact {
         a[P][P] = app - t_apr;
         a[R][R] = arr + t_apr;
-        a[P][R] = F4::select(skip, apr, F4::splat(0.0));
+        a[P][R] = T::select(skip, apr, T::splat(0.0));
     } else {
         let (cc, ss, cs) = (c * c, s * s, c * s);
         a[P][P] = cc * app - cs * apr * 2.0 + ss * arr;

@@ -18,7 +18,6 @@ use rayon::prelude::*;
 use super::constitutive;
 use super::p2g::Keys;
 use super::{Node, Solver, Stencil};
-use crate::math::EIGEN_LANES;
 
 /// The step's transfers and constitutive update (module doc).
 pub fn grid_to_particle(s: &mut Solver) -> Transferred {
@@ -56,13 +55,13 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         })
         .min();
     // The constitutive update, timed as its own pass (run inside the transfers' pass, it
-    // measured no faster). EIGEN_LANES particles at a time (their eigen-solves side by side),
+    // measured no faster). UPDATE_LANES particles at a time (side by side),
     // the last few alone, in fixed runs of SUM_RUN particles: each run sums its dissipation
     // in particle order and the runs' sums are added in order, so the total does not depend
     // on the thread count.
     let t0 = Instant::now();
-    const L: usize = EIGEN_LANES;
-    const SUM_RUN: usize = 64 * L;
+    const L: usize = constitutive::UPDATE_LANES;
+    const SUM_RUN: usize = 32 * L;
     let runs: Vec<f64> = parts
         .fe
         .par_chunks_mut(SUM_RUN)

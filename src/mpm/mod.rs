@@ -19,8 +19,10 @@
 //! to the pool and sleeps until it is done; at 1 thread on the 64³ bench that cost a
 //! quarter of the step.
 //!
-//! Units SI. The state is f64 throughout (the constitutive update works on principal
-//! values, where f32 round-off would show in the return mapping's checks).
+//! Units SI. The state is f64 throughout. The constitutive kernel works in f32 in its
+//! middle, on strains relative to the identity (the eigen-solve, the return, τ), and adds
+//! its results to the f64 state so that no f32 round-off builds up in it
+//! (`constitutive::lanes`).
 
 pub mod collider;
 pub mod constitutive;

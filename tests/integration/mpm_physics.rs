@@ -399,8 +399,12 @@ fn particles_moved_between_steps_are_sorted_afresh() {
 }
 
 /// The solver reorders its particles in memory by block every few steps; `id` follows each
-/// particle, and the run is the run without reordering up to round-off (the node sums of
-/// particles that changed block are taken in another order).
+/// particle, and the run is the run without reordering up to round-off: the node sums of
+/// particles that changed block are taken in another order, and the constitutive kernel's
+/// f32 middle (7 digits) turns a last-digit difference of its f64 input into one of its own
+/// now and then. So positions within 1e-9 m (4e-8 of the largest travel, 2.3 cm) and F_E
+/// within 1e-7 (f32's round-off, 6e-8); with an f64 kernel the two runs agreed to 4e-16 m
+/// and 4e-14.
 #[test]
 fn reordered_particles_are_followed_by_id() {
     let (height, cells) = (0.4, [40, 28, 20]);
@@ -446,8 +450,8 @@ fn reordered_particles_are_followed_by_id() {
          {dx_worst:.3e} m, F_E {fe_worst:.3e}"
     );
     assert!(travel > 0.5 * COLUMN_DX, "{travel} m");
-    assert!(dx_worst < 1e-12, "{dx_worst} m");
-    assert!(fe_worst < 1e-12, "{fe_worst}");
+    assert!(dx_worst < 1e-9, "{dx_worst} m");
+    assert!(fe_worst < 1e-7, "{fe_worst}");
 }
 
 #[test]

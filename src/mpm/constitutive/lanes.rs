@@ -1,38 +1,52 @@
-//! The constitutive update of four particles side by side, for the materials scenes use most:
-//! constant moduli with a Drucker–Prager or a Mohr–Coulomb surface.
+//! The constitutive update of eight particles side by side, for the materials scenes use
+//! most: constant moduli with a Drucker–Prager or a Mohr–Coulomb surface.
 //!
 //! The same update as [`super::update_given`] (the module doc of [`super`]: Hencky strains
 //! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
-//! F_E rebuilt in `A = F_E V` without forming U), written branch-free over [`F4`] lanes, with
-//! lane-wise `ln` and `exp` ([`F4::ln`], [`F4::exp`]) instead of libm's calls:
+//! F_E rebuilt in `A = F_E V` without forming U), written branch-free over lanes, its middle
+//! in f32 ([`F8`], one AVX2 register of eight) and its ends in f64 ([`F4`] halves):
 //!
-//! - every lane: the renewed basis, the trial stress `s = B e_v 1 + 2μ d` (compression
-//!   positive), the yield test, τ = `A diag(τ_i / σ_i²) Aᵀ`;
-//! - Drucker–Prager's radial return and its apex, every lane (selects, no branch);
-//! - Mohr–Coulomb's return, every lane: the major, middle and minor stress picked by masks
-//!   (the scalar return's order, ties included); the main plane, then the edge it crossed,
-//!   whose two active planes are one 2×2 linear solve for linear Mohr–Coulomb (constant
-//!   Jacobian, [`LinearMc`]), then the apex, each accepted where the scalar return accepts it;
-//! - a returned F_E as `A diag(e^{Δe_i}) Vᵀ`: with `Δe = e_tr − e_new` (the plastic strain
-//!   increment), `e^{ε_new,i} / σ_i = e^{Δe_i}`, so no square root of σ².
+//! - f64: with B the particle's start basis (last step's V), `G = F_E B` and the shifted
+//!   matrix `S = Gᵀ G − I = Bᵀ F_Eᵀ F_E B − I`. Near the identity, f32 would keep only the
+//!   stretches' first digits of `F_Eᵀ F_E` itself (σ² = 1 + 2e-4 to 7 digits is the strain to
+//!   3); S keeps seven digits of the strains themselves;
+//! - f32: the Jacobi sweeps of S scaled to entries of at most 1
+//!   ([`crate::math::sym_eigen_near_diagonal`]): its eigenvalues λ (σ² = 1 + λ) and the
+//!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` (the logarithm in
+//!   f64, where 1 + λ is exact), the trial stress `s = B e_v 1 + 2μ d` (compression positive),
+//!   the yield test and the return: Drucker–Prager's radial return and its apex;
+//!   Mohr–Coulomb's with the major, middle and minor stress picked by masks (the scalar
+//!   return's order, ties included), the main plane, then the edge it crossed, whose two
+//!   active planes are one 2×2 linear solve for linear Mohr–Coulomb (constant Jacobian,
+//!   [`LinearMc`]), then the apex; τ = `A diag(τ_i / σ_i²) Aᵀ` with `A = F_E V = G Q`;
+//! - f64 again for what is written to the particle's state: τ converted; the renewed basis
+//!   V = B Q orthonormalised; a returned F_E as `F_E + A diag(e^{Δe_i} − 1) Vᵀ` (it is
+//!   `A diag(e^{Δe_i}) Vᵀ`, with `Δe = e_tr − e_new` the plastic strain increment and
+//!   `A Vᵀ = F_E`), so the f32 correction carries the digits of Δe, not of F_E. An elastic
+//!   lane keeps its trial F_E as it is.
+//!
+//! So the particle state stays f64 and nothing of f32 accumulates in it: an elastic step
+//! leaves F_E exact, a plastic step adds its correction to about 1e-7 of the trial strain.
+//! τ is recomputed every step to about 1e-6 of the trial stress (the test bounds; the
+//! Jacobi sweeps stop at off-diagonals of 1e-6, [`JACOBI_TOLERANCE`]). The return's
+//! acceptance tests use f32 tolerances (`ON_PLANE`, `PAST_APEX`, `EDGE_SLACK`).
 //!
 //! A lane the kernel does not finish goes back to the caller (`None`), which runs the scalar
-//! update on it: degenerate stretches ([`super::TINY_STRETCH2`]), which take the explicit SVD.
-//! The results agree with the scalar update to round-off (test), not bit for bit: the scalar
-//! update divides `S(‖d‖)/‖d‖` for the shear term and takes libm's logarithm.
+//! update on it: degenerate stretches (σ² ≤ 1e-4 here, where 1 + λ keeps too few digits in
+//! f32, or det F_E ≤ 0). The results agree with the scalar update to the kernel's f32
+//! digits (test). Against the f64 four-lane kernel this replaced, the constitutive pass of
+//! the 64³ bench took about a fifth less time (its timer 1.26–1.28x, three interleaved
+//! runs).
 
 use glam::DMat3;
 
 use super::return_map::LinearMc;
-use super::{Booked, Case, EIGEN_TOLERANCE_MPM, Elastic, Material, TINY_STRETCH2};
+use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
-    F4, M3, M4, V3, cross, dot, lane, lanes_of, mul, sandwich, scale, transpose,
+    F4, F8, Lane, M3, M4, M8, V3, cross, dot, halves, join, lanes_of, mul, sandwich, scale,
 };
-use crate::math::{EIGEN_LANES, sym_eigen_f4};
-
-const L: usize = EIGEN_LANES;
-const _: () = assert!(L == 4, "the lane kernel is written for F4");
+use crate::math::sym_eigen_near_diagonal;
 
 /// What the kernel needs of a material it applies to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,42 +111,49 @@ impl Kernel {
     }
 }
 
-/// What [`update`] gives four particles, in lanes: their eigen-decompositions `(σ², V)` of
-/// `F_Eᵀ F_E` and, with a kernel, their updates ([`Solved::write`]).
-///
-/// Lanes, not four [`Update`]s, because the target-feature build stores them as vectors: when
-/// it took each lane's matrices apart itself, the compiler did the arithmetic that made them
-/// lane by lane in scalar code (the exponentials, F_E and the renewed basis: 531 scalar
-/// arithmetic instructions in the build, 71 with the lanes stored whole).
-pub(super) struct Solved {
-    w: V3,
-    v: M3,
-    updated: Option<Updated>,
-}
+/// Particles a call of [`update`] takes: eight f32 lanes, one AVX2 register.
+pub(super) const KERNEL_LANES: usize = 8;
+const L: usize = KERNEL_LANES;
 
-struct Updated {
-    fe: M3,
-    tau: M3,
-    basis: M3,
-    dissipation: F4,
-    plastic_strain: F4,
+/// The kernel's Jacobi sweeps stop at off-diagonals of this size relative to the largest
+/// entry of the shifted matrix `S = Vᵀ F_Eᵀ F_E V − I` (f32: a few units of its round-off).
+/// Dropping off-diagonals of relative size δ moves the principal strains by about δ² |S| and
+/// the principal axes by about δ where the strains are apart, which changes τ by about
+/// δ |τ|: 1e-6 of the stress.
+const JACOBI_TOLERANCE: f64 = 1e-6;
+/// Below this σ² (or with det F_E ≤ 0) the lane goes back to the caller's scalar update: in
+/// f32, 1 + λ near 0 keeps too few digits.
+const TINY_STRETCH2_F32: f32 = 1e-4;
+/// The f32 tolerances of the return's acceptance tests (the scalar return's, in f64, are
+/// 1e-8, 1e-9 and 1e-12): the main plane's yield value after the return, relative to the
+/// pressure (at least 1 kPa); the apex's mean stress, relative; a negative Δγ of an edge
+/// return, relative to the main plane's.
+const ON_PLANE: f64 = 1e-5;
+const PAST_APEX: f64 = 1e-6;
+const EDGE_SLACK: f64 = 1e-5;
+
+/// What [`update`] gives eight particles, in lanes ([`Solved::write`]): f64 for what is
+/// written to the particles' state, in two halves of four.
+///
+/// Lanes, not eight [`super::Update`]s, because the target-feature build stores them as
+/// vectors: when it took each lane's matrices apart itself, the compiler did the arithmetic
+/// that made them lane by lane in scalar code (the exponentials, F_E and the renewed basis:
+/// 531 scalar arithmetic instructions in the build, 71 with the lanes stored whole).
+pub(super) struct Solved {
+    fe: [M3; 2],
+    tau: [M3; 2],
+    basis: [M3; 2],
+    dissipation: [F4; 2],
+    plastic_strain: [F4; 2],
     /// Lanes the kernel finished (not degenerate).
-    regular: M4,
-    plastic: M4,
-    apex: M4,
-    compression: M4,
-    extension: M4,
+    regular: M8,
+    plastic: M8,
+    apex: M8,
+    compression: M8,
+    extension: M8,
 }
 
 impl Solved {
-    /// Lane `l`'s eigen-decomposition.
-    pub fn eigen(&self, l: usize) -> ([f64; 3], DMat3) {
-        (
-            [self.w[0].0[l], self.w[1].0[l], self.w[2].0[l]],
-            lane(&self.v, l),
-        )
-    }
-
     /// Lane `l`'s update written to the particle's state: the returned F_E to `fe`, τ to
     /// `tau`, the renewed basis (the normalised V, as the scalar update renews it) to
     /// `basis`; or `None`, nothing written, where the caller must run the scalar update.
@@ -144,27 +165,27 @@ impl Solved {
         tau: &mut DMat3,
         basis: &mut DMat3,
     ) -> Option<Booked> {
-        let u = self.updated.as_ref()?;
-        if !u.regular.lane(l) {
+        if !self.regular.lane(l) {
             return None;
         }
-        write_lane(&u.fe, l, fe);
-        write_lane(&u.tau, l, tau);
-        write_lane(&u.basis, l, basis);
-        let case = if !u.plastic.lane(l) {
+        let (h, k) = (l / 4, l % 4);
+        write_lane(&self.fe[h], k, fe);
+        write_lane(&self.tau[h], k, tau);
+        write_lane(&self.basis[h], k, basis);
+        let case = if !self.plastic.lane(l) {
             Case::Elastic
-        } else if u.apex.lane(l) {
+        } else if self.apex.lane(l) {
             Case::Apex
-        } else if u.compression.lane(l) {
+        } else if self.compression.lane(l) {
             Case::EdgeCompression
-        } else if u.extension.lane(l) {
+        } else if self.extension.lane(l) {
             Case::EdgeExtension
         } else {
             Case::Plane
         };
         Some(Booked {
-            dissipation_jm3: u.dissipation.0[l],
-            plastic_strain: u.plastic_strain.0[l],
+            dissipation_jm3: self.dissipation[h].0[k],
+            plastic_strain: self.plastic_strain[h].0[k],
             case,
         })
     }
@@ -181,14 +202,13 @@ fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
     }
 }
 
-/// The eigen-solves of four particles' `F_Eᵀ F_E` from their trial F_E, started from `basis`
-/// ([`sym_eigen_f4`]), then, with `kernel`, their updates. One target-feature build for both,
-/// so the particles' state goes into lanes once.
-pub(super) fn update(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+/// The updates of eight particles from their trial F_E, their eigen-solves started from
+/// `basis` (module doc), in one target-feature build.
+pub(super) fn update(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
     #[cfg(target_arch = "x86_64")]
     if crate::math::has_avx2() {
         #[target_feature(enable = "avx2")]
-        fn avx2(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+        fn avx2(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             solve(kernel, fe, basis)
         }
         // SAFETY: the processor has AVX2.
@@ -197,60 +217,61 @@ pub(super) fn update(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]
     solve(kernel, fe, basis)
 }
 
-#[inline(always)]
-fn solve(kernel: Option<Kernel>, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
-    let f = lanes_of(fe);
-    let ftf = mul(&transpose(&f), &f);
-    let (w, v) = sym_eigen_f4(&ftf, &lanes_of(basis), EIGEN_TOLERANCE_MPM);
-    Solved {
-        w,
-        v,
-        updated: kernel.map(|k| body(k, &f, w, &v)),
-    }
-}
-
 /// The returned stresses of the lanes and which return each took.
 struct Kinds {
-    s_new: V3,
-    plastic: M4,
-    apex: M4,
-    compression: M4,
-    extension: M4,
+    s_new: V3<F8>,
+    plastic: M8,
+    apex: M8,
+    compression: M8,
+    extension: M8,
 }
 
-/// The kernel proper: the updates of the lanes `f` (the trial F_E) from their
-/// eigen-decompositions `(w, v)`.
+/// The kernel proper (module doc).
 #[inline(always)]
-fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
-    let (f, v) = (*f, *v);
+#[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
+fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+    // f64, in halves: G = F_E B (B the start basis) and S = Gᵀ G − I, the start frame's
+    // F_Eᵀ F_E relative to the identity, where f32 keeps the strains' digits.
+    let (fe4, basis4) = (fe.as_chunks::<4>().0, basis.as_chunks::<4>().0);
+    let f = [lanes_of(&fe4[0]), lanes_of(&fe4[1])];
+    let b = [lanes_of(&basis4[0]), lanes_of(&basis4[1])];
+    let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
+    let s = join(&shifted(&g[0]), &shifted(&g[1]));
+    let positive = M8::join(positive_det(&f[0]), positive_det(&f[1]));
 
-    // The next step's start basis: V orthonormalised.
-    let b0 = scale(v[0], 1.0 / dot(v[0], v[0]).sqrt());
-    let b1 = {
-        let t = dot(b0, v[1]);
-        let u = [
-            v[1][0] - b0[0] * t,
-            v[1][1] - b0[1] * t,
-            v[1][2] - b0[2] * t,
-        ];
-        scale(u, 1.0 / dot(u, u).sqrt())
-    };
-    let b2 = cross(b0, b1);
-
-    let det = dot(f[0], cross(f[1], f[2]));
-    let tiny = F4::splat(TINY_STRETCH2);
-    let regular = tiny
-        .lt(w[0])
+    // f32: the eigen-solve of S scaled to entries of at most 1 (its squares stay normal).
+    let zero = F8::splat(0.0);
+    let mut size = zero;
+    for i in 0..3 {
+        for j in i..3 {
+            size = size.max(s[j][i].abs());
+        }
+    }
+    let inv = F8::select(zero.lt(size), F8::splat(1.0) / size, zero);
+    let mut sn = s;
+    for i in 0..3 {
+        for j in i..3 {
+            sn[j][i] = s[j][i] * inv;
+        }
+    }
+    let (lambda, q) = sym_eigen_near_diagonal(&sn, JACOBI_TOLERANCE);
+    let lambda = [lambda[0] * size, lambda[1] * size, lambda[2] * size];
+    let w = [lambda[0] + 1.0, lambda[1] + 1.0, lambda[2] + 1.0];
+    let tiny = F8::splat(TINY_STRETCH2_F32);
+    let regular = positive
+        .and(tiny.lt(w[0]))
         .and(tiny.lt(w[1]))
-        .and(tiny.lt(w[2]))
-        .and(F4::splat(0.0).lt(det));
+        .and(tiny.lt(w[2]));
 
-    // Trial state, compression positive: e = −½ ln σ², s = B e_v + 2μ d.
-    let e: V3 = [-0.5 * w[0].ln(), -0.5 * w[1].ln(), -0.5 * w[2].ln()];
+    // Trial state, compression positive: e = −½ ln(1 + λ), the logarithm in f64 (1 + λ is
+    // exact there), s = B e_v + 2μ d.
+    let e: V3<F8> = [strain(lambda[0]), strain(lambda[1]), strain(lambda[2])];
     let ev = e[0] + e[1] + e[2];
     let third = ev * (1.0 / 3.0);
-    let s_of = |x: F4| k.bulk * ev + 2.0 * k.shear * (x - third);
-    let s: V3 = [s_of(e[0]), s_of(e[1]), s_of(e[2])];
+    let mut s: V3<F8> = e;
+    for x in &mut s {
+        *x = ev * k.bulk + (*x - third) * (2.0 * k.shear);
+    }
 
     let kinds = match k.surface {
         Yield::DruckerPrager {
@@ -263,27 +284,27 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
             let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
             let q = (0.5 * (a * a + b * b + c * c)).sqrt();
             let yield_value = q - slope * p - cohesion_pa;
-            let plastic = F4::splat(0.0).lt(yield_value);
+            let plastic = <F8 as Lane>::splat(0.0).lt(yield_value);
             let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
             let q_new = q - 3.0 * k.shear * dg;
             let p_new = p + k.bulk * m_psi * dg;
             let past = match apex {
-                Some(a) => p_new.lt(F4::splat(a)),
-                None => M4::default(),
+                Some(a) => p_new.lt(<F8 as Lane>::splat(a)),
+                None => M8::default(),
             };
-            let to_apex = q_new.le(F4::splat(0.0)).or(past);
-            let p_apex = apex.map_or(p_new, F4::splat);
+            let to_apex = q_new.le(<F8 as Lane>::splat(0.0)).or(past);
+            let p_apex = apex.map_or(p_new, <F8 as Lane>::splat);
             let ratio = q_new / q;
-            let back = |x: F4| {
-                let r = F4::select(to_apex, p_apex, p_new + ratio * (x - p));
-                F4::select(plastic, r, x)
-            };
-            let s_new: V3 = [back(s[0]), back(s[1]), back(s[2])];
+            let mut s_new: V3<F8> = s;
+            for x in &mut s_new {
+                let r = F8::select(to_apex, p_apex, p_new + ratio * (*x - p));
+                *x = F8::select(plastic, r, *x);
+            }
             Kinds {
                 plastic,
                 apex: plastic.and(to_apex),
-                compression: M4::default(),
-                extension: M4::default(),
+                compression: M8::default(),
+                extension: M8::default(),
                 s_new,
             }
         }
@@ -302,15 +323,16 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
             let last = [!l1.or(l2), l1, l2];
             let mid_of = |k: usize| !first[k].or(last[k]);
             let mid = [mid_of(0), mid_of(1), mid_of(2)];
-            let pick = |m: [M4; 3]| F4::select(m[0], s[0], F4::select(m[1], s[1], s[2]));
+            let pick = |m: [M8; 3]| F8::select(m[0], s[0], F8::select(m[1], s[1], s[2]));
             let (t1, t2, t3) = (pick(first), pick(mid), pick(last));
-            let yield_of = |a: F4, c: F4| (a - c) - two_c_cos - (a + c) * sin;
+            let yield_of = |a: F8, c: F8| (a - c) - two_c_cos - (a + c) * sin;
             let fa = yield_of(t1, t3);
-            let outside = F4::splat(0.0).lt(fa);
+            let outside = <F8 as Lane>::splat(0.0).lt(fa);
             let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
-            let past = |a: F4, b: F4, c: F4| match apex {
-                Some(x) => ((a + b + c) * (1.0 / 3.0)).lt(F4::splat(x - 1e-9 * x.abs().max(1.0))),
-                None => M4::default(),
+            let past = |a: F8, b: F8, c: F8| match apex {
+                Some(x) => ((a + b + c) * (1.0 / 3.0))
+                    .lt(<F8 as Lane>::splat(x - PAST_APEX * x.abs().max(1.0))),
+                None => M8::default(),
             };
             // 1. The main plane: valid if the order survives, on the surface, not past the apex.
             let dg = fa / r.j11;
@@ -320,22 +342,25 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
                 .le(p1)
                 .and(p3.le(p2))
                 .and(
+                    // f32's round-off is of the stresses' size, not of their mean.
                     yield_of(p1, p3)
                         .abs()
-                        .le(p_tr.abs().max(F4::splat(1e3)) * 1e-8),
+                        .le(t1.abs().max(t3.abs()).max(<F8 as Lane>::splat(1e3)) * ON_PLANE),
                 )
                 .and(!past(p1, p2, p3));
             // 2. The edge it crossed (s1 = s2 in extension, s2 = s3 in compression), both planes
             // active: J (Δγ_a, Δγ_b) = (f_a, f_b) at the trial state.
             let extension = p1.lt(p2);
             let [ec, ee] = r.edges;
-            let e_of = |c: f64, e: f64| F4::select(extension, F4::splat(e), F4::splat(c));
+            let e_of = |c: f64, e: f64| {
+                F8::select(extension, <F8 as Lane>::splat(e), <F8 as Lane>::splat(c))
+            };
             let (j12, j21, j22) = (
                 e_of(ec.j12, ee.j12),
                 e_of(ec.j21, ee.j21),
                 e_of(ec.j22, ee.j22),
             );
-            let fb = F4::select(extension, yield_of(t2, t3), yield_of(t1, t2));
+            let fb = F8::select(extension, yield_of(t2, t3), yield_of(t1, t2));
             let det = r.j11 * j22 - j12 * j21;
             let ga = (fa * j22 - fb * j12) / det;
             let gb = (r.j11 * fb - j21 * fa) / det;
@@ -346,21 +371,21 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
             let e3 = (t3 - ga * dn[2]) - gb * dnb[2];
             // The two equal principal stresses exactly so.
             let (m12e, m23e) = ((e1 + e2) * 0.5, (e2 + e3) * 0.5);
-            let e1 = F4::select(extension, m12e, e1);
-            let e2 = F4::select(extension, m12e, m23e);
-            let e3 = F4::select(extension, e3, m23e);
-            let slack = dg.abs() * -1e-12;
+            let e1 = F8::select(extension, m12e, e1);
+            let e2 = F8::select(extension, m12e, m23e);
+            let e3 = F8::select(extension, e3, m23e);
+            let slack = dg.abs() * -EDGE_SLACK;
             let edge = slack.le(ga).and(slack.le(gb)).and(!past(e1, e2, e3));
             // 3. The apex.
-            let a = apex.map_or(p_tr, F4::splat);
+            let a = apex.map_or(p_tr, <F8 as Lane>::splat);
             let sorted =
-                |plane_v: F4, edge_v: F4| F4::select(plane, plane_v, F4::select(edge, edge_v, a));
+                |plane_v: F8, edge_v: F8| F8::select(plane, plane_v, F8::select(edge, edge_v, a));
             let (n1, n2, n3) = (sorted(p1, e1), sorted(p2, e2), sorted(p3, e3));
-            let back = |k: usize| {
-                let v = F4::select(first[k], n1, F4::select(last[k], n3, n2));
-                F4::select(outside, v, s[k])
-            };
-            let s_new: V3 = [back(0), back(1), back(2)];
+            let mut s_new: V3<F8> = s;
+            for k in 0..3 {
+                let v = F8::select(first[k], n1, F8::select(last[k], n3, n2));
+                s_new[k] = F8::select(outside, v, s[k]);
+            }
             let corner = outside.and(!plane);
             Kinds {
                 plastic: outside,
@@ -376,42 +401,49 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
     // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
     let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
     let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / (2.0 * k.shear));
-    let de_of = |e: F4, s: F4| {
-        F4::select(
-            plastic,
-            e - (pn * inv_3b + (s - pn) * inv_2mu),
-            F4::splat(0.0),
-        )
-    };
-    let de: V3 = [
-        de_of(e[0], s_new[0]),
-        de_of(e[1], s_new[1]),
-        de_of(e[2], s_new[2]),
-    ];
-    let dissipation = dot(s_new, de);
-    let plastic_strain = dot(de, de).sqrt();
+    let mut de: V3<F8> = e;
+    for (de, s) in de.iter_mut().zip(s_new) {
+        let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
+        *de = F8::select(plastic, x, F8::splat(0.0));
+    }
+    let dissipation = dot(s_new, de).halves();
+    let plastic_strain = dot(de, de).sqrt().halves();
 
-    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), F_E = A diag(e^{Δe_i}) Vᵀ.
-    let a = mul(&f, &v);
-    let tau = sandwich(
+    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32.
+    let a = mul(&join(&g[0], &g[1]), &q);
+    let tau = halves(&sandwich(
         &a,
         [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
         &a,
-    );
+    ));
+    // The next step's start basis, V = B Q orthonormalised, in f64.
+    let qh = halves(&q);
+    let basis = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
+    // F_E = A diag(e^{Δe_i}) Vᵀ = F_E + A diag(e^{Δe_i} − 1) Vᵀ (A Vᵀ = F_E): the f32
+    // correction to the f64 F_E carries the digits of Δe, not those of F_E. Elastic lanes
+    // keep the trial F_E; when all eight do, the exponentials are not needed.
     let mut fe_out = f;
-    // Elastic lanes keep the trial F_E; when all four do, the exponentials are not needed.
     if plastic.any() {
-        let fe_new = sandwich(&a, [de[0].exp(), de[1].exp(), de[2].exp()], &v);
-        for c in 0..3 {
-            for r in 0..3 {
-                fe_out[c][r] = F4::select(plastic, fe_new[c][r], f[c][r]);
+        let v = mul(&join(&b[0], &b[1]), &q);
+        let step = halves(&sandwich(
+            &a,
+            [expm1(de[0]), expm1(de[1]), expm1(de[2])],
+            &v,
+        ));
+        let plastic = [plastic.low(), plastic.high()];
+        for h in 0..2 {
+            for c in 0..3 {
+                for r in 0..3 {
+                    let x = f[h][c][r];
+                    fe_out[h][c][r] = F4::select(plastic[h], x + step[h][c][r], x);
+                }
             }
         }
     }
-    Updated {
+    Solved {
         fe: fe_out,
         tau,
-        basis: [b0, b1, b2],
+        basis,
         dissipation,
         plastic_strain,
         regular,
@@ -420,6 +452,58 @@ fn body(k: Kernel, f: &M3, w: V3, v: &M3) -> Updated {
         compression: kinds.compression,
         extension: kinds.extension,
     }
+}
+
+/// `Gᵀ G − I`, the upper triangle (f64).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn shifted(g: &M3) -> M3 {
+    let mut s: M3 = [[F4::default(); 3]; 3];
+    for i in 0..3 {
+        for j in i..3 {
+            let d = dot(g[i], g[j]);
+            s[j][i] = if i == j { d - 1.0 } else { d };
+        }
+    }
+    s
+}
+
+/// Lanes with `det f > 0`.
+#[inline(always)]
+fn positive_det(f: &M3) -> M4 {
+    dot(f[0], cross(f[1], f[2])).gt(F4::splat(0.0))
+}
+
+/// The compression-positive Hencky strain `−½ ln(1 + λ)` of an eigenvalue λ of S, the
+/// logarithm taken in f64 (where 1 + λ is exact to round-off).
+#[inline(always)]
+fn strain(x: F8) -> F8 {
+    let [lo, hi] = x.halves();
+    F8::join((lo + 1.0).ln() * -0.5, (hi + 1.0).ln() * -0.5)
+}
+
+/// `e^x − 1`, in f64 (where the exponential keeps the digits of small x).
+#[inline(always)]
+fn expm1(x: F8) -> F8 {
+    let [lo, hi] = x.halves();
+    F8::join(lo.exp() - 1.0, hi.exp() - 1.0)
+}
+
+/// The next step's start basis: `V = B Q` orthonormalised (Gram–Schmidt, f64).
+#[inline(always)]
+fn renewed(b: &M3, q: &M3) -> M3 {
+    let v = mul(b, q);
+    let b0 = scale(v[0], F4::splat(1.0) / dot(v[0], v[0]).sqrt());
+    let b1 = {
+        let t = dot(b0, v[1]);
+        let u = [
+            v[1][0] - b0[0] * t,
+            v[1][1] - b0[1] * t,
+            v[1][2] - b0[2] * t,
+        ];
+        scale(u, F4::splat(1.0) / dot(u, u).sqrt())
+    };
+    [b0, b1, cross(b0, b1)]
 }
 
 #[cfg(test)]
@@ -451,8 +535,13 @@ mod tests {
         if rng.random_range(0..20) == 0 {
             return DMat3::from_diagonal(DVec3::new(1.0, 1.0, rng.random_range(-1.0..1e-5)));
         }
+        let size = 10f64.powf(rng.random_range(-4.0..-0.5));
+        near_identity(rng, size)
+    }
+
+    /// I plus entries of up to `size`, with a positive determinant.
+    fn near_identity(rng: &mut ChaCha8Rng, size: f64) -> DMat3 {
         loop {
-            let size = 10f64.powf(rng.random_range(-4.0..-0.5));
             let g = DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-size..size)));
             let f = DMat3::IDENTITY + g;
             if f.determinant() > 0.0 {
@@ -461,94 +550,150 @@ mod tests {
         }
     }
 
-    /// The kernel's lanes are the scalar update to round-off — every case, both surfaces,
-    /// with and without cohesion and dilatancy, Mohr–Coulomb's plane, edges and apex — and
-    /// hand back only the degenerate stretches.
-    #[test]
-    fn the_lanes_are_the_scalar_update() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let mut cases: HashMap<String, usize> = HashMap::new();
-        for (surface, psi) in [
-            (Surface::matched_drucker_prager(30.0, 0.0), 0.0),
-            (Surface::matched_drucker_prager(35.0, 2e4), 10.0),
-            (
+    /// Sand's materials for the kernel's tests: both surfaces, with and without cohesion
+    /// and dilatancy.
+    fn materials() -> [Material; 4] {
+        [
+            material(Surface::matched_drucker_prager(30.0, 0.0), 0.0),
+            material(Surface::matched_drucker_prager(35.0, 2e4), 10.0),
+            material(
                 Surface::MohrCoulomb {
                     friction_angle_deg: 30.0,
                     cohesion_pa: 0.0,
                 },
                 0.0,
             ),
-            (
+            material(
                 Surface::MohrCoulomb {
                     friction_angle_deg: 40.0,
                     cohesion_pa: 5e4,
                 },
                 20.0,
             ),
-        ] {
-            let m = material(surface, psi);
+        ]
+    }
+
+    /// A start basis near the identity (a rotation of up to about 0.17 rad).
+    fn start(rng: &mut ChaCha8Rng) -> DMat3 {
+        DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::new(
+            rng.random_range(-0.1..0.1),
+            rng.random_range(-0.1..0.1),
+            rng.random_range(-0.1..0.1),
+        )))
+    }
+
+    /// The kernel's lanes are the scalar update (f64 throughout, the eigen-solve to
+    /// round-off) to the kernel's f32 digits, for every case of both surfaces — Mohr–Coulomb's
+    /// plane, edges and apex — and hand back only the degenerate stretches.
+    ///
+    /// f32 carries about 7 digits of the trial state (u = 6e-8), so the bounds are relative
+    /// to the trial's size: τ within 1e-5 of the trial stress (its largest principal value,
+    /// at least 1 kPa); the returned F_E within 2e-6 of the plastic step `|F_E − F_trial|` plus
+    /// the trial strain; the dissipation and the plastic strain increment within 2e-5 of
+    /// their size plus a tenth of the trial's (a plastic increment is the difference of two
+    /// stresses of the trial's size); the basis orthonormal to f64's round-off and
+    /// diagonalising `F_Eᵀ F_E` to 1e-5 of its distance from the identity. Worst measured
+    /// (seed 5): 1.9e-6, 8.3e-7, 6.9e-6, 5.2e-6 and 1.7e-6 of these sizes. The case may
+    /// differ only where the trial lies within f32's round-off of a boundary between two
+    /// returns, which agree there (the return is continuous): at most 1 lane in 1,000.
+    #[test]
+    fn the_lanes_are_the_scalar_update_to_f32() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut cases: HashMap<String, usize> = HashMap::new();
+        let (mut lanes, mut other_case) = (0usize, 0usize);
+        let mut worst = [0.0f64; 5];
+        for m in materials() {
             let k = Kernel::of(&m).expect("constant moduli, DP or MC");
-            for _ in 0..3000 {
-                let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
-                let start: [DMat3; L] = std::array::from_fn(|_| {
-                    DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::new(
-                        rng.random_range(-0.1..0.1),
-                        rng.random_range(-0.1..0.1),
-                        rng.random_range(-0.1..0.1),
-                    )))
+            for _ in 0..1500 {
+                // One group in eight of sand's elastic strains.
+                let small = rng.random_range(0..8) == 0;
+                let fe: [DMat3; L] = std::array::from_fn(|_| match small {
+                    true => near_identity(&mut rng, 1e-6),
+                    false => trial(&mut rng),
                 });
-                let solved = update(Some(k), &fe, &start);
+                let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
+                let solved = update(k, &fe, &start);
                 let mut elastic = 0;
                 for l in 0..L {
                     let mut b = start[l];
-                    let (w, v) = solved.eigen(l);
-                    // The eigen-solve is the scalar one's (the lanes' own test, in math).
-                    let (w0, _) = crate::math::sym_eigen_from(fe[l].transpose() * fe[l], start[l]);
-                    for i in 0..3 {
-                        assert!((w[i] - w0[i]).abs() <= 1e-12 * w0[i].abs().max(1e-3));
-                    }
-                    let scalar = super::super::update_given(&m, fe[l], w, v, &mut b);
+                    let scalar = super::super::update_from(&m, fe[l], &mut b);
                     let Some((u, basis)) = taken(&solved, l, fe[l]) else {
-                        let degenerate =
-                            w.iter().any(|&w| w <= TINY_STRETCH2) || fe[l].determinant() <= 0.0;
-                        assert!(degenerate, "handed back: {:?}", scalar.case);
+                        let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
+                        let degenerate = w.iter().any(|&w| w <= 1.1 * TINY_STRETCH2_F32 as f64)
+                            || fe[l].determinant() <= 0.0;
+                        assert!(degenerate, "handed back: {:?}, σ² {w:?}", scalar.case);
                         *cases.entry("handed back".into()).or_default() += 1;
                         continue;
                     };
-                    assert!(differ(basis, b) < 1e-14, "{basis} vs {b}");
-                    assert_eq!(u.case, scalar.case, "F = {}", fe[l]);
-                    let scale = scalar
-                        .tau
-                        .to_cols_array()
-                        .iter()
-                        .fold(1e3f64, |a, x| a.max(x.abs()));
+                    lanes += 1;
+                    // The basis: orthonormal, and the eigenvectors of F_Eᵀ F_E.
+                    assert!(differ(basis.transpose() * basis, DMat3::IDENTITY) < 1e-14);
+                    assert!((basis.determinant() - 1.0).abs() < 1e-14);
+                    let s = fe[l].transpose() * fe[l] - DMat3::IDENTITY;
+                    let d = basis.transpose() * s * basis;
+                    let off = d.x_axis.y.abs() + d.x_axis.z.abs() + d.y_axis.z.abs();
+                    let size = s.to_cols_array().iter().fold(0f64, |a, x| a.max(x.abs()));
+                    worst[0] = worst[0].max(off / size);
+                    assert!(off <= 1e-5 * size, "off-diagonal {off:e} of {size:e}");
+                    // The trial stress's size: f32 carries the trial strain's digits.
+                    let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
+                    let e = w.map(|w| 0.5 * w.ln());
+                    let ev = e[0] + e[1] + e[2];
+                    let scale = e.iter().fold(1e3f64, |a, &e| {
+                        a.max((k.bulk * ev + 2.0 * k.shear * (e - ev / 3.0)).abs())
+                    });
+                    worst[1] = worst[1].max(differ(u.tau, scalar.tau) / scale);
                     assert!(
-                        differ(u.tau, scalar.tau) <= 1e-9 * scale,
-                        "{} vs {}",
+                        differ(u.tau, scalar.tau) <= 1e-5 * scale,
+                        "{} vs {} ({:?}, {:?}), F = {:?}, start {:?}",
                         u.tau,
-                        scalar.tau
+                        scalar.tau,
+                        u.case,
+                        scalar.case,
+                        fe[l].to_cols_array(),
+                        start[l].to_cols_array()
                     );
+                    // F_E moves by the plastic strain increment, an f32 difference of
+                    // strains of the trial's size.
+                    let e_max = e.iter().fold(0f64, |a, e| a.max(e.abs()));
+                    let step = differ(scalar.fe, fe[l]) + e_max;
+                    worst[2] = worst[2].max(differ(u.fe, scalar.fe) / (1e-9 + step));
                     assert!(
-                        differ(u.fe, scalar.fe) <= 1e-12,
+                        differ(u.fe, scalar.fe) <= 1e-9 + 2e-6 * step,
                         "{} vs {}",
                         u.fe,
                         scalar.fe
                     );
-                    let d = scalar.dissipation_jm3.abs().max(1e-3);
-                    assert!((u.dissipation_jm3 - scalar.dissipation_jm3).abs() <= 1e-8 * d);
-                    assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 1e-12);
+                    // The dissipation and the plastic strain increment, within 2e-5 of
+                    // their size and 2e-6 of the trial strain's (times the trial stress).
+                    let d = scalar.dissipation_jm3.abs() + scale * e_max * 0.1;
+                    worst[3] = worst[3].max((u.dissipation_jm3 - scalar.dissipation_jm3).abs() / d);
+                    assert!((u.dissipation_jm3 - scalar.dissipation_jm3).abs() <= 2e-5 * d);
+                    let p = scalar.plastic_strain + e_max * 0.1;
+                    worst[4] = worst[4].max((u.plastic_strain - scalar.plastic_strain).abs() / p);
+                    assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 2e-5 * p);
+                    if u.case != scalar.case {
+                        other_case += 1;
+                        *cases
+                            .entry(format!("{:?} for {:?}", u.case, scalar.case))
+                            .or_default() += 1;
+                    }
                     *cases.entry(format!("{:?}", u.case)).or_default() += 1;
                     elastic += usize::from(u.case == Case::Elastic);
                 }
                 if elastic == L {
                     // The kernel's short cut (no exponentials).
-                    *cases.entry("all four elastic".into()).or_default() += 1;
+                    *cases.entry("all eight elastic".into()).or_default() += 1;
                 }
             }
         }
-        println!("{cases:?}");
+        println!("{cases:?}\nworst (off, tau, fe, dissipation, plastic strain): {worst:?}");
+        assert!(
+            other_case * 1000 <= lanes,
+            "{other_case} of {lanes} took another case"
+        );
         for c in [
-            "all four elastic",
+            "all eight elastic",
             "Elastic",
             "Plane",
             "EdgeCompression",
@@ -560,36 +705,21 @@ mod tests {
         }
     }
 
-    /// The AVX2 build gives the plain build's bits, eigen-solves included.
+    /// The AVX2 build gives the plain build's bits.
     #[test]
     fn the_avx2_lanes_are_the_plain_ones() {
         if !crate::math::has_avx2() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(6);
-        for surface in [
-            Surface::matched_drucker_prager(30.0, 1e3),
-            Surface::MohrCoulomb {
-                friction_angle_deg: 30.0,
-                cohesion_pa: 0.0,
-            },
-        ] {
-            let m = material(surface, 5.0);
+        for m in materials() {
             let k = Kernel::of(&m).unwrap();
-            for _ in 0..2000 {
+            for _ in 0..1000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
-                let start: [DMat3; L] = std::array::from_fn(|l| {
-                    DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::splat(0.2 * l as f64)))
-                });
-                let vector = update(Some(k), &fe, &start);
-                let plain = solve(Some(k), &fe, &start);
+                let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
+                let vector = update(k, &fe, &start);
+                let plain = solve(k, &fe, &start);
                 for (l, &fe) in fe.iter().enumerate() {
-                    let (e1, e2) = (vector.eigen(l), plain.eigen(l));
-                    assert_eq!(e1.0.map(f64::to_bits), e2.0.map(f64::to_bits));
-                    assert_eq!(
-                        e1.1.to_cols_array().map(f64::to_bits),
-                        e2.1.to_cols_array().map(f64::to_bits)
-                    );
                     // Bitwise (NaN-free: compare the bits).
                     let bits = |u: Option<(Update, DMat3)>| {
                         u.map(|(u, b)| {

@@ -9,8 +9,10 @@
 //! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
 //! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
-//! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the update after the
-//! eigen-solve runs four particles side by side (module `lanes`), to round-off the same.
+//! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the whole update runs
+//! eight particles side by side (module `lanes`), its middle in f32 on the strains relative
+//! to the identity, to f32's digits the same; other materials take the scalar update after
+//! eigen-solves four side by side.
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -23,7 +25,7 @@ use glam::{DMat3, DVec3};
 
 use crate::fit::MaterialCard;
 use crate::fit::Surface;
-use crate::math::{EIGEN_LANES, sym_eigen_from};
+use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;
 pub use return_map::{Case, Returned, return_map};
@@ -189,12 +191,15 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 /// column; the constitutive pass then took 15% longer).
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
-/// [`update_from`] for [`EIGEN_LANES`] particles at once, in place: `fe` holds the trial
+/// Particles a call of [`update_lanes`] takes.
+pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
+
+/// [`update_from`] for [`UPDATE_LANES`] particles at once, in place: `fe` holds the trial
 /// F_E and gets the returned one, `tau` gets the stress, `basis` the renewed start basis.
-/// The eigen-solves of `F_Eᵀ F_E` go side by side ([`crate::math::sym_eigen_f4`]), and so
-/// does the rest for the materials the lane kernel covers (module `lanes`: constant moduli,
-/// Drucker–Prager or Mohr–Coulomb); the lanes it hands back, and every lane of other
-/// materials, take the scalar update.
+/// For the materials the lane kernel covers (module `lanes`: constant moduli,
+/// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
+/// hands back take the scalar update; for other materials the eigen-solves of `F_Eᵀ F_E`
+/// go four side by side ([`crate::math::sym_eigen_f4`]) and the rest is the scalar update.
 ///
 /// In place because the lanes' results go straight from the lanes to the particle state:
 /// through an [`Update`] on the stack, a matrix was stored one entry at a time and loaded
@@ -204,18 +209,32 @@ pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 #[inline]
 pub fn update_lanes(
     m: &Material,
-    fe: &mut [DMat3; EIGEN_LANES],
-    tau: &mut [DMat3; EIGEN_LANES],
-    basis: &mut [DMat3; EIGEN_LANES],
-) -> [Booked; EIGEN_LANES] {
-    let solved = lanes::update(m.kernel, fe, basis);
-    let mut booked = [Booked::default(); EIGEN_LANES];
+    fe: &mut [DMat3; UPDATE_LANES],
+    tau: &mut [DMat3; UPDATE_LANES],
+    basis: &mut [DMat3; UPDATE_LANES],
+) -> [Booked; UPDATE_LANES] {
+    let mut booked = [Booked::default(); UPDATE_LANES];
+    let Some(kernel) = m.kernel else {
+        for h in 0..UPDATE_LANES / EIGEN_LANES {
+            let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
+            let ftf: [DMat3; EIGEN_LANES] =
+                std::array::from_fn(|l| fe[at.start + l].transpose() * fe[at.start + l]);
+            let start: [DMat3; EIGEN_LANES] = std::array::from_fn(|l| basis[at.start + l]);
+            let eigen = sym_eigen_lanes(&ftf, &start, EIGEN_TOLERANCE_MPM);
+            for (l, (w, v)) in at.zip(eigen) {
+                let u = update_given(m, fe[l], w, v, &mut basis[l]);
+                (fe[l], tau[l]) = (u.fe, u.tau);
+                booked[l] = Booked::of(&u);
+            }
+        }
+        return booked;
+    };
+    let solved = lanes::update(kernel, fe, basis);
     for (l, booked) in booked.iter_mut().enumerate() {
         *booked = match solved.write(l, &mut fe[l], &mut tau[l], &mut basis[l]) {
             Some(b) => b,
             None => {
-                let (w, v) = solved.eigen(l);
-                let u = update_given(m, fe[l], w, v, &mut basis[l]);
+                let u = update_from(m, fe[l], &mut basis[l]);
                 (fe[l], tau[l]) = (u.fe, u.tau);
                 Booked::of(&u)
             }
@@ -408,60 +427,102 @@ mod tests {
         assert!(cases.len() >= 3, "{cases:?}");
     }
 
-    /// The solver's loose eigen tolerance moves τ by under 1e-10 μ and F_E by under 1e-10
-    /// against the round-off solve, near-isotropic stretches (where the axes are least
-    /// determined) included, cold and warm started.
+    /// Near-isotropic stretches (where the axes are least determined), turned, cold and warm
+    /// started: `n` rounds of [`UPDATE_LANES`] trial F_E and start bases.
+    fn near_isotropic(n: usize) -> Vec<([DMat3; UPDATE_LANES], [DMat3; UPDATE_LANES])> {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        (0..n)
+            .map(|round| {
+                let mut fe = [DMat3::IDENTITY; UPDATE_LANES];
+                let mut start = [DMat3::IDENTITY; UPDATE_LANES];
+                for l in 0..UPDATE_LANES {
+                    let q = glam::DQuat::from_scaled_axis(DVec3::new(
+                        rng.random_range(-3.0..3.0),
+                        rng.random_range(-3.0..3.0),
+                        rng.random_range(-3.0..3.0),
+                    ));
+                    // Stretches from 1e-3 apart down to 1e-9 apart (nearly isotropic).
+                    let spread = 10f64.powf(rng.random_range(-9.0..-3.0));
+                    let d = DVec3::new(1.0 + rng.random_range(-1e-3..1e-3), 0.0, 0.0);
+                    let d = DVec3::new(
+                        d.x,
+                        d.x + spread * rng.random_range(-1.0..1.0),
+                        d.x - spread,
+                    );
+                    let r = DMat3::from_quat(q);
+                    fe[l] = DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::splat(0.3)))
+                        * r
+                        * DMat3::from_diagonal(d)
+                        * r.transpose();
+                    if round % 2 == 1 {
+                        // Warm: last step's axes, a small turn away.
+                        let near = glam::DQuat::from_scaled_axis(DVec3::new(1e-4, -2e-4, 5e-5));
+                        start[l] = DMat3::from_quat(near * q);
+                    }
+                }
+                (fe, start)
+            })
+            .collect()
+    }
+
+    /// The largest changes of τ and F_E, and whether every case agrees, of
+    /// [`update_lanes`] against [`update_from`] (the round-off eigen-solve, f64) on `rounds`.
+    fn lanes_against_scalar(
+        m: &Material,
+        rounds: &[([DMat3; UPDATE_LANES], [DMat3; UPDATE_LANES])],
+    ) -> (f64, f64, bool) {
+        let (mut worst_tau, mut worst_fe, mut cases) = (0.0f64, 0.0f64, true);
+        for (fe, start) in rounds {
+            let mut basis = *start;
+            let (mut lane_fe, mut lane_tau) = (*fe, [DMat3::ZERO; UPDATE_LANES]);
+            let booked = update_lanes(m, &mut lane_fe, &mut lane_tau, &mut basis);
+            for l in 0..UPDATE_LANES {
+                let mut b = start[l];
+                let tight = update_from(m, fe[l], &mut b);
+                cases &= tight.case == booked[l].case;
+                worst_tau = worst_tau.max(differ(tight.tau, lane_tau[l]));
+                worst_fe = worst_fe.max(differ(tight.fe, lane_fe[l]));
+            }
+        }
+        (worst_tau, worst_fe, cases)
+    }
+
+    /// The loose eigen tolerance of the materials without a lane kernel moves τ by under
+    /// 1e-10 μ and F_E by under 1e-10 against the round-off solve, on near-isotropic
+    /// stretches.
     #[test]
     fn the_loose_eigen_tolerance_moves_the_update_by_under_its_bound() {
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let m = sand(Surface::NonlinearMc {
+            a: 0.6,
+            tension_pa: 1e3,
+            exponent: 0.8,
+        });
+        assert!(m.kernel.is_none());
+        let mu = 1e7;
+        let (worst_tau, worst_fe, cases) = lanes_against_scalar(&m, &near_isotropic(250));
+        println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
+        assert!(cases);
+        assert!(worst_tau < 1e-10 * mu, "tau moved by {worst_tau} Pa");
+        assert!(worst_fe < 1e-10, "F_E moved by {worst_fe}");
+    }
+
+    /// The lane kernel on the same near-isotropic stretches: within its f32 digits of the
+    /// scalar update (these strains are under about 1e-3, where the stress is under about
+    /// 4e-3 μ): τ within 1e-6 μ and F_E within 3e-9, 3e-6 of the strain (as in the kernel's
+    /// own test, `lanes::tests`).
+    #[test]
+    fn near_isotropic_stretches_in_the_lane_kernel() {
         let m = sand(Surface::MohrCoulomb {
             friction_angle_deg: 30.0,
             cohesion_pa: 1e3,
         });
+        assert!(m.kernel.is_some());
         let mu = 1e7;
-        let (mut worst_tau, mut worst_fe) = (0.0f64, 0.0f64);
-        for round in 0..500 {
-            let mut fe = [DMat3::IDENTITY; EIGEN_LANES];
-            let mut start = [DMat3::IDENTITY; EIGEN_LANES];
-            for l in 0..EIGEN_LANES {
-                let q = glam::DQuat::from_scaled_axis(DVec3::new(
-                    rng.random_range(-3.0..3.0),
-                    rng.random_range(-3.0..3.0),
-                    rng.random_range(-3.0..3.0),
-                ));
-                // Stretches from 1e-3 apart down to 1e-9 apart (nearly isotropic).
-                let spread = 10f64.powf(rng.random_range(-9.0..-3.0));
-                let d = DVec3::new(1.0 + rng.random_range(-1e-3..1e-3), 0.0, 0.0);
-                let d = DVec3::new(
-                    d.x,
-                    d.x + spread * rng.random_range(-1.0..1.0),
-                    d.x - spread,
-                );
-                let r = DMat3::from_quat(q);
-                fe[l] = DMat3::from_quat(glam::DQuat::from_scaled_axis(DVec3::splat(0.3)))
-                    * r
-                    * DMat3::from_diagonal(d)
-                    * r.transpose();
-                if round % 2 == 1 {
-                    // Warm: last step's axes, a small turn away.
-                    let near = glam::DQuat::from_scaled_axis(DVec3::new(1e-4, -2e-4, 5e-5));
-                    start[l] = DMat3::from_quat(near * q);
-                }
-            }
-            let mut basis = start;
-            let (mut loose_fe, mut loose_tau) = (fe, [DMat3::ZERO; EIGEN_LANES]);
-            let loose = update_lanes(&m, &mut loose_fe, &mut loose_tau, &mut basis);
-            for l in 0..EIGEN_LANES {
-                let mut b = start[l];
-                let tight = update_from(&m, fe[l], &mut b);
-                assert_eq!(tight.case, loose[l].case);
-                worst_tau = worst_tau.max(differ(tight.tau, loose_tau[l]));
-                worst_fe = worst_fe.max(differ(tight.fe, loose_fe[l]));
-            }
-        }
+        let (worst_tau, worst_fe, cases) = lanes_against_scalar(&m, &near_isotropic(250));
         println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
-        assert!(worst_tau < 1e-10 * mu, "tau moved by {worst_tau} Pa");
-        assert!(worst_fe < 1e-10, "F_E moved by {worst_fe}");
+        assert!(cases);
+        assert!(worst_tau < 1e-6 * mu, "tau moved by {worst_tau} Pa");
+        assert!(worst_fe < 3e-9, "F_E moved by {worst_fe}");
     }
 
     /// A degenerate F_E (a flat particle, or an inverted one) takes the explicit SVD and
