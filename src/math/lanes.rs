@@ -1,22 +1,28 @@
 //! Lanes for branch-free kernels that run several particles side by side: four f64 ([`F4`])
 //! or eight f32 ([`F8`]), each one AVX2 register, both [`Lane`]s, with the natural logarithm
-//! and the exponential of F4 written lane-wise ([`F4::ln`], [`F4::exp`]): libm's are calls,
-//! one value at a time, which no vector build can take apart. 3-vectors ([`V3`]) and 3x3
-//! matrices ([`M3`]) of lanes, with products that sum in glam's order, so each f64 lane gets
-//! the bits glam gives its own matrix.
+//! and the exponential written lane-wise ([`F4::ln`], [`F4::exp`], [`F8::ln_1p`],
+//! [`F8::exp_m1`]): libm's are calls, one value at a time, which no vector build can take
+//! apart. 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in
+//! glam's order, so each f64 lane gets the bits glam gives its own matrix.
 //!
-//! Each operation is spelled out lane by lane, `#[inline(always)]`, so a kernel written
+//! F4's operations are spelled out lane by lane, `#[inline(always)]`, so a kernel written
 //! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to
 //! one AVX2 instruction an operation (see [`super::has_avx2`]), and to SSE2 pairs otherwise.
 //! (Written as loops over the lanes, the operations made each closure of a kernel look
-//! large enough to the inliner that it stayed a call, in SSE2.)
+//! large enough to the inliner that it stayed a call, in SSE2.) Spelled out the same way,
+//! eight f32 lanes came out of the vectorizer as 128-bit halves and scalars for about a
+//! third of a kernel's arithmetic, so on x86-64 F8 is an AVX vector with an intrinsic an
+//! operation, which only processors with AVX2 run (module `avx`); elsewhere it is an array.
 //! The operations are IEEE adds, multiplies, divides and square roots, without fused
 //! multiply-adds, so both builds give the same bits.
 //!
 //! `ln` and `exp` follow fdlibm's `__ieee754_log` and `__ieee754_exp` (Sun Microsystems'
 //! freely distributable reductions and minimax polynomials), restricted to the arguments the
 //! kernels meet: `ln` to positive normal numbers, `exp` to |x| < 700. Both are within one
-//! unit in the last place of the exact value (tested against libm).
+//! unit in the last place of the exact value (tested against libm). F8's `ln_1p` and
+//! `exp_m1` follow FreeBSD's `logf` and `expf` the same way, within 2 units of f32's last
+//! place (3 for `ln_1p` where it rounds `1 + x`), with short series below 1e-4, where the
+//! polynomials' powers would come out subnormal.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -260,6 +266,7 @@ macro_rules! lane_type {
 }
 
 lane_type!(F4, M4, f64, u64, 4, [0 1 2 3], 1e-300, "Four f64 lanes.");
+#[cfg(not(target_arch = "x86_64"))]
 lane_type!(
     F8,
     M8,
@@ -268,34 +275,82 @@ lane_type!(
     8,
     [0 1 2 3 4 5 6 7],
     1e-18,
-    "Eight f32 lanes (one AVX2 register): the constitutive kernel's middle, where the \
-     work is on strains relative to the identity (module `mpm::constitutive::lanes`)."
+    "Eight f32 lanes: the constitutive kernel's middle, where the work is on strains \
+     relative to the identity (module `mpm::constitutive::lanes`)."
 );
 
+#[cfg(not(target_arch = "x86_64"))]
 impl F8 {
+    /// The lanes whose bits are `(b & and) | or` of this one's bits `b`.
+    #[inline(always)]
+    fn and_or_bits(self, and: u32, or: u32) -> F8 {
+        let b = self.bits();
+        F8::from_bits(std::array::from_fn(|l| (b[l] & and) | or))
+    }
+    /// The lanes whose bits are `(b >> 23) | or`: the biased exponent in the mantissa of `or`.
+    #[inline(always)]
+    fn exponent_or_bits(self, or: u32) -> F8 {
+        let b = self.bits();
+        F8::from_bits(std::array::from_fn(|l| (b[l] >> 23) | or))
+    }
+    /// `2^k` of lanes `t = k + round` (a rounding sum whose low bits are k).
+    #[inline(always)]
+    fn power_of_two_of_rounded(self, round: u32) -> F8 {
+        let b = self.bits();
+        F8::from_bits(std::array::from_fn(|l| {
+            (b[l].wrapping_sub(round).wrapping_add(127)) << 23
+        }))
+    }
+    /// The lanes from an array.
+    #[inline(always)]
+    pub fn from_array(a: [f32; 8]) -> F8 {
+        F8(a)
+    }
+    /// The lanes as an array.
+    #[inline(always)]
+    pub fn to_array(self) -> [f32; 8] {
+        self.0
+    }
     /// Four lanes from `lo` and four from `hi`, rounded to f32.
     #[inline(always)]
     pub fn join(lo: F4, hi: F4) -> F8 {
-        let mut a = [0.0f32; 8];
-        for l in 0..4 {
-            a[l] = lo.0[l] as f32;
-            a[l + 4] = hi.0[l] as f32;
-        }
-        F8(a)
+        let (a, b) = (lo.0, hi.0);
+        F8([
+            a[0] as f32,
+            a[1] as f32,
+            a[2] as f32,
+            a[3] as f32,
+            b[0] as f32,
+            b[1] as f32,
+            b[2] as f32,
+            b[3] as f32,
+        ])
     }
     /// The low and high four lanes, as f64 (exact).
     #[inline(always)]
     pub fn halves(self) -> [F4; 2] {
-        let mut h = [F4::default(); 2];
-        for l in 0..4 {
-            h[0].0[l] = self.0[l] as f64;
-            h[1].0[l] = self.0[l + 4] as f64;
-        }
-        h
+        let a = self.0;
+        [
+            F4([a[0] as f64, a[1] as f64, a[2] as f64, a[3] as f64]),
+            F4([a[4] as f64, a[5] as f64, a[6] as f64, a[7] as f64]),
+        ]
     }
 }
 
+#[cfg(not(target_arch = "x86_64"))]
 impl M8 {
+    /// The lanes as the bits of a byte (lane l in bit l).
+    #[inline(always)]
+    pub fn bits(self) -> u8 {
+        (0..8).fold(0, |b, l| b | (u8::from(self.0[l] != 0) << l))
+    }
+    /// `if m { a } else { b }`, lane by lane.
+    #[inline(always)]
+    pub fn select(m: M8, a: M8, b: M8) -> M8 {
+        M8(std::array::from_fn(|l| {
+            (a.0[l] & m.0[l]) | (b.0[l] & !m.0[l])
+        }))
+    }
     /// Lanes 0–3.
     #[inline(always)]
     pub fn low(self) -> M4 {
@@ -319,6 +374,440 @@ impl M8 {
             a[l + 4] = hi.0[l] as u32;
         }
         M8(a)
+    }
+}
+
+/// The f32 logarithm and exponential, on the bit operations each F8 build provides.
+impl F8 {
+    /// `ln(1 + x)` for `x > −1` with `1 + x` normal and finite: FreeBSD's `logf` (fdlibm's
+    /// reduction `1 + x = 2^k (1 + f)`, `1 + f` in [√2/2, √2), and its degree-8 polynomial in
+    /// `s = f / (2 + f)`, constants by their published bits), with `f = x` itself (k = 0)
+    /// where `1 + x` is in that range, so that small x are not rounded into `1 + x` first.
+    /// Within 2 units of f32's last place of the exact value there, 3 elsewhere (where
+    /// `1 + x` is rounded; tested against f64's).
+    #[inline(always)]
+    pub fn ln_1p(self) -> F8 {
+        const LN2_HI: f32 = f32::from_bits(0x3f31_7180);
+        const LN2_LO: f32 = f32::from_bits(0x3717_f7d1);
+        const LG1: f32 = f32::from_bits(0x3f2a_aaaa); // 0xaaaaaa.0p-24
+        const LG2: f32 = f32::from_bits(0x3ecc_ce13); // 0xccce13.0p-25
+        const LG3: f32 = f32::from_bits(0x3e91_e9ee); // 0x91e9ee.0p-25
+        const LG4: f32 = f32::from_bits(0x3e78_9e26); // 0xf89e26.0p-26
+        const MANTISSA: u32 = (1 << 23) - 1;
+        const ONE: u32 = 0x3f80_0000;
+        // 2^23 as f32: or-ing an integer below 2^23 into its mantissa and taking 2^23 away
+        // converts it exactly.
+        const TWO23: u32 = 0x4b00_0000;
+        let u = self + 1.0;
+        let m = u.and_or_bits(MANTISSA, ONE);
+        let biased = u.exponent_or_bits(TWO23) - F8::splat(f32::from_bits(TWO23));
+        let high = m.gt(F8::splat(std::f32::consts::SQRT_2));
+        let m = F8::select(high, m * 0.5, m);
+        let k = biased - F8::select(high, F8::splat(126.0), F8::splat(127.0));
+        let near = F8::splat(-0.29).lt(self).and(self.lt(F8::splat(0.41)));
+        let f = F8::select(near, self, m - 1.0);
+        let k = F8::select(near, F8::splat(0.0), k);
+        // ln(1 + f): for |f| < 1e-4 its series to f³ (the rest under 1e-12 of f), so that
+        // the polynomial's powers of small f do not come out subnormal (each such product
+        // costs the processor a microcode assist; the strains of sand at rest are that
+        // small); zeros where the other branch is taken, and f itself below 1e-18.
+        let small = f.abs().lt(F8::splat(1e-4));
+        let fp = F8::select(small, F8::splat(0.0), f);
+        let s = fp / (fp + 2.0);
+        let z = s * s;
+        let w = z * z;
+        let t1 = w * (w * F8::splat(LG4) + F8::splat(LG2));
+        let t2 = z * (w * F8::splat(LG3) + F8::splat(LG1));
+        let r = t2 + t1;
+        let hfsq = fp * fp * 0.5;
+        let tiny = f.abs().lt(F8::splat(1e-18));
+        let fs = F8::select(small.and(!tiny), f, F8::splat(0.0));
+        let series = fs - fs * fs * (F8::splat(0.5) - fs * (1.0 / 3.0));
+        let ln_f = F8::select(
+            small,
+            F8::select(tiny, f, series),
+            fp - (hfsq - s * (hfsq + r)),
+        );
+        k * F8::splat(LN2_HI) + (ln_f + k * F8::splat(LN2_LO))
+    }
+
+    /// `e^x − 1` for |x| < 80: FreeBSD's `expf` (fdlibm's reduction `x = k ln 2 + r`,
+    /// |r| ≤ ln 2 / 2, and its rational approximation of e^r, constants by their published
+    /// bits) for `e^r − 1` without the 1, then `2^k (e^r − 1) + (2^k − 1)`; k = 0 where
+    /// |x| ≤ 0.3456 (fdlibm's k = 0 range), so small x keep their digits. Within 2 units of
+    /// f32's last place (tested against f64's).
+    #[inline(always)]
+    pub fn exp_m1(self) -> F8 {
+        const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+        const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+        const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+        const P1: f32 = f32::from_bits(0x3e2a_aaa8); // 0xaaaaa8.0p-26
+        const P2: f32 = f32::from_bits(0xbb35_5215); // -0xb55215.0p-32
+        // 1.5 · 2^23: adding it rounds to the nearest integer, which then sits in the low
+        // bits of the sum.
+        const ROUND: f32 = 12_582_912.0;
+        let near = self.abs().le(F8::splat(0.3456));
+        // For |x| < 1e-4 the series to x³ (as in `ln_1p`, no subnormal powers), x itself
+        // below 1e-18; zeros where the other branch is taken.
+        let small = self.abs().lt(F8::splat(1e-4));
+        let tiny = self.abs().lt(F8::splat(1e-18));
+        let xs = F8::select(small.and(!tiny), self, F8::splat(0.0));
+        let series = xs + xs * xs * (F8::splat(0.5) + xs * (1.0 / 6.0));
+        let x = F8::select(small, F8::splat(0.0), self);
+        let t = F8::select(near, F8::splat(ROUND), x * INV_LN2 as f64 + ROUND as f64);
+        let k = t - F8::splat(ROUND);
+        let hi = x - k * F8::splat(LN2_HI);
+        let lo = k * F8::splat(LN2_LO);
+        let r = hi - lo;
+        let rr = r * r;
+        let c = r - rr * (rr * F8::splat(P2) + F8::splat(P1));
+        // e^r − 1 = r − r c / (c − 2), without the 1; then e^x − 1 = 2^k (e^r − 1) + 2^k − 1.
+        let em1 = r - (r * c) / (c - 2.0);
+        let two_k = t.power_of_two_of_rounded(ROUND.to_bits());
+        let full = F8::select(near, em1, em1 * two_k + (two_k - 1.0));
+        F8::select(small, F8::select(tiny, self, series), full)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use avx::{F8, M8};
+
+/// [`F8`] and [`M8`] on x86-64: AVX vectors, each operation one intrinsic, so the kernels
+/// get 256-bit f32 code whatever the vectorizer makes of them (spelled as arrays of eight,
+/// a third of the kernel's f32 arithmetic came out as 128-bit halves and scalars).
+///
+/// **Only where the processor has AVX2**: the intrinsics are inlined into the kernels'
+/// `#[target_feature(enable = "avx2")]` builds, which run after [`super::has_avx2`]; outside
+/// them they are calls that need AVX all the same. The solver reaches an F8 only through the
+/// constitutive kernel, which it calls only after that check.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{F4, Lane, M4};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// Eight f32 lanes (one AVX register): the constitutive kernel's middle, where the work
+    /// is on strains relative to the identity (module `mpm::constitutive::lanes`).
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub struct F8(__m256);
+
+    /// A lane mask of [`F8`]: all ones or zero per lane.
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub struct M8(__m256);
+
+    // SAFETY (every `unsafe` block below): the intrinsics need AVX (AVX2 for the integer
+    // ones), which the callers guarantee (module doc).
+
+    impl Default for F8 {
+        #[inline(always)]
+        fn default() -> F8 {
+            F8::splat(0.0)
+        }
+    }
+    impl Default for M8 {
+        #[inline(always)]
+        fn default() -> M8 {
+            M8(unsafe { _mm256_setzero_ps() })
+        }
+    }
+    impl std::fmt::Debug for F8 {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            self.to_array().fmt(f)
+        }
+    }
+    impl std::fmt::Debug for M8 {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            self.lanes().fmt(f)
+        }
+    }
+
+    macro_rules! op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for F8 {
+                type Output = F8;
+                #[inline(always)]
+                fn $f(self, o: F8) -> F8 {
+                    F8(unsafe { $intr(self.0, o.0) })
+                }
+            }
+            impl $tr<f64> for F8 {
+                type Output = F8;
+                #[inline(always)]
+                fn $f(self, o: f64) -> F8 {
+                    self.$f(F8::splat(o as f32))
+                }
+            }
+            impl $tr<F8> for f64 {
+                type Output = F8;
+                #[inline(always)]
+                fn $f(self, o: F8) -> F8 {
+                    F8::splat(self as f32).$f(o)
+                }
+            }
+        };
+    }
+    op!(Add, add, _mm256_add_ps);
+    op!(Sub, sub, _mm256_sub_ps);
+    op!(Mul, mul, _mm256_mul_ps);
+    op!(Div, div, _mm256_div_ps);
+
+    impl Neg for F8 {
+        type Output = F8;
+        #[inline(always)]
+        fn neg(self) -> F8 {
+            F8(unsafe { _mm256_xor_ps(self.0, _mm256_set1_ps(-0.0)) })
+        }
+    }
+
+    impl std::ops::Not for M8 {
+        type Output = M8;
+        #[inline(always)]
+        fn not(self) -> M8 {
+            M8(unsafe { _mm256_xor_ps(self.0, _mm256_castsi256_ps(_mm256_set1_epi32(-1))) })
+        }
+    }
+
+    impl M8 {
+        #[inline(always)]
+        pub fn and(self, o: M8) -> M8 {
+            M8(unsafe { _mm256_and_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn or(self, o: M8) -> M8 {
+            M8(unsafe { _mm256_or_ps(self.0, o.0) })
+        }
+        /// No lane true.
+        #[inline(always)]
+        pub fn none(self) -> bool {
+            !self.any()
+        }
+        #[inline(always)]
+        pub fn any(self) -> bool {
+            unsafe { _mm256_movemask_ps(self.0) != 0 }
+        }
+        /// Lane `l`'s value.
+        #[inline(always)]
+        pub fn lane(self, l: usize) -> bool {
+            (unsafe { _mm256_movemask_ps(self.0) } >> l) & 1 != 0
+        }
+        pub fn lanes(self) -> [bool; 8] {
+            std::array::from_fn(|l| self.lane(l))
+        }
+        /// The lanes as the bits of a byte (lane l in bit l).
+        #[inline(always)]
+        pub fn bits(self) -> u8 {
+            unsafe { _mm256_movemask_ps(self.0) as u8 }
+        }
+        /// `if m { a } else { b }`, lane by lane.
+        #[inline(always)]
+        pub fn select(m: M8, a: M8, b: M8) -> M8 {
+            M8(unsafe { _mm256_blendv_ps(b.0, a.0, m.0) })
+        }
+        /// Lanes 0–3.
+        #[inline(always)]
+        pub fn low(self) -> M4 {
+            let bits = unsafe { _mm256_movemask_ps(self.0) };
+            M4(std::array::from_fn(|l| {
+                if (bits >> l) & 1 != 0 { u64::MAX } else { 0 }
+            }))
+        }
+        /// Lanes 4–7.
+        #[inline(always)]
+        pub fn high(self) -> M4 {
+            let bits = unsafe { _mm256_movemask_ps(self.0) };
+            M4(std::array::from_fn(|l| {
+                if (bits >> (l + 4)) & 1 != 0 {
+                    u64::MAX
+                } else {
+                    0
+                }
+            }))
+        }
+        /// Lanes 0–3 from `lo`, 4–7 from `hi`.
+        #[inline(always)]
+        pub fn join(lo: M4, hi: M4) -> M8 {
+            // Each 64-bit mask narrowed to 32 bits: the sign-carrying halves pack in order.
+            let f = |m: M4| unsafe {
+                _mm256_castsi256_ps(_mm256_loadu_si256(m.0.as_ptr() as *const __m256i))
+            };
+            let (lo, hi) = (f(lo), f(hi));
+            // The low 32 bits of each 64-bit lane (all ones or zero alike).
+            let idx = unsafe { _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6) };
+            let (lo, hi) = unsafe {
+                (
+                    _mm256_permutevar8x32_ps(lo, idx),
+                    _mm256_permutevar8x32_ps(hi, idx),
+                )
+            };
+            M8(unsafe { _mm256_permute2f128_ps::<0x20>(lo, hi) })
+        }
+    }
+
+    macro_rules! compare {
+        ($name:ident, $pred:ident) => {
+            /// Lane-wise comparison (ordered: false where either is NaN).
+            #[inline(always)]
+            pub fn $name(self, o: F8) -> M8 {
+                M8(unsafe { _mm256_cmp_ps::<$pred>(self.0, o.0) })
+            }
+        };
+    }
+
+    impl F8 {
+        #[inline(always)]
+        pub fn splat(x: f32) -> F8 {
+            F8(unsafe { _mm256_set1_ps(x) })
+        }
+        /// The lanes from an array.
+        #[inline(always)]
+        pub fn from_array(a: [f32; 8]) -> F8 {
+            F8(unsafe { _mm256_loadu_ps(a.as_ptr()) })
+        }
+        /// The lanes whose bits are `(b & and) | or` of this one's bits `b`.
+        #[inline(always)]
+        pub(super) fn and_or_bits(self, and: u32, or: u32) -> F8 {
+            unsafe {
+                let b = _mm256_castps_si256(self.0);
+                let b = _mm256_and_si256(b, _mm256_set1_epi32(and as i32));
+                F8(_mm256_castsi256_ps(_mm256_or_si256(
+                    b,
+                    _mm256_set1_epi32(or as i32),
+                )))
+            }
+        }
+        /// The lanes whose bits are `(b >> 23) | or`: the biased exponent in the mantissa of
+        /// `or`.
+        #[inline(always)]
+        pub(super) fn exponent_or_bits(self, or: u32) -> F8 {
+            unsafe {
+                let b = _mm256_srli_epi32::<23>(_mm256_castps_si256(self.0));
+                F8(_mm256_castsi256_ps(_mm256_or_si256(
+                    b,
+                    _mm256_set1_epi32(or as i32),
+                )))
+            }
+        }
+        /// `2^k` of lanes `t = k + round` (a rounding sum whose low bits are k).
+        #[inline(always)]
+        pub(super) fn power_of_two_of_rounded(self, round: u32) -> F8 {
+            unsafe {
+                let b = _mm256_castps_si256(self.0);
+                let k = _mm256_sub_epi32(b, _mm256_set1_epi32(round.wrapping_sub(127) as i32));
+                F8(_mm256_castsi256_ps(_mm256_slli_epi32::<23>(k)))
+            }
+        }
+        /// The lanes as an array.
+        #[inline(always)]
+        pub fn to_array(self) -> [f32; 8] {
+            let mut a = [0.0; 8];
+            unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
+            a
+        }
+        compare!(lt, _CMP_LT_OQ);
+        compare!(le, _CMP_LE_OQ);
+        compare!(gt, _CMP_GT_OQ);
+        compare!(eq, _CMP_EQ_OQ);
+        /// `if m { a } else { b }`, lane by lane.
+        #[inline(always)]
+        pub fn select(m: M8, a: F8, b: F8) -> F8 {
+            F8(unsafe { _mm256_blendv_ps(b.0, a.0, m.0) })
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> F8 {
+            F8(unsafe { _mm256_sqrt_ps(self.0) })
+        }
+        /// ±1 by the sign bit (zeros included, NaN too).
+        #[inline(always)]
+        pub fn signum(self) -> F8 {
+            unsafe {
+                let sign = _mm256_and_ps(self.0, _mm256_set1_ps(-0.0));
+                F8(_mm256_or_ps(sign, _mm256_set1_ps(1.0)))
+            }
+        }
+        #[inline(always)]
+        pub fn abs(self) -> F8 {
+            F8(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
+        }
+        #[inline(always)]
+        pub fn max(self, o: F8) -> F8 {
+            F8::select(self.gt(o), self, o)
+        }
+        #[inline(always)]
+        pub fn min(self, o: F8) -> F8 {
+            F8::select(self.lt(o), self, o)
+        }
+        /// Four lanes from `lo` and four from `hi`, rounded to f32.
+        #[inline(always)]
+        pub fn join(lo: F4, hi: F4) -> F8 {
+            unsafe {
+                let lo = _mm256_cvtpd_ps(_mm256_loadu_pd(lo.0.as_ptr()));
+                let hi = _mm256_cvtpd_ps(_mm256_loadu_pd(hi.0.as_ptr()));
+                F8(_mm256_set_m128(hi, lo))
+            }
+        }
+        /// The low and high four lanes, as f64 (exact).
+        #[inline(always)]
+        pub fn halves(self) -> [F4; 2] {
+            let mut h = [F4::default(); 2];
+            unsafe {
+                let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(self.0));
+                let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0));
+                _mm256_storeu_pd(h[0].0.as_mut_ptr(), lo);
+                _mm256_storeu_pd(h[1].0.as_mut_ptr(), hi);
+            }
+            h
+        }
+    }
+
+    impl Lane for F8 {
+        type Mask = M8;
+        const TINY: f64 = 1e-18;
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            F8::splat(x as f32)
+        }
+        #[inline(always)]
+        fn lt(self, o: Self) -> M8 {
+            F8::lt(self, o)
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> M8 {
+            F8::le(self, o)
+        }
+        #[inline(always)]
+        fn select(m: M8, a: Self, b: Self) -> Self {
+            F8::select(m, a, b)
+        }
+        #[inline(always)]
+        fn and(a: M8, b: M8) -> M8 {
+            a.and(b)
+        }
+        #[inline(always)]
+        fn or(a: M8, b: M8) -> M8 {
+            a.or(b)
+        }
+        #[inline(always)]
+        fn none(m: M8) -> bool {
+            m.none()
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            F8::sqrt(self)
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            F8::abs(self)
+        }
+        #[inline(always)]
+        fn signum(self) -> Self {
+            F8::signum(self)
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            F8::max(self, o)
+        }
     }
 }
 
@@ -616,6 +1105,59 @@ mod tests {
         let (u, at) = worst(F4::exp, f64::exp, &xs);
         assert!(u <= 1, "{u} ulps at {at:e}");
         assert_eq!(F4::splat(0.0).exp().0, [1.0; 4]);
+    }
+
+    /// The f32 lanes' `ln_1p` and `exp_m1` against f64's, in units of f32's last place of
+    /// the exact value: over the strains of sand (down to 1e-30) and far beyond (where
+    /// `ln_1p` rounds `1 + x`: 3 units).
+    #[test]
+    fn f32_ln_1p_and_exp_m1_are_within_two_ulps() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let ulp = |y: f64| (y.abs() as f32).max(f32::MIN_POSITIVE);
+        let worst = |xs: &[f32], f: fn(F8) -> F8, g: fn(f64) -> f64| {
+            let mut worst = (0.0f64, 0.0f32);
+            for c in xs.chunks(8) {
+                let x = F8::from_array(std::array::from_fn(|l| c[l % c.len()]));
+                let (x, y) = (x.to_array(), f(x).to_array());
+                for l in 0..8 {
+                    let exact = g(x[l] as f64);
+                    let u = ulp(exact);
+                    let err = (y[l] as f64 - exact).abs() / (u.next_up() - u) as f64;
+                    if err > worst.0 {
+                        worst = (err, x[l]);
+                    }
+                }
+            }
+            worst
+        };
+        let signed = |rng: &mut ChaCha8Rng, lo: f32, hi: f32| {
+            let x = 10f32.powf(rng.random_range(lo..hi));
+            if rng.random_bool(0.5) { x } else { -x }
+        };
+        let mut xs: Vec<f32> = (0..200_000)
+            .map(|_| signed(&mut rng, -30.0, -0.5))
+            .collect();
+        xs.extend((0..100_000).map(|_| rng.random_range(-0.999f32..10.0)));
+        xs.extend((0..20_000).map(|_| 10f32.powf(rng.random_range(1.0..30.0))));
+        xs.extend([
+            0.0, -0.29, 0.41, -0.2899, 0.4099, 1.0, -0.5, 1e-4, -1e-4, 1e-18, 3.0,
+        ]);
+        let (near, far): (Vec<f32>, Vec<f32>) = xs.iter().partition(|&&x| -0.29 < x && x < 0.41);
+        let (u, at) = worst(&near, F8::ln_1p, f64::ln_1p);
+        assert!(u <= 2.0, "ln_1p: {u} ulps at {at:e}");
+        let (u, at) = worst(&far, F8::ln_1p, f64::ln_1p);
+        assert!(u <= 3.0, "ln_1p (1 + x rounded): {u} ulps at {at:e}");
+        let mut xs: Vec<f32> = (0..200_000)
+            .map(|_| signed(&mut rng, -30.0, -0.3))
+            .collect();
+        xs.extend((0..100_000).map(|_| rng.random_range(-20.0f32..20.0)));
+        xs.extend([
+            0.0, 0.3456, -0.3456, 0.3457, -0.3457, 1.0, -1.0, 79.0, -79.0, 1e-4, -1e-4,
+        ]);
+        let (u, at) = worst(&xs, F8::exp_m1, f64::exp_m1);
+        assert!(u <= 2.0, "exp_m1: {u} ulps at {at:e}");
+        assert_eq!(F8::splat(0.0).ln_1p().to_array(), [0.0; 8]);
+        assert_eq!(F8::splat(0.0).exp_m1().to_array(), [0.0; 8]);
     }
 
     #[test]

@@ -12,18 +12,19 @@
 //!   3); S keeps seven digits of the strains themselves;
 //! - f32: the Jacobi sweeps of S scaled to entries of at most 1
 //!   ([`crate::math::sym_eigen_near_diagonal`]): its eigenvalues λ (σ² = 1 + λ) and the
-//!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` (the logarithm in
-//!   f64, where 1 + λ is exact), the trial stress `s = B e_v 1 + 2μ d` (compression positive),
-//!   the yield test and the return: Drucker–Prager's radial return and its apex;
+//!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` ([`F8::ln_1p`],
+//!   which does not round 1 + λ for sand's strains), the trial stress `s = B e_v 1 + 2μ d`
+//!   (compression positive), the yield test and the return: Drucker–Prager's radial return
+//!   and its apex;
 //!   Mohr–Coulomb's with the major, middle and minor stress picked by masks (the scalar
 //!   return's order, ties included), the main plane, then the edge it crossed, whose two
 //!   active planes are one 2×2 linear solve for linear Mohr–Coulomb (constant Jacobian,
 //!   [`LinearMc`]), then the apex; τ = `A diag(τ_i / σ_i²) Aᵀ` with `A = F_E V = G Q`;
 //! - f64 again for what is written to the particle's state: τ converted; the renewed basis
-//!   V = B Q orthonormalised; a returned F_E as `F_E + A diag(e^{Δe_i} − 1) Vᵀ` (it is
-//!   `A diag(e^{Δe_i}) Vᵀ`, with `Δe = e_tr − e_new` the plastic strain increment and
-//!   `A Vᵀ = F_E`), so the f32 correction carries the digits of Δe, not of F_E. An elastic
-//!   lane keeps its trial F_E as it is.
+//!   V = B Q orthonormalised; a returned F_E as `F_E + A diag(e^{Δe_i} − 1) Vᵀ`
+//!   ([`F8::exp_m1`]; it is `A diag(e^{Δe_i}) Vᵀ`, with `Δe = e_tr − e_new` the plastic
+//!   strain increment and `A Vᵀ = F_E`), so the f32 correction carries the digits of Δe,
+//!   not of F_E. An elastic lane keeps its trial F_E as it is.
 //!
 //! So the particle state stays f64 and nothing of f32 accumulates in it: an elastic step
 //! leaves F_E exact, a plastic step adds its correction to about 1e-7 of the trial strain.
@@ -35,8 +36,10 @@
 //! update on it: degenerate stretches (σ² ≤ 1e-4 here, where 1 + λ keeps too few digits in
 //! f32, or det F_E ≤ 0). The results agree with the scalar update to the kernel's f32
 //! digits (test). Against the f64 four-lane kernel this replaced, the constitutive pass of
-//! the 64³ bench took about a fifth less time (its timer 1.26–1.28x, three interleaved
-//! runs).
+//! the 64³ bench (Drucker–Prager, 1 thread, 100 steps, three interleaved runs each, its
+//! timer against the transfers') runs 1.42–1.48x faster: 1.19–1.20x with F8 as arrays of
+//! eight, which the vectorizer half split into 128-bit halves and scalars, the rest from F8
+//! as AVX vectors and the logarithm and exponential in f32.
 
 use glam::DMat3;
 
@@ -146,11 +149,11 @@ pub(super) struct Solved {
     dissipation: [F4; 2],
     plastic_strain: [F4; 2],
     /// Lanes the kernel finished (not degenerate).
-    regular: M8,
-    plastic: M8,
-    apex: M8,
-    compression: M8,
-    extension: M8,
+    regular: u8,
+    plastic: u8,
+    apex: u8,
+    compression: u8,
+    extension: u8,
 }
 
 impl Solved {
@@ -165,20 +168,21 @@ impl Solved {
         tau: &mut DMat3,
         basis: &mut DMat3,
     ) -> Option<Booked> {
-        if !self.regular.lane(l) {
+        let lane = |m: u8| (m >> l) & 1 != 0;
+        if !lane(self.regular) {
             return None;
         }
         let (h, k) = (l / 4, l % 4);
         write_lane(&self.fe[h], k, fe);
         write_lane(&self.tau[h], k, tau);
         write_lane(&self.basis[h], k, basis);
-        let case = if !self.plastic.lane(l) {
+        let case = if !lane(self.plastic) {
             Case::Elastic
-        } else if self.apex.lane(l) {
+        } else if lane(self.apex) {
             Case::Apex
-        } else if self.compression.lane(l) {
+        } else if lane(self.compression) {
             Case::EdgeCompression
-        } else if self.extension.lane(l) {
+        } else if lane(self.extension) {
             Case::EdgeExtension
         } else {
             Case::Plane
@@ -204,17 +208,20 @@ fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
 
 /// The updates of eight particles from their trial F_E, their eigen-solves started from
 /// `basis` (module doc), in one target-feature build.
-pub(super) fn update(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+/// `None` on an x86-64 processor without AVX2, where [`F8`] does not run (the caller takes
+/// the scalar update); elsewhere [`F8`] is plain arrays of eight.
+pub(super) fn update(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Option<Solved> {
     #[cfg(target_arch = "x86_64")]
-    if crate::math::has_avx2() {
+    {
         #[target_feature(enable = "avx2")]
         fn avx2(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             solve(kernel, fe, basis)
         }
         // SAFETY: the processor has AVX2.
-        return unsafe { avx2(kernel, fe, basis) };
+        crate::math::has_avx2().then(|| unsafe { avx2(kernel, fe, basis) })
     }
-    solve(kernel, fe, basis)
+    #[cfg(not(target_arch = "x86_64"))]
+    Some(solve(kernel, fe, basis))
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -263,8 +270,8 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
         .and(tiny.lt(w[1]))
         .and(tiny.lt(w[2]));
 
-    // Trial state, compression positive: e = −½ ln(1 + λ), the logarithm in f64 (1 + λ is
-    // exact there), s = B e_v + 2μ d.
+    // Trial state, compression positive: e = −½ ln(1 + λ) (`ln_1p`, which does not round
+    // 1 + λ for the strains of sand), s = B e_v + 2μ d.
     let e: V3<F8> = [strain(lambda[0]), strain(lambda[1]), strain(lambda[2])];
     let ev = e[0] + e[1] + e[2];
     let third = ev * (1.0 / 3.0);
@@ -314,6 +321,14 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             returns: r,
             apex,
         } => {
+            // Below this mean stress (compression positive) a state is past the apex.
+            let (has_apex, apex_past) = match apex {
+                Some(x) => (
+                    !M8::default(),
+                    <F8 as Lane>::splat(x - PAST_APEX * x.abs().max(1.0)),
+                ),
+                None => (M8::default(), F8::splat(0.0)),
+            };
             // Each lane's major, middle and minor stress as masks on the three components:
             // the descending order with ties in index order (the scalar return's).
             let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
@@ -329,10 +344,9 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             let fa = yield_of(t1, t3);
             let outside = <F8 as Lane>::splat(0.0).lt(fa);
             let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
-            let past = |a: F8, b: F8, c: F8| match apex {
-                Some(x) => ((a + b + c) * (1.0 / 3.0))
-                    .lt(<F8 as Lane>::splat(x - PAST_APEX * x.abs().max(1.0))),
-                None => M8::default(),
+            let past = |a: F8, b: F8, c: F8| {
+                let mean = (a + b + c) * (1.0 / 3.0);
+                M8::select(has_apex, mean.lt(apex_past), M8::default())
             };
             // 1. The main plane: valid if the order survives, on the surface, not past the apex.
             let dg = fa / r.j11;
@@ -427,7 +441,7 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
         let v = mul(&join(&b[0], &b[1]), &q);
         let step = halves(&sandwich(
             &a,
-            [expm1(de[0]), expm1(de[1]), expm1(de[2])],
+            [de[0].exp_m1(), de[1].exp_m1(), de[2].exp_m1()],
             &v,
         ));
         let plastic = [plastic.low(), plastic.high()];
@@ -446,11 +460,11 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
         basis,
         dissipation,
         plastic_strain,
-        regular,
-        plastic,
-        apex: kinds.apex,
-        compression: kinds.compression,
-        extension: kinds.extension,
+        regular: regular.bits(),
+        plastic: plastic.bits(),
+        apex: kinds.apex.bits(),
+        compression: kinds.compression.bits(),
+        extension: kinds.extension.bits(),
     }
 }
 
@@ -474,19 +488,10 @@ fn positive_det(f: &M3) -> M4 {
     dot(f[0], cross(f[1], f[2])).gt(F4::splat(0.0))
 }
 
-/// The compression-positive Hencky strain `−½ ln(1 + λ)` of an eigenvalue λ of S, the
-/// logarithm taken in f64 (where 1 + λ is exact to round-off).
+/// The compression-positive Hencky strain `−½ ln(1 + λ)` of an eigenvalue λ of S.
 #[inline(always)]
 fn strain(x: F8) -> F8 {
-    let [lo, hi] = x.halves();
-    F8::join((lo + 1.0).ln() * -0.5, (hi + 1.0).ln() * -0.5)
-}
-
-/// `e^x − 1`, in f64 (where the exponential keeps the digits of small x).
-#[inline(always)]
-fn expm1(x: F8) -> F8 {
-    let [lo, hi] = x.halves();
-    F8::join(lo.exp() - 1.0, hi.exp() - 1.0)
+    x.ln_1p() * -0.5
 }
 
 /// The next step's start basis: `V = B Q` orthonormalised (Gram–Schmidt, f64).
@@ -612,7 +617,7 @@ mod tests {
                     false => trial(&mut rng),
                 });
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
-                let solved = update(k, &fe, &start);
+                let solved = update(k, &fe, &start).expect("AVX2 or not x86-64");
                 let mut elastic = 0;
                 for l in 0..L {
                     let mut b = start[l];
@@ -705,7 +710,8 @@ mod tests {
         }
     }
 
-    /// The AVX2 build gives the plain build's bits.
+    /// The AVX2 build gives the plain build's bits (the f64 halves in SSE2; on x86-64 the
+    /// F8 lanes are AVX intrinsics in both, not inlined in the plain build).
     #[test]
     fn the_avx2_lanes_are_the_plain_ones() {
         if !crate::math::has_avx2() {
@@ -717,7 +723,7 @@ mod tests {
             for _ in 0..1000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
-                let vector = update(k, &fe, &start);
+                let vector = update(k, &fe, &start).unwrap();
                 let plain = solve(k, &fe, &start);
                 for (l, &fe) in fe.iter().enumerate() {
                     // Bitwise (NaN-free: compare the bits).

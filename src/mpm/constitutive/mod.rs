@@ -198,8 +198,9 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// F_E and gets the returned one, `tau` gets the stress, `basis` the renewed start basis.
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
 /// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
-/// hands back take the scalar update; for other materials the eigen-solves of `F_Eᵀ F_E`
-/// go four side by side ([`crate::math::sym_eigen_f4`]) and the rest is the scalar update.
+/// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
+/// eigen-solves of `F_Eᵀ F_E` go four side by side ([`crate::math::sym_eigen_f4`]) and the
+/// rest is the scalar update.
 ///
 /// In place because the lanes' results go straight from the lanes to the particle state:
 /// through an [`Update`] on the stack, a matrix was stored one entry at a time and loaded
@@ -214,7 +215,8 @@ pub fn update_lanes(
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
     let mut booked = [Booked::default(); UPDATE_LANES];
-    let Some(kernel) = m.kernel else {
+    let solved = m.kernel.and_then(|k| lanes::update(k, fe, basis));
+    let Some(solved) = solved else {
         for h in 0..UPDATE_LANES / EIGEN_LANES {
             let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
             let ftf: [DMat3; EIGEN_LANES] =
@@ -229,7 +231,6 @@ pub fn update_lanes(
         }
         return booked;
     };
-    let solved = lanes::update(kernel, fe, basis);
     for (l, booked) in booked.iter_mut().enumerate() {
         *booked = match solved.write(l, &mut fe[l], &mut tau[l], &mut basis[l]) {
             Some(b) => b,
