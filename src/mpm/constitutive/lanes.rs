@@ -135,17 +135,10 @@ const ON_PLANE: f64 = 1e-5;
 const PAST_APEX: f64 = 1e-6;
 const EDGE_SLACK: f64 = 1e-5;
 
-/// What [`update`] gives eight particles, in lanes ([`Solved::write`]): f64 for what is
-/// written to the particles' state, in two halves of four.
-///
-/// Lanes, not eight [`super::Update`]s, because the target-feature build stores them as
-/// vectors: when it took each lane's matrices apart itself, the compiler did the arithmetic
-/// that made them lane by lane in scalar code (the exponentials, F_E and the renewed basis:
-/// 531 scalar arithmetic instructions in the build, 71 with the lanes stored whole).
+/// What [`update`] books of eight particles besides their state, which it writes itself:
+/// which lanes it finished and which return each took, as bits (lane l in bit l), and the
+/// dissipation and plastic strain of each.
 pub(super) struct Solved {
-    fe: [M3; 2],
-    tau: [M3; 2],
-    basis: [M3; 2],
     dissipation: [F4; 2],
     plastic_strain: [F4; 2],
     /// Lanes the kernel finished (not degenerate).
@@ -157,25 +150,14 @@ pub(super) struct Solved {
 }
 
 impl Solved {
-    /// Lane `l`'s update written to the particle's state: the returned F_E to `fe`, τ to
-    /// `tau`, the renewed basis (the normalised V, as the scalar update renews it) to
-    /// `basis`; or `None`, nothing written, where the caller must run the scalar update.
+    /// Lane `l`'s booking, or `None` where the kernel handed the lane back (its F_E and
+    /// basis left as they were) and the caller must run the scalar update.
     #[inline(always)]
-    pub fn write(
-        &self,
-        l: usize,
-        fe: &mut DMat3,
-        tau: &mut DMat3,
-        basis: &mut DMat3,
-    ) -> Option<Booked> {
+    pub fn booked(&self, l: usize) -> Option<Booked> {
         let lane = |m: u8| (m >> l) & 1 != 0;
         if !lane(self.regular) {
             return None;
         }
-        let (h, k) = (l / 4, l % 4);
-        write_lane(&self.fe[h], k, fe);
-        write_lane(&self.tau[h], k, tau);
-        write_lane(&self.basis[h], k, basis);
         let case = if !lane(self.plastic) {
             Case::Elastic
         } else if lane(self.apex) {
@@ -187,6 +169,7 @@ impl Solved {
         } else {
             Case::Plane
         };
+        let (h, k) = (l / 4, l % 4);
         Some(Booked {
             dissipation_jm3: self.dissipation[h].0[k],
             plastic_strain: self.plastic_strain[h].0[k],
@@ -207,21 +190,36 @@ fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
 }
 
 /// The updates of eight particles from their trial F_E, their eigen-solves started from
-/// `basis` (module doc), in one target-feature build.
+/// `basis` (module doc), in one target-feature build, in place: `fe` gets the returned F_E,
+/// `tau` the stress, `basis` the renewed basis (the normalised V, as the scalar update
+/// renews it), except on the lanes handed back ([`Solved::booked`]), whose F_E and basis
+/// stay as they were. Written from the lanes inside the build: through a struct of lanes
+/// read back by the caller, the eight lanes' 216 entries were a scalar load and store each
+/// outside it.
 /// `None` on an x86-64 processor without AVX2, where [`F8`] does not run (the caller takes
 /// the scalar update); elsewhere [`F8`] is plain arrays of eight.
-pub(super) fn update(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Option<Solved> {
+pub(super) fn update(
+    kernel: Kernel,
+    fe: &mut [DMat3; L],
+    tau: &mut [DMat3; L],
+    basis: &mut [DMat3; L],
+) -> Option<Solved> {
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx2")]
-        fn avx2(kernel: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
-            solve(kernel, fe, basis)
+        fn avx2(
+            kernel: Kernel,
+            fe: &mut [DMat3; L],
+            tau: &mut [DMat3; L],
+            basis: &mut [DMat3; L],
+        ) -> Solved {
+            solve(kernel, fe, tau, basis)
         }
         // SAFETY: the processor has AVX2.
-        crate::math::has_avx2().then(|| unsafe { avx2(kernel, fe, basis) })
+        crate::math::has_avx2().then(|| unsafe { avx2(kernel, fe, tau, basis) })
     }
     #[cfg(not(target_arch = "x86_64"))]
-    Some(solve(kernel, fe, basis))
+    Some(solve(kernel, fe, tau, basis))
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -236,7 +234,7 @@ struct Kinds {
 /// The kernel proper (module doc).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
-fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
+fn solve(k: Kernel, fe: &mut [DMat3; L], tau: &mut [DMat3; L], basis: &mut [DMat3; L]) -> Solved {
     // f64, in halves: G = F_E B (B the start basis) and S = Gᵀ G − I, the start frame's
     // F_Eᵀ F_E relative to the identity, where f32 keeps the strains' digits.
     let (fe4, basis4) = (fe.as_chunks::<4>().0, basis.as_chunks::<4>().0);
@@ -425,18 +423,20 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
 
     // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32.
     let a = mul(&join(&g[0], &g[1]), &q);
-    let tau = halves(&sandwich(
+    let tau_out = halves(&sandwich(
         &a,
         [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
         &a,
     ));
     // The next step's start basis, V = B Q orthonormalised, in f64.
     let qh = halves(&q);
-    let basis = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
+    let basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
     // F_E = A diag(e^{Δe_i}) Vᵀ = F_E + A diag(e^{Δe_i} − 1) Vᵀ (A Vᵀ = F_E): the f32
     // correction to the f64 F_E carries the digits of Δe, not those of F_E. Elastic lanes
     // keep the trial F_E; when all eight do, the exponentials are not needed.
     let mut fe_out = f;
+    // The lanes handed back keep their F_E and basis (the scalar update starts from them).
+    let keep = [regular.low(), regular.high()];
     if plastic.any() {
         let v = mul(&join(&b[0], &b[1]), &q);
         let step = halves(&sandwich(
@@ -445,6 +445,7 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             &v,
         ));
         let plastic = [plastic.low(), plastic.high()];
+        let plastic = [plastic[0].and(keep[0]), plastic[1].and(keep[1])];
         for h in 0..2 {
             for c in 0..3 {
                 for r in 0..3 {
@@ -454,10 +455,23 @@ fn solve(k: Kernel, fe: &[DMat3; L], basis: &[DMat3; L]) -> Solved {
             }
         }
     }
+    let mut basis_out = basis_out;
+    for h in 0..2 {
+        for c in 0..3 {
+            for r in 0..3 {
+                basis_out[h][c][r] = F4::select(keep[h], basis_out[h][c][r], b[h][c][r]);
+            }
+        }
+    }
+    for h in 0..2 {
+        for l in 0..4 {
+            let p = 4 * h + l;
+            write_lane(&fe_out[h], l, &mut fe[p]);
+            write_lane(&tau_out[h], l, &mut tau[p]);
+            write_lane(&basis_out[h], l, &mut basis[p]);
+        }
+    }
     Solved {
-        fe: fe_out,
-        tau,
-        basis,
         dissipation,
         plastic_strain,
         regular: regular.bits(),
@@ -517,18 +531,31 @@ mod tests {
     use super::super::tests::{differ, sand_psi as material};
     use super::*;
 
-    /// Lane `l`'s update from trial `fe` and its renewed basis, if the kernel finished it.
-    fn taken(s: &Solved, l: usize, fe: DMat3) -> Option<(Update, DMat3)> {
-        let (mut fe, mut tau, mut basis) = (fe, DMat3::ZERO, DMat3::ZERO);
-        let b = s.write(l, &mut fe, &mut tau, &mut basis)?;
-        let u = Update {
-            fe,
-            tau,
-            dissipation_jm3: b.dissipation_jm3,
-            plastic_strain: b.plastic_strain,
-            case: b.case,
-        };
-        Some((u, basis))
+    /// Each lane's update from trial `fe` and its renewed basis, if the kernel finished it
+    /// (`run`: [`update`] or the plain build); a lane handed back has its F_E and basis
+    /// left as they were.
+    fn taken(
+        run: impl Fn(&mut [DMat3; L], &mut [DMat3; L], &mut [DMat3; L]) -> Solved,
+        fe: &[DMat3; L],
+        start: &[DMat3; L],
+    ) -> [Option<(Update, DMat3)>; L] {
+        let (mut f, mut tau, mut basis) = (*fe, [DMat3::ZERO; L], *start);
+        let solved = run(&mut f, &mut tau, &mut basis);
+        std::array::from_fn(|l| {
+            let Some(b) = solved.booked(l) else {
+                assert_eq!(f[l].to_cols_array(), fe[l].to_cols_array());
+                assert_eq!(basis[l].to_cols_array(), start[l].to_cols_array());
+                return None;
+            };
+            let u = Update {
+                fe: f[l],
+                tau: tau[l],
+                dissipation_jm3: b.dissipation_jm3,
+                plastic_strain: b.plastic_strain,
+                case: b.case,
+            };
+            Some((u, basis[l]))
+        })
     }
     use glam::DVec3;
     use rand::{Rng, SeedableRng};
@@ -617,12 +644,16 @@ mod tests {
                     false => trial(&mut rng),
                 });
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
-                let solved = update(k, &fe, &start).expect("AVX2 or not x86-64");
+                let solved = taken(
+                    |f, t, b| update(k, f, t, b).expect("AVX2 or not x86-64"),
+                    &fe,
+                    &start,
+                );
                 let mut elastic = 0;
                 for l in 0..L {
                     let mut b = start[l];
                     let scalar = super::super::update_from(&m, fe[l], &mut b);
-                    let Some((u, basis)) = taken(&solved, l, fe[l]) else {
+                    let Some((u, basis)) = solved[l] else {
                         let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                         let degenerate = w.iter().any(|&w| w <= 1.1 * TINY_STRETCH2_F32 as f64)
                             || fe[l].determinant() <= 0.0;
@@ -723,9 +754,9 @@ mod tests {
             for _ in 0..1000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
-                let vector = update(k, &fe, &start).unwrap();
-                let plain = solve(k, &fe, &start);
-                for (l, &fe) in fe.iter().enumerate() {
+                let vector = taken(|f, t, b| update(k, f, t, b).unwrap(), &fe, &start);
+                let plain = taken(|f, t, b| solve(k, f, t, b), &fe, &start);
+                for l in 0..L {
                     // Bitwise (NaN-free: compare the bits).
                     let bits = |u: Option<(Update, DMat3)>| {
                         u.map(|(u, b)| {
@@ -739,7 +770,7 @@ mod tests {
                             )
                         })
                     };
-                    let (a, b) = (taken(&vector, l, fe), taken(&plain, l, fe));
+                    let (a, b) = (vector[l], plain[l]);
                     assert_eq!(bits(a), bits(b));
                 }
             }

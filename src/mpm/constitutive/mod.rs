@@ -215,7 +215,7 @@ pub fn update_lanes(
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
     let mut booked = [Booked::default(); UPDATE_LANES];
-    let solved = m.kernel.and_then(|k| lanes::update(k, fe, basis));
+    let solved = m.kernel.and_then(|k| lanes::update(k, fe, tau, basis));
     let Some(solved) = solved else {
         for h in 0..UPDATE_LANES / EIGEN_LANES {
             let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
@@ -232,7 +232,7 @@ pub fn update_lanes(
         return booked;
     };
     for (l, booked) in booked.iter_mut().enumerate() {
-        *booked = match solved.write(l, &mut fe[l], &mut tau[l], &mut basis[l]) {
+        *booked = match solved.booked(l) {
             Some(b) => b,
             None => {
                 let u = update_from(m, fe[l], &mut basis[l]);
