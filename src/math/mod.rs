@@ -164,7 +164,7 @@ pub fn sym_eigen_lanes(
 pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
     use lanes::{F4, M3};
     let s = lanes::mul(&lanes::mul(&lanes::transpose(start), m), start);
-    let (d, qm) = sym_eigen_near_diagonal(&s, tolerance);
+    let (d, qm) = sym_eigen_near_diagonal(&s, tolerance, F4::splat(0.0));
     // The vectors in the start frame's axes, then values and columns sorted together: the
     // compare-and-swaps of `ascending`, as selects.
     let mut v: M3 = lanes::mul(start, &qm);
@@ -185,11 +185,15 @@ pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes:
 /// (unsorted) and the vectors as the columns of `Q`, a product of plane rotations (so a
 /// proper rotation), `s = Q diag(values) Qᵀ`. For lanes of any precision ([`lanes::Lane`]):
 /// the entries' magnitudes must keep their squares normal (with f32, normalise `s` first).
+/// A lane stops when the sum of its off-diagonal magnitudes is at most `tolerance` times
+/// its largest entry, or at most `floor` (lane by lane: what is small enough whatever the
+/// matrix's own size, so that a matrix of round-off is not diagonalised to its own digits).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
 pub fn sym_eigen_near_diagonal<T: lanes::Lane>(
     s: &lanes::M3<T>,
     tolerance: f64,
+    floor: T,
 ) -> (lanes::V3<T>, lanes::M3<T>) {
     // a[i][j] (only i <= j used), q[i][j].
     let zero = T::splat(0.0);
@@ -203,9 +207,10 @@ pub fn sym_eigen_near_diagonal<T: lanes::Lane>(
         }
         q[i][i] = T::splat(1.0);
     }
+    let limit = (scale * tolerance).max(floor);
     for sweep in 0..50 {
         let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        let done = off.le(scale * tolerance);
+        let done = off.le(limit);
         if T::none(!done) {
             break;
         }

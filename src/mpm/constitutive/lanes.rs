@@ -124,6 +124,12 @@ const L: usize = KERNEL_LANES;
 /// the principal axes by about δ where the strains are apart, which changes τ by about
 /// δ |τ|: 1e-6 of the stress.
 const JACOBI_TOLERANCE: f64 = 1e-6;
+/// And at off-diagonals of S under this, whatever its size, as the f64 eigen-solves stop at
+/// 1e-12 of `F_Eᵀ F_E` ([`super::EIGEN_TOLERANCE_MPM`]): it moves the strains by about
+/// 1e-11 and τ by about 2μ 1e-11 (2e-4 Pa for μ = 1e7 Pa). Without it, the stress-free
+/// particles of a flow, whose S is round-off, were diagonalised to 1e-6 of their own size:
+/// a fifth of the groups of eight took four or five sweeps (64³ bench).
+const JACOBI_FLOOR: f64 = 1e-11;
 /// Below this σ² (or with det F_E ≤ 0) the lane goes back to the caller's scalar update: in
 /// f32, 1 + λ near 0 keeps too few digits.
 const TINY_STRETCH2_F32: f32 = 1e-4;
@@ -259,7 +265,13 @@ fn solve(k: Kernel, fe: &mut [DMat3; L], tau: &mut [DMat3; L], basis: &mut [DMat
             sn[j][i] = s[j][i] * inv;
         }
     }
-    let (lambda, q) = sym_eigen_near_diagonal(&sn, JACOBI_TOLERANCE);
+    // Off-diagonals of S under JACOBI_FLOOR are small enough whatever S's size: scaled.
+    let floor = F8::select(
+        zero.lt(size),
+        F8::splat(JACOBI_FLOOR as f32) * inv,
+        F8::splat(1.0),
+    );
+    let (lambda, q) = sym_eigen_near_diagonal(&sn, JACOBI_TOLERANCE, floor);
     let lambda = [lambda[0] * size, lambda[1] * size, lambda[2] * size];
     let w = [lambda[0] + 1.0, lambda[1] + 1.0, lambda[2] + 1.0];
     let tiny = F8::splat(TINY_STRETCH2_F32);
@@ -624,8 +636,9 @@ mod tests {
     /// the trial strain; the dissipation and the plastic strain increment within 2e-5 of
     /// their size plus a tenth of the trial's (a plastic increment is the difference of two
     /// stresses of the trial's size); the basis orthonormal to f64's round-off and
-    /// diagonalising `F_Eᵀ F_E` to 1e-5 of its distance from the identity. Worst measured
-    /// (seed 5): 1.9e-6, 8.3e-7, 6.9e-6, 5.2e-6 and 1.7e-6 of these sizes. The case may
+    /// diagonalising `F_Eᵀ F_E` to 1e-5 of its distance from the identity (plus twice
+    /// [`JACOBI_FLOOR`]). The largest share of its bound each took (seed 5): τ 0.20, F_E
+    /// 0.37, dissipation 0.38, plastic strain 0.26, off-diagonal 0.34. The case may
     /// differ only where the trial lies within f32's round-off of a boundary between two
     /// returns, which agree there (the return is continuous): at most 1 lane in 1,000.
     #[test]
@@ -669,8 +682,11 @@ mod tests {
                     let d = basis.transpose() * s * basis;
                     let off = d.x_axis.y.abs() + d.x_axis.z.abs() + d.y_axis.z.abs();
                     let size = s.to_cols_array().iter().fold(0f64, |a, x| a.max(x.abs()));
-                    worst[0] = worst[0].max(off / size);
-                    assert!(off <= 1e-5 * size, "off-diagonal {off:e} of {size:e}");
+                    worst[0] = worst[0].max(off / (1e-5 * size + 2.0 * JACOBI_FLOOR));
+                    assert!(
+                        off <= 1e-5 * size + 2.0 * JACOBI_FLOOR,
+                        "off-diagonal {off:e} of {size:e}"
+                    );
                     // The trial stress's size: f32 carries the trial strain's digits.
                     let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                     let e = w.map(|w| 0.5 * w.ln());
@@ -678,7 +694,7 @@ mod tests {
                     let scale = e.iter().fold(1e3f64, |a, &e| {
                         a.max((k.bulk * ev + 2.0 * k.shear * (e - ev / 3.0)).abs())
                     });
-                    worst[1] = worst[1].max(differ(u.tau, scalar.tau) / scale);
+                    worst[1] = worst[1].max(differ(u.tau, scalar.tau) / (1e-5 * scale));
                     assert!(
                         differ(u.tau, scalar.tau) <= 1e-5 * scale,
                         "{} vs {} ({:?}, {:?}), F = {:?}, start {:?}",
@@ -693,7 +709,7 @@ mod tests {
                     // strains of the trial's size.
                     let e_max = e.iter().fold(0f64, |a, e| a.max(e.abs()));
                     let step = differ(scalar.fe, fe[l]) + e_max;
-                    worst[2] = worst[2].max(differ(u.fe, scalar.fe) / (1e-9 + step));
+                    worst[2] = worst[2].max(differ(u.fe, scalar.fe) / (1e-9 + 2e-6 * step));
                     assert!(
                         differ(u.fe, scalar.fe) <= 1e-9 + 2e-6 * step,
                         "{} vs {}",
@@ -703,10 +719,12 @@ mod tests {
                     // The dissipation and the plastic strain increment, within 2e-5 of
                     // their size and 2e-6 of the trial strain's (times the trial stress).
                     let d = scalar.dissipation_jm3.abs() + scale * e_max * 0.1;
-                    worst[3] = worst[3].max((u.dissipation_jm3 - scalar.dissipation_jm3).abs() / d);
+                    worst[3] = worst[3]
+                        .max((u.dissipation_jm3 - scalar.dissipation_jm3).abs() / (2e-5 * d));
                     assert!((u.dissipation_jm3 - scalar.dissipation_jm3).abs() <= 2e-5 * d);
                     let p = scalar.plastic_strain + e_max * 0.1;
-                    worst[4] = worst[4].max((u.plastic_strain - scalar.plastic_strain).abs() / p);
+                    worst[4] =
+                        worst[4].max((u.plastic_strain - scalar.plastic_strain).abs() / (2e-5 * p));
                     assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 2e-5 * p);
                     if u.case != scalar.case {
                         other_case += 1;
@@ -723,7 +741,9 @@ mod tests {
                 }
             }
         }
-        println!("{cases:?}\nworst (off, tau, fe, dissipation, plastic strain): {worst:?}");
+        println!(
+            "{cases:?}\nthe bounds' largest shares (off, tau, fe, dissipation, plastic strain): {worst:?}"
+        );
         assert!(
             other_case * 1000 <= lanes,
             "{other_case} of {lanes} took another case"
