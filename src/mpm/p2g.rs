@@ -389,7 +389,7 @@ fn for_each_particle(
     home: [usize; 3],
     k: Consts,
     stencil: impl Fn(DVec3) -> Stencil,
-    mut scatter: impl FnMut(Stencil, DMat3, DVec3),
+    mut scatter: impl FnMut(Stencil, usize),
 ) -> bool {
     let b = BLOCK as usize;
     for (at, &pi) in block.iter().enumerate() {
@@ -407,10 +407,15 @@ fn for_each_particle(
         if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
             return false;
         }
-        let affine = (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx;
-        scatter(st, affine, parts.v[i] * k.m_p);
+        scatter(st, i);
     }
     true
+}
+
+/// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
+#[inline(always)]
+fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
+    (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx
 }
 
 /// [`scatter_body`] in AVX2 registers, one node a register: the same products and sums in
@@ -430,14 +435,25 @@ unsafe fn scatter_avx2(
     use std::arch::x86_64::*;
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
     let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
-    for_each_particle(parts, block, home, k, stencil, |st, affine, mv| {
+    let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+    let (mul, add, set) = (_mm256_mul_pd, _mm256_add_pd, _mm256_set1_pd);
+    let (m_p, stress_k, dx) = (set(k.m_p), set(k.stress_k), set(k.dx));
+    for_each_particle(parts, block, home, k, stencil, |st, i| {
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-        let (ax, ay, az) = (
-            quad(affine.x_axis, 0.0),
-            quad(affine.y_axis, 0.0),
-            quad(affine.z_axis, 0.0),
+        // `affine_of` column by column in registers, lane 3 zero (the same products).
+        let (cp, tp) = (
+            parts.c[i..].as_ptr() as *const f64,
+            parts.tau[i..].as_ptr() as *const f64,
         );
-        let mv = quad(mv, k.m_p);
+        // SAFETY: column j is the three f64 from 3j of a DMat3 (nine f64); the mask keeps
+        // the fourth lane of each load off.
+        let column = |j: usize| unsafe {
+            let c = _mm256_maskload_pd(cp.add(3 * j), three);
+            let t = _mm256_maskload_pd(tp.add(3 * j), three);
+            mul(add(mul(c, m_p), mul(t, stress_k)), dx)
+        };
+        let (ax, ay, az) = (column(0), column(1), column(2));
+        let mv = quad(parts.v[i] * k.m_p, k.m_p);
         let along_x = [0, 1, 2].map(|a| _mm256_mul_pd(ax, _mm256_set1_pd(a as f64 - fx)));
         for (c, wzc) in wz.iter().enumerate() {
             let along_z = _mm256_add_pd(mv, _mm256_mul_pd(az, _mm256_set1_pd(c as f64 - fz)));
@@ -521,7 +537,8 @@ unsafe fn scatter_body(
     grid: Shared,
 ) -> bool {
     let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
-    for_each_particle(parts, block, home, k, stencil, |st, affine, mv| {
+    for_each_particle(parts, block, home, k, stencil, |st, i| {
+        let (affine, mv) = (affine_of(parts, i, &k), parts.v[i] * k.m_p);
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
             Node::new(affine.x_axis, 0.0),
