@@ -36,10 +36,11 @@
 //! update on it: degenerate stretches (σ² ≤ 1e-4 here, where 1 + λ keeps too few digits in
 //! f32, or det F_E ≤ 0). The results agree with the scalar update to the kernel's f32
 //! digits (test). Against the f64 four-lane kernel this replaced, the constitutive pass of
-//! the 64³ bench (Drucker–Prager, 1 thread, 100 steps, three interleaved runs each, its
-//! timer against the transfers') runs 1.42–1.48x faster: 1.19–1.20x with F8 as arrays of
-//! eight, which the vectorizer half split into 128-bit halves and scalars, the rest from F8
-//! as AVX vectors and the logarithm and exponential in f32.
+//! the 64³ bench (Drucker–Prager, 300 steps, three interleaved runs each, its timer against
+//! the transfers') runs 1.87–1.93x faster at 1 thread and 1.90–1.91x at 2: about 1.2x from
+//! the f32 middle with F8 as arrays of eight (which the vectorizer half split into 128-bit
+//! halves and scalars), 1.2x more from F8 as AVX vectors with the logarithm and exponential
+//! in f32, 1.2x more from writing the state from inside the AVX2 build (100-step runs).
 
 use glam::DMat3;
 
