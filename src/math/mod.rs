@@ -164,11 +164,10 @@ pub fn sym_eigen_lanes(
 pub fn sym_eigen_f4(m: &lanes::M3, start: &lanes::M3, tolerance: f64) -> (lanes::V3, lanes::M3) {
     use lanes::{F4, M3};
     let s = lanes::mul(&lanes::mul(&lanes::transpose(start), m), start);
-    let (d, qm) = sym_eigen_near_diagonal(&s, tolerance, F4::splat(0.0));
+    let (mut d, qm) = sym_eigen_near_diagonal(&s, tolerance, F4::splat(0.0));
     // The vectors in the start frame's axes, then values and columns sorted together: the
     // compare-and-swaps of `ascending`, as selects.
     let mut v: M3 = lanes::mul(start, &qm);
-    let mut d = d;
     sort_pair_f4::<0, 1>(&mut d, &mut v);
     sort_pair_f4::<1, 2>(&mut d, &mut v);
     sort_pair_f4::<0, 1>(&mut d, &mut v);

@@ -443,7 +443,7 @@ fn solve(k: Kernel, fe: &mut [DMat3; L], tau: &mut [DMat3; L], basis: &mut [DMat
     ));
     // The next step's start basis, V = B Q orthonormalised, in f64.
     let qh = halves(&q);
-    let basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
+    let mut basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
     // F_E = A diag(e^{Δe_i}) Vᵀ = F_E + A diag(e^{Δe_i} − 1) Vᵀ (A Vᵀ = F_E): the f32
     // correction to the f64 F_E carries the digits of Δe, not those of F_E. Elastic lanes
     // keep the trial F_E; when all eight do, the exponentials are not needed.
@@ -468,7 +468,6 @@ fn solve(k: Kernel, fe: &mut [DMat3; L], tau: &mut [DMat3; L], basis: &mut [DMat
             }
         }
     }
-    let mut basis_out = basis_out;
     for h in 0..2 {
         for c in 0..3 {
             for r in 0..3 {

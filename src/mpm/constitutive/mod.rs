@@ -488,6 +488,17 @@ mod tests {
         (worst_tau, worst_fe, cases)
     }
 
+    /// [`lanes_against_scalar`] on 250 rounds of [`near_isotropic`] stretches: every case
+    /// the same, τ within `tau_mu` times μ (1e7 Pa, `sand`'s) and F_E within `fe`.
+    fn near_isotropic_within(m: &Material, tau_mu: f64, fe: f64) {
+        let mu = 1e7;
+        let (worst_tau, worst_fe, cases) = lanes_against_scalar(m, &near_isotropic(250));
+        println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
+        assert!(cases);
+        assert!(worst_tau < tau_mu * mu, "tau moved by {worst_tau} Pa");
+        assert!(worst_fe < fe, "F_E moved by {worst_fe}");
+    }
+
     /// The loose eigen tolerance of the materials without a lane kernel moves τ by under
     /// 1e-10 μ and F_E by under 1e-10 against the round-off solve, on near-isotropic
     /// stretches.
@@ -499,12 +510,7 @@ mod tests {
             exponent: 0.8,
         });
         assert!(m.kernel.is_none());
-        let mu = 1e7;
-        let (worst_tau, worst_fe, cases) = lanes_against_scalar(&m, &near_isotropic(250));
-        println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
-        assert!(cases);
-        assert!(worst_tau < 1e-10 * mu, "tau moved by {worst_tau} Pa");
-        assert!(worst_fe < 1e-10, "F_E moved by {worst_fe}");
+        near_isotropic_within(&m, 1e-10, 1e-10);
     }
 
     /// The lane kernel on the same near-isotropic stretches: within its f32 digits of the
@@ -518,12 +524,7 @@ mod tests {
             cohesion_pa: 1e3,
         });
         assert!(m.kernel.is_some());
-        let mu = 1e7;
-        let (worst_tau, worst_fe, cases) = lanes_against_scalar(&m, &near_isotropic(250));
-        println!("worst |dtau| {worst_tau:e} Pa, |dF_E| {worst_fe:e}");
-        assert!(cases);
-        assert!(worst_tau < 1e-6 * mu, "tau moved by {worst_tau} Pa");
-        assert!(worst_fe < 3e-9, "F_E moved by {worst_fe}");
+        near_isotropic_within(&m, 1e-6, 3e-9);
     }
 
     /// A degenerate F_E (a flat particle, or an inverted one) takes the explicit SVD and
