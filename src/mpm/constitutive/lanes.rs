@@ -6,7 +6,9 @@
 //! F_E rebuilt in `A = F_E V` without forming U), written branch-free over lanes, its middle
 //! in f32 ([`F8`], one AVX2 register of eight) and its ends in f64 ([`F4`] halves):
 //!
-//! - f64: with B the particle's start basis (last step's V), `G = F_E B` and the shifted
+//! - f64: the step's trial `F_E ← (I + Δt C) F_E` ([`Step`]; particle by particle, the
+//!   products of `super::trial`), then with B the particle's start basis (last step's V),
+//!   `G = F_E B` and the shifted
 //!   matrix `S = Gᵀ G − I = Bᵀ F_Eᵀ F_E B − I`. Near the identity, f32 would keep only the
 //!   stretches' first digits of `F_Eᵀ F_E` itself (σ² = 1 + 2e-4 to 7 digits is the strain to
 //!   3); S keeps seven digits of the strains themselves;
@@ -119,6 +121,14 @@ impl Kernel {
 pub(super) const KERNEL_LANES: usize = 8;
 const L: usize = KERNEL_LANES;
 
+/// The step the particles' F_E take before the update: `F_E ← (I + Δt C) F_E`, with C the
+/// particles' affine velocity field from G2P.
+#[derive(Clone, Copy)]
+pub(super) struct Step<'a> {
+    pub c: &'a [DMat3; L],
+    pub dt: f64,
+}
+
 /// The kernel's Jacobi sweeps stop at off-diagonals of this size relative to the largest
 /// entry of the shifted matrix `S = Vᵀ F_Eᵀ F_E V − I` (f32: a few units of its round-off).
 /// Dropping off-diagonals of relative size δ moves the principal strains by about δ² |S| and
@@ -207,6 +217,7 @@ fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
 /// the scalar update); elsewhere [`F8`] is plain arrays of eight.
 pub(super) fn update(
     kernel: Kernel,
+    step: Step<'_>,
     fe: &mut [DMat3; L],
     tau: &mut [DMat3; L],
     basis: &mut [DMat3; L],
@@ -216,17 +227,18 @@ pub(super) fn update(
         #[target_feature(enable = "avx2")]
         fn avx2(
             kernel: Kernel,
+            step: Step<'_>,
             fe: &mut [DMat3; L],
             tau: &mut [DMat3; L],
             basis: &mut [DMat3; L],
         ) -> Solved {
-            solve(kernel, fe, tau, basis)
+            solve(kernel, step, fe, tau, basis)
         }
         // SAFETY: the processor has AVX2.
-        crate::math::has_avx2().then(|| unsafe { avx2(kernel, fe, tau, basis) })
+        crate::math::has_avx2().then(|| unsafe { avx2(kernel, step, fe, tau, basis) })
     }
     #[cfg(not(target_arch = "x86_64"))]
-    Some(solve(kernel, fe, tau, basis))
+    Some(solve(kernel, step, fe, tau, basis))
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -241,11 +253,24 @@ struct Kinds {
 /// The kernel proper (module doc).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
-fn solve(k: Kernel, fe: &mut [DMat3; L], tau: &mut [DMat3; L], basis: &mut [DMat3; L]) -> Solved {
-    // f64, in halves: G = F_E B (B the start basis) and S = Gᵀ G − I, the start frame's
-    // F_Eᵀ F_E relative to the identity, where f32 keeps the strains' digits.
+fn solve(
+    k: Kernel,
+    step: Step<'_>,
+    fe: &mut [DMat3; L],
+    tau: &mut [DMat3; L],
+    basis: &mut [DMat3; L],
+) -> Solved {
+    // f64, in halves: the trial F_E = (I + Δt C) F_E (super::trial's products), G = F_E B
+    // (B the start basis) and S = Gᵀ G − I, the start frame's F_Eᵀ F_E relative to the
+    // identity, where f32 keeps the strains' digits.
     let (fe4, basis4) = (fe.as_chunks::<4>().0, basis.as_chunks::<4>().0);
-    let f = [lanes_of(&fe4[0]), lanes_of(&fe4[1])];
+    let mut stepped = [[DMat3::ZERO; 4]; 2];
+    for h in 0..2 {
+        for l in 0..4 {
+            stepped[h][l] = super::trial(step.c[4 * h + l], step.dt, fe4[h][l]);
+        }
+    }
+    let f = [lanes_of(&stepped[0]), lanes_of(&stepped[1])];
     let b = [lanes_of(&basis4[0]), lanes_of(&basis4[1])];
     let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
     let s = join(&shifted(&g[0]), &shifted(&g[1]));
@@ -543,19 +568,28 @@ mod tests {
     use super::super::tests::{differ, sand_psi as material};
     use super::*;
 
-    /// Each lane's update from trial `fe` and its renewed basis, if the kernel finished it
-    /// (`run`: [`update`] or the plain build); a lane handed back has its F_E and basis
-    /// left as they were.
+    /// No step: the trial F_E is the F_E given.
+    const NO_STEP: Step<'static> = Step {
+        c: &[DMat3::ZERO; L],
+        dt: 0.0,
+    };
+
+    /// Each lane's update from `fe` stepped by `step` and its renewed basis, if the kernel
+    /// finished it (`run`: [`update`] or the plain build); a lane handed back has its trial
+    /// F_E, the bits of the scalar `(I + Δt C) F_E`, and its basis left as it was.
     fn taken(
-        run: impl Fn(&mut [DMat3; L], &mut [DMat3; L], &mut [DMat3; L]) -> Solved,
+        run: impl Fn(Step<'_>, &mut [DMat3; L], &mut [DMat3; L], &mut [DMat3; L]) -> Solved,
+        step: Step<'_>,
         fe: &[DMat3; L],
         start: &[DMat3; L],
     ) -> [Option<(Update, DMat3)>; L] {
         let (mut f, mut tau, mut basis) = (*fe, [DMat3::ZERO; L], *start);
-        let solved = run(&mut f, &mut tau, &mut basis);
+        let solved = run(step, &mut f, &mut tau, &mut basis);
         std::array::from_fn(|l| {
             let Some(b) = solved.booked(l) else {
-                assert_eq!(f[l].to_cols_array(), fe[l].to_cols_array());
+                let trial = super::super::trial(step.c[l], step.dt, fe[l]);
+                let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
+                assert_eq!(bits(f[l]), bits(trial));
                 assert_eq!(basis[l].to_cols_array(), start[l].to_cols_array());
                 return None;
             };
@@ -658,7 +692,8 @@ mod tests {
                 });
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
                 let solved = taken(
-                    |f, t, b| update(k, f, t, b).expect("AVX2 or not x86-64"),
+                    |st, f, t, b| update(k, st, f, t, b).expect("AVX2 or not x86-64"),
+                    NO_STEP,
                     &fe,
                     &start,
                 );
@@ -774,8 +809,18 @@ mod tests {
             for _ in 0..1000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
-                let vector = taken(|f, t, b| update(k, f, t, b).unwrap(), &fe, &start);
-                let plain = taken(|f, t, b| solve(k, f, t, b), &fe, &start);
+                // A step of the size of the bench's (|C| up to 30/s, Δt 3e-4 s).
+                let c: [DMat3; L] = std::array::from_fn(|_| {
+                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                });
+                let step = Step { c: &c, dt: 3e-4 };
+                let vector = taken(
+                    |st, f, t, b| update(k, st, f, t, b).unwrap(),
+                    step,
+                    &fe,
+                    &start,
+                );
+                let plain = taken(|st, f, t, b| solve(k, st, f, t, b), step, &fe, &start);
                 for l in 0..L {
                     // Bitwise (NaN-free: compare the bits).
                     let bits = |u: Option<(Update, DMat3)>| {

@@ -191,11 +191,19 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 /// column; the constitutive pass then took 15% longer).
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
+/// The trial F_E of a step: `(I + Δt C) F_E`, C the particle's affine velocity field.
+#[inline(always)]
+pub fn trial(c: DMat3, dt: f64, fe: DMat3) -> DMat3 {
+    (DMat3::IDENTITY + c * dt) * fe
+}
+
 /// Particles a call of [`update_lanes`] takes.
 pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 
-/// [`update_from`] for [`UPDATE_LANES`] particles at once, in place: `fe` holds the trial
-/// F_E and gets the returned one, `tau` gets the stress, `basis` the renewed start basis.
+/// [`update_from`] for [`UPDATE_LANES`] particles at once, in place, after their step: `fe`
+/// holds F_E before it, is stepped to the trial `(I + Δt C) F_E` ([`trial`], C from `c`, in
+/// the kernel where its f64 lanes read F_E; before, G2P wrote the trial F_E and this pass
+/// read it back) and gets the returned F_E, `tau` gets the stress, `basis` the renewed start basis.
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
 /// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
@@ -210,13 +218,20 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 #[inline]
 pub fn update_lanes(
     m: &Material,
+    (c, dt): (&[DMat3; UPDATE_LANES], f64),
     fe: &mut [DMat3; UPDATE_LANES],
     tau: &mut [DMat3; UPDATE_LANES],
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
     let mut booked = [Booked::default(); UPDATE_LANES];
-    let solved = m.kernel.and_then(|k| lanes::update(k, fe, tau, basis));
+    let step = lanes::Step { c, dt };
+    let solved = m
+        .kernel
+        .and_then(|k| lanes::update(k, step, fe, tau, basis));
     let Some(solved) = solved else {
+        for (fe, c) in fe.iter_mut().zip(c) {
+            *fe = trial(*c, dt, *fe);
+        }
         for h in 0..UPDATE_LANES / EIGEN_LANES {
             let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
             let ftf: [DMat3; EIGEN_LANES] =
@@ -476,7 +491,7 @@ mod tests {
         for (fe, start) in rounds {
             let mut basis = *start;
             let (mut lane_fe, mut lane_tau) = (*fe, [DMat3::ZERO; UPDATE_LANES]);
-            let booked = update_lanes(m, &mut lane_fe, &mut lane_tau, &mut basis);
+            let booked = update_lanes(m, NO_STEP, &mut lane_fe, &mut lane_tau, &mut basis);
             for l in 0..UPDATE_LANES {
                 let mut b = start[l];
                 let tight = update_from(m, fe[l], &mut b);
@@ -525,6 +540,50 @@ mod tests {
         });
         assert!(m.kernel.is_some());
         near_isotropic_within(&m, 1e-6, 3e-9);
+    }
+
+    /// No step: the trial F_E is the F_E given.
+    const NO_STEP: (&[DMat3; UPDATE_LANES], f64) = (&[DMat3::ZERO; UPDATE_LANES], 0.0);
+
+    /// [`update_lanes`] takes the step `(I + Δt C) F_E` as G2P took it before: the same bits
+    /// as [`trial`] first and no step after, with and without the kernel (near-isotropic
+    /// stretches, some handed back by the kernel as degenerate).
+    #[test]
+    fn the_lanes_take_the_step_as_the_scalar_trial() {
+        let kernel = sand(Surface::MohrCoulomb {
+            friction_angle_deg: 30.0,
+            cohesion_pa: 0.0,
+        });
+        let no_kernel = sand(Surface::NonlinearMc {
+            a: 0.6,
+            tension_pa: 1e3,
+            exponent: 0.8,
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let bits = |m: &[DMat3; UPDATE_LANES]| m.map(|m| m.to_cols_array().map(f64::to_bits));
+        for m in [&kernel, &no_kernel] {
+            for (round, (mut fe, start)) in near_isotropic(60).into_iter().enumerate() {
+                if round % 5 == 0 {
+                    fe[3] = DMat3::from_diagonal(DVec3::new(1.0, 1.0, 1e-6));
+                }
+                let c: [DMat3; UPDATE_LANES] = std::array::from_fn(|_| {
+                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                });
+                let dt = 3e-4;
+                let (mut f1, mut t1, mut b1) = (fe, [DMat3::ZERO; UPDATE_LANES], start);
+                let one = update_lanes(m, (&c, dt), &mut f1, &mut t1, &mut b1);
+                let mut f2 = fe.map(|f| f);
+                for (f, c) in f2.iter_mut().zip(&c) {
+                    *f = trial(*c, dt, *f);
+                }
+                let (mut t2, mut b2) = ([DMat3::ZERO; UPDATE_LANES], start);
+                let two = update_lanes(m, NO_STEP, &mut f2, &mut t2, &mut b2);
+                assert_eq!(bits(&f1), bits(&f2));
+                assert_eq!(bits(&t1), bits(&t2));
+                assert_eq!(bits(&b1), bits(&b2));
+                assert_eq!(one, two);
+            }
+        }
     }
 
     /// A degenerate F_E (a flat particle, or an inverted one) takes the explicit SVD and
