@@ -155,6 +155,7 @@ const EDGE_SLACK: f64 = 1e-5;
 /// What [`update`] books of eight particles besides their state, which it writes itself:
 /// which lanes it finished and which return each took, as bits (lane l in bit l), and the
 /// dissipation and plastic strain of each.
+#[derive(Default)]
 pub(super) struct Solved {
     dissipation: [F4; 2],
     plastic_strain: [F4; 2],
@@ -213,32 +214,43 @@ fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
 /// stay as they were. Written from the lanes inside the build: through a struct of lanes
 /// read back by the caller, the eight lanes' 216 entries were a scalar load and store each
 /// outside it.
-/// `None` on an x86-64 processor without AVX2, where [`F8`] does not run (the caller takes
-/// the scalar update); elsewhere [`F8`] is plain arrays of eight.
+/// The bookings go to `out`, written inside the build too (returned by value, through an
+/// `Option`, they were a 160-byte `memcpy` call a group: 2.7% of a step in perf).
+/// False on an x86-64 processor without AVX2, where [`F8`] does not run (the caller takes
+/// the scalar update; nothing written); elsewhere [`F8`] is plain arrays of eight.
 pub(super) fn update(
-    kernel: Kernel,
+    kernel: &Kernel,
     step: Step<'_>,
     fe: &mut [DMat3; L],
     tau: &mut [DMat3; L],
     basis: &mut [DMat3; L],
-) -> Option<Solved> {
+    out: &mut Solved,
+) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx2")]
         fn avx2(
-            kernel: Kernel,
+            kernel: &Kernel,
             step: Step<'_>,
             fe: &mut [DMat3; L],
             tau: &mut [DMat3; L],
             basis: &mut [DMat3; L],
-        ) -> Solved {
-            solve(kernel, step, fe, tau, basis)
+            out: &mut Solved,
+        ) {
+            *out = solve(kernel, step, fe, tau, basis);
+        }
+        if !crate::math::has_avx2() {
+            return false;
         }
         // SAFETY: the processor has AVX2.
-        crate::math::has_avx2().then(|| unsafe { avx2(kernel, step, fe, tau, basis) })
+        unsafe { avx2(kernel, step, fe, tau, basis, out) };
+        true
     }
     #[cfg(not(target_arch = "x86_64"))]
-    Some(solve(kernel, step, fe, tau, basis))
+    {
+        *out = solve(kernel, step, fe, tau, basis);
+        true
+    }
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -254,7 +266,7 @@ struct Kinds {
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
 fn solve(
-    k: Kernel,
+    k: &Kernel,
     step: Step<'_>,
     fe: &mut [DMat3; L],
     tau: &mut [DMat3; L],
@@ -692,7 +704,11 @@ mod tests {
                 });
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
                 let solved = taken(
-                    |st, f, t, b| update(k, st, f, t, b).expect("AVX2 or not x86-64"),
+                    |st, f, t, b| {
+                        let mut out = Solved::default();
+                        assert!(update(&k, st, f, t, b, &mut out), "AVX2 or not x86-64");
+                        out
+                    },
                     NO_STEP,
                     &fe,
                     &start,
@@ -815,12 +831,16 @@ mod tests {
                 });
                 let step = Step { c: &c, dt: 3e-4 };
                 let vector = taken(
-                    |st, f, t, b| update(k, st, f, t, b).unwrap(),
+                    |st, f, t, b| {
+                        let mut out = Solved::default();
+                        assert!(update(&k, st, f, t, b, &mut out));
+                        out
+                    },
                     step,
                     &fe,
                     &start,
                 );
-                let plain = taken(|st, f, t, b| solve(k, st, f, t, b), step, &fe, &start);
+                let plain = taken(|st, f, t, b| solve(&k, st, f, t, b), step, &fe, &start);
                 for l in 0..L {
                     // Bitwise (NaN-free: compare the bits).
                     let bits = |u: Option<(Update, DMat3)>| {

@@ -225,10 +225,11 @@ pub fn update_lanes(
 ) -> [Booked; UPDATE_LANES] {
     let mut booked = [Booked::default(); UPDATE_LANES];
     let step = lanes::Step { c, dt };
-    let solved = m
-        .kernel
-        .and_then(|k| lanes::update(k, step, fe, tau, basis));
-    let Some(solved) = solved else {
+    let mut solved = lanes::Solved::default();
+    // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
+    let done =
+        (m.kernel.as_ref()).is_some_and(|k| lanes::update(k, step, fe, tau, basis, &mut solved));
+    if !done {
         for (fe, c) in fe.iter_mut().zip(c) {
             *fe = trial(*c, dt, *fe);
         }
@@ -245,7 +246,7 @@ pub fn update_lanes(
             }
         }
         return booked;
-    };
+    }
     for (l, booked) in booked.iter_mut().enumerate() {
         *booked = match solved.booked(l) {
             Some(b) => b,
