@@ -42,17 +42,17 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // Transfers: velocity, affine field, position; the block of the new position,
     // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
     // position is off the grid (`super::outside`), here rather than in a pass of its own.
+    const RUN: usize = 256;
     let outside = parts
         .x
-        .par_iter_mut()
-        .zip(parts.v.par_iter_mut())
-        .zip(parts.c.par_iter_mut())
-        .zip(block_of.par_iter_mut())
+        .par_chunks_mut(RUN)
+        .zip(parts.v.par_chunks_mut(RUN))
+        .zip(parts.c.par_chunks_mut(RUN))
+        .zip(block_of.par_chunks_mut(RUN))
         .enumerate()
-        .with_min_len(256)
-        .filter_map(|(i, (((x, v), c), block))| {
-            *block = transfer(grid, &frame, &keys, dt, [x, v], c, avx2);
-            super::outside(&p, *x).then_some(i)
+        .filter_map(|(r, (((x, v), c), block))| {
+            let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, avx2);
+            first.map(|i| r * RUN + i)
         })
         .min();
     // The constitutive update, timed as its own pass (run inside the transfers' pass, it
@@ -131,56 +131,72 @@ struct Frame {
     inv_dx: f64,
 }
 
-/// One particle's transfer: its velocity and affine field from the grid ([`gather_body`]) and
-/// its position moved by `dt`; returns the block key of the new position (`p2g::Keys`).
-#[inline(always)]
-fn transfer(
+/// The transfers of a run of particles: each one's velocity and affine field from the grid
+/// ([`gather_body`]), its position moved by `dt`, and in `block` the block key of its new
+/// position (`p2g::Keys`); returns the first particle of the run (its index in the run)
+/// whose new position is off the grid (`super::outside`).
+#[allow(clippy::too_many_arguments)]
+fn transfer_run(
     grid: &[Node],
     f: &Frame,
     keys: &Keys,
     dt: f64,
-    [x, v]: [&mut DVec3; 2],
-    c: &mut DMat3,
+    [x, v]: [&mut [DVec3]; 2],
+    c: &mut [DMat3],
+    block: &mut [u32],
     avx2: bool,
-) -> u32 {
+) -> Option<usize> {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         /// In AVX2 registers, so that the key of the new position can be, too: in scalar
-        /// code, its three floors' saturating conversions cost 6% of a step (perf).
+        /// code, its three floors' saturating conversions cost 6% of a step (perf). The
+        /// run's loop is inside the build: called particle by particle, each call saved and
+        /// restored six registers and read the frame's numbers again.
         #[target_feature(enable = "avx2")]
         fn wide(
             grid: &[Node],
             f: &Frame,
             keys: &Keys,
             dt: f64,
-            state: [&mut DVec3; 2],
-            c: &mut DMat3,
-        ) -> u32 {
+            state: [&mut [DVec3]; 2],
+            c: &mut [DMat3],
+            block: &mut [u32],
+        ) -> Option<usize> {
             let gather = |x: DVec3| gather_avx2(grid, x, f);
-            transfer_with(dt, state, c, gather, |x| keys.key_avx2(x))
+            transfer_with(dt, &f.p, state, c, block, gather, |x| keys.key_avx2(x))
         }
         // SAFETY: the processor has AVX2.
-        return unsafe { wide(grid, f, keys, dt, [x, v], c) };
+        return unsafe { wide(grid, f, keys, dt, [x, v], c, block) };
     }
     let _ = avx2;
     let gather = |x: DVec3| gather_body(grid, x, f);
-    transfer_with(dt, [x, v], c, gather, |x| keys.key(x))
+    transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x))
 }
 
-/// [`transfer`] with the given gather and key.
+/// [`transfer_run`] with the given gather and key.
 #[inline(always)]
 fn transfer_with(
     dt: f64,
-    [x, v]: [&mut DVec3; 2],
-    c: &mut DMat3,
+    p: &super::Params,
+    [x, v]: [&mut [DVec3]; 2],
+    c: &mut [DMat3],
+    block: &mut [u32],
     gather: impl Fn(DVec3) -> (DVec3, DMat3),
     key: impl Fn(DVec3) -> u32,
-) -> u32 {
-    let (nv, nc) = gather(*x);
-    *v = nv;
-    *c = nc;
-    *x += nv * dt;
-    key(*x)
+) -> Option<usize> {
+    let mut first = None;
+    let state = x.iter_mut().zip(v.iter_mut()).zip(c.iter_mut());
+    for (i, (((x, v), c), b)) in state.zip(block.iter_mut()).enumerate() {
+        let (nv, nc) = gather(*x);
+        *v = nv;
+        *c = nc;
+        *x += nv * dt;
+        *b = key(*x);
+        if first.is_none() && super::outside(p, *x) {
+            first = Some(i);
+        }
+    }
+    first
 }
 
 /// [`gather_body`] in AVX2 registers, one node a register: the same products and sums in
@@ -311,7 +327,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// The AVX2 transfer and the plain one give the same velocity, C, position and block
-    /// key, bit for bit.
+    /// key, bit for bit, and both report a particle moved off the grid.
     #[test]
     fn the_avx2_transfer_is_the_plain_one() {
         if !crate::math::has_avx2() {
@@ -339,8 +355,11 @@ mod tests {
                 .abs()
                 .clamp(DVec3::splat(2.0 * dx), DVec3::splat((n as f64 - 2.0) * dx));
             let [wide, plain] = [true, false].map(|avx2| {
-                let (mut x, mut v, mut c) = (x, DVec3::ZERO, DMat3::ZERO);
-                let key = transfer(&grid, &f, &keys, 0.01, [&mut x, &mut v], &mut c, avx2);
+                let (mut x, mut v, mut c, mut key) = ([x], [DVec3::ZERO], [DMat3::ZERO], [0]);
+                let state = [&mut x[..], &mut v[..]];
+                let out = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, avx2);
+                assert_eq!(out.is_some(), super::super::outside(&p, x[0]));
+                let (x, v, c, key) = (x[0], v[0], c[0], key[0]);
                 let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
                 let (x, v) = (
                     x.to_array().map(f64::to_bits),

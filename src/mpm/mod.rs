@@ -366,7 +366,10 @@ impl Solver {
 #[inline(always)]
 pub(crate) fn outside(p: &Params, x: DVec3) -> bool {
     let r = (x - p.origin_m) / p.dx_m;
-    !r.is_finite() || (0..3).any(|k| r[k] < 2.0 || r[k] > (p.cells[k] as f64 - 2.0))
+    // Spelled out (a NaN or infinite coordinate fails its comparisons): as `any` over the
+    // axes, it was a call in G2P's loop.
+    let within = |r: f64, cells: usize| 2.0 <= r && r <= cells as f64 - 2.0;
+    !(within(r.x, p.cells[0]) && within(r.y, p.cells[1]) && within(r.z, p.cells[2]))
 }
 
 /// Quadratic B-spline weights and their base node along one axis for grid coordinate `r`
