@@ -150,20 +150,30 @@ impl Scratch {
 
     /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
     /// of the `blocks` begins in it.
+    ///
+    /// By runs of particles of one block: the particles lie in memory mostly by block
+    /// ([`Scratch::reorder`]), and counted or placed one by one, each particle's count
+    /// waited on the last one's store to the same counter (the sort was serial time of
+    /// about 5 ns a particle, 15% of P2G at 2 threads).
     fn sort(&mut self, blocks: usize) {
         self.starts.clear();
         self.starts.resize(blocks + 1, 0);
-        for &b in &self.block_of {
-            self.starts[b as usize + 1] += 1;
+        for run in self.block_of.chunk_by(|a, b| a == b) {
+            self.starts[run[0] as usize + 1] += run.len() as u32;
         }
         for b in 0..blocks {
             self.starts[b + 1] += self.starts[b];
         }
         let mut fill = self.starts.clone();
         self.order.resize(self.block_of.len(), 0);
-        for (i, &b) in self.block_of.iter().enumerate() {
-            self.order[fill[b as usize] as usize] = i as u32;
-            fill[b as usize] += 1;
+        let mut i = 0u32;
+        for run in self.block_of.chunk_by(|a, b| a == b) {
+            let (at, n) = (&mut fill[run[0] as usize], run.len() as u32);
+            let to = &mut self.order[*at as usize..(*at + n) as usize];
+            for (k, o) in to.iter_mut().enumerate() {
+                *o = i + k as u32;
+            }
+            (*at, i) = (*at + n, i + n);
         }
     }
 }
