@@ -186,20 +186,64 @@ fn static_motion() -> Motion {
 }
 
 impl Collider {
-    /// Apply the collider to a grid node velocity (module doc). The normal (six more SDF
-    /// evaluations) is only computed for nodes inside the solid.
+    /// Apply the collider to a grid node velocity (module doc) at time `t`
+    /// ([`Collider::at`] for many nodes).
     pub fn collide(&self, x: DVec3, t: f64, h: f64, v: DVec3) -> DVec3 {
+        self.at(t).collide(x, h, v)
+    }
+
+    /// The collider at time `t`: its pose and velocity worked out once for the nodes of a
+    /// step (per node, a rotating or tilting collider's pose took a sine and a cosine).
+    pub fn at(&self, t: f64) -> Placed<'_> {
         let (q, c, d, w, vt) = self.motion.state(t);
+        Placed {
+            collider: self,
+            q,
+            q_inv: q.inverse(),
+            turned: q != DQuat::IDENTITY,
+            c,
+            d,
+            w,
+            vt,
+        }
+    }
+}
+
+/// A [`Collider`] at one time ([`Collider::at`]): the map collider frame → world
+/// `x ↦ q (x − c) + c + d`, the angular velocity `w` and the translation velocity `vt`.
+#[derive(Debug, Clone, Copy)]
+pub struct Placed<'a> {
+    collider: &'a Collider,
+    q: DQuat,
+    q_inv: DQuat,
+    /// Whether q turns at all (a static or translating collider's does not: its rotations
+    /// are skipped, which gives the same numbers).
+    turned: bool,
+    c: DVec3,
+    d: DVec3,
+    w: DVec3,
+    vt: DVec3,
+}
+
+impl Placed<'_> {
+    /// Apply the collider to a grid node velocity `v` at `x` (module doc), the normal by
+    /// differences of step `h`. The normal (six more SDF evaluations) is only computed for
+    /// nodes inside the solid.
+    #[inline]
+    pub fn collide(&self, x: DVec3, h: f64, v: DVec3) -> DVec3 {
+        let shape = &self.collider.shape;
+        let r = x - self.d - self.c;
         // World → collider frame: x0 = qᵀ (x − d − c) + c.
-        let local = q.inverse() * (x - d - c) + c;
-        if self.shape.sdf(local) > 0.0 {
+        let local = if self.turned { self.q_inv * r } else { r } + self.c;
+        if shape.sdf(local) > 0.0 {
             return v;
         }
-        let n = q * self.shape.normal(local, h);
+        let n = shape.normal(local, h);
+        let n = if self.turned { self.q * n } else { n };
         if n == DVec3::ZERO {
             return v;
         }
-        friction_response(v, vt + w.cross(x - d - c), n, self.friction)
+        friction_response(v, self.vt + self.w.cross(r), n, self.collider.friction)
     }
 }
 

@@ -16,7 +16,7 @@ pub fn update(s: &mut Solver) {
     let nodes = p.nodes();
     let dt = s.dt;
     let t_next = s.time_s + dt;
-    let colliders = &s.colliders;
+    let colliders: Vec<_> = s.colliders.iter().map(|c| c.at(t_next)).collect();
     let grid = &mut s.grid.nodes;
     s.scratch
         .for_each_written_node(grid, nodes, |[i, j, k], node| {
@@ -28,8 +28,8 @@ pub fn update(s: &mut Solver) {
             let mut v =
                 (node.momentum() / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
             let x = p.origin_m + DVec3::new(i as f64, j as f64, k as f64) * p.dx_m;
-            for c in colliders {
-                v = c.collide(x, t_next, 0.25 * p.dx_m, v);
+            for c in &colliders {
+                v = c.collide(x, 0.25 * p.dx_m, v);
             }
             let idx = [i, j, k];
             for axis in 0..3 {
