@@ -390,6 +390,20 @@ pub fn has_avx2() -> bool {
     }
 }
 
+/// Whether the processor has AVX2 and FMA (fused multiply-adds), which the MPM transfers'
+/// wide builds use; false off x86-64.
+#[inline]
+pub fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        has_avx2() && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -29,7 +29,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let inv_dx = 1.0 / p.dx_m;
     let dt = s.dt;
     let grid = &s.grid.nodes[..];
-    let avx2 = crate::math::has_avx2();
+    let wide = crate::math::has_avx2_fma();
     let material = &s.material;
     let vol = s.particles.volume_m3;
     let parts = &mut s.particles;
@@ -51,7 +51,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .zip(block_of.par_chunks_mut(RUN))
         .enumerate()
         .filter_map(|(r, (((x, v), c), block))| {
-            let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, avx2);
+            let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
             first.map(|i| r * RUN + i)
         })
         .min();
@@ -134,7 +134,8 @@ struct Frame {
 /// The transfers of a run of particles: each one's velocity and affine field from the grid
 /// ([`gather_body`]), its position moved by `dt`, and in `block` the block key of its new
 /// position (`p2g::Keys`); returns the first particle of the run (its index in the run)
-/// whose new position is off the grid (`super::outside`).
+/// whose new position is off the grid (`super::outside`). `wide`: the processor has AVX2
+/// and FMA (`crate::math::has_avx2_fma`).
 #[allow(clippy::too_many_arguments)]
 fn transfer_run(
     grid: &[Node],
@@ -144,16 +145,16 @@ fn transfer_run(
     [x, v]: [&mut [DVec3]; 2],
     c: &mut [DMat3],
     block: &mut [u32],
-    avx2: bool,
+    wide: bool,
 ) -> Option<usize> {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
+    if wide {
         /// In AVX2 registers, so that the key of the new position can be, too: in scalar
         /// code, its three floors' saturating conversions cost 6% of a step (perf). The
         /// run's loop is inside the build: called particle by particle, each call saved and
         /// restored six registers and read the frame's numbers again.
-        #[target_feature(enable = "avx2")]
-        fn wide(
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2_fma(
             grid: &[Node],
             f: &Frame,
             keys: &Keys,
@@ -165,10 +166,10 @@ fn transfer_run(
             let gather = |x: DVec3| gather_avx2(grid, x, f);
             transfer_with(dt, &f.p, state, c, block, gather, |x| keys.key_avx2(x))
         }
-        // SAFETY: the processor has AVX2.
-        return unsafe { wide(grid, f, keys, dt, [x, v], c, block) };
+        // SAFETY: the processor has AVX2 and FMA (`wide`).
+        return unsafe { avx2_fma(grid, f, keys, dt, [x, v], c, block) };
     }
-    let _ = avx2;
+    let _ = wide;
     let gather = |x: DVec3| gather_body(grid, x, f);
     transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x))
 }
@@ -199,10 +200,10 @@ fn transfer_with(
     first
 }
 
-/// [`gather_body`] in AVX2 registers, one node a register: the same products and sums in
-/// the same order (no fused multiply-adds), so the same bits.
+/// [`gather_body`] in AVX2 registers, one node a register: the same products and fused
+/// multiply-adds in the same order, so the same bits.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     use std::arch::x86_64::*;
     let st = Stencil::at_avx2(x, f.p.origin_m, f.inv_dx);
@@ -210,41 +211,40 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     assert!(st.on(nodes) && grid.len() >= nodes[0] * nodes[1] * nodes[2]);
     let base = grid.as_ptr() as *const f64;
     let [wx, wy, wz] = st.w;
-    let wxv = wx.map(|w| _mm256_set1_pd(w));
-    let (add, mul, set) = (_mm256_add_pd, _mm256_mul_pd, _mm256_set1_pd);
+    let (mul, set, fma) = (_mm256_mul_pd, _mm256_set1_pd, _mm256_fmadd_pd);
+    let (wx0, wx1, wx2, wx2_2) = (set(wx[0]), set(wx[1]), set(wx[2]), set(2.0 * wx[2]));
     let zero = _mm256_setzero_pd();
     let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
+    let first = st.row(0, 0, f.nx, f.ny);
     for (k, &wzk) in wz.iter().enumerate() {
         let (mut t, mut u, mut r) = (zero, zero, zero);
         for (j, &wyj) in wy.iter().enumerate() {
-            let row = st.row(j, k, f.nx, f.ny);
-            // SAFETY: row + i is a node of the stencil, on the grid (asserted above),
-            // and a Node is four f64 aligned to 32 bytes.
+            let row = first + j * f.nx + k * f.nx * f.ny;
+            // SAFETY: row + i is node (i, j, k) of the stencil, on the grid (asserted
+            // above), and a Node is four f64 aligned to 32 bytes.
             let g = |i: usize| unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
-            let (g0, g1, g2) = (mul(g(0), wxv[0]), mul(g(1), wxv[1]), mul(g(2), wxv[2]));
-            let (sum, moment) = (add(add(g0, g1), g2), add(g1, add(g2, g2)));
+            let sum = fma(g(2), wx2, fma(g(1), wx1, mul(g(0), wx0)));
+            let moment = fma(g(2), wx2_2, mul(g(1), wx1));
             let w = set(wyj);
-            let p = mul(w, sum);
             (t, r) = if j == 0 {
-                (p, mul(w, moment))
+                (mul(sum, w), mul(moment, w))
             } else {
-                (add(t, p), add(r, mul(w, moment)))
+                (fma(sum, w, t), fma(moment, w, r))
             };
             u = match j {
                 0 => u,
-                1 => p,
-                _ => add(u, add(p, p)),
+                1 => mul(sum, w),
+                _ => fma(sum, set(2.0 * wyj), u),
             };
         }
         let w = set(wzk);
-        let q = mul(w, t);
-        nv = add(nv, q);
-        c0 = add(c0, mul(w, r));
-        c1 = add(c1, mul(w, u));
+        nv = fma(t, w, nv);
+        c0 = fma(r, w, c0);
+        c1 = fma(u, w, c1);
         c2 = match k {
             0 => c2,
-            1 => add(c2, q),
-            _ => add(c2, add(q, q)),
+            1 => fma(t, w, c2),
+            _ => fma(t, set(2.0 * wzk), c2),
         };
     }
     let out = |v: __m256d| {
@@ -262,10 +262,12 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
 ///
 /// The stencil is a tensor product, so the sums go axis by axis: each row of three nodes
 /// along x to `Σ_i w_i g` and `Σ_i i w_i g`, the rows of a layer along y, then the layers
-/// along z. With `x_i − x_p = dx (i − f)` per axis, `Σ w g (i − f) = Σ w g i − f Σ w g`: the
-/// node offsets are the small integers 0, 1, 2 (additions, no products), and `f` is taken
-/// once at the end ([`affine`]). Against summing `w g (i − f)` node by node, the AVX2 build's
-/// transfer went from about 560 instructions a particle to about 450.
+/// along z, in fused multiply-adds (the AVX2 build's transfer: about 13 instructions a row
+/// as products and sums, 8 fused). With `x_i − x_p = dx (i − f)` per axis,
+/// `Σ w g (i − f) = Σ w g i − f Σ w g`: the node offsets are the small integers 0, 1, 2
+/// (weights doubled, no products), and `f` is taken once at the end ([`affine`]). Against
+/// summing `w g (i − f)` node by node, the AVX2 build's transfer went from about 560
+/// instructions a particle to about 450.
 #[inline(always)]
 fn gather_body(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let st = Stencil::at(x, f.p.origin_m, f.inv_dx);
@@ -278,29 +280,27 @@ fn gather_body(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
         let (mut t, mut u, mut r) = (zero, zero, zero);
         for (j, &wyj) in wy.iter().enumerate() {
             let row = st.row(j, k, f.nx, f.ny);
-            let g = |i: usize| grid[row + i].scale(wx[i]);
-            let (g0, g1, g2) = (g(0), g(1), g(2));
-            let (sum, moment) = (g0.add(g1).add(g2), g1.add(g2.add(g2)));
-            let p = sum.scale(wyj);
+            let g = |i: usize| grid[row + i];
+            let sum = g(2).fma(wx[2], g(1).fma(wx[1], g(0).scale(wx[0])));
+            let moment = g(2).fma(2.0 * wx[2], g(1).scale(wx[1]));
             (t, r) = if j == 0 {
-                (p, moment.scale(wyj))
+                (sum.scale(wyj), moment.scale(wyj))
             } else {
-                (t.add(p), r.add(moment.scale(wyj)))
+                (sum.fma(wyj, t), moment.fma(wyj, r))
             };
             u = match j {
                 0 => u,
-                1 => p,
-                _ => u.add(p.add(p)),
+                1 => sum.scale(wyj),
+                _ => sum.fma(2.0 * wyj, u),
             };
         }
-        let q = t.scale(wzk);
-        nv = nv.add(q);
-        c0 = c0.add(r.scale(wzk));
-        c1 = c1.add(u.scale(wzk));
+        nv = t.fma(wzk, nv);
+        c0 = r.fma(wzk, c0);
+        c1 = u.fma(wzk, c1);
         c2 = match k {
             0 => c2,
-            1 => c2.add(q),
-            _ => c2.add(q.add(q)),
+            1 => t.fma(wzk, c2),
+            _ => t.fma(2.0 * wzk, c2),
         };
     }
     affine(
@@ -330,7 +330,7 @@ mod tests {
     /// key, bit for bit, and both report a particle moved off the grid.
     #[test]
     fn the_avx2_transfer_is_the_plain_one() {
-        if !crate::math::has_avx2() {
+        if !crate::math::has_avx2_fma() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -354,10 +354,10 @@ mod tests {
             let x = x
                 .abs()
                 .clamp(DVec3::splat(2.0 * dx), DVec3::splat((n as f64 - 2.0) * dx));
-            let [wide, plain] = [true, false].map(|avx2| {
+            let [wide, plain] = [true, false].map(|wide| {
                 let (mut x, mut v, mut c, mut key) = ([x], [DVec3::ZERO], [DMat3::ZERO], [0]);
                 let state = [&mut x[..], &mut v[..]];
-                let out = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, avx2);
+                let out = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, wide);
                 assert_eq!(out.is_some(), super::super::outside(&p, x[0]));
                 let (x, v, c, key) = (x[0], v[0], c[0], key[0]);
                 let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);

@@ -19,6 +19,10 @@
 //! to the pool and sleeps until it is done; at 1 thread on the 64³ bench that cost a
 //! quarter of the step.
 //!
+//! The transfers' products and sums are fused multiply-adds where they can be (one rounding
+//! instead of two; the AVX2 builds need FMA, `crate::math::has_avx2_fma`): P2G's scatter
+//! takes three instructions a node, G2P's gather eight a row of three nodes.
+//!
 //! Units SI. The state is f64 throughout. The constitutive kernel works in f32 in its
 //! middle, on strains relative to the identity (the eigen-solve, the return, τ), and adds
 //! its results to the f64 state so that no f32 round-off builds up in it
@@ -197,14 +201,15 @@ impl Node {
         Self([v.x, v.y, v.z, w])
     }
     #[inline(always)]
-    fn add(self, o: Self) -> Self {
-        let (a, b) = (self.0, o.0);
-        Self([a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]])
-    }
-    #[inline(always)]
     fn scale(self, s: f64) -> Self {
         let a = self.0;
         Self([a[0] * s, a[1] * s, a[2] * s, a[3] * s])
+    }
+    /// `self s + acc`, lane by lane, fused (one rounding, as the FMA instruction).
+    #[inline(always)]
+    fn fma(self, s: f64, acc: Self) -> Self {
+        let (a, c) = (self.0, acc.0);
+        Self(std::array::from_fn(|l| a[l].mul_add(s, c[l])))
     }
 }
 

@@ -314,6 +314,7 @@ pub fn particle_to_grid(s: &mut Solver) {
     let parts = &s.particles;
     let sc = &mut s.scratch;
     let avx2 = crate::math::has_avx2();
+    let wide = crate::math::has_avx2_fma();
     let k = Consts::new(&p, s.dt, parts);
     let fill = |sc: &mut Scratch| {
         sc.block_of.resize(parts.len(), 0);
@@ -333,7 +334,7 @@ pub fn particle_to_grid(s: &mut Solver) {
         sc.for_each_written_node(grid, nodes, |_, n| *n = Node::default());
         sc.sort(keys.blocks());
         sc.find_tiles(&keys);
-        if scatter_blocks(parts, sc, keys, k, grid, avx2) {
+        if scatter_blocks(parts, sc, keys, k, grid, wide) {
             return;
         }
         assert!(
@@ -355,7 +356,7 @@ fn scatter_blocks(
     keys: Keys,
     k: Consts,
     grid: &mut [Node],
-    avx2: bool,
+    wide: bool,
 ) -> bool {
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
@@ -372,7 +373,7 @@ fn scatter_blocks(
             let block = &order[starts[b] as usize..starts[b + 1] as usize];
             // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by
             // this task only (`Shared`: `scatter` stops at a particle not in the block).
-            unsafe { scatter(parts, block, keys.coords(b), k, shared, avx2) }
+            unsafe { scatter(parts, block, keys.coords(b), k, shared, wide) }
         })
     })
 }
@@ -428,13 +429,13 @@ fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
     (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx
 }
 
-/// [`scatter_body`] in AVX2 registers, one node a register: the same products and sums in
-/// the same order (no fused multiply-adds), so the same bits.
+/// [`scatter_body`] in AVX2 registers, one node a register: the same products, sums and
+/// fused multiply-adds in the same order, so the same bits.
 ///
 /// # Safety
-/// The processor has AVX2; the rest as [`scatter`].
+/// The processor has AVX2 and FMA; the rest as [`scatter`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn scatter_avx2(
     parts: &Particles,
     block: &[u32],
@@ -446,7 +447,12 @@ unsafe fn scatter_avx2(
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
     let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
     let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-    let (mul, add, set) = (_mm256_mul_pd, _mm256_add_pd, _mm256_set1_pd);
+    let (mul, add, set, fma) = (
+        _mm256_mul_pd,
+        _mm256_add_pd,
+        _mm256_set1_pd,
+        _mm256_fmadd_pd,
+    );
     let (m_p, stress_k, dx) = (set(k.m_p), set(k.stress_k), set(k.dx));
     for_each_particle(parts, block, home, k, stencil, |st, i| {
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
@@ -464,22 +470,23 @@ unsafe fn scatter_avx2(
         };
         let (ax, ay, az) = (column(0), column(1), column(2));
         let mv = quad(parts.v[i] * k.m_p, k.m_p);
-        let along_x = [0, 1, 2].map(|a| _mm256_mul_pd(ax, _mm256_set1_pd(a as f64 - fx)));
+        let wxv = wx.map(|w| set(w));
+        let along_x: [__m256d; 3] = std::array::from_fn(|a| mul(ax, set(wx[a] * (a as f64 - fx))));
+        let first = st.row(0, 0, k.nx, k.ny);
         for (c, wzc) in wz.iter().enumerate() {
-            let along_z = _mm256_add_pd(mv, _mm256_mul_pd(az, _mm256_set1_pd(c as f64 - fz)));
+            let along_z = fma(az, set(c as f64 - fz), mv);
             for (b, wyb) in wy.iter().enumerate() {
-                let along_y =
-                    _mm256_add_pd(along_z, _mm256_mul_pd(ay, _mm256_set1_pd(b as f64 - fy)));
-                let wyz = wyb * wzc;
-                let row = st.row(b, c, k.nx, k.ny);
-                for (a, ax_a) in along_x.iter().enumerate() {
-                    let w = _mm256_set1_pd(wx[a] * wyz);
-                    let add = _mm256_mul_pd(_mm256_add_pd(along_y, *ax_a), w);
+                let along_y = fma(ay, set(b as f64 - fy), along_z);
+                let wyz = set(wyb * wzc);
+                let row = first + b * k.nx + c * k.nx * k.ny;
+                for a in 0..3 {
+                    let x = fma(along_y, wxv[a], along_x[a]);
                     // SAFETY: the stencil is on the grid (checked) and in the block the
-                    // caller gave this thread; a Node is four f64 aligned to 32 bytes.
+                    // caller gave this thread (row + a is its node (a, b, c)); a Node is
+                    // four f64 aligned to 32 bytes.
                     unsafe {
                         let n = grid.0.add(row + a) as *mut f64;
-                        _mm256_store_pd(n, _mm256_add_pd(_mm256_load_pd(n), add));
+                        _mm256_store_pd(n, fma(x, wyz, _mm256_load_pd(n)));
                     }
                 }
             }
@@ -512,7 +519,8 @@ fn prefetch(parts: &Particles, i: usize) {
 
 /// Scatter the particles `block` (indices into `parts`) to the grid, in their order, if
 /// they are all in the block at block coordinates `home`; false, stopping at the first that
-/// is not ([`for_each_particle`]).
+/// is not ([`for_each_particle`]). `wide`: the processor has AVX2 and FMA
+/// (`crate::math::has_avx2_fma`).
 ///
 /// # Safety
 /// `grid` points to `k.nx × k.ny × k.nz` nodes, and no other thread writes the nodes of the
@@ -524,20 +532,29 @@ unsafe fn scatter(
     home: [usize; 3],
     k: Consts,
     grid: Shared,
-    avx2: bool,
+    wide: bool,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: the processor has AVX2; the rest is the caller's.
+    if wide {
+        // SAFETY: the processor has AVX2 and FMA (`wide`); the rest is the caller's.
         return unsafe { scatter_avx2(parts, block, home, k, grid) };
     }
-    let _ = avx2;
+    let _ = wide;
     // SAFETY: the caller's.
     unsafe { scatter_body(parts, block, home, k, grid) }
 }
 
-/// [`scatter`]'s loop without AVX2. The node sums are the products and sums of the 3-vector
-/// form in its order, lane 3 carrying the mass (its affine entries are zero).
+/// [`scatter`]'s loop without AVX2: to node (a, b, c) of the stencil,
+/// `w_b w_c (w_a (m v, m)_p + A d)` with A the affine matrix (lane 3, the mass's, zero) and
+/// `d = x_i − x_p` in cells, as
+///
+/// ```text
+///   along_y = (m v, m) + A_z d_c + A_y d_b   (once per stencil row)
+///   node   += w_b w_c (w_a along_y + A_x (w_a d_a))
+/// ```
+///
+/// in fused multiply-adds, `A_x (w_a d_a)` once per particle: three instructions a node in
+/// the AVX2 build (against six as products and sums).
 #[inline(always)]
 unsafe fn scatter_body(
     parts: &Particles,
@@ -547,31 +564,35 @@ unsafe fn scatter_body(
     grid: Shared,
 ) -> bool {
     let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
+    let lanes = |v: DVec3, w: f64| [v.x, v.y, v.z, w];
     for_each_particle(parts, block, home, k, stencil, |st, i| {
-        let (affine, mv) = (affine_of(parts, i, &k), parts.v[i] * k.m_p);
+        let affine = affine_of(parts, i, &k);
         let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
         let (ax, ay, az) = (
-            Node::new(affine.x_axis, 0.0),
-            Node::new(affine.y_axis, 0.0),
-            Node::new(affine.z_axis, 0.0),
+            lanes(affine.x_axis, 0.0),
+            lanes(affine.y_axis, 0.0),
+            lanes(affine.z_axis, 0.0),
         );
-        // (m v, m)_p + affine (x_i − x_p) with x_i − x_p = dx (a − fx, b − fy, c − fz):
-        // each axis's term once per stencil row, the x terms once per particle.
-        let mv = Node::new(mv, k.m_p);
-        let along_x = [0, 1, 2].map(|a| ax.scale(a as f64 - fx));
+        let mv = lanes(parts.v[i] * k.m_p, k.m_p);
+        let along_x: [[f64; 4]; 3] = std::array::from_fn(|a| {
+            let s = wx[a] * (a as f64 - fx);
+            ax.map(|x| x * s)
+        });
         for (c, wzc) in wz.iter().enumerate() {
-            let along_z = mv.add(az.scale(c as f64 - fz));
+            let dz = c as f64 - fz;
+            let along_z: [f64; 4] = std::array::from_fn(|l| az[l].mul_add(dz, mv[l]));
             for (b, wyb) in wy.iter().enumerate() {
-                let along_y = along_z.add(ay.scale(b as f64 - fy));
+                let dy = b as f64 - fy;
+                let along_y: [f64; 4] = std::array::from_fn(|l| ay[l].mul_add(dy, along_z[l]));
                 let wyz = wyb * wzc;
                 let row = st.row(b, c, k.nx, k.ny);
-                for a in 0..3 {
-                    let w = wx[a] * wyz;
+                for (a, along_x) in along_x.iter().enumerate() {
                     // SAFETY: the stencil is on the grid (checked) and in the block the
                     // caller gave this thread.
-                    unsafe {
-                        let n = grid.0.add(row + a);
-                        *n = (*n).add(along_y.add(along_x[a]).scale(w));
+                    let n = unsafe { &mut *grid.0.add(row + a) };
+                    for l in 0..4 {
+                        let x = along_y[l].mul_add(wx[a], along_x[l]);
+                        n.0[l] = x.mul_add(wyz, n.0[l]);
                     }
                 }
             }
@@ -653,10 +674,11 @@ mod tests {
     }
 
     /// The AVX2 scatter and the plain one give the same grid, bit for bit (CI's machines
-    /// have AVX2, so the solver's tests run only the first).
+    /// have AVX2 and FMA, so the solver's tests run only the first; the plain one's fused
+    /// multiply-adds are `f64::mul_add`, a library call where the processor has no FMA).
     #[test]
     fn the_avx2_scatter_is_the_plain_one() {
-        if !crate::math::has_avx2() {
+        if !crate::math::has_avx2_fma() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(3);
