@@ -46,6 +46,12 @@ pub struct Scratch {
     /// along each axis); every other node of the grid is zero. The grid update and the next
     /// P2G's clearing visit only these.
     tiles: Vec<[usize; 3]>,
+    /// The blocks with particles, by colour (module doc), and which tiles are in `tiles`:
+    /// worked out in one pass over the blocks ([`Scratch::find_tiles`]). Listed colour by
+    /// colour in the scatter and tested tile by tile against each tile's eight blocks, the
+    /// blocks took nine serial passes a step, 2–4% of P2G.
+    by_colour: [Vec<u32>; 8],
+    listed: Vec<bool>,
     /// Spare buffers for [`Scratch::reorder`], one a type, swapped with the particles'.
     spare: Spare,
 }
@@ -68,22 +74,28 @@ impl Scratch {
     }
 
     /// `tiles`: those written by the particles of the blocks in `starts` (a block's
-    /// stencils reach the nodes of its tile and of the next tile along each axis).
+    /// stencils reach the nodes of its tile and of the next tile along each axis), and
+    /// `by_colour`, those blocks by colour.
     fn find_tiles(&mut self, keys: &Keys) {
-        let starts = &self.starts;
-        let occupied = |b: [usize; 3]| {
-            let i = keys.index(b) as usize;
-            starts[i + 1] > starts[i]
-        };
+        let nb = keys.nb;
+        self.listed.clear();
+        self.listed.resize(keys.blocks(), false);
         self.tiles.clear();
+        self.by_colour.iter_mut().for_each(Vec::clear);
         for b in 0..keys.blocks() {
-            let [tx, ty, tz] = keys.coords(b);
-            let written = (0..8).any(|d| {
-                let (dx, dy, dz) = (d & 1, (d >> 1) & 1, d >> 2);
-                tx >= dx && ty >= dy && tz >= dz && occupied([tx - dx, ty - dy, tz - dz])
-            });
-            if written {
-                self.tiles.push([tx, ty, tz]);
+            if self.starts[b + 1] == self.starts[b] {
+                continue;
+            }
+            let [bx, by, bz] = keys.coords(b);
+            self.by_colour[(bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2)].push(b as u32);
+            for d in 0..8 {
+                let t = [bx + (d & 1), by + ((d >> 1) & 1), bz + (d >> 2)];
+                if t[0] < nb[0] && t[1] < nb[1] && t[2] < nb[2] {
+                    let listed = &mut self.listed[keys.index(t) as usize];
+                    if !std::mem::replace(listed, true) {
+                        self.tiles.push(t);
+                    }
+                }
             }
         }
     }
@@ -361,15 +373,9 @@ fn scatter_blocks(
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
-    (0..8usize).all(|colour| {
-        let mine: Vec<usize> = (0..keys.blocks())
-            .filter(|&b| {
-                let [bx, by, bz] = keys.coords(b);
-                (bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2) == colour
-            })
-            .filter(|&b| starts[b + 1] > starts[b])
-            .collect();
+    sc.by_colour.iter().all(|mine| {
         mine.par_iter().all(|&b| {
+            let b = b as usize;
             let block = &order[starts[b] as usize..starts[b + 1] as usize];
             // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by
             // this task only (`Shared`: `scatter` stops at a particle not in the block).
