@@ -98,6 +98,16 @@ impl Scratch {
                 }
             }
         }
+        if rayon::current_num_threads() > 1 {
+            // Largest first, so that the threads finish a colour together (the scatter takes
+            // the blocks one by one, [`scatter_blocks`]). Alone, a thread keeps the blocks in
+            // space order, whose nodes and particles lie closer in memory.
+            let starts = &self.starts;
+            let size = |b: &u32| starts[*b as usize + 1] - starts[*b as usize];
+            for blocks in &mut self.by_colour {
+                blocks.sort_by_key(|b| std::cmp::Reverse(size(b)));
+            }
+        }
     }
 
     /// `f` on each node (with its grid coordinates) of the tiles the last P2G wrote, tiles in
@@ -373,14 +383,20 @@ fn scatter_blocks(
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
-    sc.by_colour.iter().all(|mine| {
-        mine.par_iter().all(|&b| {
-            let b = b as usize;
-            let block = &order[starts[b] as usize..starts[b + 1] as usize];
-            // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by
-            // this task only (`Shared`: `scatter` stops at a particle not in the block).
-            unsafe { scatter(parts, block, keys.coords(b), k, shared, wide) }
-        })
+    let one = |b: &u32| {
+        let b = *b as usize;
+        let block = &order[starts[b] as usize..starts[b + 1] as usize];
+        // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by this
+        // task only (`Shared`: `scatter` stops at a particle not in the block).
+        unsafe { scatter(parts, block, keys.coords(b), k, shared, wide) }
+    };
+    // In parallel, a block a task (the colours' blocks differ in size, up to 512 particles;
+    // split in runs, the threads waited on each other at each colour's end: P2G took 7%
+    // longer at 2 threads). Alone, without the pool's splitting (2% of P2G at 1 thread).
+    let parallel = rayon::current_num_threads() > 1;
+    sc.by_colour.iter().all(|mine| match parallel {
+        true => mine.par_iter().with_max_len(1).all(one),
+        false => mine.iter().all(one),
     })
 }
 
