@@ -72,12 +72,7 @@ impl Shape {
 
     /// Outward normal of the free space (∇φ) by central differences.
     pub fn normal(&self, x: DVec3, h: f64) -> DVec3 {
-        let g = DVec3::new(
-            self.sdf(x + DVec3::X * h) - self.sdf(x - DVec3::X * h),
-            self.sdf(x + DVec3::Y * h) - self.sdf(x - DVec3::Y * h),
-            self.sdf(x + DVec3::Z * h) - self.sdf(x - DVec3::Z * h),
-        );
-        g.normalize_or_zero()
+        normal_of(|x| self.sdf(x), x, h)
     }
 }
 
@@ -198,6 +193,13 @@ impl Collider {
         let (q, c, d, w, vt) = self.motion.state(t);
         Placed {
             collider: self,
+            plane: match self.shape {
+                Shape::Plane { point_m, normal } => Some((
+                    DVec3::from_array(point_m),
+                    DVec3::from_array(normal).normalize(),
+                )),
+                _ => None,
+            },
             q,
             q_inv: q.inverse(),
             turned: q != DQuat::IDENTITY,
@@ -214,6 +216,10 @@ impl Collider {
 #[derive(Debug, Clone, Copy)]
 pub struct Placed<'a> {
     collider: &'a Collider,
+    /// A plane's point and unit normal, normalised once (`Shape::sdf` normalises the
+    /// normal at each call: a root and a division a node, two thirds of the collider's time
+    /// in the bench).
+    plane: Option<(DVec3, DVec3)>,
     q: DQuat,
     q_inv: DQuat,
     /// Whether q turns at all (a static or translating collider's does not: its rotations
@@ -231,20 +237,44 @@ impl Placed<'_> {
     /// nodes inside the solid.
     #[inline]
     pub fn collide(&self, x: DVec3, h: f64, v: DVec3) -> DVec3 {
-        let shape = &self.collider.shape;
         let r = x - self.d - self.c;
         // World → collider frame: x0 = qᵀ (x − d − c) + c.
         let local = if self.turned { self.q_inv * r } else { r } + self.c;
-        if shape.sdf(local) > 0.0 {
+        if self.sdf(local) > 0.0 {
             return v;
         }
-        let n = shape.normal(local, h);
+        let n = match self.plane {
+            Some(_) => normal_of(|x| self.sdf(x), local, h),
+            None => self.collider.shape.normal(local, h),
+        };
         let n = if self.turned { self.q * n } else { n };
         if n == DVec3::ZERO {
             return v;
         }
         friction_response(v, self.vt + self.w.cross(r), n, self.collider.friction)
     }
+}
+
+impl Placed<'_> {
+    /// The shape's signed distance at `x` (collider frame): `Shape::sdf`'s numbers.
+    #[inline(always)]
+    fn sdf(&self, x: DVec3) -> f64 {
+        match self.plane {
+            Some((p, n)) => (x - p).dot(n),
+            None => self.collider.shape.sdf(x),
+        }
+    }
+}
+
+/// The outward normal ∇φ of `sdf` at `x` by central differences of step `h`.
+#[inline(always)]
+fn normal_of(sdf: impl Fn(DVec3) -> f64, x: DVec3, h: f64) -> DVec3 {
+    let g = DVec3::new(
+        sdf(x + DVec3::X * h) - sdf(x - DVec3::X * h),
+        sdf(x + DVec3::Y * h) - sdf(x - DVec3::Y * h),
+        sdf(x + DVec3::Z * h) - sdf(x - DVec3::Z * h),
+    );
+    g.normalize_or_zero()
 }
 
 /// Coulomb response of a velocity `v` against a wall moving at `vc` with normal `n`.
