@@ -425,6 +425,9 @@ fn for_each_particle(
     mut scatter: impl FnMut(Stencil, usize),
 ) -> bool {
     let b = BLOCK as usize;
+    // One length for the state P2G reads, so that the check of x[i] covers the others.
+    let n = parts.x.len();
+    assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
     for (at, &pi) in block.iter().enumerate() {
         if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
             prefetch(parts, ahead as usize);
@@ -523,11 +526,13 @@ fn prefetch(parts: &Particles, i: usize) {
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         fn lines<T>(v: &[T], i: usize) {
-            let start = v[i..].as_ptr() as *const i8;
-            // SAFETY: a prefetch does not access memory; both addresses lie in `v[i]`.
+            // Not bounds-checked (four checks a particle): a prefetch does not access
+            // memory, so an address past `v` would be harmless.
+            let start = v.as_ptr().wrapping_add(i) as *const i8;
+            // SAFETY: a prefetch does not access memory.
             unsafe {
                 _mm_prefetch::<_MM_HINT_T0>(start);
-                _mm_prefetch::<_MM_HINT_T0>(start.add(size_of::<T>() - 1));
+                _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(size_of::<T>() - 1));
             }
         }
         lines(&parts.x, i);
