@@ -176,27 +176,72 @@ impl Scratch {
     /// By runs of particles of one block: the particles lie in memory mostly by block
     /// ([`Scratch::reorder`]), and counted or placed one by one, each particle's count
     /// waited on the last one's store to the same counter (the sort was serial time of
-    /// about 5 ns a particle, 15% of P2G at 2 threads).
+    /// about 5 ns a particle, 15% of P2G at 2 threads). And in parts side by side, one a
+    /// thread: each counts its particles by block, then places them after those of the
+    /// parts before it, so the order is the serial sort's.
     fn sort(&mut self, blocks: usize) {
+        let n = self.block_of.len();
+        let parts = match n >= 1 << 16 {
+            true => rayon::current_num_threads(),
+            false => 1,
+        };
+        let chunk = n.div_ceil(parts).max(1);
+        /// The runs of one block in `keys`: (block, length).
+        fn runs(keys: &[u32]) -> impl Iterator<Item = (usize, u32)> + '_ {
+            keys.chunk_by(|a, b| a == b)
+                .map(|r| (r[0] as usize, r.len() as u32))
+        }
+        // Each part's count by block, then where its particles of each block go.
+        let mut fill: Vec<Vec<u32>> = (self.block_of.par_chunks(chunk))
+            .map(|keys| {
+                let mut count = vec![0u32; blocks];
+                for (b, len) in runs(keys) {
+                    count[b] += len;
+                }
+                count
+            })
+            .collect();
         self.starts.clear();
         self.starts.resize(blocks + 1, 0);
-        for run in self.block_of.chunk_by(|a, b| a == b) {
-            self.starts[run[0] as usize + 1] += run.len() as u32;
-        }
         for b in 0..blocks {
-            self.starts[b + 1] += self.starts[b];
-        }
-        let mut fill = self.starts.clone();
-        self.order.resize(self.block_of.len(), 0);
-        let mut i = 0u32;
-        for run in self.block_of.chunk_by(|a, b| a == b) {
-            let (at, n) = (&mut fill[run[0] as usize], run.len() as u32);
-            let to = &mut self.order[*at as usize..(*at + n) as usize];
-            for (k, o) in to.iter_mut().enumerate() {
-                *o = i + k as u32;
+            let mut at = self.starts[b];
+            for fill in &mut fill {
+                (fill[b], at) = (at, at + fill[b]);
             }
-            (*at, i) = (*at + n, i + n);
+            self.starts[b + 1] = at;
         }
+        self.order.resize(n, 0);
+        let order = Order(self.order.as_mut_ptr());
+        (self.block_of.par_chunks(chunk))
+            .zip(fill.par_iter_mut())
+            .enumerate()
+            .for_each(|(part, (keys, fill))| {
+                let mut i = (part * chunk) as u32;
+                for (b, len) in runs(keys) {
+                    let at = &mut fill[b];
+                    for k in 0..len {
+                        // SAFETY: part `part`'s particles of block b go to
+                        // `fill[b]..fill[b] + count`, within `order` (the counts add up to
+                        // n) and apart from every other part's and block's.
+                        unsafe { *order.at(*at + k) = i + k };
+                    }
+                    (*at, i) = (*at + len, i + len);
+                }
+            });
+    }
+}
+
+/// Where [`Scratch::sort`]'s parts write the order (disjoint places).
+#[derive(Clone, Copy)]
+struct Order(*mut u32);
+// SAFETY: each part writes places of its own (`Scratch::sort`), and `order` outlives them.
+unsafe impl Send for Order {}
+unsafe impl Sync for Order {}
+
+impl Order {
+    /// Place `k` (a method, so that closures take the whole `Order`).
+    fn at(self, k: u32) -> *mut u32 {
+        self.0.wrapping_add(k as usize)
     }
 }
 
@@ -662,6 +707,41 @@ mod tests {
         assert_eq!(plain, scalar);
         assert_eq!(wide, plain);
         assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+    }
+
+    /// The sort in parts (three threads) gives the serial counting sort's order and starts:
+    /// stable, by block, for keys in runs and scattered.
+    #[test]
+    fn the_sort_in_parts_is_the_serial_sort() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let blocks = 300;
+        let mut keys: Vec<u32> = Vec::new();
+        while keys.len() < 100_000 {
+            let (b, len) = (rng.random_range(0..blocks as u32), rng.random_range(1..40));
+            keys.extend(std::iter::repeat_n(b, len));
+        }
+        let mut sc = Scratch {
+            block_of: keys.clone(),
+            ..Default::default()
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        pool.install(|| sc.sort(blocks));
+        let mut serial: Vec<u32> = (0..keys.len() as u32).collect();
+        serial.sort_by_key(|&i| keys[i as usize]);
+        assert_eq!(sc.order, serial);
+        for b in 0..blocks {
+            let at = sc.starts[b] as usize;
+            let end = sc.starts[b + 1] as usize;
+            assert!(
+                sc.order[at..end]
+                    .iter()
+                    .all(|&i| keys[i as usize] == b as u32)
+            );
+        }
+        assert_eq!(sc.starts[blocks] as usize, keys.len());
     }
 
     /// Every node P2G writes lies in a tile it lists as written: clearing those tiles clears
