@@ -254,9 +254,7 @@ impl Placed<'_> {
         }
         friction_response(v, self.vt + self.w.cross(r), n, self.collider.friction)
     }
-}
 
-impl Placed<'_> {
     /// The shape's signed distance at `x` (collider frame): `Shape::sdf`'s numbers.
     #[inline(always)]
     fn sdf(&self, x: DVec3) -> f64 {

@@ -90,7 +90,13 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     dissipated += b.dissipation_jm3 * vol;
                 };
                 if let (Ok(fe), Ok(tau), Ok(basis), Ok(c)) = lanes {
-                    let booked = constitutive::update_lanes(material, (c, dt), fe, tau, basis);
+                    let booked = constitutive::update_lanes(
+                        material,
+                        constitutive::Step { c, dt },
+                        fe,
+                        tau,
+                        basis,
+                    );
                     for (p, b) in plastic.iter_mut().zip(booked) {
                         book(p, b);
                     }

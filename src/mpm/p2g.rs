@@ -129,7 +129,7 @@ impl Scratch {
                         let n = i + nodes[0] * (j + nodes[1] * k);
                         // SAFETY: i, j, k are within `nodes`, so n < grid.len() (asserted);
                         // the tiles are distinct (`find_tiles`), so no other task has node n.
-                        f([i, j, k], unsafe { &mut *shared.node(n) });
+                        f([i, j, k], unsafe { &mut *shared.at(n) });
                     }
                 }
             }
@@ -211,7 +211,7 @@ impl Scratch {
             self.starts[b + 1] = at;
         }
         self.order.resize(n, 0);
-        let order = Order(self.order.as_mut_ptr());
+        let order = Shared(self.order.as_mut_ptr());
         (self.block_of.par_chunks(chunk))
             .zip(fill.par_iter_mut())
             .enumerate()
@@ -223,25 +223,11 @@ impl Scratch {
                         // SAFETY: part `part`'s particles of block b go to
                         // `fill[b]..fill[b] + count`, within `order` (the counts add up to
                         // n) and apart from every other part's and block's.
-                        unsafe { *order.at(*at + k) = i + k };
+                        unsafe { *order.at((*at + k) as usize) = i + k };
                     }
                     (*at, i) = (*at + len, i + len);
                 }
             });
-    }
-}
-
-/// Where [`Scratch::sort`]'s parts write the order (disjoint places).
-#[derive(Clone, Copy)]
-struct Order(*mut u32);
-// SAFETY: each part writes places of its own (`Scratch::sort`), and `order` outlives them.
-unsafe impl Send for Order {}
-unsafe impl Sync for Order {}
-
-impl Order {
-    /// Place `k` (a method, so that closures take the whole `Order`).
-    fn at(self, k: u32) -> *mut u32 {
-        self.0.wrapping_add(k as usize)
     }
 }
 
@@ -330,16 +316,24 @@ impl Keys {
     }
 }
 
-#[derive(Clone, Copy)]
-struct Shared(*mut Node);
-// SAFETY: writes through this pointer go to disjoint node sets per concurrently processed
-// block (module doc), and the array outlives the parallel section.
-unsafe impl Send for Shared {}
-unsafe impl Sync for Shared {}
+/// An array that parallel tasks write in disjoint places: the grid's nodes (a block's in
+/// the scatter, module doc; a tile's in [`Scratch::for_each_written_node`]) and the sort's
+/// order (a part's places, [`Scratch::sort`]).
+struct Shared<T>(*mut T);
+impl<T> Clone for Shared<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Shared<T> {}
+// SAFETY: writes through this pointer go to disjoint places per task (above), and the array
+// outlives the parallel section.
+unsafe impl<T> Send for Shared<T> {}
+unsafe impl<T> Sync for Shared<T> {}
 
-impl Shared {
-    /// Where node `n` is (a method, so that closures take the whole `Shared`).
-    fn node(self, n: usize) -> *mut Node {
+impl<T> Shared<T> {
+    /// Where element `n` is (a method, so that closures take the whole `Shared`).
+    fn at(self, n: usize) -> *mut T {
         self.0.wrapping_add(n)
     }
 }
@@ -511,7 +505,7 @@ unsafe fn scatter_avx2(
     block: &[u32],
     home: [usize; 3],
     k: Consts,
-    grid: Shared,
+    grid: Shared<Node>,
 ) -> bool {
     use std::arch::x86_64::*;
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
@@ -603,7 +597,7 @@ unsafe fn scatter(
     block: &[u32],
     home: [usize; 3],
     k: Consts,
-    grid: Shared,
+    grid: Shared<Node>,
     wide: bool,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -633,7 +627,7 @@ unsafe fn scatter_body(
     block: &[u32],
     home: [usize; 3],
     k: Consts,
-    grid: Shared,
+    grid: Shared<Node>,
 ) -> bool {
     let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
     let lanes = |v: DVec3, w: f64| [v.x, v.y, v.z, w];

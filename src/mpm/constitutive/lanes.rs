@@ -124,9 +124,18 @@ const L: usize = KERNEL_LANES;
 /// The step the particles' F_E take before the update: `F_E ← (I + Δt C) F_E`, with C the
 /// particles' affine velocity field from G2P.
 #[derive(Clone, Copy)]
-pub(super) struct Step<'a> {
+pub struct Step<'a> {
     pub c: &'a [DMat3; L],
     pub dt: f64,
+}
+
+impl Step<'_> {
+    /// No step: the trial F_E is the F_E given (tests).
+    #[cfg(test)]
+    pub(super) const NONE: Step<'static> = Step {
+        c: &[DMat3::ZERO; L],
+        dt: 0.0,
+    };
 }
 
 /// The kernel's Jacobi sweeps stop at off-diagonals of this size relative to the largest
@@ -580,12 +589,6 @@ mod tests {
     use super::super::tests::{differ, sand_psi as material};
     use super::*;
 
-    /// No step: the trial F_E is the F_E given.
-    const NO_STEP: Step<'static> = Step {
-        c: &[DMat3::ZERO; L],
-        dt: 0.0,
-    };
-
     /// Each lane's update from `fe` stepped by `step` and its renewed basis, if the kernel
     /// finished it (`run`: [`update`] or the plain build); a lane handed back has its trial
     /// F_E, the bits of the scalar `(I + Δt C) F_E`, and its basis left as it was.
@@ -709,7 +712,7 @@ mod tests {
                         assert!(update(&k, st, f, t, b, &mut out), "AVX2 or not x86-64");
                         out
                     },
-                    NO_STEP,
+                    Step::NONE,
                     &fe,
                     &start,
                 );

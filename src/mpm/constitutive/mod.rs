@@ -28,6 +28,7 @@ use crate::fit::Surface;
 use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;
+pub use lanes::Step;
 pub use return_map::{Case, Returned, return_map};
 
 /// A material ready for the solver. Built by [`Material::new`], which also works out the
@@ -201,7 +202,7 @@ pub fn trial(c: DMat3, dt: f64, fe: DMat3) -> DMat3 {
 pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 
 /// [`update_from`] for [`UPDATE_LANES`] particles at once, in place, after their step: `fe`
-/// holds F_E before it, is stepped to the trial `(I + Δt C) F_E` ([`trial`], C from `c`, in
+/// holds F_E before it, is stepped to the trial `(I + Δt C) F_E` ([`trial`], C and Δt from `step`, in
 /// the kernel where its f64 lanes read F_E; before, G2P wrote the trial F_E and this pass
 /// read it back) and gets the returned F_E, `tau` gets the stress, `basis` the renewed start basis.
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
@@ -218,20 +219,19 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 #[inline]
 pub fn update_lanes(
     m: &Material,
-    (c, dt): (&[DMat3; UPDATE_LANES], f64),
+    step: Step<'_>,
     fe: &mut [DMat3; UPDATE_LANES],
     tau: &mut [DMat3; UPDATE_LANES],
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
     let mut booked = [Booked::default(); UPDATE_LANES];
-    let step = lanes::Step { c, dt };
     let mut solved = lanes::Solved::default();
     // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
     let done =
         (m.kernel.as_ref()).is_some_and(|k| lanes::update(k, step, fe, tau, basis, &mut solved));
     if !done {
-        for (fe, c) in fe.iter_mut().zip(c) {
-            *fe = trial(*c, dt, *fe);
+        for (fe, c) in fe.iter_mut().zip(step.c) {
+            *fe = trial(*c, step.dt, *fe);
         }
         for h in 0..UPDATE_LANES / EIGEN_LANES {
             let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
@@ -492,7 +492,7 @@ mod tests {
         for (fe, start) in rounds {
             let mut basis = *start;
             let (mut lane_fe, mut lane_tau) = (*fe, [DMat3::ZERO; UPDATE_LANES]);
-            let booked = update_lanes(m, NO_STEP, &mut lane_fe, &mut lane_tau, &mut basis);
+            let booked = update_lanes(m, Step::NONE, &mut lane_fe, &mut lane_tau, &mut basis);
             for l in 0..UPDATE_LANES {
                 let mut b = start[l];
                 let tight = update_from(m, fe[l], &mut b);
@@ -543,9 +543,6 @@ mod tests {
         near_isotropic_within(&m, 1e-6, 3e-9);
     }
 
-    /// No step: the trial F_E is the F_E given.
-    const NO_STEP: (&[DMat3; UPDATE_LANES], f64) = (&[DMat3::ZERO; UPDATE_LANES], 0.0);
-
     /// [`update_lanes`] takes the step `(I + Δt C) F_E` as G2P took it before: the same bits
     /// as [`trial`] first and no step after, with and without the kernel (near-isotropic
     /// stretches, some handed back by the kernel as degenerate).
@@ -572,13 +569,13 @@ mod tests {
                 });
                 let dt = 3e-4;
                 let (mut f1, mut t1, mut b1) = (fe, [DMat3::ZERO; UPDATE_LANES], start);
-                let one = update_lanes(m, (&c, dt), &mut f1, &mut t1, &mut b1);
+                let one = update_lanes(m, Step { c: &c, dt }, &mut f1, &mut t1, &mut b1);
                 let mut f2 = fe.map(|f| f);
                 for (f, c) in f2.iter_mut().zip(&c) {
                     *f = trial(*c, dt, *f);
                 }
                 let (mut t2, mut b2) = ([DMat3::ZERO; UPDATE_LANES], start);
-                let two = update_lanes(m, NO_STEP, &mut f2, &mut t2, &mut b2);
+                let two = update_lanes(m, Step::NONE, &mut f2, &mut t2, &mut b2);
                 assert_eq!(bits(&f1), bits(&f2));
                 assert_eq!(bits(&t1), bits(&t2));
                 assert_eq!(bits(&b1), bits(&b2));
