@@ -84,28 +84,24 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     <&mut [DMat3; L]>::try_from(&mut *tau),
                     <&mut [DMat3; L]>::try_from(&mut *basis),
                     <&[DMat3; L]>::try_from(c),
+                    <&mut [f64; L]>::try_from(&mut *plastic),
                 );
-                let mut book = |p: &mut f64, b: constitutive::Booked| {
-                    *p += b.plastic_strain;
-                    dissipated += b.dissipation_jm3 * vol;
-                };
-                if let (Ok(fe), Ok(tau), Ok(basis), Ok(c)) = lanes {
-                    let booked = constitutive::update_lanes(
+                if let (Ok(fe), Ok(tau), Ok(basis), Ok(c), Ok(plastic)) = lanes {
+                    constitutive::update_lanes_summed(
                         material,
                         constitutive::Step { c, dt },
-                        fe,
-                        tau,
-                        basis,
+                        [fe, tau, basis],
+                        plastic,
+                        vol,
+                        &mut dissipated,
                     );
-                    for (p, b) in plastic.iter_mut().zip(booked) {
-                        book(p, b);
-                    }
                 } else {
                     for k in 0..fe.len() {
                         let trial = constitutive::trial(c[k], dt, fe[k]);
                         let u = constitutive::update_from(material, trial, &mut basis[k]);
                         (fe[k], tau[k]) = (u.fe, u.tau);
-                        book(&mut plastic[k], constitutive::Booked::of(&u));
+                        plastic[k] += u.plastic_strain;
+                        dissipated += u.dissipation_jm3 * vol;
                     }
                 }
             }

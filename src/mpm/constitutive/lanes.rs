@@ -177,6 +177,19 @@ pub(super) struct Solved {
 }
 
 impl Solved {
+    /// The kernel finished all eight lanes (handed none back).
+    #[inline(always)]
+    pub fn all_regular(&self) -> bool {
+        self.regular == u8::MAX
+    }
+
+    /// Each lane's dissipation (J/m3) and plastic strain (meaningful on the lanes finished).
+    #[inline(always)]
+    pub fn sums(&self) -> ([f64; L], [f64; L]) {
+        let lanes = |x: &[F4; 2]| std::array::from_fn(|l| x[l / 4].0[l % 4]);
+        (lanes(&self.dissipation), lanes(&self.plastic_strain))
+    }
+
     /// Lane `l`'s booking, or `None` where the kernel handed the lane back (its F_E and
     /// basis left as they were) and the caller must run the scalar update.
     #[inline(always)]

@@ -224,38 +224,104 @@ pub fn update_lanes(
     tau: &mut [DMat3; UPDATE_LANES],
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
-    let mut booked = [Booked::default(); UPDATE_LANES];
+    match kernel_lanes(m, step, fe, tau, basis) {
+        Some(solved) => handed_back(m, &solved, fe, tau, basis),
+        None => without_kernel(m, step, fe, tau, basis),
+    }
+}
+
+/// [`update_lanes`] booking only what the solver sums: each lane's plastic strain added to
+/// `plastic`, and the lanes' dissipations (J/m3) times `vol` added to `dissipated` in lane
+/// order (the sums [`update_lanes`]'s bookings give, the same bits). When the kernel
+/// finishes all eight lanes, the sums come straight from its lanes: through eight
+/// [`Booked`] on the stack, each tested for a handed-back lane, the booking took about 4%
+/// of a step (perf, 64³ bench, 1 thread).
+#[inline]
+pub fn update_lanes_summed(
+    m: &Material,
+    step: Step<'_>,
+    [fe, tau, basis]: [&mut [DMat3; UPDATE_LANES]; 3],
+    plastic: &mut [f64; UPDATE_LANES],
+    vol: f64,
+    dissipated: &mut f64,
+) {
+    let booked = match kernel_lanes(m, step, fe, tau, basis) {
+        Some(solved) if solved.all_regular() => {
+            let (d, e) = solved.sums();
+            for l in 0..UPDATE_LANES {
+                plastic[l] += e[l];
+                *dissipated += d[l] * vol;
+            }
+            return;
+        }
+        Some(solved) => handed_back(m, &solved, fe, tau, basis),
+        None => without_kernel(m, step, fe, tau, basis),
+    };
+    for (p, b) in plastic.iter_mut().zip(booked) {
+        *p += b.plastic_strain;
+        *dissipated += b.dissipation_jm3 * vol;
+    }
+}
+
+/// The lane kernel's run, if it applies to `m` and runs here (AVX2 on x86-64).
+#[inline(always)]
+fn kernel_lanes(
+    m: &Material,
+    step: Step<'_>,
+    fe: &mut [DMat3; UPDATE_LANES],
+    tau: &mut [DMat3; UPDATE_LANES],
+    basis: &mut [DMat3; UPDATE_LANES],
+) -> Option<lanes::Solved> {
     let mut solved = lanes::Solved::default();
     // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
     let done =
         (m.kernel.as_ref()).is_some_and(|k| lanes::update(k, step, fe, tau, basis, &mut solved));
-    if !done {
-        for (fe, c) in fe.iter_mut().zip(step.c) {
-            *fe = trial(*c, step.dt, *fe);
+    done.then_some(solved)
+}
+
+/// The bookings of a kernel run, the lanes it handed back taken by the scalar update.
+#[inline(always)]
+fn handed_back(
+    m: &Material,
+    solved: &lanes::Solved,
+    fe: &mut [DMat3; UPDATE_LANES],
+    tau: &mut [DMat3; UPDATE_LANES],
+    basis: &mut [DMat3; UPDATE_LANES],
+) -> [Booked; UPDATE_LANES] {
+    std::array::from_fn(|l| match solved.booked(l) {
+        Some(b) => b,
+        None => {
+            let u = update_from(m, fe[l], &mut basis[l]);
+            (fe[l], tau[l]) = (u.fe, u.tau);
+            Booked::of(&u)
         }
-        for h in 0..UPDATE_LANES / EIGEN_LANES {
-            let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
-            let ftf: [DMat3; EIGEN_LANES] =
-                std::array::from_fn(|l| fe[at.start + l].transpose() * fe[at.start + l]);
-            let start: [DMat3; EIGEN_LANES] = std::array::from_fn(|l| basis[at.start + l]);
-            let eigen = sym_eigen_lanes(&ftf, &start, EIGEN_TOLERANCE_MPM);
-            for (l, (w, v)) in at.zip(eigen) {
-                let u = update_given(m, fe[l], w, v, &mut basis[l]);
-                (fe[l], tau[l]) = (u.fe, u.tau);
-                booked[l] = Booked::of(&u);
-            }
-        }
-        return booked;
+    })
+}
+
+/// The update of eight lanes where the kernel does not apply: the eigen-solves four side
+/// by side, the rest scalar.
+fn without_kernel(
+    m: &Material,
+    step: Step<'_>,
+    fe: &mut [DMat3; UPDATE_LANES],
+    tau: &mut [DMat3; UPDATE_LANES],
+    basis: &mut [DMat3; UPDATE_LANES],
+) -> [Booked; UPDATE_LANES] {
+    let mut booked = [Booked::default(); UPDATE_LANES];
+    for (fe, c) in fe.iter_mut().zip(step.c) {
+        *fe = trial(*c, step.dt, *fe);
     }
-    for (l, booked) in booked.iter_mut().enumerate() {
-        *booked = match solved.booked(l) {
-            Some(b) => b,
-            None => {
-                let u = update_from(m, fe[l], &mut basis[l]);
-                (fe[l], tau[l]) = (u.fe, u.tau);
-                Booked::of(&u)
-            }
-        };
+    for h in 0..UPDATE_LANES / EIGEN_LANES {
+        let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
+        let ftf: [DMat3; EIGEN_LANES] =
+            std::array::from_fn(|l| fe[at.start + l].transpose() * fe[at.start + l]);
+        let start: [DMat3; EIGEN_LANES] = std::array::from_fn(|l| basis[at.start + l]);
+        let eigen = sym_eigen_lanes(&ftf, &start, EIGEN_TOLERANCE_MPM);
+        for (l, (w, v)) in at.zip(eigen) {
+            let u = update_given(m, fe[l], w, v, &mut basis[l]);
+            (fe[l], tau[l]) = (u.fe, u.tau);
+            booked[l] = Booked::of(&u);
+        }
     }
     booked
 }
