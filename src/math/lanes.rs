@@ -22,7 +22,8 @@
 //! unit in the last place of the exact value (tested against libm). F8's `ln_1p` and
 //! `exp_m1` follow FreeBSD's `logf` and `expf` the same way, within 2 units of f32's last
 //! place (3 for `ln_1p` where it rounds `1 + x`), with short series below 1e-4, where the
-//! polynomials' powers would come out subnormal.
+//! polynomials' powers would come out subnormal; `ln_1p_series`, for |x| < 1/64 (the
+//! strains of sand), within one unit.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -429,6 +430,22 @@ impl F8 {
             fp - (hfsq - s * (hfsq + r)),
         );
         k * F8::splat(LN2_HI) + (ln_f + k * F8::splat(LN2_LO))
+    }
+
+    /// Below this |x|, [`F8::ln_1p_series`] is as close as [`F8::ln_1p`].
+    pub const LN_1P_SERIES_BELOW: f32 = 1.0 / 64.0;
+
+    /// `ln(1 + x)` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, a fifth of
+    /// [`F8::ln_1p`]'s operations and no division: the rest of the series is under
+    /// x⁶/6, 2e-10 of the value, and `x + x y` with `y = x (−½ + x (⅓ + x (−¼ + x/5)))` rounds
+    /// the small correction `x y` (at most x/2 of the value), not x. Below 1e-18, x itself,
+    /// with the products taken of zero, so that `x y` (about x²) does not come out subnormal
+    /// (a microcode assist each). Within one unit of f32's last place (tested against f64's).
+    #[inline(always)]
+    pub fn ln_1p_series(self) -> F8 {
+        let x = F8::select(self.abs().lt(F8::splat(1e-18)), F8::splat(0.0), self);
+        let y = x * ((x * ((x * ((x * 0.2) - 0.25)) + (1.0 / 3.0))) - 0.5);
+        self + x * y
     }
 
     /// `e^x − 1` for |x| < 80: FreeBSD's `expf` (fdlibm's reduction `x = k ln 2 + r`,
@@ -1147,6 +1164,20 @@ mod tests {
         assert!(u <= 2.0, "ln_1p: {u} ulps at {at:e}");
         let (u, at) = worst(&far, F8::ln_1p, f64::ln_1p);
         assert!(u <= 3.0, "ln_1p (1 + x rounded): {u} ulps at {at:e}");
+        let below = F8::LN_1P_SERIES_BELOW;
+        let (series, _): (Vec<f32>, Vec<f32>) = near.iter().partition(|&&x| x.abs() < below);
+        let edge = [
+            below.next_down(),
+            -below.next_down(),
+            1e-18,
+            -1e-18,
+            1.1e-18,
+            0.0,
+        ];
+        let series = [&series[..], &edge[..]].concat();
+        assert!(series.len() > 100_000, "{}", series.len());
+        let (u, at) = worst(&series, F8::ln_1p_series, f64::ln_1p);
+        assert!(u <= 1.0, "ln_1p_series: {u} ulps at {at:e}");
         let mut xs: Vec<f32> = (0..200_000)
             .map(|_| signed(&mut rng, -30.0, -0.3))
             .collect();

@@ -15,7 +15,8 @@
 //! - f32: the Jacobi sweeps of S scaled to entries of at most 1
 //!   ([`crate::math::sym_eigen_near_diagonal`]): its eigenvalues λ (σ² = 1 + λ) and the
 //!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` ([`F8::ln_1p`],
-//!   which does not round 1 + λ for sand's strains), the trial stress `s = B e_v 1 + 2μ d`
+//!   which does not round 1 + λ for sand's strains, or its series where all eight are
+//!   under 0.8%, [`strains`]), the trial stress `s = B e_v 1 + 2μ d`
 //!   (compression positive), the yield test and the return: Drucker–Prager's radial return
 //!   and its apex;
 //!   Mohr–Coulomb's with the major, middle and minor stress picked by masks (the scalar
@@ -342,7 +343,7 @@ fn solve(
 
     // Trial state, compression positive: e = −½ ln(1 + λ) (`ln_1p`, which does not round
     // 1 + λ for the strains of sand), s = B e_v + 2μ d.
-    let e: V3<F8> = [strain(lambda[0]), strain(lambda[1]), strain(lambda[2])];
+    let e = strains(lambda);
     let ev = e[0] + e[1] + e[2];
     let third = ev * (1.0 / 3.0);
     let mut s: V3<F8> = e;
@@ -573,10 +574,23 @@ fn positive_det(f: &M3) -> M4 {
     dot(f[0], cross(f[1], f[2])).gt(F4::splat(0.0))
 }
 
-/// The compression-positive Hencky strain `−½ ln(1 + λ)` of an eigenvalue λ of S.
+/// The compression-positive Hencky strains `−½ ln(1 + λ)` of the eigenvalues λ of S: by
+/// the logarithm's series where all eight lanes' |λ| are under
+/// [`F8::LN_1P_SERIES_BELOW`] (strains under 0.8%, as sand's elastic strains are), by
+/// [`F8::ln_1p`] otherwise; both within f32's round-off of the exact value (against
+/// `ln_1p` everywhere, the constitutive pass of the 64³ bench is 1.02–1.04x faster).
 #[inline(always)]
-fn strain(x: F8) -> F8 {
-    x.ln_1p() * -0.5
+fn strains(lambda: [F8; 3]) -> V3<F8> {
+    let size = lambda[0].abs().max(lambda[1].abs()).max(lambda[2].abs());
+    // Spelled out: through `map` closures, the logarithms were calls (0.38x).
+    let [a, b, c] = lambda;
+    if size.lt(F8::splat(F8::LN_1P_SERIES_BELOW)).bits() == u8::MAX {
+        let s = F8::ln_1p_series;
+        [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
+    } else {
+        let s = F8::ln_1p;
+        [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
+    }
 }
 
 /// The next step's start basis: `V = B Q` orthonormalised (Gram–Schmidt, f64).
