@@ -22,8 +22,8 @@
 //! unit in the last place of the exact value (tested against libm). F8's `ln_1p` and
 //! `exp_m1` follow FreeBSD's `logf` and `expf` the same way, within 2 units of f32's last
 //! place (3 for `ln_1p` where it rounds `1 + x`), with short series below 1e-4, where the
-//! polynomials' powers would come out subnormal; `ln_1p_series`, for |x| < 1/64 (the
-//! strains of sand), within one unit.
+//! polynomials' powers would come out subnormal; `ln_1p_series` and `exp_m1_series`, for
+//! |x| < 1/64 (the strains of sand), within one unit.
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -445,6 +445,16 @@ impl F8 {
     pub fn ln_1p_series(self) -> F8 {
         let x = F8::select(self.abs().lt(F8::splat(1e-18)), F8::splat(0.0), self);
         let y = x * ((x * ((x * ((x * 0.2) - 0.25)) + (1.0 / 3.0))) - 0.5);
+        self + x * y
+    }
+
+    /// `e^x − 1` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, as
+    /// [`F8::ln_1p_series`]: `x + x y` with `y = x (½ + x (⅙ + x (1/24 + x/120)))`, the rest
+    /// under x⁶/720; x itself below 1e-18. Within one unit of f32's last place (tested).
+    #[inline(always)]
+    pub fn exp_m1_series(self) -> F8 {
+        let x = F8::select(self.abs().lt(F8::splat(1e-18)), F8::splat(0.0), self);
+        let y = x * ((x * ((x * ((x * (1.0 / 120.0)) + (1.0 / 24.0))) + (1.0 / 6.0))) + 0.5);
         self + x * y
     }
 
@@ -1187,6 +1197,11 @@ mod tests {
         ]);
         let (u, at) = worst(&xs, F8::exp_m1, f64::exp_m1);
         assert!(u <= 2.0, "exp_m1: {u} ulps at {at:e}");
+        let (series, _): (Vec<f32>, Vec<f32>) = xs.iter().partition(|&&x| x.abs() < below);
+        let series = [&series[..], &edge[..]].concat();
+        assert!(series.len() > 100_000, "{}", series.len());
+        let (u, at) = worst(&series, F8::exp_m1_series, f64::exp_m1);
+        assert!(u <= 1.0, "exp_m1_series: {u} ulps at {at:e}");
         assert_eq!(F8::splat(0.0).ln_1p().to_array(), [0.0; 8]);
         assert_eq!(F8::splat(0.0).exp_m1().to_array(), [0.0; 8]);
     }

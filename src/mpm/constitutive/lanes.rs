@@ -512,11 +512,7 @@ fn solve(
     let keep = [regular.low(), regular.high()];
     if plastic.any() {
         let v = mul(&join(&b[0], &b[1]), &q);
-        let step = halves(&sandwich(
-            &a,
-            [de[0].exp_m1(), de[1].exp_m1(), de[2].exp_m1()],
-            &v,
-        ));
+        let step = halves(&sandwich(&a, exp_m1s(de), &v));
         let plastic = [plastic.low(), plastic.high()];
         let plastic = [plastic[0].and(keep[0]), plastic[1].and(keep[1])];
         for h in 0..2 {
@@ -590,6 +586,21 @@ fn strains(lambda: [F8; 3]) -> V3<F8> {
     } else {
         let s = F8::ln_1p;
         [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
+    }
+}
+
+/// `e^x − 1` of the plastic strain increments: by the series where all eight lanes' are
+/// under [`F8::LN_1P_SERIES_BELOW`] (a step's increments are), as [`strains`].
+#[inline(always)]
+fn exp_m1s(de: V3<F8>) -> V3<F8> {
+    let size = de[0].abs().max(de[1].abs()).max(de[2].abs());
+    let [a, b, c] = de;
+    if size.lt(F8::splat(F8::LN_1P_SERIES_BELOW)).bits() == u8::MAX {
+        let e = F8::exp_m1_series;
+        [e(a), e(b), e(c)]
+    } else {
+        let e = F8::exp_m1;
+        [e(a), e(b), e(c)]
     }
 }
 
