@@ -217,14 +217,19 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let (wx0, wx1, wx2, wx2_2) = (set(wx[0]), set(wx[1]), set(wx[2]), set(2.0 * wx[2]));
     let zero = _mm256_setzero_pd();
     let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
-    let first = st.row(0, 0, f.nx, f.ny);
+    // Rows by pointer steps (as `first + j nx + k nx ny`, each row's index took products:
+    // 16 `imul` a particle, 463 instructions in the run's build against 435; transfers
+    // 1.03-1.06x). Wrapping adds: the step past the last row or layer is not read.
+    let (step_y, step_z) = (4 * f.nx, 4 * f.nx * f.ny);
+    // SAFETY: the stencil's first node is on the grid (asserted above).
+    let mut layer = unsafe { base.add(4 * st.row(0, 0, f.nx, f.ny)) };
     for (k, &wzk) in wz.iter().enumerate() {
         let (mut t, mut u, mut r) = (zero, zero, zero);
+        let mut row = layer;
         for (j, &wyj) in wy.iter().enumerate() {
-            let row = first + j * f.nx + k * f.nx * f.ny;
-            // SAFETY: row + i is node (i, j, k) of the stencil, on the grid (asserted
+            // SAFETY: row + 4 i is node (i, j, k) of the stencil, on the grid (asserted
             // above), and a Node is four f64 aligned to 32 bytes.
-            let g = |i: usize| unsafe { _mm256_load_pd(base.add(4 * (row + i))) };
+            let g = |i: usize| unsafe { _mm256_load_pd(row.add(4 * i)) };
             let sum = fma(g(2), wx2, fma(g(1), wx1, mul(g(0), wx0)));
             let moment = fma(g(2), wx2_2, mul(g(1), wx1));
             let w = set(wyj);
@@ -238,7 +243,9 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
                 1 => mul(sum, w),
                 _ => fma(sum, set(2.0 * wyj), u),
             };
+            row = row.wrapping_add(step_y);
         }
+        layer = layer.wrapping_add(step_z);
         let w = set(wzk);
         nv = fma(t, w, nv);
         c0 = fma(r, w, c0);
