@@ -233,8 +233,8 @@ pub struct Placed<'a> {
 
 impl Placed<'_> {
     /// Apply the collider to a grid node velocity `v` at `x` (module doc), the normal by
-    /// differences of step `h`. The normal (six more SDF evaluations) is only computed for
-    /// nodes inside the solid. Inlined into the grid update's loop: as a call (where the
+    /// differences of step `h` (a plane's is its unit normal). The normal (six more SDF
+    /// evaluations) is only computed for nodes inside the solid. Inlined into the grid update's loop: as a call (where the
     /// compiler chose one, by the crate's layout) the grid stage took 1.3–1.5x as long.
     #[inline(always)]
     pub fn collide(&self, x: DVec3, h: f64, v: DVec3) -> DVec3 {
@@ -244,8 +244,10 @@ impl Placed<'_> {
         if self.sdf(local) > 0.0 {
             return v;
         }
+        // A plane's normal is its own unit normal: by differences of its SDF it came out
+        // the same to round-off, for six SDF evaluations and a normalisation a node inside.
         let n = match self.plane {
-            Some(_) => normal_of(|x| self.sdf(x), local, h),
+            Some((_, n)) => n,
             None => self.collider.shape.normal(local, h),
         };
         let n = if self.turned { self.q * n } else { n };
