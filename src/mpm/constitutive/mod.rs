@@ -224,9 +224,11 @@ pub fn update_lanes(
     tau: &mut [DMat3; UPDATE_LANES],
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
-    match kernel_lanes(m, step, fe, tau, basis) {
-        Some(solved) => handed_back(m, &solved, fe, tau, basis),
-        None => without_kernel(m, step, fe, tau, basis),
+    match updated(m, step, [fe, tau, basis]) {
+        Updated::Kernel(solved) => {
+            std::array::from_fn(|l| solved.booked(l).expect("a lane finished"))
+        }
+        Updated::Lanes(booked) => booked,
     }
 }
 
@@ -240,73 +242,62 @@ pub fn update_lanes(
 pub fn update_lanes_summed(
     m: &Material,
     step: Step<'_>,
-    [fe, tau, basis]: [&mut [DMat3; UPDATE_LANES]; 3],
+    state: [&mut [DMat3; UPDATE_LANES]; 3],
     plastic: &mut [f64; UPDATE_LANES],
     vol: f64,
     dissipated: &mut f64,
 ) {
-    let booked = match kernel_lanes(m, step, fe, tau, basis) {
-        Some(solved) if solved.all_regular() => {
+    match updated(m, step, state) {
+        Updated::Kernel(solved) => {
             let (d, e) = solved.sums();
             for l in 0..UPDATE_LANES {
                 plastic[l] += e[l];
                 *dissipated += d[l] * vol;
             }
-            return;
         }
-        Some(solved) => handed_back(m, &solved, fe, tau, basis),
-        None => without_kernel(m, step, fe, tau, basis),
-    };
-    for (p, b) in plastic.iter_mut().zip(booked) {
-        *p += b.plastic_strain;
-        *dissipated += b.dissipation_jm3 * vol;
+        Updated::Lanes(booked) => {
+            for (p, b) in plastic.iter_mut().zip(booked) {
+                *p += b.plastic_strain;
+                *dissipated += b.dissipation_jm3 * vol;
+            }
+        }
     }
 }
 
-/// The lane kernel's run, if it applies to `m` and runs here (AVX2 on x86-64).
+/// How [`updated`] booked eight lanes.
+enum Updated {
+    /// The lane kernel finished all eight: its bookings.
+    Kernel(lanes::Solved),
+    /// Each lane's booking: the lanes the kernel handed back taken by the scalar update,
+    /// and where the kernel does not apply (or run here: AVX2 on x86-64), the eigen-solves
+    /// four side by side and the rest scalar.
+    Lanes([Booked; UPDATE_LANES]),
+}
+
+/// The update of [`update_lanes`], in place.
 #[inline(always)]
-fn kernel_lanes(
+fn updated(
     m: &Material,
     step: Step<'_>,
-    fe: &mut [DMat3; UPDATE_LANES],
-    tau: &mut [DMat3; UPDATE_LANES],
-    basis: &mut [DMat3; UPDATE_LANES],
-) -> Option<lanes::Solved> {
+    [fe, tau, basis]: [&mut [DMat3; UPDATE_LANES]; 3],
+) -> Updated {
     let mut solved = lanes::Solved::default();
     // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
     let done =
         (m.kernel.as_ref()).is_some_and(|k| lanes::update(k, step, fe, tau, basis, &mut solved));
-    done.then_some(solved)
-}
-
-/// The bookings of a kernel run, the lanes it handed back taken by the scalar update.
-#[inline(always)]
-fn handed_back(
-    m: &Material,
-    solved: &lanes::Solved,
-    fe: &mut [DMat3; UPDATE_LANES],
-    tau: &mut [DMat3; UPDATE_LANES],
-    basis: &mut [DMat3; UPDATE_LANES],
-) -> [Booked; UPDATE_LANES] {
-    std::array::from_fn(|l| match solved.booked(l) {
-        Some(b) => b,
-        None => {
-            let u = update_from(m, fe[l], &mut basis[l]);
-            (fe[l], tau[l]) = (u.fe, u.tau);
-            Booked::of(&u)
-        }
-    })
-}
-
-/// The update of eight lanes where the kernel does not apply: the eigen-solves four side
-/// by side, the rest scalar.
-fn without_kernel(
-    m: &Material,
-    step: Step<'_>,
-    fe: &mut [DMat3; UPDATE_LANES],
-    tau: &mut [DMat3; UPDATE_LANES],
-    basis: &mut [DMat3; UPDATE_LANES],
-) -> [Booked; UPDATE_LANES] {
+    if done && solved.all_regular() {
+        return Updated::Kernel(solved);
+    }
+    if done {
+        return Updated::Lanes(std::array::from_fn(|l| match solved.booked(l) {
+            Some(b) => b,
+            None => {
+                let u = update_from(m, fe[l], &mut basis[l]);
+                (fe[l], tau[l]) = (u.fe, u.tau);
+                Booked::of(&u)
+            }
+        }));
+    }
     let mut booked = [Booked::default(); UPDATE_LANES];
     for (fe, c) in fe.iter_mut().zip(step.c) {
         *fe = trial(*c, step.dt, *fe);
@@ -323,7 +314,7 @@ fn without_kernel(
             booked[l] = Booked::of(&u);
         }
     }
-    booked
+    Updated::Lanes(booked)
 }
 
 /// What a particle's update books besides its state ([`Update`] without F_E and τ).
