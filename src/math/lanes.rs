@@ -1,8 +1,9 @@
-//! Lanes for branch-free kernels that run several particles side by side: four f64 ([`F4`])
-//! or eight f32 ([`F8`]), each one AVX2 register, both [`Lane`]s, with the natural logarithm
-//! and the exponential written lane-wise ([`F4::ln`], [`F4::exp`], [`F8::ln_1p`],
-//! [`F8::exp_m1`]): libm's are calls, one value at a time, which no vector build can take
-//! apart. 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in
+//! Lanes for branch-free kernels that run several particles side by side: four f64 ([`F4`],
+//! or [`D4`] where AVX runs) or eight f32 ([`F8`]), each one AVX2 register, all [`Lane`]s,
+//! with the natural logarithm and the exponential written lane-wise ([`F4::ln`],
+//! [`F4::exp`], [`F8::ln_1p`], [`F8::exp_m1`]): libm's are calls, one value at a time, which
+//! no vector build can take apart. Four matrices go into lanes and back by 4×4 transposes
+//! ([`lanes_of_avx`], [`store_lanes_avx`]). 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in
 //! glam's order, so each f64 lane gets the bits glam gives its own matrix.
 //!
 //! F4's operations are spelled out lane by lane, `#[inline(always)]`, so a kernel written
@@ -497,7 +498,16 @@ impl F8 {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use avx::{F8, M8};
+pub use avx::{D4, F8, M8, MD4};
+
+/// Four f64 lanes where AVX runs: the constitutive kernel's f64 ends (module
+/// `mpm::constitutive::lanes`). On x86-64 an AVX vector with an intrinsic an operation, as
+/// [`F8`]; elsewhere [`F4`].
+#[cfg(not(target_arch = "x86_64"))]
+pub type D4 = F4;
+/// A lane mask of [`D4`].
+#[cfg(not(target_arch = "x86_64"))]
+pub type MD4 = M4;
 
 /// [`F8`] and [`M8`] on x86-64: AVX vectors, each operation one intrinsic, so the kernels
 /// get 256-bit f32 code whatever the vectorizer makes of them (spelled as arrays of eight,
@@ -509,7 +519,7 @@ pub use avx::{F8, M8};
 /// constitutive kernel, which it calls only after that check.
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{F4, Lane, M4};
+    use super::Lane;
     use std::arch::x86_64::*;
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -634,41 +644,31 @@ mod avx {
         }
         /// Lanes 0–3.
         #[inline(always)]
-        pub fn low(self) -> M4 {
-            let bits = unsafe { _mm256_movemask_ps(self.0) };
-            M4(std::array::from_fn(|l| {
-                if (bits >> l) & 1 != 0 { u64::MAX } else { 0 }
-            }))
+        pub fn low(self) -> MD4 {
+            // Each 32-bit mask sign-extended to 64 bits.
+            let m =
+                unsafe { _mm256_cvtepi32_epi64(_mm_castps_si128(_mm256_castps256_ps128(self.0))) };
+            MD4(unsafe { _mm256_castsi256_pd(m) })
         }
         /// Lanes 4–7.
         #[inline(always)]
-        pub fn high(self) -> M4 {
-            let bits = unsafe { _mm256_movemask_ps(self.0) };
-            M4(std::array::from_fn(|l| {
-                if (bits >> (l + 4)) & 1 != 0 {
-                    u64::MAX
-                } else {
-                    0
-                }
-            }))
+        pub fn high(self) -> MD4 {
+            let m = unsafe {
+                _mm256_cvtepi32_epi64(_mm_castps_si128(_mm256_extractf128_ps::<1>(self.0)))
+            };
+            MD4(unsafe { _mm256_castsi256_pd(m) })
         }
         /// Lanes 0–3 from `lo`, 4–7 from `hi`.
         #[inline(always)]
-        pub fn join(lo: M4, hi: M4) -> M8 {
+        pub fn join(lo: MD4, hi: MD4) -> M8 {
             // Each 64-bit mask narrowed to 32 bits: the sign-carrying halves pack in order.
-            let f = |m: M4| unsafe {
-                _mm256_castsi256_ps(_mm256_loadu_si256(m.0.as_ptr() as *const __m256i))
-            };
-            let (lo, hi) = (f(lo), f(hi));
-            // The low 32 bits of each 64-bit lane (all ones or zero alike).
-            let idx = unsafe { _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6) };
-            let (lo, hi) = unsafe {
-                (
-                    _mm256_permutevar8x32_ps(lo, idx),
-                    _mm256_permutevar8x32_ps(hi, idx),
-                )
-            };
-            M8(unsafe { _mm256_permute2f128_ps::<0x20>(lo, hi) })
+            unsafe {
+                // The low 32 bits of each 64-bit lane (all ones or zero alike).
+                let idx = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+                let lo = _mm256_permutevar8x32_ps(_mm256_castpd_ps(lo.0), idx);
+                let hi = _mm256_permutevar8x32_ps(_mm256_castpd_ps(hi.0), idx);
+                M8(_mm256_permute2f128_ps::<0x20>(lo, hi))
+            }
         }
     }
 
@@ -767,24 +767,225 @@ mod avx {
         }
         /// Four lanes from `lo` and four from `hi`, rounded to f32.
         #[inline(always)]
-        pub fn join(lo: F4, hi: F4) -> F8 {
+        pub fn join(lo: D4, hi: D4) -> F8 {
             unsafe {
-                let lo = _mm256_cvtpd_ps(_mm256_loadu_pd(lo.0.as_ptr()));
-                let hi = _mm256_cvtpd_ps(_mm256_loadu_pd(hi.0.as_ptr()));
-                F8(_mm256_set_m128(hi, lo))
+                F8(_mm256_set_m128(
+                    _mm256_cvtpd_ps(hi.0),
+                    _mm256_cvtpd_ps(lo.0),
+                ))
             }
         }
         /// The low and high four lanes, as f64 (exact).
         #[inline(always)]
-        pub fn halves(self) -> [F4; 2] {
-            let mut h = [F4::default(); 2];
+        pub fn halves(self) -> [D4; 2] {
             unsafe {
-                let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(self.0));
-                let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0));
-                _mm256_storeu_pd(h[0].0.as_mut_ptr(), lo);
-                _mm256_storeu_pd(h[1].0.as_mut_ptr(), hi);
+                [
+                    D4(_mm256_cvtps_pd(_mm256_castps256_ps128(self.0))),
+                    D4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0))),
+                ]
             }
-            h
+        }
+    }
+
+    /// Four f64 lanes (one AVX register): the constitutive kernel's f64 ends. Spelled as
+    /// [`super::F4`]'s arrays, the vectorizer rebuilt the lanes of the kernel's 3×3
+    /// products with shuffles: the trial F_E taken in F4 lanes came out at about twice the
+    /// instructions of its arithmetic. With D4 the kernel's build went from 3765
+    /// instructions to 3253, and callgrind counts 13% fewer instructions in it over the
+    /// 64³ bench (the same bits).
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub struct D4(__m256d);
+
+    /// A lane mask of [`D4`]: all ones or zero per lane.
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub struct MD4(__m256d);
+
+    impl Default for D4 {
+        #[inline(always)]
+        fn default() -> D4 {
+            D4::splat(0.0)
+        }
+    }
+    impl Default for MD4 {
+        #[inline(always)]
+        fn default() -> MD4 {
+            MD4(unsafe { _mm256_setzero_pd() })
+        }
+    }
+    impl std::fmt::Debug for D4 {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            self.to_array().fmt(f)
+        }
+    }
+
+    macro_rules! op4 {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for D4 {
+                type Output = D4;
+                #[inline(always)]
+                fn $f(self, o: D4) -> D4 {
+                    D4(unsafe { $intr(self.0, o.0) })
+                }
+            }
+            impl $tr<f64> for D4 {
+                type Output = D4;
+                #[inline(always)]
+                fn $f(self, o: f64) -> D4 {
+                    self.$f(D4::splat(o))
+                }
+            }
+            impl $tr<D4> for f64 {
+                type Output = D4;
+                #[inline(always)]
+                fn $f(self, o: D4) -> D4 {
+                    D4::splat(self).$f(o)
+                }
+            }
+        };
+    }
+    op4!(Add, add, _mm256_add_pd);
+    op4!(Sub, sub, _mm256_sub_pd);
+    op4!(Mul, mul, _mm256_mul_pd);
+    op4!(Div, div, _mm256_div_pd);
+
+    impl Neg for D4 {
+        type Output = D4;
+        #[inline(always)]
+        fn neg(self) -> D4 {
+            D4(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+    }
+
+    impl std::ops::Not for MD4 {
+        type Output = MD4;
+        #[inline(always)]
+        fn not(self) -> MD4 {
+            MD4(unsafe { _mm256_xor_pd(self.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
+        }
+    }
+
+    impl MD4 {
+        #[inline(always)]
+        pub fn and(self, o: MD4) -> MD4 {
+            MD4(unsafe { _mm256_and_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn or(self, o: MD4) -> MD4 {
+            MD4(unsafe { _mm256_or_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn none(self) -> bool {
+            unsafe { _mm256_movemask_pd(self.0) == 0 }
+        }
+    }
+
+    impl D4 {
+        #[inline(always)]
+        pub fn splat(x: f64) -> D4 {
+            D4(unsafe { _mm256_set1_pd(x) })
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f64; 4] {
+            let mut a = [0.0; 4];
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) };
+            a
+        }
+        /// The register (for the kernels' own loads and stores).
+        #[inline(always)]
+        pub fn raw(self) -> __m256d {
+            self.0
+        }
+        #[inline(always)]
+        pub fn from_raw(x: __m256d) -> D4 {
+            D4(x)
+        }
+        #[inline(always)]
+        pub fn lt(self, o: D4) -> MD4 {
+            MD4(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn le(self, o: D4) -> MD4 {
+            MD4(unsafe { _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn gt(self, o: D4) -> MD4 {
+            MD4(unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) })
+        }
+        /// `if m { a } else { b }`, lane by lane.
+        #[inline(always)]
+        pub fn select(m: MD4, a: D4, b: D4) -> D4 {
+            D4(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> D4 {
+            D4(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        /// ±1 by the sign bit (zeros included, NaN too).
+        #[inline(always)]
+        pub fn signum(self) -> D4 {
+            unsafe {
+                let sign = _mm256_and_pd(self.0, _mm256_set1_pd(-0.0));
+                D4(_mm256_or_pd(sign, _mm256_set1_pd(1.0)))
+            }
+        }
+        #[inline(always)]
+        pub fn abs(self) -> D4 {
+            D4(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        #[inline(always)]
+        pub fn max(self, o: D4) -> D4 {
+            D4::select(self.gt(o), self, o)
+        }
+    }
+
+    impl Lane for D4 {
+        type Mask = MD4;
+        const TINY: f64 = 1e-300;
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            D4::splat(x)
+        }
+        #[inline(always)]
+        fn lt(self, o: Self) -> MD4 {
+            D4::lt(self, o)
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> MD4 {
+            D4::le(self, o)
+        }
+        #[inline(always)]
+        fn select(m: MD4, a: Self, b: Self) -> Self {
+            D4::select(m, a, b)
+        }
+        #[inline(always)]
+        fn and(a: MD4, b: MD4) -> MD4 {
+            a.and(b)
+        }
+        #[inline(always)]
+        fn or(a: MD4, b: MD4) -> MD4 {
+            a.or(b)
+        }
+        #[inline(always)]
+        fn none(m: MD4) -> bool {
+            m.none()
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            D4::sqrt(self)
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            D4::abs(self)
+        }
+        #[inline(always)]
+        fn signum(self) -> Self {
+            D4::signum(self)
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            D4::max(self, o)
         }
     }
 
@@ -839,6 +1040,11 @@ mod avx {
 }
 
 impl F4 {
+    /// The lanes as an array ([`D4`]'s name for it, which is F4 off x86-64).
+    #[inline(always)]
+    pub fn to_array(self) -> [f64; 4] {
+        self.0
+    }
     /// `[f(0), f(1), f(2), f(3)]`. (Kernels avoid `std::array::from_fn` and `map`: their
     /// closures are not inlined into a target-feature function, perf showed them as calls.)
     #[inline(always)]
@@ -977,9 +1183,9 @@ pub fn cross<T: Lane>(a: V3<T>, b: V3<T>) -> V3<T> {
     ]
 }
 
-/// Each of `m`, converted lane by lane (F8 from two F4 halves: [`F8::join`]).
+/// Each of `m`, converted lane by lane (F8 from two halves: [`F8::join`]).
 #[inline(always)]
-pub fn join(lo: &M3, hi: &M3) -> M3<F8> {
+pub fn join(lo: &M3<D4>, hi: &M3<D4>) -> M3<F8> {
     let mut o = [[F8::default(); 3]; 3];
     for c in 0..3 {
         for r in 0..3 {
@@ -989,10 +1195,10 @@ pub fn join(lo: &M3, hi: &M3) -> M3<F8> {
     o
 }
 
-/// The two F4 halves of `m` ([`F8::halves`]).
+/// The two halves of `m` ([`F8::halves`]).
 #[inline(always)]
-pub fn halves(m: &M3<F8>) -> [M3; 2] {
-    let mut o = [[[F4::default(); 3]; 3]; 2];
+pub fn halves(m: &M3<F8>) -> [M3<D4>; 2] {
+    let mut o = [[[D4::default(); 3]; 3]; 2];
     for c in 0..3 {
         for r in 0..3 {
             [o[0][c][r], o[1][c][r]] = m[c][r].halves();
@@ -1014,6 +1220,88 @@ pub fn lanes_of(m: &[glam::DMat3; 4]) -> M3 {
         }
     }
     o
+}
+
+/// [`lanes_of`] by 4×4 transposes in AVX registers: the four matrices' 36 entries lie in
+/// memory one matrix after the other, so entries 0–3 and 4–7 of each are one 32-byte load
+/// and the lanes of each entry one `unpack` and one `permute2f128` away; entry 8 is put
+/// together from four scalars. Element by element (as [`lanes_of`] builds it), the
+/// compiler loaded each entry alone and inserted it into its lane (the constitutive
+/// kernel's two halves of its start basis took 130 instructions).
+///
+/// Only where AVX runs: inlined into an AVX2 build (the constitutive kernel's; on x86-64
+/// that is the only build of the kernel that runs, `mpm::constitutive::lanes::update`).
+/// Elsewhere than on x86-64, [`lanes_of`].
+#[inline(always)]
+pub fn lanes_of_avx(m: &[glam::DMat3; 4]) -> M3<D4> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        const { assert!(size_of::<glam::DMat3>() == 9 * size_of::<f64>()) };
+        let p = m.as_ptr() as *const f64;
+        let mut o = [[D4::default(); 3]; 3];
+        // SAFETY: matrix l's entry e is the f64 at 9 l + e (DMat3 is nine f64, columns in
+        // order: asserted above), and the loads reach entry 7 of matrix 3 at most (31 + 4 ≤
+        // 36); AVX runs (the doc's condition).
+        unsafe {
+            let row = |l: usize, at: usize| _mm256_loadu_pd(p.add(9 * l + at));
+            for at in [0, 4] {
+                let (r0, r1, r2, r3) = (row(0, at), row(1, at), row(2, at), row(3, at));
+                let (lo01, hi01) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+                let (lo23, hi23) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+                let e = [
+                    _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+                    _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+                    _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+                    _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+                ];
+                for (k, e) in e.into_iter().enumerate() {
+                    o[(at + k) / 3][(at + k) % 3] = D4::from_raw(e);
+                }
+            }
+            let e8 = |l: usize| *p.add(9 * l + 8);
+            o[2][2] = D4::from_raw(_mm256_setr_pd(e8(0), e8(1), e8(2), e8(3)));
+        }
+        o
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    lanes_of(m)
+}
+
+/// The lanes of `m` into four matrices, the inverse of [`lanes_of_avx`], lane by lane: each
+/// entry's two 128-bit halves, each half's two f64 stored alone (`movlpd`, `movhpd`). The
+/// 4×4 transposes of [`lanes_of_avx`] with 32-byte stores take fewer instructions, but
+/// three in eight of those stores cross a cache line (the matrices are 72 bytes apart);
+/// over interleaved runs of the 64³ bench the two measured alike within this machine's
+/// noise (the constitutive pass 0.95–1.0x with the transposes, three runs of medians).
+///
+/// Only where AVX runs, as [`lanes_of_avx`].
+#[inline(always)]
+pub fn store_lanes_avx(m: &M3<D4>, to: &mut [glam::DMat3; 4]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        let p = to.as_mut_ptr() as *mut f64;
+        let e = |k: usize| m[k / 3][k % 3].raw();
+        // SAFETY: as in `lanes_of_avx`, each store is within matrix l's nine f64 (the
+        // entries 0–3, 4–7 and 8 of it); AVX runs (the doc's condition).
+        unsafe {
+            for k in 0..9 {
+                let (lo, hi) = (
+                    _mm256_castpd256_pd128(e(k)),
+                    _mm256_extractf128_pd::<1>(e(k)),
+                );
+                _mm_storel_pd(p.add(k), lo);
+                _mm_storeh_pd(p.add(9 + k), lo);
+                _mm_storel_pd(p.add(18 + k), hi);
+                _mm_storeh_pd(p.add(27 + k), hi);
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (l, to) in to.iter_mut().enumerate() {
+        *to = lane(m, l);
+    }
 }
 
 /// Lane `l`'s matrix.
@@ -1215,5 +1503,54 @@ mod tests {
         assert_eq!(a.max(b).0[..3], [1.0, 0.0, 3.0]);
         assert_eq!(a.min(b).0[..3], [0.0, -2.0, 0.0]);
         assert!(a.gt(b).any() && !M4::default().any());
+    }
+
+    /// The transposing load and store are [`lanes_of`] and [`lane`] bit for bit, zeros'
+    /// signs and NaNs included, and the store writes each matrix's nine entries and no
+    /// other memory; the D4 masks go to and from [`M8`]'s halves lane by lane.
+    #[test]
+    fn the_avx_lanes_of_four_matrices_are_the_plain_ones() {
+        if !crate::math::has_avx2() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let bits = |m: &glam::DMat3| m.to_cols_array().map(f64::to_bits);
+        for _ in 0..200 {
+            let mut m: [glam::DMat3; 4] = std::array::from_fn(|_| {
+                glam::DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-9.0..9.0)))
+            });
+            m[0].y_axis.z = -0.0;
+            m[3].z_axis.z = f64::NAN;
+            let (wide, plain) = (lanes_of_avx(&m), lanes_of(&m));
+            for c in 0..3 {
+                for r in 0..3 {
+                    let w = wide[c][r].to_array().map(f64::to_bits);
+                    assert_eq!(w, plain[c][r].0.map(f64::to_bits), "entry ({c}, {r})");
+                }
+            }
+            // Stored between two guard matrices, which must stay as they were.
+            let guard = glam::DMat3::from_cols_array(&[7.5; 9]);
+            let mut out = [guard; 6];
+            let four: &mut [glam::DMat3; 4] = (&mut out[1..5]).try_into().unwrap();
+            store_lanes_avx(&wide, four);
+            for l in 0..4 {
+                assert_eq!(bits(&out[l + 1]), bits(&m[l]), "matrix {l}");
+            }
+            assert_eq!(bits(&out[0]), bits(&guard));
+            assert_eq!(bits(&out[5]), bits(&guard));
+        }
+        let x = F8::from_array([1.0, -1.0, 2.0, -3.0, 0.0, 5.0, -5.0, f32::NAN]);
+        let m = x.gt(F8::splat(0.0));
+        let expect = [true, false, true, false, false, true, false, false];
+        let lanes = |d: MD4| {
+            let v = D4::select(d, D4::splat(1.0), D4::splat(0.0)).to_array();
+            v.map(|x| x == 1.0)
+        };
+        assert_eq!([lanes(m.low()), lanes(m.high())].concat(), expect);
+        assert_eq!(M8::join(m.low(), m.high()).lanes(), expect);
+        assert_eq!(
+            M8::join(!m.low(), m.high()).lanes()[..4],
+            [false, true, false, true]
+        );
     }
 }

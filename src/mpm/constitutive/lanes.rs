@@ -4,7 +4,8 @@
 //! The same update as [`super::update_given`] (the module doc of [`super`]: Hencky strains
 //! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
 //! F_E rebuilt in `A = F_E V` without forming U), written branch-free over lanes, its middle
-//! in f32 ([`F8`], one AVX2 register of eight) and its ends in f64 ([`F4`] halves):
+//! in f32 ([`F8`], one AVX2 register of eight) and its ends in f64 ([`D4`] halves, one AVX2
+//! register of four):
 //!
 //! - f64: the step's trial `F_E ← (I + Δt C) F_E` ([`Step`]; particle by particle, the
 //!   products of `super::trial`), then with B the particle's start basis (last step's V),
@@ -51,7 +52,8 @@ use super::return_map::LinearMc;
 use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
-    F4, F8, Lane, M3, M4, M8, V3, cross, dot, halves, join, lanes_of, mul, sandwich, scale,
+    D4, F8, Lane, M3, M8, MD4, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
+    store_lanes_avx,
 };
 use crate::math::sym_eigen_near_diagonal;
 
@@ -167,8 +169,8 @@ const EDGE_SLACK: f64 = 1e-5;
 /// dissipation and plastic strain of each.
 #[derive(Default)]
 pub(super) struct Solved {
-    dissipation: [F4; 2],
-    plastic_strain: [F4; 2],
+    dissipation: [D4; 2],
+    plastic_strain: [D4; 2],
     /// Lanes the kernel finished (not degenerate).
     regular: u8,
     plastic: u8,
@@ -187,7 +189,10 @@ impl Solved {
     /// Each lane's dissipation (J/m3) and plastic strain (meaningful on the lanes finished).
     #[inline(always)]
     pub fn sums(&self) -> ([f64; L], [f64; L]) {
-        let lanes = |x: &[F4; 2]| std::array::from_fn(|l| x[l / 4].0[l % 4]);
+        let lanes = |x: &[D4; 2]| {
+            let [lo, hi] = [x[0].to_array(), x[1].to_array()];
+            std::array::from_fn(|l| if l < 4 { lo[l] } else { hi[l - 4] })
+        };
         (lanes(&self.dissipation), lanes(&self.plastic_strain))
     }
 
@@ -212,21 +217,10 @@ impl Solved {
         };
         let (h, k) = (l / 4, l % 4);
         Some(Booked {
-            dissipation_jm3: self.dissipation[h].0[k],
-            plastic_strain: self.plastic_strain[h].0[k],
+            dissipation_jm3: self.dissipation[h].to_array()[k],
+            plastic_strain: self.plastic_strain[h].to_array()[k],
             case,
         })
-    }
-}
-
-/// Lane `l` of `m` into `to`, entry by entry.
-#[inline(always)]
-fn write_lane(m: &M3, l: usize, to: &mut DMat3) {
-    for (c, col) in [&mut to.x_axis, &mut to.y_axis, &mut to.z_axis]
-        .into_iter()
-        .enumerate()
-    {
-        (col.x, col.y, col.z) = (m[c][0].0[l], m[c][1].0[l], m[c][2].0[l]);
     }
 }
 
@@ -299,14 +293,13 @@ fn solve(
     // (B the start basis) and S = Gᵀ G − I, the start frame's F_Eᵀ F_E relative to the
     // identity, where f32 keeps the strains' digits.
     let (fe4, basis4) = (fe.as_chunks::<4>().0, basis.as_chunks::<4>().0);
-    let mut stepped = [[DMat3::ZERO; 4]; 2];
-    for h in 0..2 {
-        for l in 0..4 {
-            stepped[h][l] = super::trial(step.c[4 * h + l], step.dt, fe4[h][l]);
-        }
-    }
-    let f = [lanes_of(&stepped[0]), lanes_of(&stepped[1])];
-    let b = [lanes_of(&basis4[0]), lanes_of(&basis4[1])];
+    let c4 = step.c.as_chunks::<4>().0;
+    // Written out: as `[0, 1].map(..)`, the closure was a call.
+    let f = [
+        trial_lanes(&lanes_of_avx(&c4[0]), step.dt, &lanes_of_avx(&fe4[0])),
+        trial_lanes(&lanes_of_avx(&c4[1]), step.dt, &lanes_of_avx(&fe4[1])),
+    ];
+    let b = [lanes_of_avx(&basis4[0]), lanes_of_avx(&basis4[1])];
     let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
     let s = join(&shifted(&g[0]), &shifted(&g[1]));
     let positive = M8::join(positive_det(&f[0]), positive_det(&f[1]));
@@ -519,7 +512,7 @@ fn solve(
             for c in 0..3 {
                 for r in 0..3 {
                     let x = f[h][c][r];
-                    fe_out[h][c][r] = F4::select(plastic[h], x + step[h][c][r], x);
+                    fe_out[h][c][r] = D4::select(plastic[h], x + step[h][c][r], x);
                 }
             }
         }
@@ -527,17 +520,19 @@ fn solve(
     for h in 0..2 {
         for c in 0..3 {
             for r in 0..3 {
-                basis_out[h][c][r] = F4::select(keep[h], basis_out[h][c][r], b[h][c][r]);
+                basis_out[h][c][r] = D4::select(keep[h], basis_out[h][c][r], b[h][c][r]);
             }
         }
     }
+    let (fe4, tau4, basis4) = (
+        fe.as_chunks_mut::<4>().0,
+        tau.as_chunks_mut::<4>().0,
+        basis.as_chunks_mut::<4>().0,
+    );
     for h in 0..2 {
-        for l in 0..4 {
-            let p = 4 * h + l;
-            write_lane(&fe_out[h], l, &mut fe[p]);
-            write_lane(&tau_out[h], l, &mut tau[p]);
-            write_lane(&basis_out[h], l, &mut basis[p]);
-        }
+        store_lanes_avx(&fe_out[h], &mut fe4[h]);
+        store_lanes_avx(&tau_out[h], &mut tau4[h]);
+        store_lanes_avx(&basis_out[h], &mut basis4[h]);
     }
     Solved {
         dissipation,
@@ -550,11 +545,27 @@ fn solve(
     }
 }
 
+/// [`super::trial`] in lanes, `(I + Δt C) F_E` with the same products and sums in the same
+/// order (glam's), so the same bits. Particle by particle, with the lanes put together
+/// after, it took 14% of the kernel's samples (perf, 64³ bench) and 421 of its 3765
+/// instructions.
+#[inline(always)]
+fn trial_lanes(c: &M3<D4>, dt: f64, fe: &M3<D4>) -> M3<D4> {
+    let mut a = *c;
+    for (k, col) in a.iter_mut().enumerate() {
+        for (r, x) in col.iter_mut().enumerate() {
+            // glam's `IDENTITY + C Δt`, the zeros added too (0 + −0 is +0).
+            *x = D4::splat(if k == r { 1.0 } else { 0.0 }) + *x * dt;
+        }
+    }
+    mul(&a, fe)
+}
+
 /// `Gᵀ G − I`, the upper triangle (f64).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn shifted(g: &M3) -> M3 {
-    let mut s: M3 = [[F4::default(); 3]; 3];
+fn shifted(g: &M3<D4>) -> M3<D4> {
+    let mut s: M3<D4> = [[D4::default(); 3]; 3];
     for i in 0..3 {
         for j in i..3 {
             let d = dot(g[i], g[j]);
@@ -566,8 +577,8 @@ fn shifted(g: &M3) -> M3 {
 
 /// Lanes with `det f > 0`.
 #[inline(always)]
-fn positive_det(f: &M3) -> M4 {
-    dot(f[0], cross(f[1], f[2])).gt(F4::splat(0.0))
+fn positive_det(f: &M3<D4>) -> MD4 {
+    dot(f[0], cross(f[1], f[2])).gt(D4::splat(0.0))
 }
 
 /// The compression-positive Hencky strains `−½ ln(1 + λ)` of the eigenvalues λ of S: by
@@ -606,9 +617,9 @@ fn exp_m1s(de: V3<F8>) -> V3<F8> {
 
 /// The next step's start basis: `V = B Q` orthonormalised (Gram–Schmidt, f64).
 #[inline(always)]
-fn renewed(b: &M3, q: &M3) -> M3 {
+fn renewed(b: &M3<D4>, q: &M3<D4>) -> M3<D4> {
     let v = mul(b, q);
-    let b0 = scale(v[0], F4::splat(1.0) / dot(v[0], v[0]).sqrt());
+    let b0 = scale(v[0], D4::splat(1.0) / dot(v[0], v[0]).sqrt());
     let b1 = {
         let t = dot(b0, v[1]);
         let u = [
@@ -616,7 +627,7 @@ fn renewed(b: &M3, q: &M3) -> M3 {
             v[1][1] - b0[1] * t,
             v[1][2] - b0[2] * t,
         ];
-        scale(u, F4::splat(1.0) / dot(u, u).sqrt())
+        scale(u, D4::splat(1.0) / dot(u, u).sqrt())
     };
     [b0, b1, cross(b0, b1)]
 }
