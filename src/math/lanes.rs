@@ -732,6 +732,11 @@ mod avx {
             unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
             a
         }
+        /// The register (for the kernels' own stores).
+        #[inline(always)]
+        pub fn raw(self) -> __m256 {
+            self.0
+        }
         compare!(lt, _CMP_LT_OQ);
         compare!(le, _CMP_LE_OQ);
         compare!(gt, _CMP_GT_OQ);
@@ -1301,6 +1306,51 @@ pub fn store_lanes_avx(m: &M3<D4>, to: &mut [glam::DMat3; 4]) {
     #[cfg(not(target_arch = "x86_64"))]
     for (l, to) in to.iter_mut().enumerate() {
         *to = lane(m, l);
+    }
+}
+
+/// The eight lanes of `m` into eight f32 matrices (glam's `Mat3`, nine f32 by columns),
+/// lane by lane (`extractps` to memory), as [`store_lanes_avx`]: with 4×4 transposes of
+/// each half and 16-byte stores (the matrices 36 bytes apart, some stores across a cache
+/// line), and the f64 stores transposed too, the constitutive pass measured 0.93x in one
+/// set of interleaved runs.
+///
+/// Only where AVX runs, as [`lanes_of_avx`].
+#[inline(always)]
+pub fn store_lanes_f32(m: &M3<F8>, to: &mut [glam::Mat3; 8]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        const { assert!(size_of::<glam::Mat3>() == 9 * size_of::<f32>()) };
+        let p = to.as_mut_ptr() as *mut f32;
+        // SAFETY: matrix l's entry e is the f32 at 9 l + e (asserted above: Mat3 is nine
+        // f32, columns in order); each store is within one matrix's entries 0–3, 4–7 or 8;
+        // AVX runs (the doc's condition).
+        unsafe {
+            let put = |at: usize, x: i32| *p.add(at) = f32::from_bits(x as u32);
+            for k in 0..9 {
+                let x = m[k / 3][k % 3].raw();
+                let (lo, hi) = (_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
+                put(k, _mm_extract_ps::<0>(lo));
+                put(9 + k, _mm_extract_ps::<1>(lo));
+                put(18 + k, _mm_extract_ps::<2>(lo));
+                put(27 + k, _mm_extract_ps::<3>(lo));
+                put(36 + k, _mm_extract_ps::<0>(hi));
+                put(45 + k, _mm_extract_ps::<1>(hi));
+                put(54 + k, _mm_extract_ps::<2>(hi));
+                put(63 + k, _mm_extract_ps::<3>(hi));
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (l, to) in to.iter_mut().enumerate() {
+        let mut a = [[0.0f32; 3]; 3];
+        for c in 0..3 {
+            for r in 0..3 {
+                a[c][r] = m[c][r].0[l];
+            }
+        }
+        *to = glam::Mat3::from_cols_array_2d(&a);
     }
 }
 

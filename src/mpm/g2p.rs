@@ -14,7 +14,7 @@
 
 use std::time::Instant;
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 use rayon::prelude::*;
 
 use super::constitutive;
@@ -81,7 +81,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
             {
                 let lanes = (
                     <&mut [DMat3; L]>::try_from(&mut *fe),
-                    <&mut [DMat3; L]>::try_from(&mut *tau),
+                    <&mut [Mat3; L]>::try_from(&mut *tau),
                     <&mut [DMat3; L]>::try_from(&mut *basis),
                     <&[DMat3; L]>::try_from(c),
                     <&mut [f64; L]>::try_from(&mut *plastic),
@@ -90,7 +90,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     constitutive::update_lanes_summed(
                         material,
                         constitutive::Step { c, dt },
-                        [fe, tau, basis],
+                        (fe, tau, basis),
                         plastic,
                         vol,
                         &mut dissipated,
@@ -99,7 +99,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     for k in 0..fe.len() {
                         let trial = constitutive::trial(c[k], dt, fe[k]);
                         let u = constitutive::update_from(material, trial, &mut basis[k]);
-                        (fe[k], tau[k]) = (u.fe, u.tau);
+                        (fe[k], tau[k]) = (u.fe, u.tau.as_mat3());
                         plastic[k] += u.plastic_strain;
                         dissipated += u.dissipation_jm3 * vol;
                     }

@@ -23,7 +23,8 @@
 //! instead of two; the AVX2 builds need FMA, `crate::math::has_avx2_fma`): P2G's scatter
 //! takes three instructions a node, G2P's gather eight a row of three nodes.
 //!
-//! Units SI. The state is f64 throughout. The constitutive kernel works in f32 in its
+//! Units SI. The state is f64 but for the stress τ, which the constitutive kernel takes in
+//! f32 and the particles keep so ([`Particles::tau`]). The kernel works in f32 in its
 //! middle, on strains relative to the identity (the eigen-solve, the return, τ), and adds
 //! its results to the f64 state so that no f32 round-off builds up in it
 //! (`constitutive::lanes`).
@@ -37,7 +38,7 @@ pub mod timestep;
 
 use std::time::Instant;
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 
 pub use collider::{Collider, Motion, Shape};
 pub use constitutive::Material;
@@ -115,8 +116,12 @@ pub struct Particles {
     pub c: Vec<DMat3>,
     /// Elastic deformation gradient F_E.
     pub fe: Vec<DMat3>,
-    /// Kirchhoff stress (tension positive) after the last return mapping, Pa.
-    pub tau: Vec<DMat3>,
+    /// Kirchhoff stress (tension positive) after the last return mapping, Pa, in f32: the
+    /// lane kernel takes τ in f32 (`constitutive::lanes`), so it is stored exactly, and τ
+    /// is taken afresh from F_E each step, so nothing builds up in it (the scalar update's
+    /// f64 τ is rounded to it, 6e-8 of the stress). Half the bytes of f64 each step: the
+    /// constitutive pass writes it and P2G reads it.
+    pub tau: Vec<Mat3>,
     /// Cumulated plastic Hencky strain.
     pub plastic: Vec<f64>,
     /// Right singular vectors of F_E at the last update: where the next SVD starts.
@@ -145,7 +150,7 @@ impl Particles {
             v: vec![DVec3::ZERO; n],
             c: vec![DMat3::ZERO; n],
             fe: vec![DMat3::IDENTITY; n],
-            tau: vec![DMat3::ZERO; n],
+            tau: vec![Mat3::ZERO; n],
             plastic: vec![0.0; n],
             basis: vec![DMat3::IDENTITY; n],
             id: (0..n as u32).collect(),
@@ -165,7 +170,7 @@ impl Particles {
     }
     /// Pressure of particle i (compression positive), Pa.
     pub fn pressure(&self, i: usize) -> f64 {
-        let t = self.tau[i];
+        let t = self.tau[i].as_dmat3();
         -(t.x_axis.x + t.y_axis.y + t.z_axis.z) / 3.0 / self.fe[i].determinant()
     }
 }

@@ -22,7 +22,7 @@
 //! updated ([`Scratch::for_each_written_node`]); the rest of the grid stays zero. Clearing and
 //! updating every node cost 7% of a step with the column collapse on a 64³ grid.
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 use rayon::prelude::*;
 
 use super::{Node, Particles, Solver, Stencil};
@@ -60,6 +60,7 @@ pub struct Scratch {
 struct Spare {
     vec3: Vec<DVec3>,
     mat3: Vec<DMat3>,
+    mat3_f32: Vec<Mat3>,
     f64: Vec<f64>,
     u32: Vec<u32>,
 }
@@ -159,7 +160,7 @@ impl Scratch {
         permute(&mut parts.v, &mut sp.vec3, o);
         permute(&mut parts.c, &mut sp.mat3, o);
         permute(&mut parts.fe, &mut sp.mat3, o);
-        permute(&mut parts.tau, &mut sp.mat3, o);
+        permute(&mut parts.tau, &mut sp.mat3_f32, o);
         permute(&mut parts.basis, &mut sp.mat3, o);
         permute(&mut parts.plastic, &mut sp.f64, o);
         permute(&mut parts.id, &mut sp.u32, o);
@@ -490,7 +491,7 @@ fn for_each_particle(
 /// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
 #[inline(always)]
 fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
-    (parts.c[i] * k.m_p + parts.tau[i] * k.stress_k) * k.dx
+    (parts.c[i] * k.m_p + parts.tau[i].as_dmat3() * k.stress_k) * k.dx
 }
 
 /// [`scatter_body`] in AVX2 registers, one node a register: the same products, sums and
@@ -511,6 +512,7 @@ unsafe fn scatter_avx2(
     let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
     let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
     let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+    let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
     let (mul, add, set, fma) = (
         _mm256_mul_pd,
         _mm256_add_pd,
@@ -523,13 +525,13 @@ unsafe fn scatter_avx2(
         // `affine_of` column by column in registers, lane 3 zero (the same products).
         let (cp, tp) = (
             parts.c[i..].as_ptr() as *const f64,
-            parts.tau[i..].as_ptr() as *const f64,
+            parts.tau[i..].as_ptr() as *const f32,
         );
-        // SAFETY: column j is the three f64 from 3j of a DMat3 (nine f64); the mask keeps
-        // the fourth lane of each load off.
+        // SAFETY: column j is the three f64 (f32 for τ) from 3j of a DMat3 (Mat3), nine
+        // of them; the mask keeps the fourth lane of each load off. τ's f32 to f64 is exact.
         let column = |j: usize| unsafe {
             let c = _mm256_maskload_pd(cp.add(3 * j), three);
-            let t = _mm256_maskload_pd(tp.add(3 * j), three);
+            let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
             mul(add(mul(c, m_p), mul(t, stress_k)), dx)
         };
         let (ax, ay, az) = (column(0), column(1), column(2));
@@ -794,7 +796,7 @@ mod tests {
             |s: f64| DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-s..s)));
         for i in 0..parts.len() {
             parts.c[i] = m(3.0);
-            parts.tau[i] = m(1e4);
+            parts.tau[i] = m(1e4).as_mat3();
             parts.v[i] = m(1.0).x_axis;
         }
         let p = crate::mpm::Params::cube(n, dx);

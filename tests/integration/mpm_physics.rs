@@ -59,6 +59,12 @@ fn bits(m: &[DMat3]) -> Vec<u64> {
         .collect()
 }
 
+fn bits_f32(m: &[glam::Mat3]) -> Vec<u32> {
+    m.iter()
+        .flat_map(|m| m.to_cols_array().map(f32::to_bits))
+        .collect()
+}
+
 fn params(dx: f64, cells: [usize; 3], gravity: DVec3) -> Params {
     Params {
         origin_m: DVec3::ZERO,
@@ -96,7 +102,7 @@ fn transfers_conserve_mass_and_momentum() {
     // Give the particles the stress of their F_E.
     for i in 0..s.particles.len() {
         let u = sandhom::mpm::constitutive::update(&s.material, s.particles.fe[i]);
-        s.particles.tau[i] = u.tau;
+        s.particles.tau[i] = u.tau.as_mat3();
     }
     let p0 = s.momentum();
     let m_particles = s.particles.mass_kg * s.particles.len() as f64;
@@ -225,7 +231,7 @@ fn column_stress(c: f64) -> (f64, f64, f64) {
                 let depth = top - x.y;
                 if inner && depth > 0.3 && depth < 0.45 {
                     let j = s.particles.fe[i].determinant();
-                    sum += -s.particles.tau[i].y_axis.y / j;
+                    sum += -f64::from(s.particles.tau[i].y_axis.y) / j;
                     expect += RHO * 9.81 * depth;
                     n += 1.0;
                 }
@@ -318,7 +324,7 @@ fn a_rigid_rotation_leaves_the_body_unstressed() {
         .particles
         .tau
         .iter()
-        .map(|t| sandhom::math::frobenius(*t))
+        .map(|t| sandhom::math::frobenius(t.as_dmat3()))
         .fold(0.0, f64::max);
     println!(
         "after 1 rad of rigid rotation: largest |tau| {worst:.3e} Pa ({:.2e} of B)",
@@ -365,7 +371,7 @@ fn a_collapse_gives_the_same_bits_at_any_thread_count() {
     assert!(one.dissipated_j > 0.0, "the collapse has begun");
     assert_eq!(one.dissipated_j.to_bits(), seven.dissipated_j.to_bits());
     assert_eq!(bits(&one.particles.fe), bits(&seven.particles.fe));
-    assert_eq!(bits(&one.particles.tau), bits(&seven.particles.tau));
+    assert_eq!(bits_f32(&one.particles.tau), bits_f32(&seven.particles.tau));
     assert!(one.particles.x == seven.particles.x);
 }
 
@@ -393,7 +399,10 @@ fn particles_moved_between_steps_are_sorted_afresh() {
     moved.step().unwrap();
     fresh.step().unwrap();
     assert_eq!(bits(&moved.particles.fe), bits(&fresh.particles.fe));
-    assert_eq!(bits(&moved.particles.tau), bits(&fresh.particles.tau));
+    assert_eq!(
+        bits_f32(&moved.particles.tau),
+        bits_f32(&fresh.particles.tau)
+    );
     assert!(moved.particles.x == fresh.particles.x);
     assert!(moved.particles.v == fresh.particles.v);
 }

@@ -46,14 +46,14 @@
 //! halves and scalars), 1.2x more from F8 as AVX vectors with the logarithm and exponential
 //! in f32, 1.2x more from writing the state from inside the AVX2 build (100-step runs).
 
-use glam::DMat3;
+use glam::{DMat3, Mat3};
 
 use super::return_map::LinearMc;
 use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
     D4, F8, Lane, M3, M8, MD4, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
-    store_lanes_avx,
+    store_lanes_avx, store_lanes_f32,
 };
 use crate::math::sym_eigen_near_diagonal;
 
@@ -239,7 +239,7 @@ pub(super) fn update(
     kernel: &Kernel,
     step: Step<'_>,
     fe: &mut [DMat3; L],
-    tau: &mut [DMat3; L],
+    tau: &mut [Mat3; L],
     basis: &mut [DMat3; L],
     out: &mut Solved,
 ) -> bool {
@@ -250,7 +250,7 @@ pub(super) fn update(
             kernel: &Kernel,
             step: Step<'_>,
             fe: &mut [DMat3; L],
-            tau: &mut [DMat3; L],
+            tau: &mut [Mat3; L],
             basis: &mut [DMat3; L],
             out: &mut Solved,
         ) {
@@ -286,7 +286,7 @@ fn solve(
     k: &Kernel,
     step: Step<'_>,
     fe: &mut [DMat3; L],
-    tau: &mut [DMat3; L],
+    tau: &mut [Mat3; L],
     basis: &mut [DMat3; L],
 ) -> Solved {
     // f64, in halves: the trial F_E = (I + Δt C) F_E (super::trial's products), G = F_E B
@@ -487,13 +487,14 @@ fn solve(
     let dissipation = dot(s_new, de).halves();
     let plastic_strain = dot(de, de).sqrt().halves();
 
-    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32.
+    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32 (and so
+    // stored: `Particles::tau`).
     let a = mul(&join(&g[0], &g[1]), &q);
-    let tau_out = halves(&sandwich(
+    let tau_out = sandwich(
         &a,
         [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
         &a,
-    ));
+    );
     // The next step's start basis, V = B Q orthonormalised, in f64.
     let qh = halves(&q);
     let mut basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
@@ -524,16 +525,12 @@ fn solve(
             }
         }
     }
-    let (fe4, tau4, basis4) = (
-        fe.as_chunks_mut::<4>().0,
-        tau.as_chunks_mut::<4>().0,
-        basis.as_chunks_mut::<4>().0,
-    );
+    let (fe4, basis4) = (fe.as_chunks_mut::<4>().0, basis.as_chunks_mut::<4>().0);
     for h in 0..2 {
         store_lanes_avx(&fe_out[h], &mut fe4[h]);
-        store_lanes_avx(&tau_out[h], &mut tau4[h]);
         store_lanes_avx(&basis_out[h], &mut basis4[h]);
     }
+    store_lanes_f32(&tau_out, tau);
     Solved {
         dissipation,
         plastic_strain,
@@ -642,12 +639,12 @@ mod tests {
     /// finished it (`run`: [`update`] or the plain build); a lane handed back has its trial
     /// F_E, the bits of the scalar `(I + Δt C) F_E`, and its basis left as it was.
     fn taken(
-        run: impl Fn(Step<'_>, &mut [DMat3; L], &mut [DMat3; L], &mut [DMat3; L]) -> Solved,
+        run: impl Fn(Step<'_>, &mut [DMat3; L], &mut [Mat3; L], &mut [DMat3; L]) -> Solved,
         step: Step<'_>,
         fe: &[DMat3; L],
         start: &[DMat3; L],
     ) -> [Option<(Update, DMat3)>; L] {
-        let (mut f, mut tau, mut basis) = (*fe, [DMat3::ZERO; L], *start);
+        let (mut f, mut tau, mut basis) = (*fe, [Mat3::ZERO; L], *start);
         let solved = run(step, &mut f, &mut tau, &mut basis);
         std::array::from_fn(|l| {
             let Some(b) = solved.booked(l) else {
@@ -659,7 +656,7 @@ mod tests {
             };
             let u = Update {
                 fe: f[l],
-                tau: tau[l],
+                tau: tau[l].as_dmat3(),
                 dissipation_jm3: b.dissipation_jm3,
                 plastic_strain: b.plastic_strain,
                 case: b.case,

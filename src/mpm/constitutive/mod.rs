@@ -21,7 +21,7 @@ pub mod hencky;
 mod lanes;
 pub mod return_map;
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 
 use crate::fit::MaterialCard;
 use crate::fit::Surface;
@@ -126,7 +126,7 @@ impl Material {
 }
 
 /// The result of one particle's constitutive update.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Update {
     /// The returned elastic deformation gradient.
     pub fe: DMat3,
@@ -204,7 +204,8 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// [`update_from`] for [`UPDATE_LANES`] particles at once, in place, after their step: `fe`
 /// holds F_E before it, is stepped to the trial `(I + Δt C) F_E` ([`trial`], C and Δt from `step`, in
 /// the kernel where its f64 lanes read F_E; before, G2P wrote the trial F_E and this pass
-/// read it back) and gets the returned F_E, `tau` gets the stress, `basis` the renewed start basis.
+/// read it back) and gets the returned F_E, `tau` gets the stress (in f32, as the particles
+/// keep it: `Particles::tau`), `basis` the renewed start basis.
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
 /// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
@@ -221,10 +222,10 @@ pub fn update_lanes(
     m: &Material,
     step: Step<'_>,
     fe: &mut [DMat3; UPDATE_LANES],
-    tau: &mut [DMat3; UPDATE_LANES],
+    tau: &mut [Mat3; UPDATE_LANES],
     basis: &mut [DMat3; UPDATE_LANES],
 ) -> [Booked; UPDATE_LANES] {
-    match updated(m, step, [fe, tau, basis]) {
+    match updated(m, step, (fe, tau, basis)) {
         Updated::Kernel(solved) => {
             std::array::from_fn(|l| solved.booked(l).expect("a lane finished"))
         }
@@ -242,7 +243,7 @@ pub fn update_lanes(
 pub fn update_lanes_summed(
     m: &Material,
     step: Step<'_>,
-    state: [&mut [DMat3; UPDATE_LANES]; 3],
+    state: LaneState<'_>,
     plastic: &mut [f64; UPDATE_LANES],
     vol: f64,
     dissipated: &mut f64,
@@ -264,6 +265,13 @@ pub fn update_lanes_summed(
     }
 }
 
+/// F_E, τ and the basis of [`UPDATE_LANES`] particles, updated in place.
+pub type LaneState<'a> = (
+    &'a mut [DMat3; UPDATE_LANES],
+    &'a mut [Mat3; UPDATE_LANES],
+    &'a mut [DMat3; UPDATE_LANES],
+);
+
 /// How [`updated`] booked eight lanes.
 enum Updated {
     /// The lane kernel finished all eight: its bookings.
@@ -276,11 +284,7 @@ enum Updated {
 
 /// The update of [`update_lanes`], in place.
 #[inline(always)]
-fn updated(
-    m: &Material,
-    step: Step<'_>,
-    [fe, tau, basis]: [&mut [DMat3; UPDATE_LANES]; 3],
-) -> Updated {
+fn updated(m: &Material, step: Step<'_>, (fe, tau, basis): LaneState<'_>) -> Updated {
     let mut solved = lanes::Solved::default();
     // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
     let done =
@@ -293,7 +297,7 @@ fn updated(
             Some(b) => b,
             None => {
                 let u = update_from(m, fe[l], &mut basis[l]);
-                (fe[l], tau[l]) = (u.fe, u.tau);
+                (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
                 Booked::of(&u)
             }
         }));
@@ -302,6 +306,24 @@ fn updated(
     for (fe, c) in fe.iter_mut().zip(step.c) {
         *fe = trial(*c, step.dt, *fe);
     }
+    for (l, u) in eigen_side_by_side(m, fe, basis).iter().enumerate() {
+        (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
+        booked[l] = Booked::of(u);
+    }
+    Updated::Lanes(booked)
+}
+
+/// The updates of [`UPDATE_LANES`] particles from their trial `fe` without the lane kernel:
+/// the eigen-solves of `F_Eᵀ F_E` four side by side ([`sym_eigen_lanes`], started from and
+/// renewing `basis`), the rest scalar ([`update_given`]); τ in f64, before the particles'
+/// f32 ([`super::Particles::tau`]).
+#[inline(always)]
+fn eigen_side_by_side(
+    m: &Material,
+    fe: &[DMat3; UPDATE_LANES],
+    basis: &mut [DMat3; UPDATE_LANES],
+) -> [Update; UPDATE_LANES] {
+    let mut out = [Update::default(); UPDATE_LANES];
     for h in 0..UPDATE_LANES / EIGEN_LANES {
         let at = h * EIGEN_LANES..(h + 1) * EIGEN_LANES;
         let ftf: [DMat3; EIGEN_LANES] =
@@ -309,12 +331,10 @@ fn updated(
         let start: [DMat3; EIGEN_LANES] = std::array::from_fn(|l| basis[at.start + l]);
         let eigen = sym_eigen_lanes(&ftf, &start, EIGEN_TOLERANCE_MPM);
         for (l, (w, v)) in at.zip(eigen) {
-            let u = update_given(m, fe[l], w, v, &mut basis[l]);
-            (fe[l], tau[l]) = (u.fe, u.tau);
-            booked[l] = Booked::of(&u);
+            out[l] = update_given(m, fe[l], w, v, &mut basis[l]);
         }
     }
-    Updated::Lanes(booked)
+    out
 }
 
 /// What a particle's update books besides its state ([`Update`] without F_E and τ).
@@ -548,14 +568,22 @@ mod tests {
         let (mut worst_tau, mut worst_fe, mut cases) = (0.0f64, 0.0f64, true);
         for (fe, start) in rounds {
             let mut basis = *start;
-            let (mut lane_fe, mut lane_tau) = (*fe, [DMat3::ZERO; UPDATE_LANES]);
-            let booked = update_lanes(m, Step::NONE, &mut lane_fe, &mut lane_tau, &mut basis);
-            for l in 0..UPDATE_LANES {
+            // τ as the update gives it: the kernel's in f32 (as the particles keep it), the
+            // other materials' in f64, before the particles' rounding to f32 (6e-8 of τ,
+            // above the loose tolerance's bound).
+            let lanes: [(DMat3, DMat3, Case); UPDATE_LANES] = if m.kernel.is_some() {
+                let (mut lane_fe, mut lane_tau) = (*fe, [Mat3::ZERO; UPDATE_LANES]);
+                let booked = update_lanes(m, Step::NONE, &mut lane_fe, &mut lane_tau, &mut basis);
+                std::array::from_fn(|l| (lane_fe[l], lane_tau[l].as_dmat3(), booked[l].case))
+            } else {
+                eigen_side_by_side(m, fe, &mut basis).map(|u| (u.fe, u.tau, u.case))
+            };
+            for (l, (lane_fe, lane_tau, case)) in lanes.into_iter().enumerate() {
                 let mut b = start[l];
                 let tight = update_from(m, fe[l], &mut b);
-                cases &= tight.case == booked[l].case;
-                worst_tau = worst_tau.max(differ(tight.tau, lane_tau[l]));
-                worst_fe = worst_fe.max(differ(tight.fe, lane_fe[l]));
+                cases &= tight.case == case;
+                worst_tau = worst_tau.max(differ(tight.tau, lane_tau));
+                worst_fe = worst_fe.max(differ(tight.fe, lane_fe));
             }
         }
         (worst_tau, worst_fe, cases)
@@ -625,16 +653,18 @@ mod tests {
                     DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
                 });
                 let dt = 3e-4;
-                let (mut f1, mut t1, mut b1) = (fe, [DMat3::ZERO; UPDATE_LANES], start);
+                let (mut f1, mut t1, mut b1) = (fe, [Mat3::ZERO; UPDATE_LANES], start);
                 let one = update_lanes(m, Step { c: &c, dt }, &mut f1, &mut t1, &mut b1);
                 let mut f2 = fe.map(|f| f);
                 for (f, c) in f2.iter_mut().zip(&c) {
                     *f = trial(*c, dt, *f);
                 }
-                let (mut t2, mut b2) = ([DMat3::ZERO; UPDATE_LANES], start);
+                let (mut t2, mut b2) = ([Mat3::ZERO; UPDATE_LANES], start);
                 let two = update_lanes(m, Step::NONE, &mut f2, &mut t2, &mut b2);
                 assert_eq!(bits(&f1), bits(&f2));
-                assert_eq!(bits(&t1), bits(&t2));
+                let bits_f32 =
+                    |m: &[Mat3; UPDATE_LANES]| m.map(|m| m.to_cols_array().map(f32::to_bits));
+                assert_eq!(bits_f32(&t1), bits_f32(&t2));
                 assert_eq!(bits(&b1), bits(&b2));
                 assert_eq!(one, two);
             }
