@@ -2,9 +2,10 @@
 //! or [`D4`] where AVX runs) or eight f32 ([`F8`]), each one AVX2 register, all [`Lane`]s,
 //! with the natural logarithm and the exponential written lane-wise ([`F4::ln`],
 //! [`F4::exp`], [`F8::ln_1p`], [`F8::exp_m1`]): libm's are calls, one value at a time, which
-//! no vector build can take apart. Four matrices go into lanes and back by 4×4 transposes
-//! ([`lanes_of_avx`], [`store_lanes_avx`]). 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in
-//! glam's order, so each f64 lane gets the bits glam gives its own matrix.
+//! no vector build can take apart. Four matrices go into lanes by 4×4 transposes
+//! ([`lanes_of_avx`]) and back lane by lane ([`store_lanes_avx`], [`store_lanes_f32`]).
+//! 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in glam's
+//! order, so each f64 lane gets the bits glam gives its own matrix.
 //!
 //! F4's operations are spelled out lane by lane, `#[inline(always)]`, so a kernel written
 //! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to
@@ -60,6 +61,61 @@ pub trait Lane:
     fn abs(self) -> Self;
     fn signum(self) -> Self;
     fn max(self, o: Self) -> Self;
+}
+
+/// [`Lane`] for a lane type, by its own methods (`splat` taking the f64 as `$elem`): the
+/// arrays of `lane_type!` and the AVX vectors alike.
+macro_rules! impl_lane {
+    ($ty:ident, $mask:ident, $elem:ty, $tiny:expr) => {
+        impl Lane for $ty {
+            type Mask = $mask;
+            const TINY: f64 = $tiny;
+            #[inline(always)]
+            fn splat(x: f64) -> Self {
+                $ty::splat(x as $elem)
+            }
+            #[inline(always)]
+            fn lt(self, o: Self) -> $mask {
+                $ty::lt(self, o)
+            }
+            #[inline(always)]
+            fn le(self, o: Self) -> $mask {
+                $ty::le(self, o)
+            }
+            #[inline(always)]
+            fn select(m: $mask, a: Self, b: Self) -> Self {
+                $ty::select(m, a, b)
+            }
+            #[inline(always)]
+            fn and(a: $mask, b: $mask) -> $mask {
+                a.and(b)
+            }
+            #[inline(always)]
+            fn or(a: $mask, b: $mask) -> $mask {
+                a.or(b)
+            }
+            #[inline(always)]
+            fn none(m: $mask) -> bool {
+                m.none()
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $ty::sqrt(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $ty::abs(self)
+            }
+            #[inline(always)]
+            fn signum(self) -> Self {
+                $ty::signum(self)
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                $ty::max(self, o)
+            }
+        }
+    };
 }
 
 /// A lane type of `$n` lanes of `$t` (bits `$u`) and its mask type (all ones or zero per
@@ -184,54 +240,7 @@ macro_rules! lane_type {
             }
         }
 
-        impl Lane for $name {
-            type Mask = $mask;
-            const TINY: f64 = $tiny;
-            #[inline(always)]
-            fn splat(x: f64) -> Self {
-                $name::splat(x as $t)
-            }
-            #[inline(always)]
-            fn lt(self, o: Self) -> $mask {
-                $name::lt(self, o)
-            }
-            #[inline(always)]
-            fn le(self, o: Self) -> $mask {
-                $name::le(self, o)
-            }
-            #[inline(always)]
-            fn select(m: $mask, a: Self, b: Self) -> Self {
-                $name::select(m, a, b)
-            }
-            #[inline(always)]
-            fn and(a: $mask, b: $mask) -> $mask {
-                a.and(b)
-            }
-            #[inline(always)]
-            fn or(a: $mask, b: $mask) -> $mask {
-                a.or(b)
-            }
-            #[inline(always)]
-            fn none(m: $mask) -> bool {
-                m.none()
-            }
-            #[inline(always)]
-            fn sqrt(self) -> Self {
-                $name::sqrt(self)
-            }
-            #[inline(always)]
-            fn abs(self) -> Self {
-                $name::abs(self)
-            }
-            #[inline(always)]
-            fn signum(self) -> Self {
-                $name::signum(self)
-            }
-            #[inline(always)]
-            fn max(self, o: Self) -> Self {
-                $name::max(self, o)
-            }
-        }
+        impl_lane!($name, $mask, $t, $tiny);
     };
     (@op $name:ident, $t:ty, [$($i:literal)*], $tr:ident, $f:ident, $op:tt) => {
         impl $tr for $name {
@@ -560,35 +569,42 @@ mod avx {
         }
     }
 
+    /// The arithmetic operator `$tr` of the vector type `$ty` by the intrinsic `$intr`, with
+    /// f64 constants on either side (splatted by [`Lane::splat`], rounded to the lane's
+    /// precision).
     macro_rules! op {
-        ($tr:ident, $f:ident, $intr:ident) => {
-            impl $tr for F8 {
-                type Output = F8;
+        ($ty:ident, $tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for $ty {
+                type Output = $ty;
                 #[inline(always)]
-                fn $f(self, o: F8) -> F8 {
-                    F8(unsafe { $intr(self.0, o.0) })
+                fn $f(self, o: $ty) -> $ty {
+                    $ty(unsafe { $intr(self.0, o.0) })
                 }
             }
-            impl $tr<f64> for F8 {
-                type Output = F8;
+            impl $tr<f64> for $ty {
+                type Output = $ty;
                 #[inline(always)]
-                fn $f(self, o: f64) -> F8 {
-                    self.$f(F8::splat(o as f32))
+                fn $f(self, o: f64) -> $ty {
+                    self.$f(<$ty as Lane>::splat(o))
                 }
             }
-            impl $tr<F8> for f64 {
-                type Output = F8;
+            impl $tr<$ty> for f64 {
+                type Output = $ty;
                 #[inline(always)]
-                fn $f(self, o: F8) -> F8 {
-                    F8::splat(self as f32).$f(o)
+                fn $f(self, o: $ty) -> $ty {
+                    <$ty as Lane>::splat(self).$f(o)
                 }
             }
         };
     }
-    op!(Add, add, _mm256_add_ps);
-    op!(Sub, sub, _mm256_sub_ps);
-    op!(Mul, mul, _mm256_mul_ps);
-    op!(Div, div, _mm256_div_ps);
+    op!(F8, Add, add, _mm256_add_ps);
+    op!(F8, Sub, sub, _mm256_sub_ps);
+    op!(F8, Mul, mul, _mm256_mul_ps);
+    op!(F8, Div, div, _mm256_div_ps);
+    op!(D4, Add, add, _mm256_add_pd);
+    op!(D4, Sub, sub, _mm256_sub_pd);
+    op!(D4, Mul, mul, _mm256_mul_pd);
+    op!(D4, Div, div, _mm256_div_pd);
 
     impl Neg for F8 {
         type Output = F8;
@@ -825,36 +841,6 @@ mod avx {
         }
     }
 
-    macro_rules! op4 {
-        ($tr:ident, $f:ident, $intr:ident) => {
-            impl $tr for D4 {
-                type Output = D4;
-                #[inline(always)]
-                fn $f(self, o: D4) -> D4 {
-                    D4(unsafe { $intr(self.0, o.0) })
-                }
-            }
-            impl $tr<f64> for D4 {
-                type Output = D4;
-                #[inline(always)]
-                fn $f(self, o: f64) -> D4 {
-                    self.$f(D4::splat(o))
-                }
-            }
-            impl $tr<D4> for f64 {
-                type Output = D4;
-                #[inline(always)]
-                fn $f(self, o: D4) -> D4 {
-                    D4::splat(self).$f(o)
-                }
-            }
-        };
-    }
-    op4!(Add, add, _mm256_add_pd);
-    op4!(Sub, sub, _mm256_sub_pd);
-    op4!(Mul, mul, _mm256_mul_pd);
-    op4!(Div, div, _mm256_div_pd);
-
     impl Neg for D4 {
         type Output = D4;
         #[inline(always)]
@@ -945,103 +931,8 @@ mod avx {
         }
     }
 
-    impl Lane for D4 {
-        type Mask = MD4;
-        const TINY: f64 = 1e-300;
-        #[inline(always)]
-        fn splat(x: f64) -> Self {
-            D4::splat(x)
-        }
-        #[inline(always)]
-        fn lt(self, o: Self) -> MD4 {
-            D4::lt(self, o)
-        }
-        #[inline(always)]
-        fn le(self, o: Self) -> MD4 {
-            D4::le(self, o)
-        }
-        #[inline(always)]
-        fn select(m: MD4, a: Self, b: Self) -> Self {
-            D4::select(m, a, b)
-        }
-        #[inline(always)]
-        fn and(a: MD4, b: MD4) -> MD4 {
-            a.and(b)
-        }
-        #[inline(always)]
-        fn or(a: MD4, b: MD4) -> MD4 {
-            a.or(b)
-        }
-        #[inline(always)]
-        fn none(m: MD4) -> bool {
-            m.none()
-        }
-        #[inline(always)]
-        fn sqrt(self) -> Self {
-            D4::sqrt(self)
-        }
-        #[inline(always)]
-        fn abs(self) -> Self {
-            D4::abs(self)
-        }
-        #[inline(always)]
-        fn signum(self) -> Self {
-            D4::signum(self)
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            D4::max(self, o)
-        }
-    }
-
-    impl Lane for F8 {
-        type Mask = M8;
-        const TINY: f64 = 1e-18;
-        #[inline(always)]
-        fn splat(x: f64) -> Self {
-            F8::splat(x as f32)
-        }
-        #[inline(always)]
-        fn lt(self, o: Self) -> M8 {
-            F8::lt(self, o)
-        }
-        #[inline(always)]
-        fn le(self, o: Self) -> M8 {
-            F8::le(self, o)
-        }
-        #[inline(always)]
-        fn select(m: M8, a: Self, b: Self) -> Self {
-            F8::select(m, a, b)
-        }
-        #[inline(always)]
-        fn and(a: M8, b: M8) -> M8 {
-            a.and(b)
-        }
-        #[inline(always)]
-        fn or(a: M8, b: M8) -> M8 {
-            a.or(b)
-        }
-        #[inline(always)]
-        fn none(m: M8) -> bool {
-            m.none()
-        }
-        #[inline(always)]
-        fn sqrt(self) -> Self {
-            F8::sqrt(self)
-        }
-        #[inline(always)]
-        fn abs(self) -> Self {
-            F8::abs(self)
-        }
-        #[inline(always)]
-        fn signum(self) -> Self {
-            F8::signum(self)
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            F8::max(self, o)
-        }
-    }
+    impl_lane!(F8, M8, f32, 1e-18);
+    impl_lane!(D4, MD4, f64, 1e-300);
 }
 
 impl F4 {
@@ -1288,8 +1179,8 @@ pub fn store_lanes_avx(m: &M3<D4>, to: &mut [glam::DMat3; 4]) {
         use std::arch::x86_64::*;
         let p = to.as_mut_ptr() as *mut f64;
         let e = |k: usize| m[k / 3][k % 3].raw();
-        // SAFETY: as in `lanes_of_avx`, each store is within matrix l's nine f64 (the
-        // entries 0–3, 4–7 and 8 of it); AVX runs (the doc's condition).
+        // SAFETY: as in `lanes_of_avx`, entry k of matrix l is the f64 at 9 l + k, within
+        // the four matrices (k < 9, l < 4); AVX runs (the doc's condition).
         unsafe {
             for k in 0..9 {
                 let (lo, hi) = (
@@ -1323,9 +1214,9 @@ pub fn store_lanes_f32(m: &M3<F8>, to: &mut [glam::Mat3; 8]) {
         use std::arch::x86_64::*;
         const { assert!(size_of::<glam::Mat3>() == 9 * size_of::<f32>()) };
         let p = to.as_mut_ptr() as *mut f32;
-        // SAFETY: matrix l's entry e is the f32 at 9 l + e (asserted above: Mat3 is nine
-        // f32, columns in order); each store is within one matrix's entries 0–3, 4–7 or 8;
-        // AVX runs (the doc's condition).
+        // SAFETY: matrix l's entry k is the f32 at 9 l + k (asserted above: Mat3 is nine
+        // f32, columns in order), within the eight matrices (k < 9, l < 8); AVX runs (the
+        // doc's condition).
         unsafe {
             let put = |at: usize, x: i32| *p.add(at) = f32::from_bits(x as u32);
             for k in 0..9 {
