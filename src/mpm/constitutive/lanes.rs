@@ -169,8 +169,10 @@ const EDGE_SLACK: f64 = 1e-5;
 /// dissipation and plastic strain of each.
 #[derive(Default)]
 pub(super) struct Solved {
-    dissipation: [D4; 2],
-    plastic_strain: [D4; 2],
+    /// Each lane's, as f64 written inside the kernel's build (as `[D4; 2]` read by the
+    /// caller, outside it, each of the four reads was a call to `_mm256_storeu_pd`).
+    dissipation: [f64; L],
+    plastic_strain: [f64; L],
     /// Lanes the kernel finished (not degenerate).
     regular: u8,
     plastic: u8,
@@ -189,11 +191,7 @@ impl Solved {
     /// Each lane's dissipation (J/m3) and plastic strain (meaningful on the lanes finished).
     #[inline(always)]
     pub fn sums(&self) -> ([f64; L], [f64; L]) {
-        let lanes = |x: &[D4; 2]| {
-            let [lo, hi] = [x[0].to_array(), x[1].to_array()];
-            std::array::from_fn(|l| if l < 4 { lo[l] } else { hi[l - 4] })
-        };
-        (lanes(&self.dissipation), lanes(&self.plastic_strain))
+        (self.dissipation, self.plastic_strain)
     }
 
     /// Lane `l`'s booking, or `None` where the kernel handed the lane back (its F_E and
@@ -215,10 +213,9 @@ impl Solved {
         } else {
             Case::Plane
         };
-        let (h, k) = (l / 4, l % 4);
         Some(Booked {
-            dissipation_jm3: self.dissipation[h].to_array()[k],
-            plastic_strain: self.plastic_strain[h].to_array()[k],
+            dissipation_jm3: self.dissipation[l],
+            plastic_strain: self.plastic_strain[l],
             case,
         })
     }
@@ -484,8 +481,7 @@ fn solve(
         let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
         *de = F8::select(plastic, x, F8::splat(0.0));
     }
-    let dissipation = dot(s_new, de).halves();
-    let plastic_strain = dot(de, de).sqrt().halves();
+    let (dissipation, plastic_strain) = (eight(dot(s_new, de)), eight(dot(de, de).sqrt()));
 
     // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32 (and so
     // stored: `Particles::tau`).
@@ -540,6 +536,14 @@ fn solve(
         compression: kinds.compression.bits(),
         extension: kinds.extension.bits(),
     }
+}
+
+/// The lanes of `x` as f64 (exact), inside the kernel's build.
+#[inline(always)]
+fn eight(x: F8) -> [f64; L] {
+    let [lo, hi] = x.halves();
+    let (lo, hi) = (lo.to_array(), hi.to_array());
+    [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
 }
 
 /// [`super::trial`] in lanes, `(I + Δt C) F_E` with the same products and sums in the same
