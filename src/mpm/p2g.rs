@@ -121,20 +121,28 @@ impl Scratch {
     ) {
         assert_eq!(grid.len(), nodes[0] * nodes[1] * nodes[2]);
         let shared = Shared(grid.as_mut_ptr());
-        self.tiles.par_iter().with_min_len(8).for_each(|&tile| {
-            let corner = tile.map(|c| BLOCK as usize * c);
-            let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
-            for k in corner[2]..end(2) {
-                for j in corner[1]..end(1) {
-                    for i in corner[0]..end(0) {
-                        let n = i + nodes[0] * (j + nodes[1] * k);
-                        // SAFETY: i, j, k are within `nodes`, so n < grid.len() (asserted);
-                        // the tiles are distinct (`find_tiles`), so no other task has node n.
-                        f([i, j, k], unsafe { &mut *shared.at(n) });
+        let tiles = &self.tiles;
+        (0..tiles.len())
+            .into_par_iter()
+            .with_min_len(8)
+            .for_each(|t| {
+                let tile = tiles[t];
+                if let Some(&next) = tiles.get(t + 1) {
+                    prefetch_tile(shared, next, nodes);
+                }
+                let corner = tile.map(|c| BLOCK as usize * c);
+                let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
+                for k in corner[2]..end(2) {
+                    for j in corner[1]..end(1) {
+                        for i in corner[0]..end(0) {
+                            let n = i + nodes[0] * (j + nodes[1] * k);
+                            // SAFETY: i, j, k are within `nodes`, so n < grid.len() (asserted);
+                            // the tiles are distinct (`find_tiles`), so no other task has node n.
+                            f([i, j, k], unsafe { &mut *shared.at(n) });
+                        }
                     }
                 }
-            }
-        });
+            });
     }
 
     /// Put the particles (and their block keys) in memory in the order of the last sort, so
@@ -230,6 +238,32 @@ impl Scratch {
                 }
             });
     }
+}
+
+/// Ask for the cache lines of the nodes of `tile` (`Scratch::tiles`' coordinates): its 16
+/// rows of four nodes, two lines each. The tiles' rows lie `nodes[0]` nodes apart, and
+/// the next tile's start anywhere: the grid update and the clearing, which visit each
+/// node once, waited on them (the grid update took 1.46x as long without).
+#[inline(always)]
+fn prefetch_tile(grid: Shared<Node>, tile: [usize; 3], nodes: [usize; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let c = tile.map(|c| BLOCK as usize * c);
+        let end = |a: usize| (c[a] + BLOCK as usize).min(nodes[a]);
+        for k in c[2]..end(2) {
+            for j in c[1]..end(1) {
+                let at = grid.at(c[0] + nodes[0] * (j + nodes[1] * k)) as *const i8;
+                // SAFETY: a prefetch does not access memory.
+                unsafe {
+                    _mm_prefetch::<_MM_HINT_T0>(at);
+                    _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64));
+                }
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (grid, tile, nodes);
 }
 
 /// Which block a position's stencil falls in: its base node `floor(r − ½)` per axis
