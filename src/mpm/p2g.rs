@@ -128,7 +128,8 @@ impl Scratch {
             .for_each(|t| {
                 let tile = tiles[t];
                 if let Some(&next) = tiles.get(t + 1) {
-                    prefetch_tile(shared, next, nodes);
+                    let corner = next.map(|c| BLOCK as usize * c);
+                    prefetch_nodes(shared, corner, BLOCK as usize, nodes);
                 }
                 let corner = tile.map(|c| BLOCK as usize * c);
                 let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
@@ -240,30 +241,30 @@ impl Scratch {
     }
 }
 
-/// Ask for the cache lines of the nodes of `tile` (`Scratch::tiles`' coordinates): its 16
-/// rows of four nodes, two lines each. The tiles' rows lie `nodes[0]` nodes apart, and
-/// the next tile's start anywhere: the grid update and the clearing, which visit each
-/// node once, waited on them (the grid update took 1.46x as long without).
+/// Ask for the cache lines of the grid's nodes from `corner` (grid coordinates), `span`
+/// along each axis (cut at the grid's end): each row of `span` nodes from its first line,
+/// a line at a time. The rows lie a grid row apart, and the visits that call this jump
+/// from one region to the next, where the hardware's prefetch does not follow: the grid
+/// update and the clearing ask for the next tile's nodes (the grid update took 1.42x as
+/// long without), the scatter for the next block's (P2G 1.05x).
 #[inline(always)]
-fn prefetch_tile(grid: Shared<Node>, tile: [usize; 3], nodes: [usize; 3]) {
+fn prefetch_nodes(grid: Shared<Node>, corner: [usize; 3], span: usize, nodes: [usize; 3]) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let c = tile.map(|c| BLOCK as usize * c);
-        let end = |a: usize| (c[a] + BLOCK as usize).min(nodes[a]);
-        for k in c[2]..end(2) {
-            for j in c[1]..end(1) {
-                let at = grid.at(c[0] + nodes[0] * (j + nodes[1] * k)) as *const i8;
-                // SAFETY: a prefetch does not access memory.
-                unsafe {
-                    _mm_prefetch::<_MM_HINT_T0>(at);
-                    _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(64));
+        let end = |a: usize| (corner[a] + span).min(nodes[a]);
+        for k in corner[2]..end(2) {
+            for j in corner[1]..end(1) {
+                let at = grid.at(corner[0] + nodes[0] * (j + nodes[1] * k)) as *const i8;
+                for line in (0..span * size_of::<Node>()).step_by(64) {
+                    // SAFETY: a prefetch does not access memory.
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(line)) };
                 }
             }
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (grid, tile, nodes);
+    let _ = (grid, corner, span, nodes);
 }
 
 /// Which block a position's stencil falls in: its base node `floor(r − ½)` per axis
@@ -457,8 +458,14 @@ fn scatter_blocks(
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
-    let one = |b: &u32| {
-        let b = *b as usize;
+    // Block `at` of a colour's list, asking first for the nodes of the next (which the
+    // same thread takes next, mostly: in order alone, by halves in parallel).
+    let one = |mine: &[u32], at: usize| {
+        if let Some(&next) = mine.get(at + 1) {
+            let corner = keys.coords(next as usize).map(|c| BLOCK as usize * c);
+            prefetch_nodes(shared, corner, BLOCK as usize + 2, [k.nx, k.ny, k.nz]);
+        }
+        let b = mine[at] as usize;
         let block = &order[starts[b] as usize..starts[b + 1] as usize];
         // SAFETY: the grid has k's nodes (asserted); one block's nodes are written by this
         // task only (`Shared`: `scatter` stops at a particle not in the block).
@@ -469,8 +476,11 @@ fn scatter_blocks(
     // longer at 2 threads). Alone, without the pool's splitting (2% of P2G at 1 thread).
     let parallel = rayon::current_num_threads() > 1;
     sc.by_colour.iter().all(|mine| match parallel {
-        true => mine.par_iter().with_max_len(1).all(one),
-        false => mine.iter().all(one),
+        true => (0..mine.len())
+            .into_par_iter()
+            .with_max_len(1)
+            .all(|at| one(mine, at)),
+        false => (0..mine.len()).all(|at| one(mine, at)),
     })
 }
 
