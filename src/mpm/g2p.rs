@@ -166,18 +166,39 @@ fn transfer_run(
             block: &mut [u32],
         ) -> Option<usize> {
             let gather = |x: DVec3| gather_avx2(grid, x, f);
-            transfer_with(dt, &f.p, state, c, block, gather, |x| keys.key_avx2(x))
+            let ahead = |b: u32| keys.prefetch_block(grid, b, f.p.nodes());
+            transfer_with(
+                dt,
+                &f.p,
+                state,
+                c,
+                block,
+                gather,
+                |x| keys.key_avx2(x),
+                ahead,
+            )
         }
         // SAFETY: the processor has AVX2 and FMA (`wide`).
         return unsafe { avx2_fma(grid, f, keys, dt, [x, v], c, block) };
     }
     let _ = wide;
     let gather = |x: DVec3| gather_body(grid, x, f);
-    transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x))
+    let ahead = |b: u32| keys.prefetch_block(grid, b, f.p.nodes());
+    transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x), ahead)
 }
 
-/// [`transfer_run`] with the given gather and key.
+/// How many particles ahead [`transfer_with`] looks for the start of the next block.
+const AHEAD: usize = 32;
+
+/// [`transfer_run`] with the given gather and key; `ahead(b)` asks for the nodes of block
+/// `b`'s stencils (`p2g::Keys::prefetch_block`) where a particle [`AHEAD`] later starts a
+/// block. The particles lie in memory by block ([`super::p2g::Scratch::reorder`]), so
+/// `block` still holds, past the particle being moved, the keys the last sort went by:
+/// where the gather goes next. (A stale key only asks for the wrong lines.) Each new
+/// block's nodes come from L3 or memory; asked for, the transfers ran 1.03–1.05x faster at
+/// 1 thread (three sets of 14–16 interleaved rounds), the same at 2.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn transfer_with(
     dt: f64,
     p: &super::Params,
@@ -186,10 +207,15 @@ fn transfer_with(
     block: &mut [u32],
     gather: impl Fn(DVec3) -> (DVec3, DMat3),
     key: impl Fn(DVec3) -> u32,
+    ahead: impl Fn(u32),
 ) -> Option<usize> {
     let mut first = None;
-    let state = x.iter_mut().zip(v.iter_mut()).zip(c.iter_mut());
-    for (i, (((x, v), c), b)) in state.zip(block.iter_mut()).enumerate() {
+    let n = block.len();
+    for i in 0..n {
+        if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
+            ahead(block[i + AHEAD]);
+        }
+        let (x, v, c, b) = (&mut x[i], &mut v[i], &mut c[i], &mut block[i]);
         let (nv, nc) = gather(*x);
         *v = nv;
         *c = nc;

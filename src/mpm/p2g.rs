@@ -129,7 +129,7 @@ impl Scratch {
                 let tile = tiles[t];
                 if let Some(&next) = tiles.get(t + 1) {
                     let corner = next.map(|c| BLOCK as usize * c);
-                    prefetch_nodes(shared, corner, BLOCK as usize, nodes);
+                    prefetch_nodes(shared.0, corner, BLOCK as usize, nodes);
                 }
                 let corner = tile.map(|c| BLOCK as usize * c);
                 let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
@@ -248,14 +248,14 @@ impl Scratch {
 /// update and the clearing ask for the next tile's nodes (the grid update took 1.42x as
 /// long without), the scatter for the next block's (P2G 1.05x).
 #[inline(always)]
-fn prefetch_nodes(grid: Shared<Node>, corner: [usize; 3], span: usize, nodes: [usize; 3]) {
+fn prefetch_nodes(grid: *const Node, corner: [usize; 3], span: usize, nodes: [usize; 3]) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         let end = |a: usize| (corner[a] + span).min(nodes[a]);
         for k in corner[2]..end(2) {
             for j in corner[1]..end(1) {
-                let at = grid.at(corner[0] + nodes[0] * (j + nodes[1] * k)) as *const i8;
+                let at = grid.wrapping_add(corner[0] + nodes[0] * (j + nodes[1] * k)) as *const i8;
                 for line in (0..span * size_of::<Node>()).step_by(64) {
                     // SAFETY: a prefetch does not access memory.
                     unsafe { _mm_prefetch::<_MM_HINT_T0>(at.wrapping_add(line)) };
@@ -289,6 +289,13 @@ impl Keys {
 
     fn blocks(&self) -> usize {
         self.nb[0] * self.nb[1] * self.nb[2]
+    }
+
+    /// Ask for the nodes the stencils of block `b`'s particles read ([`prefetch_nodes`]).
+    #[inline(always)]
+    pub(super) fn prefetch_block(&self, grid: &[Node], b: u32, nodes: [usize; 3]) {
+        let corner = self.coords(b as usize).map(|c| BLOCK as usize * c);
+        prefetch_nodes(grid.as_ptr(), corner, BLOCK as usize + 2, nodes);
     }
 
     /// Block coordinates of block `b`.
@@ -463,7 +470,7 @@ fn scatter_blocks(
     let one = |mine: &[u32], at: usize| {
         if let Some(&next) = mine.get(at + 1) {
             let corner = keys.coords(next as usize).map(|c| BLOCK as usize * c);
-            prefetch_nodes(shared, corner, BLOCK as usize + 2, [k.nx, k.ny, k.nz]);
+            prefetch_nodes(shared.0, corner, BLOCK as usize + 2, [k.nx, k.ny, k.nz]);
         }
         let b = mine[at] as usize;
         let block = &order[starts[b] as usize..starts[b + 1] as usize];
