@@ -390,6 +390,24 @@ pub fn has_avx2() -> bool {
     }
 }
 
+/// Whether the processor has AVX-512F and AVX-512VL, with which the MPM's AVX2 kernels (the
+/// constitutive lanes, the P2G scatter) are built a second time: the same 256-bit
+/// instructions, the same bits, but 32 vector registers instead of 16 (AVX-512VL encodes
+/// ymm16–31), so that their lanes stay in registers (the kernel's stack accesses went from
+/// 753 instructions to 351, the scatter's from 74 to 26). False off x86-64.
+#[inline]
+pub fn has_avx512vl() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Whether the processor has AVX2 and FMA (fused multiply-adds), which the MPM transfers'
 /// wide builds use; false off x86-64.
 #[inline]

@@ -546,70 +546,81 @@ fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
 }
 
 /// [`scatter_body`] in AVX2 registers, one node a register: the same products, sums and
-/// fused multiply-adds in the same order, so the same bits.
+/// fused multiply-adds in the same order, so the same bits. Built twice (the same source,
+/// from [`scatter_wide!`]): [`scatter_avx2`], and [`scatter_avx512`] with AVX-512VL's 32
+/// vector registers, where the processor has them (`crate::math::has_avx512vl`), which keep
+/// the stencil's lanes out of the stack (26 stack accesses against 74): P2G 1.04–1.07x.
 ///
 /// # Safety
-/// The processor has AVX2 and FMA; the rest as [`scatter`].
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn scatter_avx2(
-    parts: &Particles,
-    block: &[u32],
-    home: [usize; 3],
-    k: Consts,
-    grid: Shared<Node>,
-) -> bool {
-    use std::arch::x86_64::*;
-    let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
-    let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
-    let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-    let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
-    let (mul, add, set, fma) = (
-        _mm256_mul_pd,
-        _mm256_add_pd,
-        _mm256_set1_pd,
-        _mm256_fmadd_pd,
-    );
-    let (m_p, stress_k, dx) = (set(k.m_p), set(k.stress_k), set(k.dx));
-    for_each_particle(parts, block, home, k, stencil, |st, i| {
-        let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-        // `affine_of` column by column in registers, lane 3 zero (the same products).
-        let (cp, tp) = (
-            parts.c[i..].as_ptr() as *const f64,
-            parts.tau[i..].as_ptr() as *const f32,
-        );
-        // SAFETY: column j is the three f64 (f32 for τ) from 3j of a DMat3 (Mat3), nine
-        // of them; the mask keeps the fourth lane of each load off. τ's f32 to f64 is exact.
-        let column = |j: usize| unsafe {
-            let c = _mm256_maskload_pd(cp.add(3 * j), three);
-            let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
-            mul(add(mul(c, m_p), mul(t, stress_k)), dx)
-        };
-        let (ax, ay, az) = (column(0), column(1), column(2));
-        let mv = quad(parts.v[i] * k.m_p, k.m_p);
-        let wxv = wx.map(|w| set(w));
-        let along_x: [__m256d; 3] = std::array::from_fn(|a| mul(ax, set(wx[a] * (a as f64 - fx))));
-        let first = st.row(0, 0, k.nx, k.ny);
-        for (c, wzc) in wz.iter().enumerate() {
-            let along_z = fma(az, set(c as f64 - fz), mv);
-            for (b, wyb) in wy.iter().enumerate() {
-                let along_y = fma(ay, set(b as f64 - fy), along_z);
-                let wyz = set(wyb * wzc);
-                let row = first + b * k.nx + c * k.nx * k.ny;
-                for a in 0..3 {
-                    let x = fma(along_y, wxv[a], along_x[a]);
-                    // SAFETY: the stencil is on the grid (checked) and in the block the
-                    // caller gave this thread (row + a is its node (a, b, c)); a Node is
-                    // four f64 aligned to 32 bytes.
-                    unsafe {
-                        let n = grid.0.add(row + a) as *mut f64;
-                        _mm256_store_pd(n, fma(x, wyz, _mm256_load_pd(n)));
+/// The processor has the build's features; the rest as [`scatter`].
+macro_rules! scatter_wide {
+    ($name:ident, $features:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $name(
+            parts: &Particles,
+            block: &[u32],
+            home: [usize; 3],
+            k: Consts,
+            grid: Shared<Node>,
+        ) -> bool {
+            use std::arch::x86_64::*;
+            let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
+            let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
+            let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+            let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
+            let (mul, add, set, fma) = (
+                _mm256_mul_pd,
+                _mm256_add_pd,
+                _mm256_set1_pd,
+                _mm256_fmadd_pd,
+            );
+            let (m_p, stress_k, dx) = (set(k.m_p), set(k.stress_k), set(k.dx));
+            for_each_particle(parts, block, home, k, stencil, |st, i| {
+                let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
+                // `affine_of` column by column in registers, lane 3 zero (the same products).
+                let (cp, tp) = (
+                    parts.c[i..].as_ptr() as *const f64,
+                    parts.tau[i..].as_ptr() as *const f32,
+                );
+                // SAFETY: column j is the three f64 (f32 for τ) from 3j of a DMat3 (Mat3),
+                // nine of them; the mask keeps the fourth lane of each load off. τ's f32 to
+                // f64 is exact.
+                let column = |j: usize| unsafe {
+                    let c = _mm256_maskload_pd(cp.add(3 * j), three);
+                    let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
+                    mul(add(mul(c, m_p), mul(t, stress_k)), dx)
+                };
+                let (ax, ay, az) = (column(0), column(1), column(2));
+                let mv = quad(parts.v[i] * k.m_p, k.m_p);
+                let wxv = wx.map(|w| set(w));
+                let along_x: [__m256d; 3] =
+                    std::array::from_fn(|a| mul(ax, set(wx[a] * (a as f64 - fx))));
+                let first = st.row(0, 0, k.nx, k.ny);
+                for (c, wzc) in wz.iter().enumerate() {
+                    let along_z = fma(az, set(c as f64 - fz), mv);
+                    for (b, wyb) in wy.iter().enumerate() {
+                        let along_y = fma(ay, set(b as f64 - fy), along_z);
+                        let wyz = set(wyb * wzc);
+                        let row = first + b * k.nx + c * k.nx * k.ny;
+                        for a in 0..3 {
+                            let x = fma(along_y, wxv[a], along_x[a]);
+                            // SAFETY: the stencil is on the grid (checked) and in the block the
+                            // caller gave this thread (row + a is its node (a, b, c)); a Node is
+                            // four f64 aligned to 32 bytes.
+                            unsafe {
+                                let n = grid.0.add(row + a) as *mut f64;
+                                _mm256_store_pd(n, fma(x, wyz, _mm256_load_pd(n)));
+                            }
+                        }
                     }
                 }
-            }
+            })
         }
-    })
+    };
 }
+scatter_wide!(scatter_avx2, "avx2,fma");
+scatter_wide!(scatter_avx512, "avx2,fma,avx512f,avx512vl");
 
 /// Ask for the cache lines of particle `i`'s state that P2G reads.
 #[inline(always)]
@@ -655,6 +666,11 @@ unsafe fn scatter(
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
     if wide {
+        if crate::math::has_avx512vl() {
+            // SAFETY: the processor has AVX2 and FMA (`wide`) and AVX-512F/VL; the rest is
+            // the caller's.
+            return unsafe { scatter_avx512(parts, block, home, k, grid) };
+        }
         // SAFETY: the processor has AVX2 and FMA (`wide`); the rest is the caller's.
         return unsafe { scatter_avx2(parts, block, home, k, grid) };
     }
@@ -827,8 +843,9 @@ mod tests {
         assert!(grid.iter().all(|g| *g == Node::default()));
     }
 
-    /// The AVX2 scatter and the plain one give the same grid, bit for bit (CI's machines
-    /// have AVX2 and FMA, so the solver's tests run only the first; the plain one's fused
+    /// The AVX2 scatter (both builds: AVX2, and with AVX-512VL's registers where the
+    /// processor has them) and the plain one give the same grid, bit for bit (CI's machines
+    /// have AVX2 and FMA, so the solver's tests run only a wide build; the plain one's fused
     /// multiply-adds are `f64::mul_add`, a library call where the processor has no FMA).
     #[test]
     fn the_avx2_scatter_is_the_plain_one() {
@@ -856,24 +873,35 @@ mod tests {
         keys.fill(&parts.x, sc.fresh_block_keys(parts.len()), false);
         sc.sort(keys.blocks());
         let blocks = |b: usize| &sc.order[sc.starts[b] as usize..sc.starts[b + 1] as usize];
-        let [wide, plain] = [true, false].map(|avx2| {
-            let mut g = vec![Node::default(); (n + 1).pow(3)];
-            for b in 0..keys.blocks() {
-                // SAFETY: one thread; the grid has k's nodes.
-                let done = unsafe {
-                    scatter(
-                        &parts,
-                        blocks(b),
-                        keys.coords(b),
-                        k,
-                        Shared(g.as_mut_ptr()),
-                        avx2,
-                    )
-                };
-                assert!(done);
-            }
-            g
-        });
+        type Build = unsafe fn(&Particles, &[u32], [usize; 3], Consts, Shared<Node>) -> bool;
+        let mut builds: Vec<(&str, Build)> = vec![
+            ("plain", |p, bl, h, k, g| unsafe {
+                scatter(p, bl, h, k, g, false)
+            }),
+            ("dispatched", |p, bl, h, k, g| unsafe {
+                scatter(p, bl, h, k, g, true)
+            }),
+            ("avx2", scatter_avx2),
+        ];
+        if crate::math::has_avx512vl() {
+            builds.push(("avx512", scatter_avx512));
+        }
+        let grids: Vec<(&str, Vec<Node>)> = builds
+            .iter()
+            .map(|&(name, build)| {
+                let mut g = vec![Node::default(); (n + 1).pow(3)];
+                for b in 0..keys.blocks() {
+                    // SAFETY: one thread; the grid has k's nodes; the processor has each
+                    // build's features (checked above).
+                    let done = unsafe {
+                        build(&parts, blocks(b), keys.coords(b), k, Shared(g.as_mut_ptr()))
+                    };
+                    assert!(done);
+                }
+                (name, g)
+            })
+            .collect();
+        let plain = &grids[0].1;
         // A block's particles given as another's: refused before any is scattered.
         let b = (0..keys.blocks()).find(|&b| !blocks(b).is_empty()).unwrap();
         let mut g = vec![Node::default(); (n + 1).pow(3)];
@@ -891,8 +919,10 @@ mod tests {
         };
         assert!(!done && g.iter().all(|n| *n == Node::default()));
         assert!(plain.iter().any(|n| n.mass() > 0.0));
-        for (a, b) in wide.iter().zip(&plain) {
-            assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));
+        for (name, wide) in &grids[1..] {
+            for (a, b) in wide.iter().zip(plain) {
+                assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits), "{name}");
+            }
         }
     }
 }

@@ -222,7 +222,8 @@ impl Solved {
 }
 
 /// The updates of eight particles from their trial F_E, their eigen-solves started from
-/// `basis` (module doc), in one target-feature build, in place: `fe` gets the returned F_E,
+/// `basis` (module doc), in a target-feature build ([`solve_avx2`], or [`solve_avx512`]
+/// where the processor has AVX-512VL), in place: `fe` gets the returned F_E,
 /// `tau` the stress, `basis` the renewed basis (the normalised V, as the scalar update
 /// renews it), except on the lanes handed back ([`Solved::booked`]), whose F_E and basis
 /// stay as they were. Written from the lanes inside the build: through a struct of lanes
@@ -242,22 +243,16 @@ pub(super) fn update(
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx2")]
-        fn avx2(
-            kernel: &Kernel,
-            step: Step<'_>,
-            fe: &mut [DMat3; L],
-            tau: &mut [Mat3; L],
-            basis: &mut [DMat3; L],
-            out: &mut Solved,
-        ) {
-            *out = solve(kernel, step, fe, tau, basis);
-        }
         if !crate::math::has_avx2() {
             return false;
         }
+        if crate::math::has_avx512vl() {
+            // SAFETY: the processor has AVX2 and AVX-512F/VL.
+            unsafe { solve_avx512(kernel, step, fe, tau, basis, out) };
+            return true;
+        }
         // SAFETY: the processor has AVX2.
-        unsafe { avx2(kernel, step, fe, tau, basis, out) };
+        unsafe { solve_avx2(kernel, step, fe, tau, basis, out) };
         true
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -265,6 +260,36 @@ pub(super) fn update(
         *out = solve(kernel, step, fe, tau, basis);
         true
     }
+}
+
+/// [`solve`] in AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn solve_avx2(
+    kernel: &Kernel,
+    step: Step<'_>,
+    fe: &mut [DMat3; L],
+    tau: &mut [Mat3; L],
+    basis: &mut [DMat3; L],
+    out: &mut Solved,
+) {
+    *out = solve(kernel, step, fe, tau, basis);
+}
+
+/// [`solve`] in AVX2 with AVX-512VL's 32 registers (`crate::math::has_avx512vl`): the
+/// same instructions and bits; the constitutive pass 1.10x (1 thread) and 1.14x (2
+/// threads) against [`solve_avx2`] (medians of 10–12 interleaved rounds, 64³ bench).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+fn solve_avx512(
+    kernel: &Kernel,
+    step: Step<'_>,
+    fe: &mut [DMat3; L],
+    tau: &mut [Mat3; L],
+    basis: &mut [DMat3; L],
+    out: &mut Solved,
+) {
+    *out = solve(kernel, step, fe, tau, basis);
 }
 
 /// The returned stresses of the lanes and which return each took.
@@ -865,13 +890,30 @@ mod tests {
         }
     }
 
-    /// The AVX2 build gives the plain build's bits (the f64 halves in SSE2; on x86-64 the
-    /// F8 lanes are AVX intrinsics in both, not inlined in the plain build).
+    /// The AVX2 build, and the AVX2 build with AVX-512VL's registers where the processor
+    /// has them, give the plain build's bits (the f64 halves in SSE2; on x86-64 the F8 lanes
+    /// are AVX intrinsics in both, not inlined in the plain build); [`update`] takes one of
+    /// the two.
     #[test]
-    fn the_avx2_lanes_are_the_plain_ones() {
+    fn the_avx2_and_avx512_lanes_are_the_plain_ones() {
         if !crate::math::has_avx2() {
             return;
         }
+        type Build =
+            fn(&Kernel, Step<'_>, &mut [DMat3; L], &mut [Mat3; L], &mut [DMat3; L], &mut Solved);
+        let mut builds: Vec<(&str, Build)> = vec![("avx2", |k, st, f, t, b, out| {
+            // SAFETY: the processor has AVX2 (checked above).
+            unsafe { solve_avx2(k, st, f, t, b, out) }
+        })];
+        if crate::math::has_avx512vl() {
+            builds.push(("avx512", |k, st, f, t, b, out| {
+                // SAFETY: the processor has AVX2 and AVX-512F/VL (checked above).
+                unsafe { solve_avx512(k, st, f, t, b, out) }
+            }));
+        }
+        builds.push(("update", |k, st, f, t, b, out| {
+            assert!(update(k, st, f, t, b, out))
+        }));
         let mut rng = ChaCha8Rng::seed_from_u64(6);
         for m in materials() {
             let k = Kernel::of(&m).unwrap();
@@ -883,33 +925,34 @@ mod tests {
                     DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
                 });
                 let step = Step { c: &c, dt: 3e-4 };
-                let vector = taken(
-                    |st, f, t, b| {
-                        let mut out = Solved::default();
-                        assert!(update(&k, st, f, t, b, &mut out));
-                        out
-                    },
-                    step,
-                    &fe,
-                    &start,
-                );
                 let plain = taken(|st, f, t, b| solve(&k, st, f, t, b), step, &fe, &start);
-                for l in 0..L {
-                    // Bitwise (NaN-free: compare the bits).
-                    let bits = |u: Option<(Update, DMat3)>| {
-                        u.map(|(u, b)| {
-                            (
-                                u.fe.to_cols_array().map(f64::to_bits),
-                                u.tau.to_cols_array().map(f64::to_bits),
-                                u.dissipation_jm3.to_bits(),
-                                u.plastic_strain.to_bits(),
-                                u.case,
-                                b.to_cols_array().map(f64::to_bits),
-                            )
-                        })
-                    };
-                    let (a, b) = (vector[l], plain[l]);
-                    assert_eq!(bits(a), bits(b));
+                // Bitwise (NaN-free: compare the bits).
+                let bits = |u: Option<(Update, DMat3)>| {
+                    u.map(|(u, b)| {
+                        (
+                            u.fe.to_cols_array().map(f64::to_bits),
+                            u.tau.to_cols_array().map(f64::to_bits),
+                            u.dissipation_jm3.to_bits(),
+                            u.plastic_strain.to_bits(),
+                            u.case,
+                            b.to_cols_array().map(f64::to_bits),
+                        )
+                    })
+                };
+                for (name, build) in &builds {
+                    let wide = taken(
+                        |st, f, t, b| {
+                            let mut out = Solved::default();
+                            build(&k, st, f, t, b, &mut out);
+                            out
+                        },
+                        step,
+                        &fe,
+                        &start,
+                    );
+                    for l in 0..L {
+                        assert_eq!(bits(wide[l]), bits(plain[l]), "{name}, lane {l}");
+                    }
                 }
             }
         }
