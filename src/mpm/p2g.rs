@@ -848,6 +848,7 @@ mod tests {
     /// have AVX2 and FMA, so the solver's tests run only a wide build; the plain one's fused
     /// multiply-adds are `f64::mul_add`, a library call where the processor has no FMA).
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn the_avx2_scatter_is_the_plain_one() {
         if !crate::math::has_avx2_fma() {
             return;

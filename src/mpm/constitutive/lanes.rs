@@ -895,6 +895,7 @@ mod tests {
     /// are AVX intrinsics in both, not inlined in the plain build); [`update`] takes one of
     /// the two.
     #[test]
+    #[cfg(target_arch = "x86_64")]
     fn the_avx2_and_avx512_lanes_are_the_plain_ones() {
         if !crate::math::has_avx2() {
             return;
