@@ -742,7 +742,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// The AVX2 block keys are the plain ones, for positions on the grid, before its origin
-    /// (negative bases count as 0) and not finite.
+    /// (negative bases count as 0), past its end (the last block) and not finite.
     #[test]
     fn the_avx2_block_keys_are_the_plain_ones() {
         if !crate::math::has_avx2() {
@@ -756,6 +756,12 @@ mod tests {
             .collect();
         x.push(DVec3::new(f64::NAN, 0.5, 0.5));
         x.push(origin + DVec3::splat(0.5 * dx));
+        // Past the last block (clamped to it), along each axis and far past (the conversion
+        // out of range).
+        x.push(origin + DVec3::new(100.0 * dx, 0.5, 0.5));
+        x.push(origin + DVec3::new(0.5, 100.0 * dx, 0.5));
+        x.push(origin + DVec3::new(0.5, 0.5, 100.0 * dx));
+        x.push(origin + DVec3::splat(1e12));
         let keys = Keys {
             origin,
             inv_dx: 1.0 / dx,
