@@ -211,6 +211,8 @@ fn transfer_with(
 ) -> Option<usize> {
     let mut first = None;
     let n = block.len();
+    // One length for the run's state, so that the indexing below is not checked per particle.
+    assert!(x.len() == n && v.len() == n && c.len() == n);
     for i in 0..n {
         if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
             ahead(block[i + AHEAD]);
