@@ -166,7 +166,7 @@ fn transfer_run(
             block: &mut [u32],
         ) -> Option<usize> {
             let gather = |x: DVec3| gather_avx2(grid, x, f);
-            let ahead = |b: u32| keys.prefetch_block(grid, b, f.p.nodes());
+            let ahead = |b: u32| keys.prefetch_block(grid.as_ptr(), b, f.p.nodes());
             transfer_with(
                 dt,
                 &f.p,
@@ -183,7 +183,7 @@ fn transfer_run(
     }
     let _ = wide;
     let gather = |x: DVec3| gather_body(grid, x, f);
-    let ahead = |b: u32| keys.prefetch_block(grid, b, f.p.nodes());
+    let ahead = |b: u32| keys.prefetch_block(grid.as_ptr(), b, f.p.nodes());
     transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x), ahead)
 }
 

@@ -293,9 +293,9 @@ impl Keys {
 
     /// Ask for the nodes the stencils of block `b`'s particles read ([`prefetch_nodes`]).
     #[inline(always)]
-    pub(super) fn prefetch_block(&self, grid: &[Node], b: u32, nodes: [usize; 3]) {
+    pub(super) fn prefetch_block(&self, grid: *const Node, b: u32, nodes: [usize; 3]) {
         let corner = self.coords(b as usize).map(|c| BLOCK as usize * c);
-        prefetch_nodes(grid.as_ptr(), corner, BLOCK as usize + 2, nodes);
+        prefetch_nodes(grid, corner, BLOCK as usize + 2, nodes);
     }
 
     /// Block coordinates of block `b`.
@@ -469,8 +469,7 @@ fn scatter_blocks(
     // same thread takes next, mostly: in order alone, by halves in parallel).
     let one = |mine: &[u32], at: usize| {
         if let Some(&next) = mine.get(at + 1) {
-            let corner = keys.coords(next as usize).map(|c| BLOCK as usize * c);
-            prefetch_nodes(shared.0, corner, BLOCK as usize + 2, [k.nx, k.ny, k.nz]);
+            keys.prefetch_block(shared.0, next, [k.nx, k.ny, k.nz]);
         }
         let b = mine[at] as usize;
         let block = &order[starts[b] as usize..starts[b + 1] as usize];

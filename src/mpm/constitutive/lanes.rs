@@ -262,35 +262,36 @@ pub(super) fn update(
     }
 }
 
-/// [`solve`] in AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn solve_avx2(
-    kernel: &Kernel,
-    step: Step<'_>,
-    fe: &mut [DMat3; L],
-    tau: &mut [Mat3; L],
-    basis: &mut [DMat3; L],
-    out: &mut Solved,
-) {
-    *out = solve(kernel, step, fe, tau, basis);
+/// [`solve`] in a target-feature build, writing the bookings to `out`.
+macro_rules! solve_in {
+    ($(#[$doc:meta])* $name:ident, $features:literal) => {
+        $(#[$doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        fn $name(
+            kernel: &Kernel,
+            step: Step<'_>,
+            fe: &mut [DMat3; L],
+            tau: &mut [Mat3; L],
+            basis: &mut [DMat3; L],
+            out: &mut Solved,
+        ) {
+            *out = solve(kernel, step, fe, tau, basis);
+        }
+    };
 }
-
-/// [`solve`] in AVX2 with AVX-512VL's 32 registers (`crate::math::has_avx512vl`): the
-/// same instructions and bits; the constitutive pass 1.10x (1 thread) and 1.14x (2
-/// threads) against [`solve_avx2`] (medians of 10–12 interleaved rounds, 64³ bench).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl")]
-fn solve_avx512(
-    kernel: &Kernel,
-    step: Step<'_>,
-    fe: &mut [DMat3; L],
-    tau: &mut [Mat3; L],
-    basis: &mut [DMat3; L],
-    out: &mut Solved,
-) {
-    *out = solve(kernel, step, fe, tau, basis);
-}
+solve_in!(
+    /// [`solve`] in AVX2.
+    solve_avx2,
+    "avx2"
+);
+solve_in!(
+    /// [`solve`] in AVX2 with AVX-512VL's 32 registers (`crate::math::has_avx512vl`): the
+    /// same instructions and bits; the constitutive pass 1.10x (1 thread) and 1.14x (2
+    /// threads) against [`solve_avx2`] (medians of 10–12 interleaved rounds, 64³ bench).
+    solve_avx512,
+    "avx2,avx512f,avx512vl"
+);
 
 /// The returned stresses of the lanes and which return each took.
 struct Kinds {
