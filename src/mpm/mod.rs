@@ -11,8 +11,8 @@
 //! | grid to particle | [`g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
 //!
 //! Every [`REORDER_EVERY`] steps the particles are put in memory in the order P2G visits
-//! them (by block), so that P2G reads their state in runs and G2P's grid reads follow the
-//! grid; a particle's `id` follows it ([`Particles::id`]).
+//! them (by block, and by cell within the block), so that P2G reads their state in runs and
+//! G2P's grid reads follow the grid; a particle's `id` follows it ([`Particles::id`]).
 //!
 //! The stages are rayon loops: step the solver from a worker of the pool that runs them
 //! (`ThreadPool::install`, as the CLI does). From any other thread each loop hands its work
@@ -342,7 +342,8 @@ impl Solver {
         }
         if self.reorder_every > 0 && self.step.is_multiple_of(self.reorder_every) {
             let t = Instant::now();
-            self.scratch.reorder(&mut self.particles);
+            let keys = p2g::Keys::new(&self.params);
+            self.scratch.reorder(&mut self.particles, &keys);
             self.timers.p2g_s += t.elapsed().as_secs_f64();
         }
         Ok(())

@@ -28,6 +28,8 @@ use rayon::prelude::*;
 use super::{Node, Particles, Solver, Stencil};
 
 const BLOCK: i64 = 4;
+/// Cells in a block.
+const CELLS: usize = (BLOCK * BLOCK * BLOCK) as usize;
 const _: () = assert!(BLOCK == 4, "Keys::fill divides by BLOCK as a shift by 2");
 
 /// Sorting buffers reused between steps.
@@ -146,19 +148,27 @@ impl Scratch {
             });
     }
 
-    /// Put the particles (and their block keys) in memory in the order of the last sort, so
-    /// that a block's particles are next to each other. The sort is stable, so a block's
-    /// particles keep their order; the sums at a node change order (and round differently)
-    /// only where particles have changed block since, as does the dissipation's sum.
+    /// Put the particles (and their block keys) in memory by the block of their present
+    /// positions (G2P's keys) and, within a block, by the cell of their stencil base
+    /// ([`Keys::cell`]), so that a block's particles are next to each other and those of a
+    /// cell too. Both sorts are stable: particles of a cell keep their order, and the sums
+    /// at a node change order (and round differently) only where particles have changed cell
+    /// since, as does the dissipation's sum.
     ///
     /// In creation order a block's particles lie scattered through memory, so P2G reads each
     /// particle's state from cache lines of its own (perf put an eighth of the scatter's
     /// samples on the prefetches of that state). Reordered every 16 steps, P2G took about
-    /// 10% less time, the copies counted (64³ bench column, 1 thread).
-    pub(super) fn reorder(&mut self, parts: &mut Particles) {
-        if self.order.len() != parts.len() {
+    /// 10% less time, the copies counted (64³ bench column, 1 thread). By cell within the
+    /// block as well (in creation order, neighbours along x alternate between two bases),
+    /// the step ran 1.06x faster at 1 thread and 1.12x at 2 (8 interleaved rounds each).
+    pub(super) fn reorder(&mut self, parts: &mut Particles, keys: &Keys) {
+        if self.order.len() != parts.len() || self.block_of.len() != parts.len() {
             return;
         }
+        // By the blocks of the present positions (G2P's keys), each block's particles by
+        // the cell of their stencil's base (`Keys::cell`).
+        self.sort(keys.blocks());
+        self.by_cell(&parts.x, keys);
         fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, spare: &mut Vec<T>, order: &[u32]) {
             spare.clear();
             spare.par_extend(order.par_iter().map(|&i| v[i as usize]));
@@ -178,6 +188,41 @@ impl Scratch {
         for (k, i) in self.order.iter_mut().enumerate() {
             *i = k as u32;
         }
+    }
+
+    /// Each block's run of `order` sorted by the cell of the particles' stencil bases in
+    /// the block (`Keys::cell`; a counting sort, stable).
+    fn by_cell(&mut self, x: &[DVec3], keys: &Keys) {
+        let mut runs = Vec::with_capacity(self.starts.len());
+        let mut rest = &mut self.order[..];
+        for w in self.starts.windows(2) {
+            let (run, after) = rest.split_at_mut((w[1] - w[0]) as usize);
+            if run.len() > 1 {
+                runs.push(run);
+            }
+            rest = after;
+        }
+        runs.par_iter_mut().for_each_init(Vec::new, |spare, run| {
+            let mut count = [0u32; CELLS + 1];
+            spare.clear();
+            spare.extend(run.iter().map(|&i| keys.cell(x[i as usize])));
+            for &c in spare.iter() {
+                count[c as usize + 1] += 1;
+            }
+            for c in 0..CELLS {
+                count[c + 1] += count[c];
+            }
+            let sorted: Vec<u32> = {
+                let mut out = vec![0u32; run.len()];
+                for (&i, &c) in run.iter().zip(spare.iter()) {
+                    let at = &mut count[c as usize];
+                    out[*at as usize] = i;
+                    *at += 1;
+                }
+                out
+            };
+            run.copy_from_slice(&sorted);
+        });
     }
 
     /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
@@ -309,6 +354,14 @@ impl Keys {
         let nb = self.nb;
         let at = |k: usize| b[k].min(nb[k] - 1);
         (at(0) + nb[0] * (at(1) + nb[1] * at(2))) as u32
+    }
+
+    /// The cell of position `x`'s stencil base in its block (x fastest, `0..CELLS`).
+    #[inline(always)]
+    fn cell(&self, x: DVec3) -> u32 {
+        let r = (x - self.origin) * self.inv_dx;
+        let at = |x: f64| ((super::floor(x - 0.5) as i64).max(0) % BLOCK) as u32;
+        at(r.x) + BLOCK as u32 * (at(r.y) + BLOCK as u32 * at(r.z))
     }
 
     /// The block of position `x`.
@@ -775,6 +828,44 @@ mod tests {
         assert_eq!(plain, scalar);
         assert_eq!(wide, plain);
         assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+    }
+
+    /// The reordering puts the particles in memory by block of their present positions,
+    /// each block's by the cell of their stencil base, keeping their order within a cell;
+    /// every particle's state moves with it.
+    #[test]
+    fn the_reorder_sorts_by_block_then_cell() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        let p = super::super::Params::cube(20, 0.05);
+        let keys = Keys::new(&p);
+        let x: Vec<DVec3> = (0..5000)
+            .map(|_| DVec3::from_array(std::array::from_fn(|_| rng.random_range(0.1..0.9))))
+            .collect();
+        let mut parts = Particles::at_rest(x.clone(), 1e-6, 1000.0);
+        parts.plastic = (0..x.len()).map(|i| i as f64).collect();
+        let mut sc = Scratch {
+            block_of: x.iter().map(|&y| keys.key(y)).collect(),
+            // As the last P2G left it: any order of the right length.
+            order: (0..x.len() as u32).rev().collect(),
+            ..Default::default()
+        };
+        sc.reorder(&mut parts, &keys);
+        let cell = |y: DVec3| (keys.key(y), keys.cell(y));
+        for (i, w) in parts.x.windows(2).enumerate() {
+            let (a, b) = (cell(w[0]), cell(w[1]));
+            assert!(a <= b, "particle {i}: {a:?} before {b:?}");
+            // Within a cell, in the order they had (ids rising).
+            if a == b {
+                assert!(parts.id[i] < parts.id[i + 1]);
+            }
+        }
+        for (i, &id) in parts.id.iter().enumerate() {
+            assert_eq!(parts.x[i], x[id as usize]);
+            assert_eq!(parts.plastic[i], id as f64);
+            assert_eq!(sc.block_of[i], keys.key(parts.x[i]));
+        }
+        let cells: std::collections::BTreeSet<_> = parts.x.iter().map(|&y| cell(y)).collect();
+        assert!(cells.len() > 1000, "{} cells", cells.len());
     }
 
     /// The sort in parts (three threads) gives the serial counting sort's order and starts:
