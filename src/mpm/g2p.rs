@@ -5,7 +5,8 @@
 //! ```
 //!
 //! in parallel over particles (each writes only its own state), keying each particle by the
-//! block of its new position for the next P2G's sort (`p2g::Keys`); then, in a pass of its
+//! block of its new position for the next P2G's sort (`p2g::Keys`), four particles side by
+//! side where they share a stencil base ([`transfer4_avx2`]); then, in a pass of its
 //! own, the trial `F_E ← (I + Δt C_p) F_E` and the return mapping (`constitutive`), the
 //! trial taken where the kernel reads F_E (taken in the transfers, F_E was read and written
 //! twice a step: the transfers and the kernel's 1.02–1.06x faster together). Reports the plastic
@@ -166,6 +167,10 @@ fn transfer_run(
             block: &mut [u32],
         ) -> Option<usize> {
             let gather = |x: DVec3| gather_avx2(grid, x, f);
+            let gather4 = |i: usize, state: Run<'_>| {
+                // SAFETY: the processor has AVX2 and FMA (this build's).
+                unsafe { transfer4_avx2(grid, f, keys, dt, i, state) }
+            };
             let ahead = |b: u32| keys.prefetch_block(grid.as_ptr(), b, f.p.nodes());
             transfer_with(
                 dt,
@@ -173,7 +178,7 @@ fn transfer_run(
                 state,
                 c,
                 block,
-                gather,
+                (gather, gather4),
                 |x| keys.key_avx2(x),
                 ahead,
             )
@@ -183,14 +188,27 @@ fn transfer_run(
     }
     let _ = wide;
     let gather = |x: DVec3| gather_body(grid, x, f);
+    let none = |_: usize, _: Run<'_>| None;
     let ahead = |b: u32| keys.prefetch_block(grid.as_ptr(), b, f.p.nodes());
-    transfer_with(dt, &f.p, [x, v], c, block, gather, |x| keys.key(x), ahead)
+    transfer_with(
+        dt,
+        &f.p,
+        [x, v],
+        c,
+        block,
+        (gather, none),
+        |x| keys.key(x),
+        ahead,
+    )
 }
 
 /// How many particles ahead [`transfer_with`] looks for the start of the next block.
 const AHEAD: usize = 32;
 
-/// [`transfer_run`] with the given gather and key; `ahead(b)` asks for the nodes of block
+/// [`transfer_run`] with the given gathers and key: `gather4(i, run)` does the whole transfer
+/// of particles `i..i + 4` where it can and says which moved off the grid (bit l for
+/// particle i + l), `None` where it cannot ([`transfer4_avx2`]; the plain build's never
+/// can), and then `gather` takes particle i alone. `ahead(b)` asks for the nodes of block
 /// `b`'s stencils (`p2g::Keys::prefetch_block`) where a particle [`AHEAD`] later starts a
 /// block. The particles lie in memory by block ([`super::p2g::Scratch::reorder`]), so
 /// `block` still holds, past the particle being moved, the keys the last sort went by:
@@ -205,7 +223,10 @@ fn transfer_with(
     [x, v]: [&mut [DVec3]; 2],
     c: &mut [DMat3],
     block: &mut [u32],
-    gather: impl Fn(DVec3) -> (DVec3, DMat3),
+    (gather, gather4): (
+        impl Fn(DVec3) -> (DVec3, DMat3),
+        impl Fn(usize, Run<'_>) -> Option<u32>,
+    ),
     key: impl Fn(DVec3) -> u32,
     ahead: impl Fn(u32),
 ) -> Option<usize> {
@@ -213,21 +234,249 @@ fn transfer_with(
     let n = block.len();
     // One length for the run's state, so that the indexing below is not checked per particle.
     assert!(x.len() == n && v.len() == n && c.len() == n);
-    for i in 0..n {
-        if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
-            ahead(block[i + AHEAD]);
+    // Particle i's velocity and C from the gather, its move, its block key and the test.
+    macro_rules! finish {
+        ($i:expr, $gathered:expr) => {{
+            let i = $i;
+            let (nv, nc) = $gathered;
+            if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
+                ahead(block[i + AHEAD]);
+            }
+            let (x, v, c, b) = (&mut x[i], &mut v[i], &mut c[i], &mut block[i]);
+            *v = nv;
+            *c = nc;
+            *x += nv * dt;
+            *b = key(*x);
+            if first.is_none() && super::outside(p, *x) {
+                first = Some(i);
+            }
+        }};
+    }
+    let mut i = 0;
+    while i < n {
+        if i + 4 <= n
+            && let Some(off) = gather4(i, (&mut *x, &mut *v, &mut *c, &mut *block))
+        {
+            for k in i..i + 4 {
+                if k + AHEAD < n && block[k + AHEAD] != block[k + AHEAD - 1] {
+                    ahead(block[k + AHEAD]);
+                }
+            }
+            if first.is_none() && off != 0 {
+                first = Some(i + off.trailing_zeros() as usize);
+            }
+            i += 4;
+            continue;
         }
-        let (x, v, c, b) = (&mut x[i], &mut v[i], &mut c[i], &mut block[i]);
-        let (nv, nc) = gather(*x);
-        *v = nv;
-        *c = nc;
-        *x += nv * dt;
-        *b = key(*x);
-        if first.is_none() && super::outside(p, *x) {
-            first = Some(i);
-        }
+        finish!(i, gather(x[i]));
+        i += 1;
     }
     first
+}
+
+/// A run's positions, velocities, affine fields and block keys.
+type Run<'a> = (
+    &'a mut [DVec3],
+    &'a mut [DVec3],
+    &'a mut [DMat3],
+    &'a mut [u32],
+);
+
+/// The transfers of particles `i..i + 4` of a run whose stencils share their base node,
+/// side by side ([`transfer_with`]'s work but the prefetch): one particle a lane, each
+/// node's velocity component broadcast to the four, one velocity component at a time; then
+/// the moves, the block keys (`p2g::Keys::key4_avx2`) and the test against the grid
+/// (`super::outside`), in lanes. Each lane takes the same products, sums and fused
+/// multiply-adds in the same order as [`gather_avx2`] (and [`gather_body`]) and the scalar
+/// move, key and test for its particle, so the same bits. Returns the lanes whose new
+/// position is off the grid (bit l, particle i + l); `None`, nothing written, where the four
+/// bases differ (or one is off the grid, or not finite): the caller takes the particles one
+/// by one.
+///
+/// The particles lie in memory by cell within each block (`p2g::Scratch::reorder`), so most
+/// runs of four share a base (about 90% of the particles of the 64³ bench column).
+///
+/// # Safety
+/// The processor has AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn transfer4_avx2(
+    grid: &[Node],
+    f: &Frame,
+    keys: &Keys,
+    dt: f64,
+    i: usize,
+    (xs, vs, cs, block): Run<'_>,
+) -> Option<u32> {
+    use std::arch::x86_64::*;
+    let (mul, add, sub, set, fma) = (
+        _mm256_mul_pd,
+        _mm256_add_pd,
+        _mm256_sub_pd,
+        _mm256_set1_pd,
+        _mm256_fmadd_pd,
+    );
+    let origin = f.p.origin_m;
+    let inv_dx = set(f.inv_dx);
+    let x: &[DVec3; 4] = xs[i..i + 4].try_into().ok()?;
+    // Per axis, lane l particle l: r = (x − origin) / dx and the base floor(r − ½), as
+    // `super::base_avx2`.
+    let axis = |a: usize| {
+        let r = mul(sub(axis_lanes(x, a), set(origin[a])), inv_dx);
+        (r, _mm256_floor_pd(sub(r, set(0.5))))
+    };
+    let (ax, ay, az) = (axis(0), axis(1), axis(2));
+    let nodes = f.p.nodes();
+    // The shared base along one axis, if the four lanes have one on the grid.
+    let shared = |(_, b): (__m256d, __m256d), n: usize| {
+        let first = _mm256_permute4x64_pd::<0>(b);
+        let same = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(b, first)) == 0b1111;
+        let b0 = _mm256_cvtsd_f64(b);
+        // As `Stencil::on`: every node of the stencil on the grid.
+        (same && b0 >= 0.0 && b0 < n.saturating_sub(2) as f64).then_some(b0 as usize)
+    };
+    let (bx, by, bz) = (
+        shared(ax, nodes[0])?,
+        shared(ay, nodes[1])?,
+        shared(az, nodes[2])?,
+    );
+    assert!(grid.len() >= nodes[0] * nodes[1] * nodes[2]);
+    // The weights and offsets, as `Stencil::at_avx2`.
+    let sq = |a: __m256d| mul(a, a);
+    let stencil = |(r, b): (__m256d, __m256d)| {
+        let fr = sub(r, b);
+        let w = [
+            mul(set(0.5), sq(sub(set(1.5), fr))),
+            sub(set(0.75), sq(sub(fr, set(1.0)))),
+            mul(set(0.5), sq(sub(fr, set(0.5)))),
+        ];
+        (w, fr)
+    };
+    let ((wx, fx), (wy, fy), (wz, fz)) = (stencil(ax), stencil(ay), stencil(az));
+    let (wx2_2, wy2_2, wz2_2) = (add(wx[2], wx[2]), add(wy[2], wy[2]), add(wz[2], wz[2]));
+    let (step_y, step_z) = (4 * f.nx, 4 * f.nx * f.ny);
+    let first = f.nx * (by + f.ny * bz) + bx;
+    // SAFETY: the stencil's first node is on the grid (checked above).
+    let base = unsafe { (grid.as_ptr() as *const f64).add(4 * first) };
+    let zero = _mm256_setzero_pd();
+    let scale = set(4.0 * f.inv_dx);
+    let mut v = [zero; 3];
+    let mut cm = [[zero; 3]; 3];
+    for comp in 0..3 {
+        let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
+        let mut layer = base.wrapping_add(comp);
+        for (k, &wzk) in wz.iter().enumerate() {
+            let (mut t, mut u, mut r) = (zero, zero, zero);
+            let mut row = layer;
+            for (j, &w) in wy.iter().enumerate() {
+                // SAFETY: row + 4 i is component `comp` of node (i, j, k) of the stencil, on
+                // the grid (checked above).
+                let g = |i: usize| unsafe { _mm256_broadcast_sd(&*row.add(4 * i)) };
+                let sum = fma(g(2), wx[2], fma(g(1), wx[1], mul(g(0), wx[0])));
+                let moment = fma(g(2), wx2_2, mul(g(1), wx[1]));
+                (t, r) = if j == 0 {
+                    (mul(sum, w), mul(moment, w))
+                } else {
+                    (fma(sum, w, t), fma(moment, w, r))
+                };
+                u = match j {
+                    0 => u,
+                    1 => mul(sum, w),
+                    _ => fma(sum, wy2_2, u),
+                };
+                row = row.wrapping_add(step_y);
+            }
+            layer = layer.wrapping_add(step_z);
+            nv = fma(t, wzk, nv);
+            c0 = fma(r, wzk, c0);
+            c1 = fma(u, wzk, c1);
+            c2 = match k {
+                0 => c2,
+                1 => fma(t, wzk, c2),
+                _ => fma(t, wz2_2, c2),
+            };
+        }
+        // `affine`: column a of C is (moment_a − v f_a) 4/dx, component `comp` here.
+        let col = |m: __m256d, fa: __m256d| mul(sub(m, mul(nv, fa)), scale);
+        v[comp] = nv;
+        cm[0][comp] = col(c0, fx);
+        cm[1][comp] = col(c1, fy);
+        cm[2][comp] = col(c2, fz);
+    }
+    // The moves x + v Δt, the keys and the test, in lanes.
+    let dtv = set(dt);
+    let moved = [0, 1, 2].map(|a| add(axis_lanes(x, a), mul(v[a], dtv)));
+    let key = keys.key4_avx2(moved);
+    let p = &f.p;
+    let dxv = set(p.dx_m);
+    let mut within = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (a, &xa) in moved.iter().enumerate() {
+        let r = _mm256_div_pd(sub(xa, set(p.origin_m[a])), dxv);
+        let lo = _mm256_cmp_pd::<_CMP_LE_OQ>(set(2.0), r);
+        let hi = _mm256_cmp_pd::<_CMP_LE_OQ>(r, set(p.cells[a] as f64 - 2.0));
+        within = _mm256_and_pd(within, _mm256_and_pd(lo, hi));
+    }
+    let off = (!_mm256_movemask_pd(within) & 0b1111) as u32;
+    // SAFETY: particles i..i + 4 of the run (checked above, `x`), three f64 each for x and
+    // v, nine for C, stored as four particles' in a row.
+    unsafe {
+        store_vec3s(xs[i..].as_mut_ptr() as *mut f64, moved);
+        store_vec3s(vs[i..].as_mut_ptr() as *mut f64, v);
+        let cp = cs[i..].as_mut_ptr() as *mut f64;
+        for (a, col) in cm.iter().enumerate() {
+            // Column a of particle l's C: the three f64 at 9 l + 3 a.
+            store_strided(cp.add(3 * a), 9, *col);
+        }
+    }
+    block[i..i + 4].copy_from_slice(&key);
+    Some(off)
+}
+
+/// Lane l: axis a of `x[l]`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn axis_lanes(x: &[DVec3; 4], a: usize) -> std::arch::x86_64::__m256d {
+    std::arch::x86_64::_mm256_setr_pd(x[0][a], x[1][a], x[2][a], x[3][a])
+}
+
+/// Four 3-vectors given by axis (lane l of `axes[a]`: axis a of vector l) to `to`, as four
+/// 3-vectors in a row.
+///
+/// # Safety
+/// `to` is valid for twelve f64 (unaligned).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_vec3s(to: *mut f64, axes: [std::arch::x86_64::__m256d; 3]) {
+    // SAFETY: the caller's.
+    unsafe { store_strided(to, 3, axes) }
+}
+
+/// Vector l of `axes` (lane l of each) to the three f64 at `to + stride l`.
+///
+/// # Safety
+/// `to + stride l + a`, l < 4 and a < 3, are valid for an f64 write.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_strided(to: *mut f64, stride: usize, [x, y, z]: [std::arch::x86_64::__m256d; 3]) {
+    use std::arch::x86_64::*;
+    // (x0 y0 x2 y2), (x1 y1 x3 y3): each particle's x and y as a pair; z alone.
+    let (lo, hi) = (_mm256_unpacklo_pd(x, y), _mm256_unpackhi_pd(x, y));
+    let (z01, z23) = (_mm256_castpd256_pd128(z), _mm256_extractf128_pd::<1>(z));
+    // SAFETY: the caller's.
+    unsafe {
+        let at = |l: usize| to.add(stride * l);
+        _mm_storeu_pd(at(0), _mm256_castpd256_pd128(lo));
+        _mm_storeu_pd(at(1), _mm256_castpd256_pd128(hi));
+        _mm_storeu_pd(at(2), _mm256_extractf128_pd::<1>(lo));
+        _mm_storeu_pd(at(3), _mm256_extractf128_pd::<1>(hi));
+        _mm_storel_pd(at(0).add(2), z01);
+        _mm_storeh_pd(at(1).add(2), z01);
+        _mm_storel_pd(at(2).add(2), z23);
+        _mm_storeh_pd(at(3).add(2), z23);
+    }
 }
 
 /// [`gather_body`] in AVX2 registers, one node a register: the same products and fused
@@ -408,5 +657,85 @@ mod tests {
             keys_seen.insert(plain.3);
         }
         assert!(keys_seen.len() > 10, "{keys_seen:?}");
+    }
+
+    /// The four-lane transfers of particles that share a stencil base ([`transfer4_avx2`])
+    /// and the plain transfers give the same velocities, C, positions and block keys, bit for
+    /// bit, in a run that mixes fours with a shared base, fours without and particles that
+    /// move off the grid; and both report the same first particle off the grid.
+    #[test]
+    fn the_four_lane_transfer_is_the_plain_one() {
+        if !crate::math::has_avx2_fma() {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (n, dx) = (12usize, 0.1);
+        let grid: Vec<Node> = (0..(n + 1).pow(3))
+            .map(|_| Node(std::array::from_fn(|_| rng.random_range(-4.0..4.0))))
+            .collect();
+        let p = super::super::Params::cube(n, dx);
+        let f = Frame {
+            p,
+            nx: n + 1,
+            ny: n + 1,
+            inv_dx: 1.0 / dx,
+        };
+        let keys = Keys::new(&p);
+        let (lo, hi) = (2.0 * dx, (n as f64 - 2.0) * dx);
+        // Groups of four about one point: mostly within a cell of it (so sharing a base
+        // where the offsets stay on one side of the cell's middle), some spread wider.
+        let mut x = Vec::new();
+        for g in 0..600 {
+            let at = DVec3::from_array(std::array::from_fn(|_| rng.random_range(lo..hi)));
+            let spread = if g % 5 == 0 { dx } else { 0.2 * dx };
+            for _ in 0..4 {
+                let d = DVec3::from_array(std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+                x.push((at + d * spread).clamp(DVec3::splat(lo), DVec3::splat(hi)));
+            }
+        }
+        let base = |x: DVec3| Stencil::at(x, p.origin_m, 1.0 / dx).base;
+        let shared = x
+            .chunks(4)
+            .filter(|q| q.iter().all(|&y| base(y) == base(q[0])))
+            .count();
+        assert!(shared > 200 && shared < 590, "{shared} fours share a base");
+        let [wide, plain] = [true, false].map(|wide| {
+            let (mut x, mut v, mut c) = (
+                x.clone(),
+                vec![DVec3::ZERO; x.len()],
+                vec![DMat3::ZERO; x.len()],
+            );
+            let mut key = vec![0; x.len()];
+            let state = [&mut x[..], &mut v[..]];
+            let first = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, wide);
+            let bits = |v: DVec3| v.to_array().map(f64::to_bits);
+            let out: Vec<_> = (0..x.len())
+                .map(|i| {
+                    (
+                        bits(x[i]),
+                        bits(v[i]),
+                        c[i].to_cols_array().map(f64::to_bits),
+                        key[i],
+                    )
+                })
+                .collect();
+            let off = x.iter().position(|&y| super::super::outside(&p, y));
+            assert_eq!(first, off);
+            (first, out)
+        });
+        // Some fours with a shared base have a particle that moves off the grid.
+        let leaves = |i: usize| {
+            let x = plain.1[i].0.map(f64::from_bits);
+            super::super::outside(&p, DVec3::from_array(x))
+        };
+        let off_in_shared = (0..x.len() / 4)
+            .filter(|&q| (0..4).all(|l| base(x[4 * q + l]) == base(x[4 * q])))
+            .filter(|&q| (0..4).any(|l| leaves(4 * q + l)))
+            .count();
+        assert!(
+            off_in_shared > 0,
+            "no four with a shared base leaves the grid"
+        );
+        assert_eq!(wide, plain);
     }
 }

@@ -392,6 +392,37 @@ impl Keys {
         ])
     }
 
+    /// [`Keys::key_avx2`] of four positions given by axis (lane l of `x[a]`: axis a of
+    /// position l): the same operations lane by lane (the index's sums and products in
+    /// u32, where its values fit), so the same keys.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn key4_avx2(&self, x: [std::arch::x86_64::__m256d; 3]) -> [u32; 4] {
+        use std::arch::x86_64::*;
+        let nb = self.nb.map(|n| _mm_set1_epi32(n as i32));
+        let one = _mm_set1_epi32(1);
+        let at = |a: usize| {
+            let r = _mm256_mul_pd(
+                _mm256_sub_pd(x[a], _mm256_set1_pd(self.origin[a])),
+                _mm256_set1_pd(self.inv_dx),
+            );
+            let base = _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5)));
+            let base = _mm256_max_pd(base, _mm256_setzero_pd());
+            let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
+            _mm_min_epu32(q, _mm_sub_epi32(nb[a], one))
+        };
+        let (bx, by, bz) = (at(0), at(1), at(2));
+        let index = _mm_add_epi32(
+            bx,
+            _mm_mullo_epi32(nb[0], _mm_add_epi32(by, _mm_mullo_epi32(nb[1], bz))),
+        );
+        let mut out = [0u32; 4];
+        // SAFETY: `out` holds four u32 (an unaligned store).
+        unsafe { _mm_storeu_si128(out.as_mut_ptr() as *mut __m128i, index) };
+        out
+    }
+
     /// The block of each position `x`, into `out`.
     fn fill(&self, x: &[DVec3], out: &mut [u32], avx2: bool) {
         #[cfg(target_arch = "x86_64")]
@@ -828,6 +859,27 @@ mod tests {
         assert_eq!(plain, scalar);
         assert_eq!(wide, plain);
         assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+        // Four at a time, given by axis (the four-lane transfers').
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::_mm256_setr_pd;
+            for (q, at) in x.chunks_exact(4).zip((0..).step_by(4)) {
+                // SAFETY: the processor has AVX2 (checked above).
+                let four = unsafe {
+                    let axis = |a: usize| _mm256_setr_pd(q[0][a], q[1][a], q[2][a], q[3][a]);
+                    keys.key4_avx2([axis(0), axis(1), axis(2)])
+                };
+                assert_eq!(four[..], plain[at..at + 4], "{q:?}");
+            }
+            // The last four, past the grid (the fours above may stop short of them).
+            let (n, t) = (x.len(), &x[x.len() - 4..]);
+            // SAFETY: as above.
+            let four = unsafe {
+                let axis = |a: usize| _mm256_setr_pd(t[0][a], t[1][a], t[2][a], t[3][a]);
+                keys.key4_avx2([axis(0), axis(1), axis(2)])
+            };
+            assert_eq!(four[..], plain[n - 4..], "the positions past the grid");
+        }
     }
 
     /// The reordering puts the particles in memory by block of their present positions,
