@@ -234,14 +234,21 @@ fn transfer_with(
     let n = block.len();
     // One length for the run's state, so that the indexing below is not checked per particle.
     assert!(x.len() == n && v.len() == n && c.len() == n);
+    // Where particle i + AHEAD starts a block, ask for that block's nodes.
+    macro_rules! look_ahead {
+        ($i:expr) => {{
+            let i = $i;
+            if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
+                ahead(block[i + AHEAD]);
+            }
+        }};
+    }
     // Particle i's velocity and C from the gather, its move, its block key and the test.
     macro_rules! finish {
         ($i:expr, $gathered:expr) => {{
             let i = $i;
             let (nv, nc) = $gathered;
-            if i + AHEAD < n && block[i + AHEAD] != block[i + AHEAD - 1] {
-                ahead(block[i + AHEAD]);
-            }
+            look_ahead!(i);
             let (x, v, c, b) = (&mut x[i], &mut v[i], &mut c[i], &mut block[i]);
             *v = nv;
             *c = nc;
@@ -258,9 +265,7 @@ fn transfer_with(
             && let Some(off) = gather4(i, (&mut *x, &mut *v, &mut *c, &mut *block))
         {
             for k in i..i + 4 {
-                if k + AHEAD < n && block[k + AHEAD] != block[k + AHEAD - 1] {
-                    ahead(block[k + AHEAD]);
-                }
+                look_ahead!(k);
             }
             if first.is_none() && off != 0 {
                 first = Some(i + off.trailing_zeros() as usize);
@@ -316,15 +321,10 @@ unsafe fn transfer4_avx2(
         _mm256_set1_pd,
         _mm256_fmadd_pd,
     );
-    let origin = f.p.origin_m;
     let inv_dx = set(f.inv_dx);
     let x: &[DVec3; 4] = xs[i..i + 4].try_into().ok()?;
-    // Per axis, lane l particle l: r = (x − origin) / dx and the base floor(r − ½), as
-    // `super::base_avx2`.
-    let axis = |a: usize| {
-        let r = mul(sub(axis_lanes(x, a), set(origin[a])), inv_dx);
-        (r, _mm256_floor_pd(sub(r, set(0.5))))
-    };
+    // Per axis, lane l particle l: r = (x − origin) / dx and the base floor(r − ½).
+    let axis = |a: usize| super::coords_avx2(axis_lanes(x, a), set(f.p.origin_m[a]), inv_dx);
     let (ax, ay, az) = (axis(0), axis(1), axis(2));
     let nodes = f.p.nodes();
     // The shared base along one axis, if the four lanes have one on the grid.
@@ -342,15 +342,9 @@ unsafe fn transfer4_avx2(
     );
     assert!(grid.len() >= nodes[0] * nodes[1] * nodes[2]);
     // The weights and offsets, as `Stencil::at_avx2`.
-    let sq = |a: __m256d| mul(a, a);
     let stencil = |(r, b): (__m256d, __m256d)| {
         let fr = sub(r, b);
-        let w = [
-            mul(set(0.5), sq(sub(set(1.5), fr))),
-            sub(set(0.75), sq(sub(fr, set(1.0)))),
-            mul(set(0.5), sq(sub(fr, set(0.5)))),
-        ];
-        (w, fr)
+        (super::weights_avx2(fr), fr)
     };
     let ((wx, fx), (wy, fy), (wz, fz)) = (stencil(ax), stencil(ay), stencil(az));
     let (wx2_2, wy2_2, wz2_2) = (add(wx[2], wx[2]), add(wy[2], wy[2]), add(wz[2], wz[2]));
@@ -420,8 +414,8 @@ unsafe fn transfer4_avx2(
     // SAFETY: particles i..i + 4 of the run (checked above, `x`), three f64 each for x and
     // v, nine for C, stored as four particles' in a row.
     unsafe {
-        store_vec3s(xs[i..].as_mut_ptr() as *mut f64, moved);
-        store_vec3s(vs[i..].as_mut_ptr() as *mut f64, v);
+        store_strided(xs[i..].as_mut_ptr() as *mut f64, 3, moved);
+        store_strided(vs[i..].as_mut_ptr() as *mut f64, 3, v);
         let cp = cs[i..].as_mut_ptr() as *mut f64;
         for (a, col) in cm.iter().enumerate() {
             // Column a of particle l's C: the three f64 at 9 l + 3 a.
@@ -438,19 +432,6 @@ unsafe fn transfer4_avx2(
 #[inline]
 fn axis_lanes(x: &[DVec3; 4], a: usize) -> std::arch::x86_64::__m256d {
     std::arch::x86_64::_mm256_setr_pd(x[0][a], x[1][a], x[2][a], x[3][a])
-}
-
-/// Four 3-vectors given by axis (lane l of `axes[a]`: axis a of vector l) to `to`, as four
-/// 3-vectors in a row.
-///
-/// # Safety
-/// `to` is valid for twelve f64 (unaligned).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn store_vec3s(to: *mut f64, axes: [std::arch::x86_64::__m256d; 3]) {
-    // SAFETY: the caller's.
-    unsafe { store_strided(to, 3, axes) }
 }
 
 /// Vector l of `axes` (lane l of each) to the three f64 at `to + stride l`.
@@ -612,6 +593,27 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// A grid of `n`³ cells of size `dx` whose nodes hold random values in ±`g`, with its
+    /// parameters, frame and block keys.
+    fn cube_grid(
+        rng: &mut ChaCha8Rng,
+        n: usize,
+        dx: f64,
+        g: f64,
+    ) -> (Vec<Node>, super::super::Params, Frame, Keys) {
+        let grid: Vec<Node> = (0..(n + 1).pow(3))
+            .map(|_| Node(std::array::from_fn(|_| rng.random_range(-g..g))))
+            .collect();
+        let p = super::super::Params::cube(n, dx);
+        let f = Frame {
+            p,
+            nx: n + 1,
+            ny: n + 1,
+            inv_dx: 1.0 / dx,
+        };
+        (grid, p, f, Keys::new(&p))
+    }
+
     /// The AVX2 transfer and the plain one give the same velocity, C, position and block
     /// key, bit for bit, and both report a particle moved off the grid.
     #[test]
@@ -621,17 +623,7 @@ mod tests {
         }
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (n, dx) = (12usize, 0.1);
-        let grid: Vec<Node> = (0..(n + 1).pow(3))
-            .map(|_| Node(std::array::from_fn(|_| rng.random_range(-1.0..1.0))))
-            .collect();
-        let p = super::super::Params::cube(n, dx);
-        let f = Frame {
-            p,
-            nx: n + 1,
-            ny: n + 1,
-            inv_dx: 1.0 / dx,
-        };
-        let keys = Keys::new(&p);
+        let (grid, p, f, keys) = cube_grid(&mut rng, n, dx, 1.0);
         let mut m =
             || DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
         let states: Vec<_> = (0..500).map(|_| m().x_axis * n as f64 * dx).collect();
@@ -670,17 +662,7 @@ mod tests {
         }
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (n, dx) = (12usize, 0.1);
-        let grid: Vec<Node> = (0..(n + 1).pow(3))
-            .map(|_| Node(std::array::from_fn(|_| rng.random_range(-4.0..4.0))))
-            .collect();
-        let p = super::super::Params::cube(n, dx);
-        let f = Frame {
-            p,
-            nx: n + 1,
-            ny: n + 1,
-            inv_dx: 1.0 / dx,
-        };
-        let keys = Keys::new(&p);
+        let (grid, p, f, keys) = cube_grid(&mut rng, n, dx, 4.0);
         let (lo, hi) = (2.0 * dx, (n as f64 - 2.0) * dx);
         // Groups of four about one point: mostly within a cell of it (so sharing a base
         // where the offsets stay on one side of the cell's middle), some spread wider.

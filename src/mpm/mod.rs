@@ -434,19 +434,15 @@ impl Stencil {
     #[inline]
     pub fn at_avx2(x: DVec3, origin: DVec3, inv_dx: f64) -> Self {
         use std::arch::x86_64::*;
-        let c = _mm256_set1_pd;
         let (r, base) = base_avx2(x, origin, inv_dx);
         let f = _mm256_sub_pd(r, base);
-        let sq = |a: __m256d| _mm256_mul_pd(a, a);
         let lanes = |v: __m256d| {
             let mut a = [0.0; 4];
             // SAFETY: `a` holds four f64 (an unaligned store).
             unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
             a
         };
-        let w0 = lanes(_mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(c(1.5), f))));
-        let w1 = lanes(_mm256_sub_pd(c(0.75), sq(_mm256_sub_pd(f, c(1.0)))));
-        let w2 = lanes(_mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(f, c(0.5)))));
+        let [w0, w1, w2] = weights_avx2(f).map(lanes);
         let b = _mm256_cvttpd_epi32(base);
         let index = |i: i32| i as i64 as usize;
         let f = lanes(f);
@@ -493,8 +489,39 @@ pub(crate) fn base_avx2(
 ) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
     use std::arch::x86_64::*;
     let quad = |v: DVec3| _mm256_set_pd(0.0, v.z, v.y, v.x);
-    let r = _mm256_mul_pd(_mm256_sub_pd(quad(x), quad(origin)), _mm256_set1_pd(inv_dx));
+    coords_avx2(quad(x), quad(origin), _mm256_set1_pd(inv_dx))
+}
+
+/// [`base_avx2`] lane by lane, for lanes that are any coordinates `x` with their `origin`:
+/// `r = (x − origin) / dx` and `floor(r − ½)`. Also the four-lane transfers' and block keys',
+/// whose lanes are four particles along one axis.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn coords_avx2(
+    x: std::arch::x86_64::__m256d,
+    origin: std::arch::x86_64::__m256d,
+    inv_dx: std::arch::x86_64::__m256d,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    let r = _mm256_mul_pd(_mm256_sub_pd(x, origin), inv_dx);
     (r, _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5))))
+}
+
+/// The quadratic B-spline weights of [`weights`] lane by lane from the offsets `f` from the
+/// base node: `½(1.5 − f)²`, `0.75 − (f − 1)²`, `½(f − 0.5)²` (each square one product).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn weights_avx2(f: std::arch::x86_64::__m256d) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    let c = _mm256_set1_pd;
+    let sq = |a: __m256d| _mm256_mul_pd(a, a);
+    [
+        _mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(c(1.5), f))),
+        _mm256_sub_pd(c(0.75), sq(_mm256_sub_pd(f, c(1.0)))),
+        _mm256_mul_pd(c(0.5), sq(_mm256_sub_pd(f, c(0.5)))),
+    ]
 }
 
 /// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes

@@ -202,27 +202,28 @@ impl Scratch {
             }
             rest = after;
         }
-        runs.par_iter_mut().for_each_init(Vec::new, |spare, run| {
-            let mut count = [0u32; CELLS + 1];
-            spare.clear();
-            spare.extend(run.iter().map(|&i| keys.cell(x[i as usize])));
-            for &c in spare.iter() {
-                count[c as usize + 1] += 1;
-            }
-            for c in 0..CELLS {
-                count[c + 1] += count[c];
-            }
-            let sorted: Vec<u32> = {
-                let mut out = vec![0u32; run.len()];
-                for (&i, &c) in run.iter().zip(spare.iter()) {
+        runs.par_iter_mut().for_each_init(
+            <(Vec<u32>, Vec<u32>)>::default,
+            |(cells, sorted), run| {
+                let mut count = [0u32; CELLS + 1];
+                cells.clear();
+                cells.extend(run.iter().map(|&i| keys.cell(x[i as usize])));
+                for &c in cells.iter() {
+                    count[c as usize + 1] += 1;
+                }
+                for c in 0..CELLS {
+                    count[c + 1] += count[c];
+                }
+                sorted.clear();
+                sorted.resize(run.len(), 0);
+                for (&i, &c) in run.iter().zip(cells.iter()) {
                     let at = &mut count[c as usize];
-                    out[*at as usize] = i;
+                    sorted[*at as usize] = i;
                     *at += 1;
                 }
-                out
-            };
-            run.copy_from_slice(&sorted);
-        });
+                run.copy_from_slice(sorted);
+            },
+        );
     }
 
     /// `order`: the particles sorted by block (counting sort, stable), `starts`: where each
@@ -356,21 +357,27 @@ impl Keys {
         (at(0) + nb[0] * (at(1) + nb[1] * at(2))) as u32
     }
 
+    /// The stencil base of position `x` along each axis, negatives as 0.
+    #[inline(always)]
+    fn base(&self, x: DVec3) -> [i64; 3] {
+        let r = (x - self.origin) * self.inv_dx;
+        // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
+        let at = |x: f64| (super::floor(x - 0.5) as i64).max(0);
+        [at(r.x), at(r.y), at(r.z)]
+    }
+
     /// The cell of position `x`'s stencil base in its block (x fastest, `0..CELLS`).
     #[inline(always)]
     fn cell(&self, x: DVec3) -> u32 {
-        let r = (x - self.origin) * self.inv_dx;
-        let at = |x: f64| ((super::floor(x - 0.5) as i64).max(0) % BLOCK) as u32;
-        at(r.x) + BLOCK as u32 * (at(r.y) + BLOCK as u32 * at(r.z))
+        let [bx, by, bz] = self.base(x).map(|b| (b % BLOCK) as u32);
+        bx + BLOCK as u32 * (by + BLOCK as u32 * bz)
     }
 
     /// The block of position `x`.
     #[inline(always)]
     pub(super) fn key(&self, x: DVec3) -> u32 {
-        let r = (x - self.origin) * self.inv_dx;
-        // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
-        let base = |x: f64| ((super::floor(x - 0.5) as i64).max(0) / BLOCK) as usize;
-        self.index([base(r.x), base(r.y), base(r.z)])
+        let [bx, by, bz] = self.base(x);
+        self.index([bx, by, bz].map(|b| (b / BLOCK) as usize))
     }
 
     /// [`Keys::key`] with the three axes side by side in one AVX2 register (the scalar
@@ -402,12 +409,9 @@ impl Keys {
         use std::arch::x86_64::*;
         let nb = self.nb.map(|n| _mm_set1_epi32(n as i32));
         let one = _mm_set1_epi32(1);
+        let inv_dx = _mm256_set1_pd(self.inv_dx);
         let at = |a: usize| {
-            let r = _mm256_mul_pd(
-                _mm256_sub_pd(x[a], _mm256_set1_pd(self.origin[a])),
-                _mm256_set1_pd(self.inv_dx),
-            );
-            let base = _mm256_floor_pd(_mm256_sub_pd(r, _mm256_set1_pd(0.5)));
+            let (_, base) = super::coords_avx2(x[a], _mm256_set1_pd(self.origin[a]), inv_dx);
             let base = _mm256_max_pd(base, _mm256_setzero_pd());
             let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
             _mm_min_epu32(q, _mm_sub_epi32(nb[a], one))
@@ -863,22 +867,23 @@ mod tests {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::x86_64::_mm256_setr_pd;
-            for (q, at) in x.chunks_exact(4).zip((0..).step_by(4)) {
+            let four = |q: &[DVec3]| {
                 // SAFETY: the processor has AVX2 (checked above).
-                let four = unsafe {
+                unsafe {
                     let axis = |a: usize| _mm256_setr_pd(q[0][a], q[1][a], q[2][a], q[3][a]);
                     keys.key4_avx2([axis(0), axis(1), axis(2)])
-                };
-                assert_eq!(four[..], plain[at..at + 4], "{q:?}");
+                }
+            };
+            for (q, at) in x.chunks_exact(4).zip((0..).step_by(4)) {
+                assert_eq!(four(q)[..], plain[at..at + 4], "{q:?}");
             }
             // The last four, past the grid (the fours above may stop short of them).
-            let (n, t) = (x.len(), &x[x.len() - 4..]);
-            // SAFETY: as above.
-            let four = unsafe {
-                let axis = |a: usize| _mm256_setr_pd(t[0][a], t[1][a], t[2][a], t[3][a]);
-                keys.key4_avx2([axis(0), axis(1), axis(2)])
-            };
-            assert_eq!(four[..], plain[n - 4..], "the positions past the grid");
+            let n = x.len();
+            assert_eq!(
+                four(&x[n - 4..])[..],
+                plain[n - 4..],
+                "the positions past the grid"
+            );
         }
     }
 
