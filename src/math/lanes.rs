@@ -4,6 +4,7 @@
 //! [`F4::exp`], [`F8::ln_1p`], [`F8::exp_m1`]): libm's are calls, one value at a time, which
 //! no vector build can take apart. Four matrices go into lanes by 4×4 transposes
 //! ([`lanes_of_avx`]) and back lane by lane ([`store_lanes_avx`], [`store_lanes_f32`]).
+//! Where AVX-512 runs, sixteen f32 and eight f64 lanes too ([`F16`], [`D8`]: module `wide`).
 //! 3-vectors ([`V3`]) and 3x3 matrices ([`M3`]) of lanes, with products that sum in glam's
 //! order, so each f64 lane gets the bits glam gives its own matrix.
 //!
@@ -355,6 +356,16 @@ impl M8 {
     pub fn bits(self) -> u8 {
         (0..8).fold(0, |b, l| b | (u8::from(self.0[l] != 0) << l))
     }
+    /// All lanes true if all are, else all false (as the AVX build's).
+    #[inline(always)]
+    pub fn by_halves(self) -> M8 {
+        if self.all() { self } else { M8::default() }
+    }
+    /// All eight lanes true.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.bits() == u8::MAX
+    }
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: M8, a: M8, b: M8) -> M8 {
@@ -388,126 +399,139 @@ impl M8 {
     }
 }
 
-/// The f32 logarithm and exponential, on the bit operations each F8 build provides.
-impl F8 {
-    /// `ln(1 + x)` for `x > −1` with `1 + x` normal and finite: FreeBSD's `logf` (fdlibm's
-    /// reduction `1 + x = 2^k (1 + f)`, `1 + f` in [√2/2, √2), and its degree-8 polynomial in
-    /// `s = f / (2 + f)`, constants by their published bits), with `f = x` itself (k = 0)
-    /// where `1 + x` is in that range, so that small x are not rounded into `1 + x` first.
-    /// Within 2 units of f32's last place of the exact value there, 3 elsewhere (where
-    /// `1 + x` is rounded; tested against f64's).
-    #[inline(always)]
-    pub fn ln_1p(self) -> F8 {
-        const LN2_HI: f32 = f32::from_bits(0x3f31_7180);
-        const LN2_LO: f32 = f32::from_bits(0x3717_f7d1);
-        const LG1: f32 = f32::from_bits(0x3f2a_aaaa); // 0xaaaaaa.0p-24
-        const LG2: f32 = f32::from_bits(0x3ecc_ce13); // 0xccce13.0p-25
-        const LG3: f32 = f32::from_bits(0x3e91_e9ee); // 0x91e9ee.0p-25
-        const LG4: f32 = f32::from_bits(0x3e78_9e26); // 0xf89e26.0p-26
-        const MANTISSA: u32 = (1 << 23) - 1;
-        const ONE: u32 = 0x3f80_0000;
-        // 2^23 as f32: or-ing an integer below 2^23 into its mantissa and taking 2^23 away
-        // converts it exactly.
-        const TWO23: u32 = 0x4b00_0000;
-        let u = self + 1.0;
-        let m = u.and_or_bits(MANTISSA, ONE);
-        let biased = u.exponent_or_bits(TWO23) - F8::splat(f32::from_bits(TWO23));
-        let high = m.gt(F8::splat(std::f32::consts::SQRT_2));
-        let m = F8::select(high, m * 0.5, m);
-        let k = biased - F8::select(high, F8::splat(126.0), F8::splat(127.0));
-        let near = F8::splat(-0.29).lt(self).and(self.lt(F8::splat(0.41)));
-        let f = F8::select(near, self, m - 1.0);
-        let k = F8::select(near, F8::splat(0.0), k);
-        // ln(1 + f): for |f| < 1e-4 its series to f³ (the rest under 1e-12 of f), so that
-        // the polynomial's powers of small f do not come out subnormal (each such product
-        // costs the processor a microcode assist; the strains of sand at rest are that
-        // small); zeros where the other branch is taken, and f itself below 1e-18.
-        let small = f.abs().lt(F8::splat(1e-4));
-        let fp = F8::select(small, F8::splat(0.0), f);
-        let s = fp / (fp + 2.0);
-        let z = s * s;
-        let w = z * z;
-        let t1 = w * (w * F8::splat(LG4) + F8::splat(LG2));
-        let t2 = z * (w * F8::splat(LG3) + F8::splat(LG1));
-        let r = t2 + t1;
-        let hfsq = fp * fp * 0.5;
-        let tiny = f.abs().lt(F8::splat(1e-18));
-        let fs = F8::select(small.and(!tiny), f, F8::splat(0.0));
-        let series = fs - fs * fs * (F8::splat(0.5) - fs * (1.0 / 3.0));
-        let ln_f = F8::select(
-            small,
-            F8::select(tiny, f, series),
-            fp - (hfsq - s * (hfsq + r)),
-        );
-        k * F8::splat(LN2_HI) + (ln_f + k * F8::splat(LN2_LO))
-    }
+/// The f32 logarithm and exponential of a lane type `$F` (F8, and F16 where AVX-512 runs), on
+/// the bit operations each build provides.
+macro_rules! f32_math {
+    ($F:ident) => {
+        impl $F {
+            /// `ln(1 + x)` for `x > −1` with `1 + x` normal and finite: FreeBSD's `logf` (fdlibm's
+            /// reduction `1 + x = 2^k (1 + f)`, `1 + f` in [√2/2, √2), and its degree-8 polynomial in
+            /// `s = f / (2 + f)`, constants by their published bits), with `f = x` itself (k = 0)
+            /// where `1 + x` is in that range, so that small x are not rounded into `1 + x` first.
+            /// Within 2 units of f32's last place of the exact value there, 3 elsewhere (where
+            /// `1 + x` is rounded; tested against f64's).
+            #[inline(always)]
+            pub fn ln_1p(self) -> $F {
+                const LN2_HI: f32 = f32::from_bits(0x3f31_7180);
+                const LN2_LO: f32 = f32::from_bits(0x3717_f7d1);
+                const LG1: f32 = f32::from_bits(0x3f2a_aaaa); // 0xaaaaaa.0p-24
+                const LG2: f32 = f32::from_bits(0x3ecc_ce13); // 0xccce13.0p-25
+                const LG3: f32 = f32::from_bits(0x3e91_e9ee); // 0x91e9ee.0p-25
+                const LG4: f32 = f32::from_bits(0x3e78_9e26); // 0xf89e26.0p-26
+                const MANTISSA: u32 = (1 << 23) - 1;
+                const ONE: u32 = 0x3f80_0000;
+                // 2^23 as f32: or-ing an integer below 2^23 into its mantissa and taking 2^23 away
+                // converts it exactly.
+                const TWO23: u32 = 0x4b00_0000;
+                let u = self + 1.0;
+                let m = u.and_or_bits(MANTISSA, ONE);
+                let biased = u.exponent_or_bits(TWO23) - $F::splat(f32::from_bits(TWO23));
+                let high = m.gt($F::splat(std::f32::consts::SQRT_2));
+                let m = $F::select(high, m * 0.5, m);
+                let k = biased - $F::select(high, $F::splat(126.0), $F::splat(127.0));
+                let near = $F::splat(-0.29).lt(self).and(self.lt($F::splat(0.41)));
+                let f = $F::select(near, self, m - 1.0);
+                let k = $F::select(near, $F::splat(0.0), k);
+                // ln(1 + f): for |f| < 1e-4 its series to f³ (the rest under 1e-12 of f), so that
+                // the polynomial's powers of small f do not come out subnormal (each such product
+                // costs the processor a microcode assist; the strains of sand at rest are that
+                // small); zeros where the other branch is taken, and f itself below 1e-18.
+                let small = f.abs().lt($F::splat(1e-4));
+                let fp = $F::select(small, $F::splat(0.0), f);
+                let s = fp / (fp + 2.0);
+                let z = s * s;
+                let w = z * z;
+                let t1 = w * (w * $F::splat(LG4) + $F::splat(LG2));
+                let t2 = z * (w * $F::splat(LG3) + $F::splat(LG1));
+                let r = t2 + t1;
+                let hfsq = fp * fp * 0.5;
+                let tiny = f.abs().lt($F::splat(1e-18));
+                let fs = $F::select(small.and(!tiny), f, $F::splat(0.0));
+                let series = fs - fs * fs * ($F::splat(0.5) - fs * (1.0 / 3.0));
+                let ln_f = $F::select(
+                    small,
+                    $F::select(tiny, f, series),
+                    fp - (hfsq - s * (hfsq + r)),
+                );
+                k * $F::splat(LN2_HI) + (ln_f + k * $F::splat(LN2_LO))
+            }
 
-    /// Below this |x|, [`F8::ln_1p_series`] is as close as [`F8::ln_1p`].
-    pub const LN_1P_SERIES_BELOW: f32 = 1.0 / 64.0;
+            /// Below this |x|, [`$F::ln_1p_series`] is as close as [`$F::ln_1p`].
+            pub const LN_1P_SERIES_BELOW: f32 = 1.0 / 64.0;
 
-    /// `ln(1 + x)` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, a fifth of
-    /// [`F8::ln_1p`]'s operations and no division: the rest of the series is under
-    /// x⁶/6, 2e-10 of the value, and `x + x y` with `y = x (−½ + x (⅓ + x (−¼ + x/5)))` rounds
-    /// the small correction `x y` (at most x/2 of the value), not x. Below 1e-18, x itself,
-    /// with the products taken of zero, so that `x y` (about x²) does not come out subnormal
-    /// (a microcode assist each). Within one unit of f32's last place (tested against f64's).
-    #[inline(always)]
-    pub fn ln_1p_series(self) -> F8 {
-        let x = F8::select(self.abs().lt(F8::splat(1e-18)), F8::splat(0.0), self);
-        let y = x * ((x * ((x * ((x * 0.2) - 0.25)) + (1.0 / 3.0))) - 0.5);
-        self + x * y
-    }
+            /// `ln(1 + x)` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, a fifth of
+            /// [`$F::ln_1p`]'s operations and no division: the rest of the series is under
+            /// x⁶/6, 2e-10 of the value, and `x + x y` with `y = x (−½ + x (⅓ + x (−¼ + x/5)))` rounds
+            /// the small correction `x y` (at most x/2 of the value), not x. Below 1e-18, x itself,
+            /// with the products taken of zero, so that `x y` (about x²) does not come out subnormal
+            /// (a microcode assist each). Within one unit of f32's last place (tested against f64's).
+            #[inline(always)]
+            pub fn ln_1p_series(self) -> $F {
+                let x = $F::select(self.abs().lt($F::splat(1e-18)), $F::splat(0.0), self);
+                let y = x * ((x * ((x * ((x * 0.2) - 0.25)) + (1.0 / 3.0))) - 0.5);
+                self + x * y
+            }
 
-    /// `e^x − 1` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, as
-    /// [`F8::ln_1p_series`]: `x + x y` with `y = x (½ + x (⅙ + x (1/24 + x/120)))`, the rest
-    /// under x⁶/720; x itself below 1e-18. Within one unit of f32's last place (tested).
-    #[inline(always)]
-    pub fn exp_m1_series(self) -> F8 {
-        let x = F8::select(self.abs().lt(F8::splat(1e-18)), F8::splat(0.0), self);
-        let y = x * ((x * ((x * ((x * (1.0 / 120.0)) + (1.0 / 24.0))) + (1.0 / 6.0))) + 0.5);
-        self + x * y
-    }
+            /// `e^x − 1` for |x| < [`F8::LN_1P_SERIES_BELOW`] by its series to x⁵, as
+            /// [`$F::ln_1p_series`]: `x + x y` with `y = x (½ + x (⅙ + x (1/24 + x/120)))`, the rest
+            /// under x⁶/720; x itself below 1e-18. Within one unit of f32's last place (tested).
+            #[inline(always)]
+            pub fn exp_m1_series(self) -> $F {
+                let x = $F::select(self.abs().lt($F::splat(1e-18)), $F::splat(0.0), self);
+                let y =
+                    x * ((x * ((x * ((x * (1.0 / 120.0)) + (1.0 / 24.0))) + (1.0 / 6.0))) + 0.5);
+                self + x * y
+            }
 
-    /// `e^x − 1` for |x| < 80: FreeBSD's `expf` (fdlibm's reduction `x = k ln 2 + r`,
-    /// |r| ≤ ln 2 / 2, and its rational approximation of e^r, constants by their published
-    /// bits) for `e^r − 1` without the 1, then `2^k (e^r − 1) + (2^k − 1)`; k = 0 where
-    /// |x| ≤ 0.3456 (fdlibm's k = 0 range), so small x keep their digits. Within 2 units of
-    /// f32's last place (tested against f64's).
-    #[inline(always)]
-    pub fn exp_m1(self) -> F8 {
-        const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
-        const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
-        const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
-        const P1: f32 = f32::from_bits(0x3e2a_aaa8); // 0xaaaaa8.0p-26
-        const P2: f32 = f32::from_bits(0xbb35_5215); // -0xb55215.0p-32
-        // 1.5 · 2^23: adding it rounds to the nearest integer, which then sits in the low
-        // bits of the sum.
-        const ROUND: f32 = 12_582_912.0;
-        let near = self.abs().le(F8::splat(0.3456));
-        // For |x| < 1e-4 the series to x³ (as in `ln_1p`, no subnormal powers), x itself
-        // below 1e-18; zeros where the other branch is taken.
-        let small = self.abs().lt(F8::splat(1e-4));
-        let tiny = self.abs().lt(F8::splat(1e-18));
-        let xs = F8::select(small.and(!tiny), self, F8::splat(0.0));
-        let series = xs + xs * xs * (F8::splat(0.5) + xs * (1.0 / 6.0));
-        let x = F8::select(small, F8::splat(0.0), self);
-        let t = F8::select(near, F8::splat(ROUND), x * INV_LN2 as f64 + ROUND as f64);
-        let k = t - F8::splat(ROUND);
-        let hi = x - k * F8::splat(LN2_HI);
-        let lo = k * F8::splat(LN2_LO);
-        let r = hi - lo;
-        let rr = r * r;
-        let c = r - rr * (rr * F8::splat(P2) + F8::splat(P1));
-        // e^r − 1 = r − r c / (c − 2), without the 1; then e^x − 1 = 2^k (e^r − 1) + 2^k − 1.
-        let em1 = r - (r * c) / (c - 2.0);
-        let two_k = t.power_of_two_of_rounded(ROUND.to_bits());
-        let full = F8::select(near, em1, em1 * two_k + (two_k - 1.0));
-        F8::select(small, F8::select(tiny, self, series), full)
-    }
+            /// `e^x − 1` for |x| < 80: FreeBSD's `expf` (fdlibm's reduction `x = k ln 2 + r`,
+            /// |r| ≤ ln 2 / 2, and its rational approximation of e^r, constants by their published
+            /// bits) for `e^r − 1` without the 1, then `2^k (e^r − 1) + (2^k − 1)`; k = 0 where
+            /// |x| ≤ 0.3456 (fdlibm's k = 0 range), so small x keep their digits. Within 2 units of
+            /// f32's last place (tested against f64's).
+            #[inline(always)]
+            pub fn exp_m1(self) -> $F {
+                const LN2_HI: f32 = f32::from_bits(0x3f31_7200);
+                const LN2_LO: f32 = f32::from_bits(0x35bf_be8e);
+                const INV_LN2: f32 = f32::from_bits(0x3fb8_aa3b);
+                const P1: f32 = f32::from_bits(0x3e2a_aaa8); // 0xaaaaa8.0p-26
+                const P2: f32 = f32::from_bits(0xbb35_5215); // -0xb55215.0p-32
+                // 1.5 · 2^23: adding it rounds to the nearest integer, which then sits in the low
+                // bits of the sum.
+                const ROUND: f32 = 12_582_912.0;
+                let near = self.abs().le($F::splat(0.3456));
+                // For |x| < 1e-4 the series to x³ (as in `ln_1p`, no subnormal powers), x itself
+                // below 1e-18; zeros where the other branch is taken.
+                let small = self.abs().lt($F::splat(1e-4));
+                let tiny = self.abs().lt($F::splat(1e-18));
+                let xs = $F::select(small.and(!tiny), self, $F::splat(0.0));
+                let series = xs + xs * xs * ($F::splat(0.5) + xs * (1.0 / 6.0));
+                let x = $F::select(small, $F::splat(0.0), self);
+                let t = $F::select(near, $F::splat(ROUND), x * INV_LN2 as f64 + ROUND as f64);
+                let k = t - $F::splat(ROUND);
+                let hi = x - k * $F::splat(LN2_HI);
+                let lo = k * $F::splat(LN2_LO);
+                let r = hi - lo;
+                let rr = r * r;
+                let c = r - rr * (rr * $F::splat(P2) + $F::splat(P1));
+                // e^r − 1 = r − r c / (c − 2), without the 1; then e^x − 1 = 2^k (e^r − 1) + 2^k − 1.
+                let em1 = r - (r * c) / (c - 2.0);
+                let two_k = t.power_of_two_of_rounded(ROUND.to_bits());
+                let full = $F::select(near, em1, em1 * two_k + (two_k - 1.0));
+                $F::select(small, $F::select(tiny, self, series), full)
+            }
+        }
+    };
 }
+f32_math!(F8);
+#[cfg(target_arch = "x86_64")]
+f32_math!(F16);
 
 #[cfg(target_arch = "x86_64")]
 pub use avx::{D4, F8, M8, MD4};
+#[cfg(target_arch = "x86_64")]
+mod wide;
+#[cfg(target_arch = "x86_64")]
+pub use wide::{D8, F16, M16, MD8};
 
 /// Four f64 lanes where AVX runs: the constitutive kernel's f64 ends (module
 /// `mpm::constitutive::lanes`). On x86-64 an AVX vector with an intrinsic an operation, as
@@ -653,6 +677,17 @@ mod avx {
         pub fn bits(self) -> u8 {
             unsafe { _mm256_movemask_ps(self.0) as u8 }
         }
+        /// All lanes true if all are, else all false (the eight lanes are one half of a
+        /// kernel's: `M16::by_halves`).
+        #[inline(always)]
+        pub fn by_halves(self) -> M8 {
+            if self.all() { self } else { M8::default() }
+        }
+        /// All eight lanes true.
+        #[inline(always)]
+        pub fn all(self) -> bool {
+            self.bits() == u8::MAX
+        }
         /// `if m { a } else { b }`, lane by lane.
         #[inline(always)]
         pub fn select(m: M8, a: M8, b: M8) -> M8 {
@@ -752,6 +787,11 @@ mod avx {
         #[inline(always)]
         pub fn raw(self) -> __m256 {
             self.0
+        }
+        /// The lanes of a register.
+        #[inline(always)]
+        pub fn from_raw(x: __m256) -> F8 {
+            F8(x)
         }
         compare!(lt, _CMP_LT_OQ);
         compare!(le, _CMP_LE_OQ);
@@ -869,6 +909,11 @@ mod avx {
         #[inline(always)]
         pub fn none(self) -> bool {
             unsafe { _mm256_movemask_pd(self.0) == 0 }
+        }
+        /// The lanes as bits (lane l in bit l).
+        #[inline(always)]
+        pub fn bits(self) -> u8 {
+            unsafe { _mm256_movemask_pd(self.0) as u8 }
         }
     }
 

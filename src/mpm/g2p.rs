@@ -63,7 +63,9 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // on the thread count.
     let t0 = Instant::now();
     const L: usize = constitutive::UPDATE_LANES;
+    const W: usize = constitutive::UPDATE_LANES_WIDE;
     const SUM_RUN: usize = 32 * L;
+    const _: () = assert!(SUM_RUN.is_multiple_of(W));
     let runs: Vec<f64> = parts
         .fe
         .par_chunks_mut(SUM_RUN)
@@ -73,6 +75,29 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .zip(parts.c.par_chunks(SUM_RUN))
         .map(|((((fe, tau), plastic), basis), c)| {
             let mut dissipated = 0.0;
+            // Sixteen at a time (two kernels' eight in one, where the processor runs it:
+            // `constitutive::update_lanes_summed16`), the rest by eights.
+            let (fe16, fe) = fe.as_chunks_mut::<W>();
+            let (tau16, tau) = tau.as_chunks_mut::<W>();
+            let (plastic16, plastic) = plastic.as_chunks_mut::<W>();
+            let (basis16, basis) = basis.as_chunks_mut::<W>();
+            let (c16, c) = c.as_chunks::<W>();
+            for ((((fe, tau), plastic), basis), c) in fe16
+                .iter_mut()
+                .zip(tau16.iter_mut())
+                .zip(plastic16.iter_mut())
+                .zip(basis16.iter_mut())
+                .zip(c16)
+            {
+                constitutive::update_lanes_summed16(
+                    material,
+                    constitutive::Step { c, dt },
+                    (fe, tau, basis),
+                    plastic,
+                    vol,
+                    &mut dissipated,
+                );
+            }
             for ((((fe, tau), plastic), basis), c) in fe
                 .chunks_mut(L)
                 .zip(tau.chunks_mut(L))

@@ -36,6 +36,12 @@
 //! Jacobi sweeps stop at off-diagonals of 1e-6, [`JACOBI_TOLERANCE`]). The return's
 //! acceptance tests use f32 tolerances (`ON_PLANE`, `PAST_APEX`, `EDGE_SLACK`).
 //!
+//! The source is written once (`kernel!`) for two widths: eight lanes (F8, AVX2 registers,
+//! [`update`]) and, where the processor has AVX-512, sixteen (`F16` and `D8`, one 512-bit
+//! register each, [`update16`]), which gives each lane the same bits as the eight-lane build
+//! on its half (test) in about two thirds of the instructions a particle (3681 for sixteen
+//! against 2815 for eight).
+//!
 //! A lane the kernel does not finish goes back to the caller (`None`), which runs the scalar
 //! update on it: degenerate stretches (σ² ≤ 1e-4 here, where 1 + λ keeps too few digits in
 //! f32, or det F_E ≤ 0). The results agree with the scalar update to the kernel's f32
@@ -52,7 +58,7 @@ use super::return_map::LinearMc;
 use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
-    D4, F8, Lane, M3, M8, MD4, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
+    D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
     store_lanes_avx, store_lanes_f32,
 };
 use crate::math::sym_eigen_near_diagonal;
@@ -127,8 +133,8 @@ const L: usize = KERNEL_LANES;
 /// The step the particles' F_E take before the update: `F_E ← (I + Δt C) F_E`, with C the
 /// particles' affine velocity field from G2P.
 #[derive(Clone, Copy)]
-pub struct Step<'a> {
-    pub c: &'a [DMat3; L],
+pub struct Step<'a, const N: usize = L> {
+    pub c: &'a [DMat3; N],
     pub dt: f64,
 }
 
@@ -167,7 +173,7 @@ const EDGE_SLACK: f64 = 1e-5;
 /// What [`update`] books of eight particles besides their state, which it writes itself:
 /// which lanes it finished and which return each took, as bits (lane l in bit l), and the
 /// dissipation and plastic strain of each.
-#[derive(Default)]
+#[derive(Default, Clone, Copy)]
 pub(super) struct Solved {
     /// Each lane's, as f64 written inside the kernel's build (as `[D4; 2]` read by the
     /// caller, outside it, each of the four reads was a call to `_mm256_storeu_pd`).
@@ -262,6 +268,43 @@ pub(super) fn update(
     }
 }
 
+/// The updates of sixteen particles as [`update`]'s of two groups of eight, in one AVX-512
+/// build of the same kernel (`sixteen_lanes`), where the processor has AVX-512F/VL: each
+/// lane's result and booking is the bit-for-bit same as [`update`]'s (test), in fewer
+/// instructions (one 512-bit operation for two 256-bit ones). False, nothing written, on
+/// other processors (the caller takes [`update`] by halves).
+pub(super) fn update16(
+    kernel: &Kernel,
+    step: Step<'_, 16>,
+    fe: &mut [DMat3; 16],
+    tau: &mut [Mat3; 16],
+    basis: &mut [DMat3; 16],
+    out: &mut [Solved; 2],
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if crate::math::has_avx2() && crate::math::has_avx512vl() {
+        // SAFETY: the processor has AVX2 and AVX-512F/VL.
+        unsafe { solve16_avx512(kernel, step, fe, tau, basis, out) };
+        return true;
+    }
+    let _ = (kernel, step, fe, tau, basis, out);
+    false
+}
+
+/// The sixteen-lane kernel in its AVX-512 build, writing the bookings to `out`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+fn solve16_avx512(
+    kernel: &Kernel,
+    step: Step<'_, 16>,
+    fe: &mut [DMat3; 16],
+    tau: &mut [Mat3; 16],
+    basis: &mut [DMat3; 16],
+    out: &mut [Solved; 2],
+) {
+    *out = sixteen_lanes::solve(kernel, step, fe, tau, basis);
+}
+
 /// [`solve`] in a target-feature build, writing the bookings to `out`.
 macro_rules! solve_in {
     ($(#[$doc:meta])* $name:ident, $features:literal) => {
@@ -294,282 +337,483 @@ solve_in!(
 );
 
 /// The returned stresses of the lanes and which return each took.
-struct Kinds {
-    s_new: V3<F8>,
-    plastic: M8,
-    apex: M8,
-    compression: M8,
-    extension: M8,
+struct Kinds<F: Lane> {
+    s_new: V3<F>,
+    plastic: F::Mask,
+    apex: F::Mask,
+    compression: F::Mask,
+    extension: F::Mask,
 }
 
-/// The kernel proper (module doc).
-#[inline(always)]
-#[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
-fn solve(
-    k: &Kernel,
-    step: Step<'_>,
-    fe: &mut [DMat3; L],
-    tau: &mut [Mat3; L],
-    basis: &mut [DMat3; L],
-) -> Solved {
-    // f64, in halves: the trial F_E = (I + Δt C) F_E (super::trial's products), G = F_E B
-    // (B the start basis) and S = Gᵀ G − I, the start frame's F_Eᵀ F_E relative to the
-    // identity, where f32 keeps the strains' digits.
-    let (fe4, basis4) = (fe.as_chunks::<4>().0, basis.as_chunks::<4>().0);
-    let c4 = step.c.as_chunks::<4>().0;
-    // Written out: as `[0, 1].map(..)`, the closure was a call.
-    let f = [
-        trial_lanes(&lanes_of_avx(&c4[0]), step.dt, &lanes_of_avx(&fe4[0])),
-        trial_lanes(&lanes_of_avx(&c4[1]), step.dt, &lanes_of_avx(&fe4[1])),
-    ];
-    let b = [lanes_of_avx(&basis4[0]), lanes_of_avx(&basis4[1])];
-    let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
-    let s = join(&shifted(&g[0]), &shifted(&g[1]));
-    let positive = M8::join(positive_det(&f[0]), positive_det(&f[1]));
+/// The kernel ([`solve`]) and its f32 helpers for one lane width: `$F` (f32 lanes, masks
+/// `$M`, `$L` of them) from and to two halves of f64 lanes `$D` (`$H` lanes,
+/// whose matrices `$load` reads and `$store` writes, `$join` and `$halves` convert), τ
+/// stored by `$store32`; `$eight` gives a lane vector's values as f64 and `$out` the
+/// bookings. The source is the same for every width, so each lane gets the same operations
+/// and bits at either.
+macro_rules! kernel {
+    (
+        $F:ident, $M:ident, $D:ident, $L:expr, $H:expr,
+        $load:ident, $store:ident, $store32:ident, $join:ident, $halves:ident, $eight:ident,
+        $out:ident -> $Out:ty
+    ) => {
+        /// The kernel proper (module doc), on `$L` lanes.
+        #[inline(always)]
+        #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
+        pub(super) fn solve(
+            k: &Kernel,
+            step: Step<'_, $L>,
+            fe: &mut [DMat3; $L],
+            tau: &mut [Mat3; $L],
+            basis: &mut [DMat3; $L],
+        ) -> $Out {
+            // f64, in halves: the trial F_E = (I + Δt C) F_E (super::trial's products), G = F_E B
+            // (B the start basis) and S = Gᵀ G − I, the start frame's F_Eᵀ F_E relative to the
+            // identity, where f32 keeps the strains' digits.
+            let (fe4, basis4) = (fe.as_chunks::<$H>().0, basis.as_chunks::<$H>().0);
+            let c4 = step.c.as_chunks::<$H>().0;
+            // Written out: as `[0, 1].map(..)`, the closure was a call.
+            let f = [
+                trial_lanes(&$load(&c4[0]), step.dt, &$load(&fe4[0])),
+                trial_lanes(&$load(&c4[1]), step.dt, &$load(&fe4[1])),
+            ];
+            let b = [$load(&basis4[0]), $load(&basis4[1])];
+            let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
+            let s = $join(&shifted(&g[0]), &shifted(&g[1]));
+            let positive = $M::join(positive_det(&f[0]), positive_det(&f[1]));
 
-    // f32: the eigen-solve of S scaled to entries of at most 1 (its squares stay normal).
-    let zero = F8::splat(0.0);
-    let mut size = zero;
-    for i in 0..3 {
-        for j in i..3 {
-            size = size.max(s[j][i].abs());
-        }
-    }
-    let inv = F8::select(zero.lt(size), F8::splat(1.0) / size, zero);
-    let mut sn = s;
-    for i in 0..3 {
-        for j in i..3 {
-            sn[j][i] = s[j][i] * inv;
-        }
-    }
-    // Off-diagonals of S under JACOBI_FLOOR are small enough whatever S's size: scaled.
-    let floor = F8::select(
-        zero.lt(size),
-        F8::splat(JACOBI_FLOOR as f32) * inv,
-        F8::splat(1.0),
-    );
-    let (lambda, q) = sym_eigen_near_diagonal(&sn, JACOBI_TOLERANCE, floor);
-    let lambda = [lambda[0] * size, lambda[1] * size, lambda[2] * size];
-    let w = [lambda[0] + 1.0, lambda[1] + 1.0, lambda[2] + 1.0];
-    let tiny = F8::splat(TINY_STRETCH2_F32);
-    let regular = positive
-        .and(tiny.lt(w[0]))
-        .and(tiny.lt(w[1]))
-        .and(tiny.lt(w[2]));
-
-    // Trial state, compression positive: e = −½ ln(1 + λ) (`ln_1p`, which does not round
-    // 1 + λ for the strains of sand), s = B e_v + 2μ d.
-    let e = strains(lambda);
-    let ev = e[0] + e[1] + e[2];
-    let third = ev * (1.0 / 3.0);
-    let mut s: V3<F8> = e;
-    for x in &mut s {
-        *x = ev * k.bulk + (*x - third) * (2.0 * k.shear);
-    }
-
-    let kinds = match k.surface {
-        Yield::DruckerPrager {
-            slope,
-            cohesion_pa,
-            m_psi,
-            apex,
-        } => {
-            let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
-            let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
-            let q = (0.5 * (a * a + b * b + c * c)).sqrt();
-            let yield_value = q - slope * p - cohesion_pa;
-            let plastic = <F8 as Lane>::splat(0.0).lt(yield_value);
-            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
-            let q_new = q - 3.0 * k.shear * dg;
-            let p_new = p + k.bulk * m_psi * dg;
-            let past = match apex {
-                Some(a) => p_new.lt(<F8 as Lane>::splat(a)),
-                None => M8::default(),
-            };
-            let to_apex = q_new.le(<F8 as Lane>::splat(0.0)).or(past);
-            let p_apex = apex.map_or(p_new, <F8 as Lane>::splat);
-            let ratio = q_new / q;
-            let mut s_new: V3<F8> = s;
-            for x in &mut s_new {
-                let r = F8::select(to_apex, p_apex, p_new + ratio * (*x - p));
-                *x = F8::select(plastic, r, *x);
+            // f32: the eigen-solve of S scaled to entries of at most 1 (its squares stay normal).
+            let zero = $F::splat(0.0);
+            let mut size = zero;
+            for i in 0..3 {
+                for j in i..3 {
+                    size = size.max(s[j][i].abs());
+                }
             }
-            Kinds {
-                plastic,
-                apex: plastic.and(to_apex),
-                compression: M8::default(),
-                extension: M8::default(),
-                s_new,
+            let inv = $F::select(zero.lt(size), $F::splat(1.0) / size, zero);
+            let mut sn = s;
+            for i in 0..3 {
+                for j in i..3 {
+                    sn[j][i] = s[j][i] * inv;
+                }
             }
-        }
-        Yield::MohrCoulomb {
-            two_c_cos,
-            sin,
-            returns: r,
-            apex,
-        } => {
-            // Below this mean stress (compression positive) a state is past the apex.
-            let (has_apex, apex_past) = match apex {
-                Some(x) => (
-                    !M8::default(),
-                    <F8 as Lane>::splat(x - PAST_APEX * x.abs().max(1.0)),
-                ),
-                None => (M8::default(), F8::splat(0.0)),
-            };
-            // Each lane's major, middle and minor stress as masks on the three components:
-            // the descending order with ties in index order (the scalar return's).
-            let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
-            let (f0, f1) = (m01.and(m02), (!m01).and(m12));
-            let first = [f0, f1, !f0.or(f1)];
-            let (l1, l2) = ((!m12).and(m01), m02.and(m12));
-            let last = [!l1.or(l2), l1, l2];
-            let mid_of = |k: usize| !first[k].or(last[k]);
-            let mid = [mid_of(0), mid_of(1), mid_of(2)];
-            let pick = |m: [M8; 3]| F8::select(m[0], s[0], F8::select(m[1], s[1], s[2]));
-            let (t1, t2, t3) = (pick(first), pick(mid), pick(last));
-            let yield_of = |a: F8, c: F8| (a - c) - two_c_cos - (a + c) * sin;
-            let fa = yield_of(t1, t3);
-            let outside = <F8 as Lane>::splat(0.0).lt(fa);
-            let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
-            let past = |a: F8, b: F8, c: F8| {
-                let mean = (a + b + c) * (1.0 / 3.0);
-                M8::select(has_apex, mean.lt(apex_past), M8::default())
-            };
-            // 1. The main plane: valid if the order survives, on the surface, not past the apex.
-            let dg = fa / r.j11;
-            let dn = r.dn_a;
-            let (p1, p2, p3) = (t1 - dg * dn[0], t2 - dg * dn[1], t3 - dg * dn[2]);
-            let plane = p2
-                .le(p1)
-                .and(p3.le(p2))
-                .and(
-                    // f32's round-off is of the stresses' size, not of their mean.
-                    yield_of(p1, p3)
-                        .abs()
-                        .le(t1.abs().max(t3.abs()).max(<F8 as Lane>::splat(1e3)) * ON_PLANE),
-                )
-                .and(!past(p1, p2, p3));
-            // 2. The edge it crossed (s1 = s2 in extension, s2 = s3 in compression), both planes
-            // active: J (Δγ_a, Δγ_b) = (f_a, f_b) at the trial state.
-            let extension = p1.lt(p2);
-            let [ec, ee] = r.edges;
-            let e_of = |c: f64, e: f64| {
-                F8::select(extension, <F8 as Lane>::splat(e), <F8 as Lane>::splat(c))
-            };
-            let (j12, j21, j22) = (
-                e_of(ec.j12, ee.j12),
-                e_of(ec.j21, ee.j21),
-                e_of(ec.j22, ee.j22),
+            // Off-diagonals of S under JACOBI_FLOOR are small enough whatever S's size: scaled.
+            let floor = $F::select(
+                zero.lt(size),
+                $F::splat(JACOBI_FLOOR as f32) * inv,
+                $F::splat(1.0),
             );
-            let fb = F8::select(extension, yield_of(t2, t3), yield_of(t1, t2));
-            let det = r.j11 * j22 - j12 * j21;
-            let ga = (fa * j22 - fb * j12) / det;
-            let gb = (r.j11 * fb - j21 * fa) / det;
-            let dnb_of = |i: usize| e_of(ec.dn_b[i], ee.dn_b[i]);
-            let dnb = [dnb_of(0), dnb_of(1), dnb_of(2)];
-            let e1 = (t1 - ga * dn[0]) - gb * dnb[0];
-            let e2 = (t2 - ga * dn[1]) - gb * dnb[1];
-            let e3 = (t3 - ga * dn[2]) - gb * dnb[2];
-            // The two equal principal stresses exactly so.
-            let (m12e, m23e) = ((e1 + e2) * 0.5, (e2 + e3) * 0.5);
-            let e1 = F8::select(extension, m12e, e1);
-            let e2 = F8::select(extension, m12e, m23e);
-            let e3 = F8::select(extension, e3, m23e);
-            let slack = dg.abs() * -EDGE_SLACK;
-            let edge = slack.le(ga).and(slack.le(gb)).and(!past(e1, e2, e3));
-            // 3. The apex.
-            let a = apex.map_or(p_tr, <F8 as Lane>::splat);
-            let sorted =
-                |plane_v: F8, edge_v: F8| F8::select(plane, plane_v, F8::select(edge, edge_v, a));
-            let (n1, n2, n3) = (sorted(p1, e1), sorted(p2, e2), sorted(p3, e3));
-            let mut s_new: V3<F8> = s;
-            for k in 0..3 {
-                let v = F8::select(first[k], n1, F8::select(last[k], n3, n2));
-                s_new[k] = F8::select(outside, v, s[k]);
+            let (lambda, q) = sym_eigen_near_diagonal(&sn, JACOBI_TOLERANCE, floor);
+            let lambda = [lambda[0] * size, lambda[1] * size, lambda[2] * size];
+            let w = [lambda[0] + 1.0, lambda[1] + 1.0, lambda[2] + 1.0];
+            let tiny = $F::splat(TINY_STRETCH2_F32);
+            let regular = positive
+                .and(tiny.lt(w[0]))
+                .and(tiny.lt(w[1]))
+                .and(tiny.lt(w[2]));
+
+            // Trial state, compression positive: e = −½ ln(1 + λ) (`ln_1p`, which does not round
+            // 1 + λ for the strains of sand), s = B e_v + 2μ d.
+            let e = strains(lambda);
+            let ev = e[0] + e[1] + e[2];
+            let third = ev * (1.0 / 3.0);
+            let mut s: V3<$F> = e;
+            for x in &mut s {
+                *x = ev * k.bulk + (*x - third) * (2.0 * k.shear);
             }
-            let corner = outside.and(!plane);
-            Kinds {
-                plastic: outside,
-                apex: corner.and(!edge),
-                compression: corner.and(edge).and(!extension),
-                extension: corner.and(edge).and(extension),
-                s_new,
+
+            let kinds = match k.surface {
+                Yield::DruckerPrager {
+                    slope,
+                    cohesion_pa,
+                    m_psi,
+                    apex,
+                } => {
+                    let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
+                    let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
+                    let q = (0.5 * (a * a + b * b + c * c)).sqrt();
+                    let yield_value = q - slope * p - cohesion_pa;
+                    let plastic = <$F as Lane>::splat(0.0).lt(yield_value);
+                    let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
+                    let q_new = q - 3.0 * k.shear * dg;
+                    let p_new = p + k.bulk * m_psi * dg;
+                    let past = match apex {
+                        Some(a) => p_new.lt(<$F as Lane>::splat(a)),
+                        None => $M::default(),
+                    };
+                    let to_apex = q_new.le(<$F as Lane>::splat(0.0)).or(past);
+                    let p_apex = apex.map_or(p_new, <$F as Lane>::splat);
+                    let ratio = q_new / q;
+                    let mut s_new: V3<$F> = s;
+                    for x in &mut s_new {
+                        let r = $F::select(to_apex, p_apex, p_new + ratio * (*x - p));
+                        *x = $F::select(plastic, r, *x);
+                    }
+                    Kinds {
+                        plastic,
+                        apex: plastic.and(to_apex),
+                        compression: $M::default(),
+                        extension: $M::default(),
+                        s_new,
+                    }
+                }
+                Yield::MohrCoulomb {
+                    two_c_cos,
+                    sin,
+                    returns: r,
+                    apex,
+                } => {
+                    // Below this mean stress (compression positive) a state is past the apex.
+                    let (has_apex, apex_past) = match apex {
+                        Some(x) => (
+                            !$M::default(),
+                            <$F as Lane>::splat(x - PAST_APEX * x.abs().max(1.0)),
+                        ),
+                        None => ($M::default(), $F::splat(0.0)),
+                    };
+                    // Each lane's major, middle and minor stress as masks on the three components:
+                    // the descending order with ties in index order (the scalar return's).
+                    let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
+                    let (f0, f1) = (m01.and(m02), (!m01).and(m12));
+                    let first = [f0, f1, !f0.or(f1)];
+                    let (l1, l2) = ((!m12).and(m01), m02.and(m12));
+                    let last = [!l1.or(l2), l1, l2];
+                    let mid_of = |k: usize| !first[k].or(last[k]);
+                    let mid = [mid_of(0), mid_of(1), mid_of(2)];
+                    let pick = |m: [$M; 3]| $F::select(m[0], s[0], $F::select(m[1], s[1], s[2]));
+                    let (t1, t2, t3) = (pick(first), pick(mid), pick(last));
+                    let yield_of = |a: $F, c: $F| (a - c) - two_c_cos - (a + c) * sin;
+                    let fa = yield_of(t1, t3);
+                    let outside = <$F as Lane>::splat(0.0).lt(fa);
+                    let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
+                    let past = |a: $F, b: $F, c: $F| {
+                        let mean = (a + b + c) * (1.0 / 3.0);
+                        $M::select(has_apex, mean.lt(apex_past), $M::default())
+                    };
+                    // 1. The main plane: valid if the order survives, on the surface, not past the apex.
+                    let dg = fa / r.j11;
+                    let dn = r.dn_a;
+                    let (p1, p2, p3) = (t1 - dg * dn[0], t2 - dg * dn[1], t3 - dg * dn[2]);
+                    let plane = p2
+                        .le(p1)
+                        .and(p3.le(p2))
+                        .and(
+                            // f32's round-off is of the stresses' size, not of their mean.
+                            yield_of(p1, p3).abs().le(t1
+                                .abs()
+                                .max(t3.abs())
+                                .max(<$F as Lane>::splat(1e3))
+                                * ON_PLANE),
+                        )
+                        .and(!past(p1, p2, p3));
+                    // 2. The edge it crossed (s1 = s2 in extension, s2 = s3 in compression), both planes
+                    // active: J (Δγ_a, Δγ_b) = (f_a, f_b) at the trial state.
+                    let extension = p1.lt(p2);
+                    let [ec, ee] = r.edges;
+                    let e_of = |c: f64, e: f64| {
+                        $F::select(extension, <$F as Lane>::splat(e), <$F as Lane>::splat(c))
+                    };
+                    let (j12, j21, j22) = (
+                        e_of(ec.j12, ee.j12),
+                        e_of(ec.j21, ee.j21),
+                        e_of(ec.j22, ee.j22),
+                    );
+                    let fb = $F::select(extension, yield_of(t2, t3), yield_of(t1, t2));
+                    let det = r.j11 * j22 - j12 * j21;
+                    let ga = (fa * j22 - fb * j12) / det;
+                    let gb = (r.j11 * fb - j21 * fa) / det;
+                    let dnb_of = |i: usize| e_of(ec.dn_b[i], ee.dn_b[i]);
+                    let dnb = [dnb_of(0), dnb_of(1), dnb_of(2)];
+                    let e1 = (t1 - ga * dn[0]) - gb * dnb[0];
+                    let e2 = (t2 - ga * dn[1]) - gb * dnb[1];
+                    let e3 = (t3 - ga * dn[2]) - gb * dnb[2];
+                    // The two equal principal stresses exactly so.
+                    let (m12e, m23e) = ((e1 + e2) * 0.5, (e2 + e3) * 0.5);
+                    let e1 = $F::select(extension, m12e, e1);
+                    let e2 = $F::select(extension, m12e, m23e);
+                    let e3 = $F::select(extension, e3, m23e);
+                    let slack = dg.abs() * -EDGE_SLACK;
+                    let edge = slack.le(ga).and(slack.le(gb)).and(!past(e1, e2, e3));
+                    // 3. The apex.
+                    let a = apex.map_or(p_tr, <$F as Lane>::splat);
+                    let sorted = |plane_v: $F, edge_v: $F| {
+                        $F::select(plane, plane_v, $F::select(edge, edge_v, a))
+                    };
+                    let (n1, n2, n3) = (sorted(p1, e1), sorted(p2, e2), sorted(p3, e3));
+                    let mut s_new: V3<$F> = s;
+                    for k in 0..3 {
+                        let v = $F::select(first[k], n1, $F::select(last[k], n3, n2));
+                        s_new[k] = $F::select(outside, v, s[k]);
+                    }
+                    let corner = outside.and(!plane);
+                    Kinds {
+                        plastic: outside,
+                        apex: corner.and(!edge),
+                        compression: corner.and(edge).and(!extension),
+                        extension: corner.and(edge).and(extension),
+                        s_new,
+                    }
+                }
+            };
+
+            let (s_new, plastic) = (kinds.s_new, kinds.plastic);
+            // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
+            let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
+            let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / (2.0 * k.shear));
+            let mut de: V3<$F> = e;
+            for (de, s) in de.iter_mut().zip(s_new) {
+                let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
+                *de = $F::select(plastic, x, $F::splat(0.0));
+            }
+            let (dissipation, plastic_strain) =
+                ($eight(dot(s_new, de)), $eight(dot(de, de).sqrt()));
+
+            // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32 (and so
+            // stored: `Particles::tau`).
+            let a = mul(&$join(&g[0], &g[1]), &q);
+            let tau_out = sandwich(
+                &a,
+                [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
+                &a,
+            );
+            // The next step's start basis, V = B Q orthonormalised, in f64.
+            let qh = $halves(&q);
+            let mut basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
+            // F_E = A diag(e^{Δe_i}) Vᵀ = F_E + A diag(e^{Δe_i} − 1) Vᵀ (A Vᵀ = F_E): the f32
+            // correction to the f64 F_E carries the digits of Δe, not those of F_E. Elastic lanes
+            // keep the trial F_E; when all eight do, the exponentials are not needed.
+            let mut fe_out = f;
+            // The lanes handed back keep their F_E and basis (the scalar update starts from them).
+            let keep = [regular.low(), regular.high()];
+            if plastic.any() {
+                let v = mul(&$join(&b[0], &b[1]), &q);
+                let step = $halves(&sandwich(&a, exp_m1s(de), &v));
+                let plastic = [plastic.low(), plastic.high()];
+                let plastic = [plastic[0].and(keep[0]), plastic[1].and(keep[1])];
+                for h in 0..2 {
+                    for c in 0..3 {
+                        for r in 0..3 {
+                            let x = f[h][c][r];
+                            fe_out[h][c][r] = $D::select(plastic[h], x + step[h][c][r], x);
+                        }
+                    }
+                }
+            }
+            for h in 0..2 {
+                for c in 0..3 {
+                    for r in 0..3 {
+                        basis_out[h][c][r] = $D::select(keep[h], basis_out[h][c][r], b[h][c][r]);
+                    }
+                }
+            }
+            let (fe4, basis4) = (fe.as_chunks_mut::<$H>().0, basis.as_chunks_mut::<$H>().0);
+            for h in 0..2 {
+                $store(&fe_out[h], &mut fe4[h]);
+                $store(&basis_out[h], &mut basis4[h]);
+            }
+            $store32(&tau_out, tau);
+            $out(
+                (dissipation, plastic_strain),
+                [
+                    regular.bits(),
+                    plastic.bits(),
+                    kinds.apex.bits(),
+                    kinds.compression.bits(),
+                    kinds.extension.bits(),
+                ],
+            )
+        }
+
+        /// The compression-positive Hencky strains `−½ ln(1 + λ)` of the eigenvalues λ of S:
+        /// by the logarithm's series in each eight lanes whose |λ| are all under
+        /// [`F8::LN_1P_SERIES_BELOW`] (strains under 0.8%, as sand's elastic strains are), by
+        /// [`F8::ln_1p`] in the others (the choice a kernel of eight lanes makes, so sixteen
+        /// give the same bits); both within f32's round-off of the exact value (against
+        /// `ln_1p` everywhere, the constitutive pass of the 64³ bench is 1.02–1.04x faster).
+        #[inline(always)]
+        fn strains(lambda: [$F; 3]) -> V3<$F> {
+            let size = lambda[0].abs().max(lambda[1].abs()).max(lambda[2].abs());
+            let under = size.lt($F::splat(F8::LN_1P_SERIES_BELOW)).by_halves();
+            // Spelled out: through `map` closures, the logarithms were calls (0.38x).
+            let [a, b, c] = lambda;
+            let (s, f) = ($F::ln_1p_series, $F::ln_1p);
+            if under.all() {
+                [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
+            } else if under.none() {
+                [f(a) * -0.5, f(b) * -0.5, f(c) * -0.5]
+            } else {
+                // Written out: as a closure, the logarithms were calls.
+                [
+                    $F::select(under, s(a), f(a)) * -0.5,
+                    $F::select(under, s(b), f(b)) * -0.5,
+                    $F::select(under, s(c), f(c)) * -0.5,
+                ]
+            }
+        }
+
+        /// `e^x − 1` of the plastic strain increments: by the series in each eight lanes
+        /// whose increments are all under [`F8::LN_1P_SERIES_BELOW`] (a step's increments
+        /// are), as [`strains`].
+        #[inline(always)]
+        fn exp_m1s(de: V3<$F>) -> V3<$F> {
+            let size = de[0].abs().max(de[1].abs()).max(de[2].abs());
+            let under = size.lt($F::splat(F8::LN_1P_SERIES_BELOW)).by_halves();
+            let [a, b, c] = de;
+            let (s, f) = ($F::exp_m1_series, $F::exp_m1);
+            if under.all() {
+                [s(a), s(b), s(c)]
+            } else if under.none() {
+                [f(a), f(b), f(c)]
+            } else {
+                [
+                    $F::select(under, s(a), f(a)),
+                    $F::select(under, s(b), f(b)),
+                    $F::select(under, s(c), f(c)),
+                ]
             }
         }
     };
-
-    let (s_new, plastic) = (kinds.s_new, kinds.plastic);
-    // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
-    let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
-    let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / (2.0 * k.shear));
-    let mut de: V3<F8> = e;
-    for (de, s) in de.iter_mut().zip(s_new) {
-        let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
-        *de = F8::select(plastic, x, F8::splat(0.0));
-    }
-    let (dissipation, plastic_strain) = (eight(dot(s_new, de)), eight(dot(de, de).sqrt()));
-
-    // τ = A diag(τ_i / σ_i²) Aᵀ (tension positive), A = F_E V = G Q, in f32 (and so
-    // stored: `Particles::tau`).
-    let a = mul(&join(&g[0], &g[1]), &q);
-    let tau_out = sandwich(
-        &a,
-        [-s_new[0] / w[0], -s_new[1] / w[1], -s_new[2] / w[2]],
-        &a,
-    );
-    // The next step's start basis, V = B Q orthonormalised, in f64.
-    let qh = halves(&q);
-    let mut basis_out = [renewed(&b[0], &qh[0]), renewed(&b[1], &qh[1])];
-    // F_E = A diag(e^{Δe_i}) Vᵀ = F_E + A diag(e^{Δe_i} − 1) Vᵀ (A Vᵀ = F_E): the f32
-    // correction to the f64 F_E carries the digits of Δe, not those of F_E. Elastic lanes
-    // keep the trial F_E; when all eight do, the exponentials are not needed.
-    let mut fe_out = f;
-    // The lanes handed back keep their F_E and basis (the scalar update starts from them).
-    let keep = [regular.low(), regular.high()];
-    if plastic.any() {
-        let v = mul(&join(&b[0], &b[1]), &q);
-        let step = halves(&sandwich(&a, exp_m1s(de), &v));
-        let plastic = [plastic.low(), plastic.high()];
-        let plastic = [plastic[0].and(keep[0]), plastic[1].and(keep[1])];
-        for h in 0..2 {
-            for c in 0..3 {
-                for r in 0..3 {
-                    let x = f[h][c][r];
-                    fe_out[h][c][r] = D4::select(plastic[h], x + step[h][c][r], x);
-                }
-            }
-        }
-    }
-    for h in 0..2 {
-        for c in 0..3 {
-            for r in 0..3 {
-                basis_out[h][c][r] = D4::select(keep[h], basis_out[h][c][r], b[h][c][r]);
-            }
-        }
-    }
-    let (fe4, basis4) = (fe.as_chunks_mut::<4>().0, basis.as_chunks_mut::<4>().0);
-    for h in 0..2 {
-        store_lanes_avx(&fe_out[h], &mut fe4[h]);
-        store_lanes_avx(&basis_out[h], &mut basis4[h]);
-    }
-    store_lanes_f32(&tau_out, tau);
-    Solved {
-        dissipation,
-        plastic_strain,
-        regular: regular.bits(),
-        plastic: plastic.bits(),
-        apex: kinds.apex.bits(),
-        compression: kinds.compression.bits(),
-        extension: kinds.extension.bits(),
-    }
 }
 
-/// The lanes of `x` as f64 (exact), inside the kernel's build.
-#[inline(always)]
-fn eight(x: F8) -> [f64; L] {
-    let [lo, hi] = x.halves();
-    let (lo, hi) = (lo.to_array(), hi.to_array());
-    [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+/// The eight-lane kernel (AVX2 registers; plain arrays off x86-64).
+mod eight_lanes {
+    use super::*;
+    kernel!(
+        F8, M8, D4, 8, 4,
+        lanes_of_avx, store_lanes_avx, store_lanes_f32, join, halves, eight,
+        solved -> Solved
+    );
+
+    /// The bookings of eight lanes.
+    #[inline(always)]
+    fn solved((dissipation, plastic_strain): ([f64; 8], [f64; 8]), bits: [u8; 5]) -> Solved {
+        let [regular, plastic, apex, compression, extension] = bits;
+        Solved {
+            dissipation,
+            plastic_strain,
+            regular,
+            plastic,
+            apex,
+            compression,
+            extension,
+        }
+    }
+
+    /// The lanes of `x` as f64 (exact), inside the kernel's build.
+    #[inline(always)]
+    fn eight(x: F8) -> [f64; 8] {
+        let [lo, hi] = x.halves();
+        let (lo, hi) = (lo.to_array(), hi.to_array());
+        [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]]
+    }
+}
+use eight_lanes::solve;
+
+/// The sixteen-lane kernel (AVX-512 registers).
+#[cfg(target_arch = "x86_64")]
+mod sixteen_lanes {
+    use super::*;
+    use crate::math::lanes::{D8, F16, M16};
+    kernel!(
+        F16, M16, D8, 16, 8,
+        lanes_of_d8, store_lanes_d8, store_lanes_f16, join_d8, halves_d8, sixteen,
+        solved -> [Solved; 2]
+    );
+
+    /// The bookings of sixteen lanes, as two of eight.
+    #[inline(always)]
+    fn solved((d, e): ([f64; 16], [f64; 16]), bits: [u16; 5]) -> [Solved; 2] {
+        let half = |h: usize| {
+            let [regular, plastic, apex, compression, extension] =
+                bits.map(|b| (b >> (8 * h)) as u8);
+            Solved {
+                dissipation: d[8 * h..8 * h + 8].try_into().expect("eight"),
+                plastic_strain: e[8 * h..8 * h + 8].try_into().expect("eight"),
+                regular,
+                plastic,
+                apex,
+                compression,
+                extension,
+            }
+        };
+        [half(0), half(1)]
+    }
+
+    /// The lanes of `x` as f64 (exact), inside the kernel's build.
+    #[inline(always)]
+    fn sixteen(x: F16) -> [f64; 16] {
+        let [lo, hi] = x.halves();
+        let mut o = [0.0; 16];
+        o[..8].copy_from_slice(&lo.to_array());
+        o[8..].copy_from_slice(&hi.to_array());
+        o
+    }
+
+    /// Eight matrices' lanes (two AVX2 transposes, [`lanes_of_avx`]).
+    #[inline(always)]
+    fn lanes_of_d8(m: &[DMat3; 8]) -> M3<D8> {
+        let h = m.as_chunks::<4>().0;
+        let (lo, hi) = (lanes_of_avx(&h[0]), lanes_of_avx(&h[1]));
+        let mut o = [[D8::default(); 3]; 3];
+        for c in 0..3 {
+            for r in 0..3 {
+                o[c][r] = D8::join(lo[c][r], hi[c][r]);
+            }
+        }
+        o
+    }
+
+    /// The inverse of [`lanes_of_d8`].
+    #[inline(always)]
+    fn store_lanes_d8(m: &M3<D8>, to: &mut [DMat3; 8]) {
+        let mut h = [[[D4::default(); 3]; 3]; 2];
+        for c in 0..3 {
+            for r in 0..3 {
+                [h[0][c][r], h[1][c][r]] = m[c][r].halves();
+            }
+        }
+        let to = to.as_chunks_mut::<4>().0;
+        store_lanes_avx(&h[0], &mut to[0]);
+        store_lanes_avx(&h[1], &mut to[1]);
+    }
+
+    /// Sixteen τ, by halves of eight ([`store_lanes_f32`]).
+    #[inline(always)]
+    fn store_lanes_f16(m: &M3<F16>, to: &mut [Mat3; 16]) {
+        let mut h = [[[F8::default(); 3]; 3]; 2];
+        for c in 0..3 {
+            for r in 0..3 {
+                [h[0][c][r], h[1][c][r]] = m[c][r].eights();
+            }
+        }
+        let to = to.as_chunks_mut::<8>().0;
+        store_lanes_f32(&h[0], &mut to[0]);
+        store_lanes_f32(&h[1], &mut to[1]);
+    }
+
+    /// Each of `m`, converted lane by lane ([`F16::join`]).
+    #[inline(always)]
+    fn join_d8(lo: &M3<D8>, hi: &M3<D8>) -> M3<F16> {
+        let mut o = [[F16::default(); 3]; 3];
+        for c in 0..3 {
+            for r in 0..3 {
+                o[c][r] = F16::join(lo[c][r], hi[c][r]);
+            }
+        }
+        o
+    }
+
+    /// The two halves of `m` ([`F16::halves`]).
+    #[inline(always)]
+    fn halves_d8(m: &M3<F16>) -> [M3<D8>; 2] {
+        let mut o = [[[D8::default(); 3]; 3]; 2];
+        for c in 0..3 {
+            for r in 0..3 {
+                [o[0][c][r], o[1][c][r]] = m[c][r].halves();
+            }
+        }
+        o
+    }
 }
 
 /// [`super::trial`] in lanes, `(I + Δt C) F_E` with the same products and sums in the same
@@ -577,12 +821,12 @@ fn eight(x: F8) -> [f64; L] {
 /// after, it took 14% of the kernel's samples (perf, 64³ bench) and 421 of its 3765
 /// instructions.
 #[inline(always)]
-fn trial_lanes(c: &M3<D4>, dt: f64, fe: &M3<D4>) -> M3<D4> {
+fn trial_lanes<T: Lane>(c: &M3<T>, dt: f64, fe: &M3<T>) -> M3<T> {
     let mut a = *c;
     for (k, col) in a.iter_mut().enumerate() {
         for (r, x) in col.iter_mut().enumerate() {
             // glam's `IDENTITY + C Δt`, the zeros added too (0 + −0 is +0).
-            *x = D4::splat(if k == r { 1.0 } else { 0.0 }) + *x * dt;
+            *x = T::splat(if k == r { 1.0 } else { 0.0 }) + *x * dt;
         }
     }
     mul(&a, fe)
@@ -591,8 +835,8 @@ fn trial_lanes(c: &M3<D4>, dt: f64, fe: &M3<D4>) -> M3<D4> {
 /// `Gᵀ G − I`, the upper triangle (f64).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-fn shifted(g: &M3<D4>) -> M3<D4> {
-    let mut s: M3<D4> = [[D4::default(); 3]; 3];
+fn shifted<T: Lane>(g: &M3<T>) -> M3<T> {
+    let mut s: M3<T> = [[T::default(); 3]; 3];
     for i in 0..3 {
         for j in i..3 {
             let d = dot(g[i], g[j]);
@@ -604,49 +848,15 @@ fn shifted(g: &M3<D4>) -> M3<D4> {
 
 /// Lanes with `det f > 0`.
 #[inline(always)]
-fn positive_det(f: &M3<D4>) -> MD4 {
-    dot(f[0], cross(f[1], f[2])).gt(D4::splat(0.0))
-}
-
-/// The compression-positive Hencky strains `−½ ln(1 + λ)` of the eigenvalues λ of S: by
-/// the logarithm's series where all eight lanes' |λ| are under
-/// [`F8::LN_1P_SERIES_BELOW`] (strains under 0.8%, as sand's elastic strains are), by
-/// [`F8::ln_1p`] otherwise; both within f32's round-off of the exact value (against
-/// `ln_1p` everywhere, the constitutive pass of the 64³ bench is 1.02–1.04x faster).
-#[inline(always)]
-fn strains(lambda: [F8; 3]) -> V3<F8> {
-    let size = lambda[0].abs().max(lambda[1].abs()).max(lambda[2].abs());
-    // Spelled out: through `map` closures, the logarithms were calls (0.38x).
-    let [a, b, c] = lambda;
-    if size.lt(F8::splat(F8::LN_1P_SERIES_BELOW)).bits() == u8::MAX {
-        let s = F8::ln_1p_series;
-        [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
-    } else {
-        let s = F8::ln_1p;
-        [s(a) * -0.5, s(b) * -0.5, s(c) * -0.5]
-    }
-}
-
-/// `e^x − 1` of the plastic strain increments: by the series where all eight lanes' are
-/// under [`F8::LN_1P_SERIES_BELOW`] (a step's increments are), as [`strains`].
-#[inline(always)]
-fn exp_m1s(de: V3<F8>) -> V3<F8> {
-    let size = de[0].abs().max(de[1].abs()).max(de[2].abs());
-    let [a, b, c] = de;
-    if size.lt(F8::splat(F8::LN_1P_SERIES_BELOW)).bits() == u8::MAX {
-        let e = F8::exp_m1_series;
-        [e(a), e(b), e(c)]
-    } else {
-        let e = F8::exp_m1;
-        [e(a), e(b), e(c)]
-    }
+fn positive_det<T: Lane>(f: &M3<T>) -> T::Mask {
+    T::splat(0.0).lt(dot(f[0], cross(f[1], f[2])))
 }
 
 /// The next step's start basis: `V = B Q` orthonormalised (Gram–Schmidt, f64).
 #[inline(always)]
-fn renewed(b: &M3<D4>, q: &M3<D4>) -> M3<D4> {
+fn renewed<T: Lane>(b: &M3<T>, q: &M3<T>) -> M3<T> {
     let v = mul(b, q);
-    let b0 = scale(v[0], D4::splat(1.0) / dot(v[0], v[0]).sqrt());
+    let b0 = scale(v[0], T::splat(1.0) / dot(v[0], v[0]).sqrt());
     let b1 = {
         let t = dot(b0, v[1]);
         let u = [
@@ -654,7 +864,7 @@ fn renewed(b: &M3<D4>, q: &M3<D4>) -> M3<D4> {
             v[1][1] - b0[1] * t,
             v[1][2] - b0[2] * t,
         ];
-        scale(u, D4::splat(1.0) / dot(u, u).sqrt())
+        scale(u, T::splat(1.0) / dot(u, u).sqrt())
     };
     [b0, b1, cross(b0, b1)]
 }
@@ -958,6 +1168,76 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The sixteen-lane build gives each lane the bits of the eight-lane kernel on its half,
+    /// bookings included, on groups whose halves take the logarithm's series in one half and
+    /// not the other, and with lanes handed back.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_sixteen_lanes_are_two_eights() {
+        if !(crate::math::has_avx2() && crate::math::has_avx512vl()) {
+            return;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut mixed = 0;
+        for m in materials() {
+            let k = Kernel::of(&m).unwrap();
+            for _ in 0..500 {
+                // Each half small strains (the series) or any (`trial`, some degenerate).
+                let small = [rng.random_bool(0.5), rng.random_bool(0.5)];
+                mixed += usize::from(small[0] != small[1]);
+                let fe: [DMat3; 16] = std::array::from_fn(|l| match small[l / 8] {
+                    true => near_identity(&mut rng, 1e-3),
+                    false => trial(&mut rng),
+                });
+                let basis: [DMat3; 16] = std::array::from_fn(|_| start(&mut rng));
+                let c: [DMat3; 16] = std::array::from_fn(|_| {
+                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                });
+                let (mut f16, mut t16, mut b16) = (fe, [Mat3::ZERO; 16], basis);
+                let mut out16 = [Solved::default(), Solved::default()];
+                let step = Step { c: &c, dt: 3e-4 };
+                assert!(update16(&k, step, &mut f16, &mut t16, &mut b16, &mut out16));
+                for h in 0..2 {
+                    let at =
+                        |a: &[DMat3; 16]| -> [DMat3; 8] { a[8 * h..8 * h + 8].try_into().unwrap() };
+                    let (mut f8, mut t8, mut b8) = (at(&fe), [Mat3::ZERO; 8], at(&basis));
+                    let mut out8 = Solved::default();
+                    let c8 = at(&c);
+                    let step = Step { c: &c8, dt: 3e-4 };
+                    assert!(update(&k, step, &mut f8, &mut t8, &mut b8, &mut out8));
+                    let bits = |m: &[DMat3]| -> Vec<u64> {
+                        m.iter()
+                            .flat_map(|m| m.to_cols_array().map(f64::to_bits))
+                            .collect()
+                    };
+                    let bits32 = |m: &[Mat3]| -> Vec<u32> {
+                        m.iter()
+                            .flat_map(|m| m.to_cols_array().map(f32::to_bits))
+                            .collect()
+                    };
+                    let r = 8 * h..8 * h + 8;
+                    assert_eq!(bits(&f16[r.clone()]), bits(&f8), "F_E, half {h}");
+                    assert_eq!(bits(&b16[r.clone()]), bits(&b8), "basis, half {h}");
+                    assert_eq!(bits32(&t16[r]), bits32(&t8), "tau, half {h}");
+                    let o = &out16[h];
+                    let masks =
+                        |o: &Solved| [o.regular, o.plastic, o.apex, o.compression, o.extension];
+                    assert_eq!(masks(o), masks(&out8), "bookings, half {h}");
+                    let sums = |o: &Solved| {
+                        o.sums()
+                            .0
+                            .into_iter()
+                            .chain(o.sums().1)
+                            .map(f64::to_bits)
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(sums(o), sums(&out8), "sums, half {h}");
+                }
+            }
+        }
+        assert!(mixed > 500, "{mixed} groups with one half on the series");
     }
 
     /// Materials the kernel does not cover run the scalar update.

@@ -248,7 +248,59 @@ pub fn update_lanes_summed(
     vol: f64,
     dissipated: &mut f64,
 ) {
-    match updated(m, step, state) {
+    summed(updated(m, step, state), plastic, vol, dissipated);
+}
+
+/// Particles a call of [`update_lanes_summed16`] takes.
+pub const UPDATE_LANES_WIDE: usize = 2 * UPDATE_LANES;
+
+/// [`update_lanes_summed`] of two groups of eight in order (the same results, sums and
+/// bits), through the kernel's sixteen-lane build where the processor runs it
+/// (`lanes::update16`; on the 64³ bench its constitutive timer ran 1.14x faster at 1 thread
+/// and 1.11x at 2 than the eight-lane build's, the other stages 0.94–1.03x in the same six
+/// interleaved rounds), else by halves.
+#[inline]
+pub fn update_lanes_summed16(
+    m: &Material,
+    step: Step<'_, UPDATE_LANES_WIDE>,
+    (fe, tau, basis): (
+        &mut [DMat3; UPDATE_LANES_WIDE],
+        &mut [Mat3; UPDATE_LANES_WIDE],
+        &mut [DMat3; UPDATE_LANES_WIDE],
+    ),
+    plastic: &mut [f64; UPDATE_LANES_WIDE],
+    vol: f64,
+    dissipated: &mut f64,
+) {
+    let mut solved = [lanes::Solved::default(), lanes::Solved::default()];
+    let done =
+        (m.kernel.as_ref()).is_some_and(|k| lanes::update16(k, step, fe, tau, basis, &mut solved));
+    let (fe, tau) = (fe.as_chunks_mut().0, tau.as_chunks_mut().0);
+    let (basis, plastic) = (basis.as_chunks_mut().0, plastic.as_chunks_mut().0);
+    let c = step.c.as_chunks().0;
+    for h in 0..2 {
+        let state = (&mut fe[h], &mut tau[h], &mut basis[h]);
+        if done {
+            summed(
+                finished(m, &solved[h], state),
+                &mut plastic[h],
+                vol,
+                dissipated,
+            );
+        } else {
+            let step = Step {
+                c: &c[h],
+                dt: step.dt,
+            };
+            update_lanes_summed(m, step, state, &mut plastic[h], vol, dissipated);
+        }
+    }
+}
+
+/// [`update_lanes_summed`]'s sums of `u`.
+#[inline(always)]
+fn summed(u: Updated, plastic: &mut [f64; UPDATE_LANES], vol: f64, dissipated: &mut f64) {
+    match u {
         Updated::Kernel(solved) => {
             let (d, e) = solved.sums();
             for l in 0..UPDATE_LANES {
@@ -289,18 +341,8 @@ fn updated(m: &Material, step: Step<'_>, (fe, tau, basis): LaneState<'_>) -> Upd
     // The kernel by reference: by value, its 168 bytes were a `memcpy` call a group.
     let done =
         (m.kernel.as_ref()).is_some_and(|k| lanes::update(k, step, fe, tau, basis, &mut solved));
-    if done && solved.all_regular() {
-        return Updated::Kernel(solved);
-    }
     if done {
-        return Updated::Lanes(std::array::from_fn(|l| match solved.booked(l) {
-            Some(b) => b,
-            None => {
-                let u = update_from(m, fe[l], &mut basis[l]);
-                (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
-                Booked::of(&u)
-            }
-        }));
+        return finished(m, &solved, (fe, tau, basis));
     }
     let mut booked = [Booked::default(); UPDATE_LANES];
     for (fe, c) in fe.iter_mut().zip(step.c) {
@@ -311,6 +353,23 @@ fn updated(m: &Material, step: Step<'_>, (fe, tau, basis): LaneState<'_>) -> Upd
         booked[l] = Booked::of(u);
     }
     Updated::Lanes(booked)
+}
+
+/// The bookings of eight lanes the kernel ran on (`solved`), the lanes it handed back taken
+/// by the scalar update.
+#[inline(always)]
+fn finished(m: &Material, solved: &lanes::Solved, (fe, tau, basis): LaneState<'_>) -> Updated {
+    if solved.all_regular() {
+        return Updated::Kernel(*solved);
+    }
+    Updated::Lanes(std::array::from_fn(|l| match solved.booked(l) {
+        Some(b) => b,
+        None => {
+            let u = update_from(m, fe[l], &mut basis[l]);
+            (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
+            Booked::of(&u)
+        }
+    }))
 }
 
 /// The updates of [`UPDATE_LANES`] particles from their trial `fe` without the lane kernel:

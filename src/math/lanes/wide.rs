@@ -1,0 +1,402 @@
+//! The AVX-512 forms of [`super::F8`] and [`super::D4`]: sixteen f32 lanes ([`F16`]) and
+//! eight f64 lanes ([`D8`]), each one 512-bit register, with masks in mask registers
+//! ([`M16`], [`MD8`]). The same IEEE operations lane by lane as the AVX2 types (no fused
+//! multiply-adds), so a kernel written once for both gives each lane the same bits; the
+//! constitutive kernel runs sixteen particles on them (`mpm::constitutive::lanes`), where a
+//! processor that splits 512-bit work into two 256-bit halves (AMD Zen 4) still takes one
+//! instruction for the two.
+//!
+//! Only AVX-512F intrinsics (the f32 bit operations through the integer ones, which need
+//! no AVX-512DQ); only inlined into a function built with that feature, whose callers check
+//! for it (`crate::math::has_avx512vl`).
+
+use super::{D4, Lane, MD4};
+use std::arch::x86_64::*;
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Sixteen f32 lanes (one AVX-512 register).
+#[derive(Clone, Copy)]
+#[repr(transparent)]
+pub struct F16(__m512);
+
+/// A lane mask of [`F16`]: lane l in bit l.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+pub struct M16(__mmask16);
+
+/// Eight f64 lanes (one AVX-512 register).
+#[derive(Clone, Copy)]
+#[repr(transparent)]
+pub struct D8(__m512d);
+
+/// A lane mask of [`D8`]: lane l in bit l.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+pub struct MD8(__mmask8);
+
+// SAFETY (every `unsafe` block below): the intrinsics need AVX-512F, which the callers
+// guarantee (module doc).
+
+impl Default for F16 {
+    #[inline(always)]
+    fn default() -> F16 {
+        F16::splat(0.0)
+    }
+}
+impl Default for D8 {
+    #[inline(always)]
+    fn default() -> D8 {
+        D8::splat(0.0)
+    }
+}
+impl std::fmt::Debug for F16 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.to_array().fmt(f)
+    }
+}
+impl std::fmt::Debug for D8 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.to_array().fmt(f)
+    }
+}
+impl std::fmt::Debug for M16 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:016b}", self.0)
+    }
+}
+impl std::fmt::Debug for MD8 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:08b}", self.0)
+    }
+}
+
+/// The arithmetic operator `$tr` of `$ty` by the intrinsic `$intr`, with f64 constants on
+/// either side (as the AVX2 types').
+macro_rules! op {
+    ($ty:ident, $tr:ident, $f:ident, $intr:ident) => {
+        impl $tr for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: $ty) -> $ty {
+                $ty(unsafe { $intr(self.0, o.0) })
+            }
+        }
+        impl $tr<f64> for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: f64) -> $ty {
+                self.$f(<$ty as Lane>::splat(o))
+            }
+        }
+        impl $tr<$ty> for f64 {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: $ty) -> $ty {
+                <$ty as Lane>::splat(self).$f(o)
+            }
+        }
+    };
+}
+op!(F16, Add, add, _mm512_add_ps);
+op!(F16, Sub, sub, _mm512_sub_ps);
+op!(F16, Mul, mul, _mm512_mul_ps);
+op!(F16, Div, div, _mm512_div_ps);
+op!(D8, Add, add, _mm512_add_pd);
+op!(D8, Sub, sub, _mm512_sub_pd);
+op!(D8, Mul, mul, _mm512_mul_pd);
+op!(D8, Div, div, _mm512_div_pd);
+
+/// The mask operations of `$mask` (bits of `$bits`, `$n` lanes).
+macro_rules! mask {
+    ($mask:ident, $bits:ty) => {
+        impl std::ops::Not for $mask {
+            type Output = $mask;
+            #[inline(always)]
+            fn not(self) -> $mask {
+                $mask(!self.0)
+            }
+        }
+        impl $mask {
+            #[inline(always)]
+            pub fn and(self, o: $mask) -> $mask {
+                $mask(self.0 & o.0)
+            }
+            #[inline(always)]
+            pub fn or(self, o: $mask) -> $mask {
+                $mask(self.0 | o.0)
+            }
+            #[inline(always)]
+            pub fn none(self) -> bool {
+                self.0 == 0
+            }
+            #[inline(always)]
+            pub fn any(self) -> bool {
+                self.0 != 0
+            }
+            /// Lane `l`'s value.
+            #[inline(always)]
+            pub fn lane(self, l: usize) -> bool {
+                (self.0 >> l) & 1 != 0
+            }
+            /// The lanes as bits (lane l in bit l).
+            #[inline(always)]
+            pub fn bits(self) -> $bits {
+                self.0
+            }
+            /// `if m { a } else { b }`, lane by lane.
+            #[inline(always)]
+            pub fn select(m: $mask, a: $mask, b: $mask) -> $mask {
+                $mask((m.0 & a.0) | (!m.0 & b.0))
+            }
+        }
+    };
+}
+mask!(M16, u16);
+mask!(MD8, u8);
+
+impl M16 {
+    /// Lanes 0–7.
+    #[inline(always)]
+    pub fn low(self) -> MD8 {
+        MD8(self.0 as u8)
+    }
+    /// Lanes 8–15.
+    #[inline(always)]
+    pub fn high(self) -> MD8 {
+        MD8((self.0 >> 8) as u8)
+    }
+    /// Lanes 0–7 from `lo`, 8–15 from `hi`.
+    #[inline(always)]
+    pub fn join(lo: MD8, hi: MD8) -> M16 {
+        M16(lo.0 as u16 | (hi.0 as u16) << 8)
+    }
+    /// Each half of eight lanes all true if all its lanes are, else all false: what a
+    /// kernel of eight lanes decides for its eight (`mpm::constitutive::lanes::strains`).
+    #[inline(always)]
+    pub fn by_halves(self) -> M16 {
+        let half = |b: u16| if b == 0xff { 0xff } else { 0 };
+        M16(half(self.0 & 0xff) | half(self.0 >> 8) << 8)
+    }
+    /// All sixteen lanes true.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.0 == u16::MAX
+    }
+}
+
+impl Neg for F16 {
+    type Output = F16;
+    #[inline(always)]
+    fn neg(self) -> F16 {
+        F16::from_int(unsafe { _mm512_xor_si512(self.int(), _mm512_set1_epi32(i32::MIN)) })
+    }
+}
+impl Neg for D8 {
+    type Output = D8;
+    #[inline(always)]
+    fn neg(self) -> D8 {
+        let b =
+            unsafe { _mm512_xor_si512(_mm512_castpd_si512(self.0), _mm512_set1_epi64(i64::MIN)) };
+        D8(unsafe { _mm512_castsi512_pd(b) })
+    }
+}
+
+macro_rules! compare {
+    ($ty:ident, $mask:ident, $intr:ident, $name:ident, $pred:ident) => {
+        /// Lane-wise comparison (ordered: false where either is NaN).
+        #[inline(always)]
+        pub fn $name(self, o: $ty) -> $mask {
+            $mask(unsafe { $intr::<$pred>(self.0, o.0) })
+        }
+    };
+}
+
+impl F16 {
+    #[inline(always)]
+    pub fn splat(x: f32) -> F16 {
+        F16(unsafe { _mm512_set1_ps(x) })
+    }
+    #[inline(always)]
+    fn int(self) -> __m512i {
+        unsafe { _mm512_castps_si512(self.0) }
+    }
+    #[inline(always)]
+    fn from_int(b: __m512i) -> F16 {
+        F16(unsafe { _mm512_castsi512_ps(b) })
+    }
+    /// The lanes whose bits are `(b & and) | or` of this one's bits `b`.
+    #[inline(always)]
+    pub(in crate::math) fn and_or_bits(self, and: u32, or: u32) -> F16 {
+        unsafe {
+            let b = _mm512_and_si512(self.int(), _mm512_set1_epi32(and as i32));
+            F16::from_int(_mm512_or_si512(b, _mm512_set1_epi32(or as i32)))
+        }
+    }
+    /// The lanes whose bits are `(b >> 23) | or`: the biased exponent in the mantissa of
+    /// `or`.
+    #[inline(always)]
+    pub(in crate::math) fn exponent_or_bits(self, or: u32) -> F16 {
+        unsafe {
+            let b = _mm512_srli_epi32::<23>(self.int());
+            F16::from_int(_mm512_or_si512(b, _mm512_set1_epi32(or as i32)))
+        }
+    }
+    /// `2^k` of lanes `t = k + round` (a rounding sum whose low bits are k).
+    #[inline(always)]
+    pub(in crate::math) fn power_of_two_of_rounded(self, round: u32) -> F16 {
+        unsafe {
+            let k = _mm512_sub_epi32(
+                self.int(),
+                _mm512_set1_epi32(round.wrapping_sub(127) as i32),
+            );
+            F16::from_int(_mm512_slli_epi32::<23>(k))
+        }
+    }
+    /// The lanes as an array.
+    #[inline(always)]
+    pub fn to_array(self) -> [f32; 16] {
+        let mut a = [0.0; 16];
+        unsafe { _mm512_storeu_ps(a.as_mut_ptr(), self.0) };
+        a
+    }
+    /// The lanes from an array.
+    #[inline(always)]
+    pub fn from_array(a: [f32; 16]) -> F16 {
+        F16(unsafe { _mm512_loadu_ps(a.as_ptr()) })
+    }
+    compare!(F16, M16, _mm512_cmp_ps_mask, lt, _CMP_LT_OQ);
+    compare!(F16, M16, _mm512_cmp_ps_mask, le, _CMP_LE_OQ);
+    compare!(F16, M16, _mm512_cmp_ps_mask, gt, _CMP_GT_OQ);
+    compare!(F16, M16, _mm512_cmp_ps_mask, eq, _CMP_EQ_OQ);
+    /// `if m { a } else { b }`, lane by lane.
+    #[inline(always)]
+    pub fn select(m: M16, a: F16, b: F16) -> F16 {
+        F16(unsafe { _mm512_mask_blend_ps(m.0, b.0, a.0) })
+    }
+    #[inline(always)]
+    pub fn sqrt(self) -> F16 {
+        F16(unsafe { _mm512_sqrt_ps(self.0) })
+    }
+    /// ±1 by the sign bit (zeros included, NaN too).
+    #[inline(always)]
+    pub fn signum(self) -> F16 {
+        self.and_or_bits(1 << 31, 1.0f32.to_bits())
+    }
+    #[inline(always)]
+    pub fn abs(self) -> F16 {
+        F16(unsafe { _mm512_abs_ps(self.0) })
+    }
+    #[inline(always)]
+    pub fn max(self, o: F16) -> F16 {
+        F16::select(self.gt(o), self, o)
+    }
+    #[inline(always)]
+    pub fn min(self, o: F16) -> F16 {
+        F16::select(self.lt(o), self, o)
+    }
+    /// Eight lanes from `lo` and eight from `hi`, rounded to f32.
+    #[inline(always)]
+    pub fn join(lo: D8, hi: D8) -> F16 {
+        unsafe {
+            let (lo, hi) = (_mm512_cvtpd_ps(lo.0), _mm512_cvtpd_ps(hi.0));
+            let lo = _mm512_castpd256_pd512(_mm256_castps_pd(lo));
+            F16(_mm512_castpd_ps(_mm512_insertf64x4::<1>(
+                lo,
+                _mm256_castps_pd(hi),
+            )))
+        }
+    }
+    /// The low and high eight lanes, as f64 (exact).
+    #[inline(always)]
+    pub fn halves(self) -> [D8; 2] {
+        unsafe {
+            let hi = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(self.0));
+            [
+                D8(_mm512_cvtps_pd(_mm512_castps512_ps256(self.0))),
+                D8(_mm512_cvtps_pd(_mm256_castpd_ps(hi))),
+            ]
+        }
+    }
+    /// The two halves of eight lanes, as [`super::F8`]s.
+    #[inline(always)]
+    pub fn eights(self) -> [super::F8; 2] {
+        unsafe {
+            let hi = _mm512_extractf64x4_pd::<1>(_mm512_castps_pd(self.0));
+            [
+                super::F8::from_raw(_mm512_castps512_ps256(self.0)),
+                super::F8::from_raw(_mm256_castpd_ps(hi)),
+            ]
+        }
+    }
+}
+
+impl D8 {
+    #[inline(always)]
+    pub fn splat(x: f64) -> D8 {
+        D8(unsafe { _mm512_set1_pd(x) })
+    }
+    #[inline(always)]
+    pub fn to_array(self) -> [f64; 8] {
+        let mut a = [0.0; 8];
+        unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
+        a
+    }
+    /// Lanes 0–3 from `lo`, 4–7 from `hi`.
+    #[inline(always)]
+    pub fn join(lo: D4, hi: D4) -> D8 {
+        unsafe {
+            D8(_mm512_insertf64x4::<1>(
+                _mm512_castpd256_pd512(lo.raw()),
+                hi.raw(),
+            ))
+        }
+    }
+    /// Lanes 0–3 and 4–7.
+    #[inline(always)]
+    pub fn halves(self) -> [D4; 2] {
+        unsafe {
+            [
+                D4::from_raw(_mm512_castpd512_pd256(self.0)),
+                D4::from_raw(_mm512_extractf64x4_pd::<1>(self.0)),
+            ]
+        }
+    }
+    compare!(D8, MD8, _mm512_cmp_pd_mask, lt, _CMP_LT_OQ);
+    compare!(D8, MD8, _mm512_cmp_pd_mask, le, _CMP_LE_OQ);
+    compare!(D8, MD8, _mm512_cmp_pd_mask, gt, _CMP_GT_OQ);
+    /// `if m { a } else { b }`, lane by lane.
+    #[inline(always)]
+    pub fn select(m: MD8, a: D8, b: D8) -> D8 {
+        D8(unsafe { _mm512_mask_blend_pd(m.0, b.0, a.0) })
+    }
+    #[inline(always)]
+    pub fn sqrt(self) -> D8 {
+        D8(unsafe { _mm512_sqrt_pd(self.0) })
+    }
+    /// ±1 by the sign bit (zeros included, NaN too).
+    #[inline(always)]
+    pub fn signum(self) -> D8 {
+        unsafe {
+            let b = _mm512_and_si512(_mm512_castpd_si512(self.0), _mm512_set1_epi64(i64::MIN));
+            let one = _mm512_set1_epi64(1.0f64.to_bits() as i64);
+            D8(_mm512_castsi512_pd(_mm512_or_si512(b, one)))
+        }
+    }
+    #[inline(always)]
+    pub fn abs(self) -> D8 {
+        D8(unsafe { _mm512_abs_pd(self.0) })
+    }
+    #[inline(always)]
+    pub fn max(self, o: D8) -> D8 {
+        D8::select(self.gt(o), self, o)
+    }
+}
+
+impl MD8 {
+    /// The mask of an AVX2 mask's four lanes (`lo`) and four more (`hi`).
+    #[inline(always)]
+    pub fn join(lo: MD4, hi: MD4) -> MD8 {
+        MD8(lo.bits() | hi.bits() << 4)
+    }
+}
+
+impl_lane!(F16, M16, f32, 1e-18);
+impl_lane!(D8, MD8, f64, 1e-300);
