@@ -531,7 +531,7 @@ pub use avx::{D4, F8, M8, MD4};
 #[cfg(target_arch = "x86_64")]
 mod wide;
 #[cfg(target_arch = "x86_64")]
-pub use wide::{D8, F16, M16, MD8};
+pub use wide::{D8, F16, M16, MD8, lanes_of_8, store_lanes_8, store_lanes_16};
 
 /// Four f64 lanes where AVX runs: the constitutive kernel's f64 ends (module
 /// `mpm::constitutive::lanes`). On x86-64 an AVX vector with an intrinsic an operation, as

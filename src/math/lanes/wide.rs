@@ -400,3 +400,199 @@ impl MD8 {
 
 impl_lane!(F16, M16, f32, 1e-18);
 impl_lane!(D8, MD8, f64, 1e-300);
+
+/// The 8×8 transpose of f64 lanes: lane l of output e is lane e of input l (three stages of
+/// two-register shuffles, 24 instructions).
+#[inline(always)]
+fn transpose8(r: [__m512d; 8]) -> [__m512d; 8] {
+    unsafe {
+        // Pairs: (r0[j], r1[j]) for even j and odd j, likewise (r2, r3), ...
+        let lo = |a: __m512d, b: __m512d| _mm512_unpacklo_pd(a, b);
+        let hi = |a: __m512d, b: __m512d| _mm512_unpackhi_pd(a, b);
+        let t = [
+            lo(r[0], r[1]),
+            hi(r[0], r[1]),
+            lo(r[2], r[3]),
+            hi(r[2], r[3]),
+            lo(r[4], r[5]),
+            hi(r[4], r[5]),
+            lo(r[6], r[7]),
+            hi(r[6], r[7]),
+        ];
+        // Quads (r0..r3)[j] for j = 0, 4 | 2, 6 (from the even pairs) and 1, 5 | 3, 7.
+        let (q02, q13) = (
+            _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13),
+            _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15),
+        );
+        let p = |a: __m512d, i: __m512i, b: __m512d| _mm512_permutex2var_pd(a, i, b);
+        let u = [
+            p(t[0], q02, t[2]), // j = 0 | 4, rows 0..3
+            p(t[1], q02, t[3]), // j = 1 | 5
+            p(t[0], q13, t[2]), // j = 2 | 6
+            p(t[1], q13, t[3]), // j = 3 | 7
+            p(t[4], q02, t[6]), // rows 4..7
+            p(t[5], q02, t[7]),
+            p(t[4], q13, t[6]),
+            p(t[5], q13, t[7]),
+        ];
+        let (first, second) = (
+            _mm512_setr_epi64(0, 1, 2, 3, 8, 9, 10, 11),
+            _mm512_setr_epi64(4, 5, 6, 7, 12, 13, 14, 15),
+        );
+        [
+            p(u[0], first, u[4]),
+            p(u[1], first, u[5]),
+            p(u[2], first, u[6]),
+            p(u[3], first, u[7]),
+            p(u[0], second, u[4]),
+            p(u[1], second, u[5]),
+            p(u[2], second, u[6]),
+            p(u[3], second, u[7]),
+        ]
+    }
+}
+
+/// The lanes of eight matrices: lane l of entry (c, r) is `m[l]`'s. Each matrix's first
+/// eight entries by one 64-byte load and an 8×8 transpose ([`transpose8`]), the ninth by a
+/// masked load a lane.
+#[inline(always)]
+pub fn lanes_of_8(m: &[glam::DMat3; 8]) -> super::M3<D8> {
+    const { assert!(size_of::<glam::DMat3>() == 9 * size_of::<f64>()) };
+    let p = m.as_ptr() as *const f64;
+    // SAFETY: matrix l's entry e is the f64 at 9 l + e (asserted: nine f64 by columns), so
+    // the loads reach 9·7 + 8 = 71 at most, within the 72; the masked loads read only lane
+    // l, at 8 l + 8 + l = 9 l + 8.
+    unsafe {
+        let rows: [__m512d; 8] = std::array::from_fn(|l| _mm512_loadu_pd(p.add(9 * l)));
+        let mut ninth = _mm512_setzero_pd();
+        for l in 0..8 {
+            ninth = _mm512_mask_loadu_pd(ninth, 1 << l, p.add(8 * l + 8));
+        }
+        let e = transpose8(rows);
+        let d = |k: usize| D8(if k == 8 { ninth } else { e[k] });
+        [[d(0), d(1), d(2)], [d(3), d(4), d(5)], [d(6), d(7), d(8)]]
+    }
+}
+
+/// The inverse of [`lanes_of_8`]: an 8×8 transpose and a 64-byte store a matrix, the ninth
+/// entries by masked stores.
+#[inline(always)]
+pub fn store_lanes_8(m: &super::M3<D8>, to: &mut [glam::DMat3; 8]) {
+    let p = to.as_mut_ptr() as *mut f64;
+    let e = |k: usize| m[k / 3][k % 3].0;
+    let rows = transpose8([e(0), e(1), e(2), e(3), e(4), e(5), e(6), e(7)]);
+    // SAFETY: as in `lanes_of_8`, within the 72 f64 of the eight matrices.
+    unsafe {
+        for (l, row) in rows.into_iter().enumerate() {
+            _mm512_storeu_pd(p.add(9 * l), row);
+        }
+        for l in 0..8 {
+            _mm512_mask_storeu_pd(p.add(8 * l + 8), 1 << l, e(8));
+        }
+    }
+}
+
+/// The sixteen lanes of `m` into sixteen f32 matrices (glam's `Mat3`, nine f32 by columns):
+/// the first eight entries of matrices l and l + 8 from two 8×8 transposes side by side (the
+/// two 256-bit halves of each register), stored 32 bytes a matrix; the ninth by masked
+/// stores.
+#[inline(always)]
+pub fn store_lanes_16(m: &super::M3<F16>, to: &mut [glam::Mat3; 16]) {
+    const { assert!(size_of::<glam::Mat3>() == 9 * size_of::<f32>()) };
+    let p = to.as_mut_ptr() as *mut f32;
+    let e = |k: usize| m[k / 3][k % 3].0;
+    // SAFETY: matrix l's entry k is the f32 at 9 l + k (asserted), so the 32-byte stores
+    // reach 9·15 + 7 = 142 at most and the masked ones write lane l at 8 l + 8 + l = 9 l + 8,
+    // within the 144.
+    unsafe {
+        let (lo, hi) = (_mm512_unpacklo_ps, _mm512_unpackhi_ps);
+        let t = [
+            lo(e(0), e(1)),
+            hi(e(0), e(1)),
+            lo(e(2), e(3)),
+            hi(e(2), e(3)),
+            lo(e(4), e(5)),
+            hi(e(4), e(5)),
+            lo(e(6), e(7)),
+            hi(e(6), e(7)),
+        ];
+        let (a, b) = (_mm512_shuffle_ps::<0x44>, _mm512_shuffle_ps::<0xee>);
+        let u = [
+            a(t[0], t[2]),
+            b(t[0], t[2]),
+            a(t[1], t[3]),
+            b(t[1], t[3]),
+            a(t[4], t[6]),
+            b(t[4], t[6]),
+            a(t[5], t[7]),
+            b(t[5], t[7]),
+        ];
+        // Within each 256-bit half: the low (high) 128 bits of the first and of the second.
+        let first = _mm512_setr_epi32(0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27);
+        let second = _mm512_setr_epi32(4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31);
+        for j in 0..4 {
+            for (at, idx) in [(j, first), (j + 4, second)] {
+                let z = _mm512_permutex2var_ps(u[j], idx, u[j + 4]);
+                let high = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(z)));
+                _mm256_storeu_ps(p.add(9 * at), _mm512_castps512_ps256(z));
+                _mm256_storeu_ps(p.add(9 * (at + 8)), high);
+            }
+        }
+        for l in 0..16 {
+            _mm512_mask_storeu_ps(p.add(8 * l + 8), 1 << l, e(8));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The loads and stores put lane l of entry (c, r) at matrix l's column c, row r, and
+    /// write nothing past the matrices.
+    #[test]
+    fn the_transposes_are_lane_by_lane() {
+        if !(crate::math::has_avx2() && crate::math::has_avx512vl()) {
+            return;
+        }
+        #[target_feature(enable = "avx2,avx512f,avx512vl")]
+        fn check() {
+            let value = |l: usize, k: usize| (100 * l + k) as f64 + 0.5;
+            let m: [glam::DMat3; 8] = std::array::from_fn(|l| {
+                glam::DMat3::from_cols_array(&std::array::from_fn(|k| value(l, k)))
+            });
+            let lanes = lanes_of_8(&m);
+            for (k, l) in (0..9).flat_map(|k| (0..8).map(move |l| (k, l))) {
+                assert_eq!(
+                    lanes[k / 3][k % 3].to_array()[l],
+                    value(l, k),
+                    "entry {k}, lane {l}"
+                );
+            }
+            // Into the middle of a longer run, so that a store past the eight would show.
+            let mut out = [glam::DMat3::from_diagonal(glam::DVec3::splat(-1.0)); 10];
+            store_lanes_8(&lanes, (&mut out[1..9]).try_into().unwrap());
+            assert_eq!(&out[1..9], &m[..]);
+            assert_eq!(out[0], out[9]);
+            assert_eq!(out[0], glam::DMat3::from_diagonal(glam::DVec3::splat(-1.0)));
+
+            let f = |l: usize, k: usize| (100 * l + k) as f32 + 0.25;
+            let e: [F16; 9] =
+                std::array::from_fn(|k| F16::from_array(std::array::from_fn(|l| f(l, k))));
+            let m16 = [[e[0], e[1], e[2]], [e[3], e[4], e[5]], [e[6], e[7], e[8]]];
+            let mut out = [glam::Mat3::from_diagonal(glam::Vec3::splat(-1.0)); 18];
+            store_lanes_16(&m16, (&mut out[1..17]).try_into().unwrap());
+            for l in 0..16 {
+                assert_eq!(
+                    out[l + 1].to_cols_array(),
+                    std::array::from_fn(|k| f(l, k)),
+                    "matrix {l}"
+                );
+            }
+            assert_eq!(out[0], glam::Mat3::from_diagonal(glam::Vec3::splat(-1.0)));
+            assert_eq!(out[17], out[0]);
+        }
+        // SAFETY: the processor has AVX2 and AVX-512F/VL (checked above).
+        unsafe { check() }
+    }
+}

@@ -713,10 +713,10 @@ use eight_lanes::solve;
 #[cfg(target_arch = "x86_64")]
 mod sixteen_lanes {
     use super::*;
-    use crate::math::lanes::{D8, F16, M16};
+    use crate::math::lanes::{D8, F16, M16, lanes_of_8, store_lanes_8, store_lanes_16};
     kernel!(
         F16, M16, D8, 16, 8,
-        lanes_of_d8, store_lanes_d8, store_lanes_f16, join_d8, halves_d8, sixteen,
+        lanes_of_8, store_lanes_8, store_lanes_16, join_d8, halves_d8, sixteen,
         solved -> [Solved; 2]
     );
 
@@ -747,48 +747,6 @@ mod sixteen_lanes {
         o[..8].copy_from_slice(&lo.to_array());
         o[8..].copy_from_slice(&hi.to_array());
         o
-    }
-
-    /// Eight matrices' lanes (two AVX2 transposes, [`lanes_of_avx`]).
-    #[inline(always)]
-    fn lanes_of_d8(m: &[DMat3; 8]) -> M3<D8> {
-        let h = m.as_chunks::<4>().0;
-        let (lo, hi) = (lanes_of_avx(&h[0]), lanes_of_avx(&h[1]));
-        let mut o = [[D8::default(); 3]; 3];
-        for c in 0..3 {
-            for r in 0..3 {
-                o[c][r] = D8::join(lo[c][r], hi[c][r]);
-            }
-        }
-        o
-    }
-
-    /// The inverse of [`lanes_of_d8`].
-    #[inline(always)]
-    fn store_lanes_d8(m: &M3<D8>, to: &mut [DMat3; 8]) {
-        let mut h = [[[D4::default(); 3]; 3]; 2];
-        for c in 0..3 {
-            for r in 0..3 {
-                [h[0][c][r], h[1][c][r]] = m[c][r].halves();
-            }
-        }
-        let to = to.as_chunks_mut::<4>().0;
-        store_lanes_avx(&h[0], &mut to[0]);
-        store_lanes_avx(&h[1], &mut to[1]);
-    }
-
-    /// Sixteen τ, by halves of eight ([`store_lanes_f32`]).
-    #[inline(always)]
-    fn store_lanes_f16(m: &M3<F16>, to: &mut [Mat3; 16]) {
-        let mut h = [[[F8::default(); 3]; 3]; 2];
-        for c in 0..3 {
-            for r in 0..3 {
-                [h[0][c][r], h[1][c][r]] = m[c][r].eights();
-            }
-        }
-        let to = to.as_chunks_mut::<8>().0;
-        store_lanes_f32(&h[0], &mut to[0]);
-        store_lanes_f32(&h[1], &mut to[1]);
     }
 
     /// Each of `m`, converted lane by lane ([`F16::join`]).
