@@ -12,6 +12,15 @@
 //! other. The sum at a node is taken in a fixed order (colour, then block, then particle in
 //! sorted order), so the result does not depend on the number of threads.
 //!
+//! Where the processor has AVX-512, four particles in a row of a block with one stencil base
+//! (a cell's: the reorder puts them together) add their four shares of a node together
+//! before it (`scatter_avx512`, two particles a 512-bit register), and the node is read and
+//! written once for the four; elsewhere each share is added to the node in turn. Both orders
+//! are fixed, but they round differently: the MC column's runout (`scenes/column_collapse.toml`,
+//! `sand_mc30`) is 2.4577803209 with AVX-512 and 2.4577803242 without, the same at any
+//! thread count on either. (In AVX2's sixteen registers the fours measured slower than one
+//! particle at a time, so AVX2 keeps the one-at-a-time order.)
+//!
 //! The blocks come from the last G2P, which keys each particle by the position it moves it
 //! to ([`Keys`]); only before the first step are they worked out here. The race freedom does
 //! not rest on them: each particle's stencil is checked against its block before it is
@@ -584,46 +593,94 @@ fn scatter_blocks(
 /// the loads of C and τ, which come from L3).
 const PREFETCH_AHEAD: usize = 8;
 
-/// Each particle of `block` in order, with its stencil (from `stencil`), its affine momentum
-/// matrix `(m_p C_p − Δt V_p⁰ (4/dx²) τ_p) dx` and its momentum `m_p v_p`, asking for the
-/// state of the particle [`PREFETCH_AHEAD`] later meanwhile; false, at the first particle
-/// whose stencil base is not in the block at block coordinates `home` (the rest not given).
-/// Inlined into both builds of the scatter.
+/// The particles of `block` in order, each with its stencil (from `stencil`), one at a time
+/// (`one`), or with `FOURS` four at a time (`four`) where the next four share a stencil base
+/// (the grouping of [`scatter_avx512`]); asking for the state of the particle
+/// [`PREFETCH_AHEAD`] later meanwhile. False, before the particle is given, at the first
+/// (with `FOURS`, of those up to three ahead) whose stencil base is not in the block at
+/// block coordinates `home`.
 ///
 /// # Panics
 /// If a particle's stencil is off the grid (the solver stops a step before that; this keeps
 /// the unchecked node writes in bounds whatever the caller did with the particles).
 #[inline(always)]
-fn for_each_particle(
+fn for_each_particle<const FOURS: bool>(
     parts: &Particles,
     block: &[u32],
     home: [usize; 3],
     k: Consts,
     stencil: impl Fn(DVec3) -> Stencil,
-    mut scatter: impl FnMut(Stencil, usize),
+    mut one: impl FnMut(&Stencil, usize),
+    mut four: impl FnMut(&[Stencil; 4], [usize; 4]),
 ) -> bool {
     let b = BLOCK as usize;
     // One length for the state P2G reads, so that the check of x[i] covers the others.
     let n = parts.x.len();
     assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
-    for (at, &pi) in block.iter().enumerate() {
-        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
-            prefetch(parts, ahead as usize);
+    if !FOURS {
+        for (at, &pi) in block.iter().enumerate() {
+            if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
+                prefetch(parts, ahead as usize);
+            }
+            let i = pi as usize;
+            let st = stencil(parts.x[i]);
+            assert!(
+                st.on([k.nx, k.ny, k.nz]),
+                "particle {i} at {} m: its stencil is off the grid",
+                parts.x[i]
+            );
+            let [hx, hy, hz] = home;
+            if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
+                return false;
+            }
+            one(&st, i);
         }
-        let i = pi as usize;
-        let st = stencil(parts.x[i]);
-        assert!(
-            st.on([k.nx, k.ny, k.nz]),
-            "particle {i} at {} m: its stencil is off the grid",
-            parts.x[i]
-        );
-        let [hx, hy, hz] = home;
-        if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
-            return false;
-        }
-        scatter(st, i);
+        return true;
     }
-    true
+    // The stencils of block[at..at + len], in a ring from `head`.
+    let blank = Stencil {
+        base: [0; 3],
+        w: [[0.0; 3]; 3],
+        f: [0.0; 3],
+    };
+    let (mut ring, mut index) = ([blank; 4], [0usize; 4]);
+    let (mut at, mut head, mut len) = (0, 0, 0);
+    loop {
+        while len < 4 && at + len < block.len() {
+            if let Some(&ahead) = block.get(at + len + PREFETCH_AHEAD) {
+                prefetch(parts, ahead as usize);
+            }
+            let i = block[at + len] as usize;
+            let st = stencil(parts.x[i]);
+            assert!(
+                st.on([k.nx, k.ny, k.nz]),
+                "particle {i} at {} m: its stencil is off the grid",
+                parts.x[i]
+            );
+            let [hx, hy, hz] = home;
+            if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
+                return false;
+            }
+            let slot = (head + len) % 4;
+            (ring[slot], index[slot]) = (st, i);
+            len += 1;
+        }
+        if len == 0 {
+            return true;
+        }
+        let base = ring[head].base;
+        if len == 4 && ring.iter().all(|s| s.base == base) {
+            if head != 0 {
+                ring.rotate_left(head);
+                index.rotate_left(head);
+            }
+            four(&ring, index);
+            (at, head, len) = (at + 4, 0, 0);
+        } else {
+            one(&ring[head], index[head]);
+            (at, head, len) = (at + 1, (head + 1) % 4, len - 1);
+        }
+    }
 }
 
 /// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
@@ -632,82 +689,314 @@ fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
     (parts.c[i] * k.m_p + parts.tau[i].as_dmat3() * k.stress_k) * k.dx
 }
 
-/// [`scatter_body`] in AVX2 registers, one node a register: the same products, sums and
-/// fused multiply-adds in the same order, so the same bits. Built twice (the same source,
-/// from [`scatter_wide!`]): [`scatter_avx2`], and [`scatter_avx512`] with AVX-512VL's 32
-/// vector registers, where the processor has them (`crate::math::has_avx512vl`), which keep
-/// the stencil's lanes out of the stack (26 stack accesses against 74): P2G 1.04–1.07x.
+/// A particle's terms of the scatter in AVX2 registers, lane 3 the mass's
+/// ([`scatter_body`]): `along_x[a] = A_x w_a d_a`, the affine columns A_y and A_z, and
+/// `(m v, m)`.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Terms {
+    along_x: [std::arch::x86_64::__m256d; 3],
+    ay: std::arch::x86_64::__m256d,
+    az: std::arch::x86_64::__m256d,
+    mv: std::arch::x86_64::__m256d,
+}
+
+/// Particle `i`'s affine columns A_x, A_y, A_z (`affine_of`, column by column: the same
+/// products) and `(m v, m)`, in AVX2 registers.
 ///
 /// # Safety
-/// The processor has the build's features; the rest as [`scatter`].
-macro_rules! scatter_wide {
-    ($name:ident, $features:literal) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = $features)]
-        unsafe fn $name(
-            parts: &Particles,
-            block: &[u32],
-            home: [usize; 3],
-            k: Consts,
-            grid: Shared<Node>,
-        ) -> bool {
-            use std::arch::x86_64::*;
-            let quad = |v: DVec3, w: f64| _mm256_set_pd(w, v.z, v.y, v.x);
-            let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
-            let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-            let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
-            let (mul, add, set, fma) = (
-                _mm256_mul_pd,
-                _mm256_add_pd,
-                _mm256_set1_pd,
-                _mm256_fmadd_pd,
-            );
-            let (m_p, stress_k, dx) = (set(k.m_p), set(k.stress_k), set(k.dx));
-            for_each_particle(parts, block, home, k, stencil, |st, i| {
-                let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-                // `affine_of` column by column in registers, lane 3 zero (the same products).
-                let (cp, tp) = (
-                    parts.c[i..].as_ptr() as *const f64,
-                    parts.tau[i..].as_ptr() as *const f32,
-                );
-                // SAFETY: column j is the three f64 (f32 for τ) from 3j of a DMat3 (Mat3),
-                // nine of them; the mask keeps the fourth lane of each load off. τ's f32 to
-                // f64 is exact.
-                let column = |j: usize| unsafe {
-                    let c = _mm256_maskload_pd(cp.add(3 * j), three);
-                    let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
-                    mul(add(mul(c, m_p), mul(t, stress_k)), dx)
-                };
-                let (ax, ay, az) = (column(0), column(1), column(2));
-                let mv = quad(parts.v[i] * k.m_p, k.m_p);
-                let wxv = wx.map(|w| set(w));
-                let along_x: [__m256d; 3] =
-                    std::array::from_fn(|a| mul(ax, set(wx[a] * (a as f64 - fx))));
-                let first = st.row(0, 0, k.nx, k.ny);
-                for (c, wzc) in wz.iter().enumerate() {
-                    let along_z = fma(az, set(c as f64 - fz), mv);
-                    for (b, wyb) in wy.iter().enumerate() {
-                        let along_y = fma(ay, set(b as f64 - fy), along_z);
-                        let wyz = set(wyb * wzc);
-                        let row = first + b * k.nx + c * k.nx * k.ny;
-                        for a in 0..3 {
-                            let x = fma(along_y, wxv[a], along_x[a]);
-                            // SAFETY: the stencil is on the grid (checked) and in the block the
-                            // caller gave this thread (row + a is its node (a, b, c)); a Node is
-                            // four f64 aligned to 32 bytes.
-                            unsafe {
-                                let n = grid.0.add(row + a) as *mut f64;
-                                _mm256_store_pd(n, fma(x, wyz, _mm256_load_pd(n)));
-                            }
-                        }
+/// The processor has AVX2 and FMA (inlined into a build with them); `i` is a particle.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn affine_avx2(parts: &Particles, k: &Consts, i: usize) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY (every block): the caller's; column j is the three f64 (f32 for τ) from 3j of
+    // a DMat3 (Mat3), nine of them, and the mask keeps the fourth lane of each load off.
+    // τ's f32 to f64 is exact.
+    unsafe {
+        let (mul, add, set) = (_mm256_mul_pd, _mm256_add_pd, _mm256_set1_pd);
+        let three = _mm256_setr_epi64x(-1, -1, -1, 0);
+        let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
+        let (cp, tp) = (
+            parts.c[i..].as_ptr() as *const f64,
+            parts.tau[i..].as_ptr() as *const f32,
+        );
+        let column = |j: usize| {
+            let c = _mm256_maskload_pd(cp.add(3 * j), three);
+            let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
+            mul(add(mul(c, set(k.m_p)), mul(t, set(k.stress_k))), set(k.dx))
+        };
+        let v = parts.v[i] * k.m_p;
+        [
+            column(0),
+            column(1),
+            column(2),
+            _mm256_set_pd(k.m_p, v.z, v.y, v.x),
+        ]
+    }
+}
+
+/// Particle `i`'s [`Terms`] with stencil `st`.
+///
+/// # Safety
+/// As [`affine_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn terms_avx2(parts: &Particles, k: &Consts, st: &Stencil, i: usize) -> Terms {
+    use std::arch::x86_64::*;
+    let (mul, set) = (_mm256_mul_pd, _mm256_set1_pd);
+    // SAFETY: the caller's.
+    let [ax, ay, az, mv] = unsafe { affine_avx2(parts, k, i) };
+    let (wx, fx) = (st.w[0], st.f[0]);
+    // SAFETY: the caller's.
+    let along_x = unsafe {
+        [
+            mul(ax, set(wx[0] * (0.0 - fx))),
+            mul(ax, set(wx[1] * (1.0 - fx))),
+            mul(ax, set(wx[2] * (2.0 - fx))),
+        ]
+    };
+    Terms {
+        along_x,
+        ay,
+        az,
+        mv,
+    }
+}
+
+/// One particle to the grid ([`scatter_body`]'s one, one node a register).
+///
+/// # Safety
+/// The processor has AVX2 and FMA; `st` is on the grid, in a block this thread has.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // the stencil's axes by index read best here
+unsafe fn one_avx2(t: &Terms, st: &Stencil, k: &Consts, grid: Shared<Node>) {
+    use std::arch::x86_64::*;
+    // SAFETY (every block): the caller's; row + a is node (a, b, c) of the stencil, on the
+    // grid, and a Node is four f64 aligned to 32 bytes.
+    unsafe {
+        let (set, fma) = (_mm256_set1_pd, _mm256_fmadd_pd);
+        let ([wx, wy, wz], [_, fy, fz]) = (st.w, st.f);
+        let wxv = [set(wx[0]), set(wx[1]), set(wx[2])];
+        let first = st.row(0, 0, k.nx, k.ny);
+        for (c, wzc) in wz.iter().enumerate() {
+            let along_z = fma(t.az, set(c as f64 - fz), t.mv);
+            for (b, wyb) in wy.iter().enumerate() {
+                let along_y = fma(t.ay, set(b as f64 - fy), along_z);
+                let wyz = set(wyb * wzc);
+                let row = first + b * k.nx + c * k.nx * k.ny;
+                for a in 0..3 {
+                    let x = fma(along_y, wxv[a], t.along_x[a]);
+                    let n = grid.0.add(row + a) as *mut f64;
+                    _mm256_store_pd(n, fma(x, wyz, _mm256_load_pd(n)));
+                }
+            }
+        }
+    }
+}
+
+/// [`scatter_body`] (one particle at a time) in AVX2 registers, one node a register: the
+/// same products, sums and fused multiply-adds in the same order, so the same bits. (Fours
+/// as [`scatter_avx512`]'s, in AVX2's sixteen registers: P2G 0.79x, with the four's terms in
+/// the stack; in two passes of two particles, 0.77x.)
+///
+/// # Safety
+/// The processor has AVX2 and FMA; the rest as [`scatter`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn scatter_avx2(
+    parts: &Particles,
+    block: &[u32],
+    home: [usize; 3],
+    k: Consts,
+    grid: Shared<Node>,
+) -> bool {
+    let stencil = |x: DVec3| Stencil::at_avx2(x, k.origin, k.inv_dx);
+    // SAFETY: the processor has the build's features; the particles are the block's
+    // (for_each_particle), their stencils on the grid, in this thread's block.
+    let one =
+        |st: &Stencil, i: usize| unsafe { one_avx2(&terms_avx2(parts, &k, st, i), st, &k, grid) };
+    for_each_particle::<false>(parts, block, home, k, stencil, one, |_, _| {})
+}
+
+/// [`scatter_avx2`] where the processor has AVX-512F/VL, its walk written for this build:
+/// the next four particles' grid coordinates, stencil base and weights found side by side in
+/// lanes (one particle a lane), and a four's particles two to a 512-bit register (0 and 1,
+/// 2 and 3), so that a node's four shares take two multiply-adds for the moves, one product
+/// and one multiply-add for the weights, and the two halves' sum. The same grouping
+/// ([`for_each_particle`]'s) and the same operations lane by lane, so the same bits.
+///
+/// # Safety
+/// The processor has AVX2, FMA and AVX-512F/VL; the rest as [`scatter`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
+unsafe fn scatter_avx512(
+    parts: &Particles,
+    block: &[u32],
+    home: [usize; 3],
+    k: Consts,
+    grid: Shared<Node>,
+) -> bool {
+    use std::arch::x86_64::*;
+    let set = _mm256_set1_pd;
+    let n = parts.x.len();
+    assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
+    let nodes = [k.nx, k.ny, k.nz];
+    let bl = BLOCK as usize;
+    let inv_dx = set(k.inv_dx);
+    let origin = [set(k.origin.x), set(k.origin.y), set(k.origin.z)];
+    let mut at = 0;
+    while at < block.len() {
+        if at + 4 <= block.len() {
+            let i = [
+                block[at] as usize,
+                block[at + 1] as usize,
+                block[at + 2] as usize,
+                block[at + 3] as usize,
+            ];
+            let x = [parts.x[i[0]], parts.x[i[1]], parts.x[i[2]], parts.x[i[3]]];
+            let axis = |a: usize| {
+                let lanes = _mm256_setr_pd(x[0][a], x[1][a], x[2][a], x[3][a]);
+                crate::mpm::coords_avx2(lanes, origin[a], inv_dx)
+            };
+            let (ax, ay, az) = (axis(0), axis(1), axis(2));
+            // The shared base along one axis, if the four lanes have one on the grid.
+            let shared = |(_, b): (__m256d, __m256d), n: usize| {
+                let first = _mm256_permute4x64_pd::<0>(b);
+                let same = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(b, first)) == 0b1111;
+                let b0 = _mm256_cvtsd_f64(b);
+                (same && b0 >= 0.0 && b0 < n.saturating_sub(2) as f64).then_some(b0 as usize)
+            };
+            if let (Some(bx), Some(by), Some(bz)) = (
+                shared(ax, nodes[0]),
+                shared(ay, nodes[1]),
+                shared(az, nodes[2]),
+            ) {
+                if [bx / bl, by / bl, bz / bl] != home {
+                    return false;
+                }
+                for l in 0..4 {
+                    if let Some(&ahead) = block.get(at + l + PREFETCH_AHEAD) {
+                        prefetch(parts, ahead as usize);
                     }
                 }
-            })
+                // SAFETY: the stencil (base bx, by, bz) is on the grid and in this thread's
+                // block (checked); the particles are the block's.
+                unsafe { four_avx512(parts, &k, i, [ax, ay, az], [bx, by, bz], grid) };
+                at += 4;
+                continue;
+            }
         }
-    };
+        if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
+            prefetch(parts, ahead as usize);
+        }
+        let i = block[at] as usize;
+        let st = Stencil::at_avx2(parts.x[i], k.origin, k.inv_dx);
+        assert!(
+            st.on(nodes),
+            "particle {i} at {} m: its stencil is off the grid",
+            parts.x[i]
+        );
+        if [st.base[0] / bl, st.base[1] / bl, st.base[2] / bl] != home {
+            return false;
+        }
+        // SAFETY: as above.
+        unsafe { one_avx2(&terms_avx2(parts, &k, &st, i), &st, &k, grid) };
+        at += 1;
+    }
+    true
 }
-scatter_wide!(scatter_avx2, "avx2,fma");
-scatter_wide!(scatter_avx512, "avx2,fma,avx512f,avx512vl");
+
+/// Four particles with the stencil base `base` to the grid, from their grid coordinates and
+/// bases lane by lane (`coords`, [`crate::mpm::coords_avx2`]).
+///
+/// # Safety
+/// The processor has AVX2, FMA and AVX-512F/VL; the stencil is on the grid and in a block this
+/// thread has; `i` are particles.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // the stencil's axes by index read best here
+unsafe fn four_avx512(
+    parts: &Particles,
+    k: &Consts,
+    i: [usize; 4],
+    coords: [(std::arch::x86_64::__m256d, std::arch::x86_64::__m256d); 3],
+    base: [usize; 3],
+    grid: Shared<Node>,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY (every block): the caller's.
+    unsafe {
+        let (sub, mul, set) = (_mm256_sub_pd, _mm256_mul_pd, _mm256_set1_pd);
+        let (mul2, fma2) = (_mm512_mul_pd, _mm512_fmadd_pd);
+        let spread =
+            |v: __m256d, idx: __m512i| _mm512_permutexvar_pd(idx, _mm512_castpd256_pd512(v));
+        let halves = [
+            _mm512_setr_epi64(0, 0, 0, 0, 1, 1, 1, 1),
+            _mm512_setr_epi64(2, 2, 2, 2, 3, 3, 3, 3),
+        ];
+        let pair =
+            |lo: __m256d, hi: __m256d| _mm512_insertf64x4::<1>(_mm512_castpd256_pd512(lo), hi);
+        // Per axis, lane p particle p: the offsets f and the weights (as `Stencil::at_avx2`).
+        let stencil = |(r, b): (__m256d, __m256d)| {
+            let f = sub(r, b);
+            (crate::mpm::weights_avx2(f), f)
+        };
+        let ((wx, fx), (wy, fy), (wz, fz)) =
+            (stencil(coords[0]), stencil(coords[1]), stencil(coords[2]));
+        // The affine columns and momentum of each particle; pair q: particles 2q and 2q + 1.
+        // (Written out: as closures or a `map`, these were calls.)
+        let m = [
+            affine_avx2(parts, k, i[0]),
+            affine_avx2(parts, k, i[1]),
+            affine_avx2(parts, k, i[2]),
+            affine_avx2(parts, k, i[3]),
+        ];
+        let mut pairs = [[_mm512_setzero_pd(); 2]; 4];
+        for j in 0..4 {
+            pairs[j] = [pair(m[0][j], m[1][j]), pair(m[2][j], m[3][j])];
+        }
+        let [ax, ay, az, mv] = pairs;
+        // along_x[q][a] = A_x (w_a (a − f_x)), and w_a, per pair.
+        let (mut along_x, mut wxp) = ([[_mm512_setzero_pd(); 3]; 2], [[_mm512_setzero_pd(); 3]; 2]);
+        for a in 0..3 {
+            let s = mul(wx[a], sub(set(a as f64), fx));
+            for q in 0..2 {
+                along_x[q][a] = mul2(ax[q], spread(s, halves[q]));
+                wxp[q][a] = spread(wx[a], halves[q]);
+            }
+        }
+        let first = k.nx * (base[1] + k.ny * base[2]) + base[0];
+        for c in 0..3 {
+            let dz = sub(set(c as f64), fz);
+            let along_z = [
+                fma2(az[0], spread(dz, halves[0]), mv[0]),
+                fma2(az[1], spread(dz, halves[1]), mv[1]),
+            ];
+            for b in 0..3 {
+                let dy = sub(set(b as f64), fy);
+                let along_y = [
+                    fma2(ay[0], spread(dy, halves[0]), along_z[0]),
+                    fma2(ay[1], spread(dy, halves[1]), along_z[1]),
+                ];
+                let w = mul(wy[b], wz[c]);
+                let wyz = [spread(w, halves[0]), spread(w, halves[1])];
+                let row = first + b * k.nx + c * k.nx * k.ny;
+                for a in 0..3 {
+                    let x0 = fma2(along_y[0], wxp[0][a], along_x[0][a]);
+                    let x1 = fma2(along_y[1], wxp[1][a], along_x[1][a]);
+                    // [particle 0's + 2's, 1's + 3's]: t0 and t1 of `scatter_body`'s four.
+                    let s = fma2(x1, wyz[1], mul2(x0, wyz[0]));
+                    let sum =
+                        _mm256_add_pd(_mm512_castpd512_pd256(s), _mm512_extractf64x4_pd::<1>(s));
+                    let n = grid.0.add(row + a) as *mut f64;
+                    _mm256_store_pd(n, _mm256_add_pd(_mm256_load_pd(n), sum));
+                }
+            }
+        }
+    }
+}
 
 /// Ask for the cache lines of particle `i`'s state that P2G reads.
 #[inline(always)]
@@ -763,8 +1052,11 @@ unsafe fn scatter(
     }
     let _ = wide;
     // SAFETY: the caller's.
-    unsafe { scatter_body(parts, block, home, k, grid) }
+    unsafe { scatter_body::<false>(parts, block, home, k, grid) }
 }
+
+/// A particle's terms in [`scatter_body`]: along_x, A_y, A_z, (m v, m).
+type PlainTerms = ([[f64; 4]; 3], [f64; 4], [f64; 4], [f64; 4]);
 
 /// [`scatter`]'s loop without AVX2: to node (a, b, c) of the stencil,
 /// `w_b w_c (w_a (m v, m)_p + A d)` with A the affine matrix (lane 3, the mass's, zero) and
@@ -772,13 +1064,20 @@ unsafe fn scatter(
 ///
 /// ```text
 ///   along_y = (m v, m) + A_z d_c + A_y d_b   (once per stencil row)
-///   node   += w_b w_c (w_a along_y + A_x (w_a d_a))
+///   x       = w_a along_y + A_x (w_a d_a)
+///   node   += w_b w_c x
 /// ```
 ///
 /// in fused multiply-adds, `A_x (w_a d_a)` once per particle: three instructions a node in
 /// the AVX2 build (against six as products and sums).
+///
+/// With `FOURS` (the order of [`scatter_avx512`], here its reference), four particles in a
+/// row with the same stencil base (a cell's, in the reorder's order) add their shares of a
+/// node together first, as `node + (fma(x_2, w_2, x_0 w_0) + fma(x_3, w_3, x_1 w_1))` with
+/// `w_p` particle p's `w_b w_c`: the node is read and written once for the four, and two
+/// particles go in one AVX-512 register.
 #[inline(always)]
-unsafe fn scatter_body(
+unsafe fn scatter_body<const FOURS: bool>(
     parts: &Particles,
     block: &[u32],
     home: [usize; 3],
@@ -787,39 +1086,61 @@ unsafe fn scatter_body(
 ) -> bool {
     let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
     let lanes = |v: DVec3, w: f64| [v.x, v.y, v.z, w];
-    for_each_particle(parts, block, home, k, stencil, |st, i| {
+    // A particle's terms: along_x, A_y, A_z, (m v, m).
+    let terms = |st: &Stencil, i: usize| {
         let affine = affine_of(parts, i, &k);
-        let ([wx, wy, wz], [fx, fy, fz]) = (st.w, st.f);
-        let (ax, ay, az) = (
-            lanes(affine.x_axis, 0.0),
-            lanes(affine.y_axis, 0.0),
-            lanes(affine.z_axis, 0.0),
-        );
-        let mv = lanes(parts.v[i] * k.m_p, k.m_p);
+        let (wx, fx) = (st.w[0], st.f[0]);
+        let ax = lanes(affine.x_axis, 0.0);
         let along_x: [[f64; 4]; 3] = std::array::from_fn(|a| {
             let s = wx[a] * (a as f64 - fx);
             ax.map(|x| x * s)
         });
-        for (c, wzc) in wz.iter().enumerate() {
-            let dz = c as f64 - fz;
-            let along_z: [f64; 4] = std::array::from_fn(|l| az[l].mul_add(dz, mv[l]));
-            for (b, wyb) in wy.iter().enumerate() {
-                let dy = b as f64 - fy;
-                let along_y: [f64; 4] = std::array::from_fn(|l| ay[l].mul_add(dy, along_z[l]));
-                let wyz = wyb * wzc;
-                let row = st.row(b, c, k.nx, k.ny);
-                for (a, along_x) in along_x.iter().enumerate() {
-                    // SAFETY: the stencil is on the grid (checked) and in the block the
-                    // caller gave this thread.
-                    let n = unsafe { &mut *grid.0.add(row + a) };
-                    for l in 0..4 {
-                        let x = along_y[l].mul_add(wx[a], along_x[l]);
-                        n.0[l] = x.mul_add(wyz, n.0[l]);
-                    }
-                }
+        let (ay, az) = (lanes(affine.y_axis, 0.0), lanes(affine.z_axis, 0.0));
+        (along_x, ay, az, lanes(parts.v[i] * k.m_p, k.m_p))
+    };
+    // Particle p's x at node (a, b, c) and its w_b w_c.
+    let share = |st: &Stencil, t: &PlainTerms, a: usize, b: usize, c: usize| {
+        let (along_x, ay, az, mv) = t;
+        let (dz, dy) = (c as f64 - st.f[2], b as f64 - st.f[1]);
+        let x: [f64; 4] = std::array::from_fn(|l| {
+            let along_y = ay[l].mul_add(dy, az[l].mul_add(dz, mv[l]));
+            along_y.mul_add(st.w[0][a], along_x[a][l])
+        });
+        (x, st.w[1][b] * st.w[2][c])
+    };
+    let node = |st: &Stencil, a: usize, b: usize, c: usize| {
+        // SAFETY: the stencil is on the grid (checked) and in the block the caller gave this
+        // thread.
+        unsafe { &mut *grid.0.add(st.row(b, c, k.nx, k.ny) + a) }
+    };
+    let one = |st: &Stencil, i: usize| {
+        let t = terms(st, i);
+        for (a, b, c) in stencil_nodes() {
+            let (x, w) = share(st, &t, a, b, c);
+            let n = node(st, a, b, c);
+            for (n, x) in n.0.iter_mut().zip(x) {
+                *n = x.mul_add(w, *n);
             }
         }
-    })
+    };
+    let four = |st: &[Stencil; 4], i: [usize; 4]| {
+        let t = [0, 1, 2, 3].map(|p| terms(&st[p], i[p]));
+        for (a, b, c) in stencil_nodes() {
+            let s: [([f64; 4], f64); 4] = std::array::from_fn(|p| share(&st[p], &t[p], a, b, c));
+            let n = node(&st[0], a, b, c);
+            for l in 0..4 {
+                let t0 = s[2].0[l].mul_add(s[2].1, s[0].0[l] * s[0].1);
+                let t1 = s[3].0[l].mul_add(s[3].1, s[1].0[l] * s[1].1);
+                n.0[l] += t0 + t1;
+            }
+        }
+    };
+    for_each_particle::<FOURS>(parts, block, home, k, stencil, one, four)
+}
+
+/// The stencil's nodes (a, b, c), a fastest.
+fn stencil_nodes() -> impl Iterator<Item = (usize, usize, usize)> {
+    (0..27).map(|n| (n % 3, (n / 3) % 3, n / 9))
 }
 
 #[cfg(test)]
@@ -996,22 +1317,39 @@ mod tests {
         assert!(grid.iter().all(|g| *g == Node::default()));
     }
 
-    /// The AVX2 scatter (both builds: AVX2, and with AVX-512VL's registers where the
-    /// processor has them) and the plain one give the same grid, bit for bit (CI's machines
-    /// have AVX2 and FMA, so the solver's tests run only a wide build; the plain one's fused
-    /// multiply-adds are `f64::mul_add`, a library call where the processor has no FMA).
+    /// Each wide scatter gives the grid of the plain build of its order, bit for bit: the
+    /// AVX2 one the one-at-a-time order, the AVX-512 one the order of fours (the plain build
+    /// with `FOURS`), on particles that come in runs with one stencil base and alone (CI's
+    /// machines have AVX2 and FMA, so the solver's tests run only a wide build; the plain
+    /// one's fused multiply-adds are `f64::mul_add`, a library call where the processor has
+    /// no FMA).
     #[test]
     #[cfg(target_arch = "x86_64")]
-    fn the_avx2_scatter_is_the_plain_one() {
+    fn each_wide_scatter_is_the_plain_one_of_its_order() {
         if !crate::math::has_avx2_fma() {
             return;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let (n, dx) = (12usize, 0.1);
         let mut x = |lo: f64| rng.random_range(lo..(n as f64 - 2.0) * dx);
-        let positions: Vec<DVec3> = (0..500)
+        let mut positions: Vec<DVec3> = (0..500)
             .map(|_| DVec3::new(x(2.0 * dx), x(2.0 * dx), x(2.0 * dx)))
             .collect();
+        // Runs of 1 to 9 particles with one stencil base, so that fours with a shared base
+        // come up and runs that are not fours.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..200 {
+            let cell = DVec3::new(
+                rng.random_range(2..n - 3) as f64,
+                rng.random_range(2..n - 3) as f64,
+                rng.random_range(2..n - 3) as f64,
+            );
+            for _ in 0..rng.random_range(1..10) {
+                // In the cell's upper half along each axis: its own stencil base.
+                let within = DVec3::new(rng.random(), rng.random(), rng.random()) * 0.5 + 0.5;
+                positions.push((cell + within) * dx);
+            }
+        }
         let mut parts = Particles::at_rest(positions, 1e-4, 1600.0);
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let mut m =
@@ -1028,21 +1366,25 @@ mod tests {
         sc.sort(keys.blocks());
         let blocks = |b: usize| &sc.order[sc.starts[b] as usize..sc.starts[b + 1] as usize];
         type Build = unsafe fn(&Particles, &[u32], [usize; 3], Consts, Shared<Node>) -> bool;
-        let mut builds: Vec<(&str, Build)> = vec![
-            ("plain", |p, bl, h, k, g| unsafe {
-                scatter(p, bl, h, k, g, false)
-            }),
-            ("dispatched", |p, bl, h, k, g| unsafe {
-                scatter(p, bl, h, k, g, true)
-            }),
-            ("avx2", scatter_avx2),
+        // Each build with the plain build of its order (index into `builds`).
+        let mut builds: Vec<(&str, Build, usize)> = vec![
+            (
+                "plain",
+                |p, bl, h, k, g| unsafe { scatter(p, bl, h, k, g, false) },
+                0,
+            ),
+            ("plain fours", scatter_body::<true>, 1),
+            ("avx2", scatter_avx2, 0),
         ];
-        if crate::math::has_avx512vl() {
-            builds.push(("avx512", scatter_avx512));
+        let avx512 = crate::math::has_avx512vl();
+        let dispatched: Build = |p, bl, h, k, g| unsafe { scatter(p, bl, h, k, g, true) };
+        builds.push(("dispatched", dispatched, usize::from(avx512)));
+        if avx512 {
+            builds.push(("avx512", scatter_avx512, 1));
         }
         let grids: Vec<(&str, Vec<Node>)> = builds
             .iter()
-            .map(|&(name, build)| {
+            .map(|&(name, build, _)| {
                 let mut g = vec![Node::default(); (n + 1).pow(3)];
                 for b in 0..keys.blocks() {
                     // SAFETY: one thread; the grid has k's nodes; the processor has each
@@ -1073,10 +1415,31 @@ mod tests {
         };
         assert!(!done && g.iter().all(|n| *n == Node::default()));
         assert!(plain.iter().any(|n| n.mass() > 0.0));
-        for (name, wide) in &grids[1..] {
-            for (a, b) in wide.iter().zip(plain) {
+        // Fours came up: the grouping of the scatter's walk.
+        let fours: usize = (0..keys.blocks())
+            .map(|b| {
+                let mut count = 0;
+                let four = |_: &[Stencil; 4], _: [usize; 4]| count += 1;
+                let stencil = |x: DVec3| Stencil::at(x, k.origin, k.inv_dx);
+                for_each_particle::<true>(
+                    &parts,
+                    blocks(b),
+                    keys.coords(b),
+                    k,
+                    stencil,
+                    |_, _| {},
+                    four,
+                );
+                count
+            })
+            .sum();
+        assert!(fours > 100, "{fours} fours");
+        for ((name, grid), &(_, _, reference)) in grids.iter().zip(&builds) {
+            for (a, b) in grid.iter().zip(&grids[reference].1) {
                 assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits), "{name}");
             }
         }
+        // The two orders differ (at round-off): the fours were taken.
+        assert!(grids[0].1.iter().zip(&grids[1].1).any(|(a, b)| a != b));
     }
 }
