@@ -424,7 +424,12 @@ unsafe fn transfer4_avx2(
     }
     // The moves x + v Δt, the keys and the test, in lanes.
     let dtv = set(dt);
-    let moved = [0, 1, 2].map(|a| add(axis_lanes(x, a), mul(v[a], dtv)));
+    // Written out: as a `map`, the closure was a call an axis.
+    let moved = [
+        add(axis_lanes(x, 0), mul(v[0], dtv)),
+        add(axis_lanes(x, 1), mul(v[1], dtv)),
+        add(axis_lanes(x, 2), mul(v[2], dtv)),
+    ];
     let key = keys.key4_avx2(moved);
     let p = &f.p;
     let dxv = set(p.dx_m);
