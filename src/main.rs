@@ -3,6 +3,12 @@
 //! 1 for anything else.
 
 mod cli;
+mod huge_pages;
+
+/// Large allocations on transparent huge pages where the kernel gives them only when asked
+/// ([`huge_pages`]).
+#[global_allocator]
+static ALLOCATOR: huge_pages::HugePages = huge_pages::HugePages;
 
 use std::process::ExitCode;
 
