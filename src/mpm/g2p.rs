@@ -353,13 +353,7 @@ unsafe fn transfer4_avx2(
     let (ax, ay, az) = (axis(0), axis(1), axis(2));
     let nodes = f.p.nodes();
     // The shared base along one axis, if the four lanes have one on the grid.
-    let shared = |(_, b): (__m256d, __m256d), n: usize| {
-        let first = _mm256_permute4x64_pd::<0>(b);
-        let same = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(b, first)) == 0b1111;
-        let b0 = _mm256_cvtsd_f64(b);
-        // As `Stencil::on`: every node of the stencil on the grid.
-        (same && b0 >= 0.0 && b0 < n.saturating_sub(2) as f64).then_some(b0 as usize)
-    };
+    let shared = |(_, b): (__m256d, __m256d), n: usize| super::shared_base_avx2(b, n);
     let (bx, by, bz) = (
         shared(ax, nodes[0])?,
         shared(ay, nodes[1])?,

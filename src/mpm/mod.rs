@@ -524,6 +524,20 @@ pub(crate) fn weights_avx2(f: std::arch::x86_64::__m256d) -> [std::arch::x86_64:
     ]
 }
 
+/// The stencil base the four lanes of `base` (grid coordinates along one axis, as
+/// [`coords_avx2`] gives them) share, if they share one and every node of its stencil is on
+/// a grid of `nodes` along that axis (as [`Stencil::on`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) fn shared_base_avx2(base: std::arch::x86_64::__m256d, nodes: usize) -> Option<usize> {
+    use std::arch::x86_64::*;
+    let first = _mm256_permute4x64_pd::<0>(base);
+    let same = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(base, first)) == 0b1111;
+    let b0 = _mm256_cvtsd_f64(base);
+    (same && b0 >= 0.0 && b0 < nodes.saturating_sub(2) as f64).then_some(b0 as usize)
+}
+
 /// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes
 /// (it has no rounding instruction before SSE4.1): truncate, then step down for negatives.
 /// Exact: the same value as `f64::floor` in that range. Measured: `floor` took 2% of an

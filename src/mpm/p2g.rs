@@ -613,7 +613,6 @@ fn for_each_particle<const FOURS: bool>(
     mut one: impl FnMut(&Stencil, usize),
     mut four: impl FnMut(&[Stencil; 4], [usize; 4]),
 ) -> bool {
-    let b = BLOCK as usize;
     // One length for the state P2G reads, so that the check of x[i] covers the others.
     let n = parts.x.len();
     assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
@@ -624,13 +623,7 @@ fn for_each_particle<const FOURS: bool>(
             }
             let i = pi as usize;
             let st = stencil(parts.x[i]);
-            assert!(
-                st.on([k.nx, k.ny, k.nz]),
-                "particle {i} at {} m: its stencil is off the grid",
-                parts.x[i]
-            );
-            let [hx, hy, hz] = home;
-            if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
+            if !in_block(parts, &k, &st, i, home) {
                 return false;
             }
             one(&st, i);
@@ -652,13 +645,7 @@ fn for_each_particle<const FOURS: bool>(
             }
             let i = block[at + len] as usize;
             let st = stencil(parts.x[i]);
-            assert!(
-                st.on([k.nx, k.ny, k.nz]),
-                "particle {i} at {} m: its stencil is off the grid",
-                parts.x[i]
-            );
-            let [hx, hy, hz] = home;
-            if st.base[0] / b != hx || st.base[1] / b != hy || st.base[2] / b != hz {
+            if !in_block(parts, &k, &st, i, home) {
                 return false;
             }
             let slot = (head + len) % 4;
@@ -681,6 +668,21 @@ fn for_each_particle<const FOURS: bool>(
             (at, head, len) = (at + 1, (head + 1) % 4, len - 1);
         }
     }
+}
+
+/// Whether particle `i`'s stencil `st` has its base in the block at block coordinates `home`.
+///
+/// # Panics
+/// If the stencil is off the grid ([`for_each_particle`]).
+#[inline(always)]
+fn in_block(parts: &Particles, k: &Consts, st: &Stencil, i: usize, home: [usize; 3]) -> bool {
+    assert!(
+        st.on([k.nx, k.ny, k.nz]),
+        "particle {i} at {} m: its stencil is off the grid",
+        parts.x[i]
+    );
+    let b = BLOCK as usize;
+    [st.base[0] / b, st.base[1] / b, st.base[2] / b] == home
 }
 
 /// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
@@ -862,12 +864,7 @@ unsafe fn scatter_avx512(
             };
             let (ax, ay, az) = (axis(0), axis(1), axis(2));
             // The shared base along one axis, if the four lanes have one on the grid.
-            let shared = |(_, b): (__m256d, __m256d), n: usize| {
-                let first = _mm256_permute4x64_pd::<0>(b);
-                let same = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(b, first)) == 0b1111;
-                let b0 = _mm256_cvtsd_f64(b);
-                (same && b0 >= 0.0 && b0 < n.saturating_sub(2) as f64).then_some(b0 as usize)
-            };
+            let shared = |(_, b): (__m256d, __m256d), n: usize| crate::mpm::shared_base_avx2(b, n);
             if let (Some(bx), Some(by), Some(bz)) = (
                 shared(ax, nodes[0]),
                 shared(ay, nodes[1]),
@@ -893,12 +890,7 @@ unsafe fn scatter_avx512(
         }
         let i = block[at] as usize;
         let st = Stencil::at_avx2(parts.x[i], k.origin, k.inv_dx);
-        assert!(
-            st.on(nodes),
-            "particle {i} at {} m: its stencil is off the grid",
-            parts.x[i]
-        );
-        if [st.base[0] / bl, st.base[1] / bl, st.base[2] / bl] != home {
+        if !in_block(parts, &k, &st, i, home) {
             return false;
         }
         // SAFETY: as above.
