@@ -1,5 +1,5 @@
 //! The program's allocator: the system's, asking Linux to back allocations of 4 MiB and more
-//! with transparent huge pages (`madvise(MADV_HUGEPAGE)`), which most distributions give
+//! with transparent huge pages (`madvise(MADV_HUGEPAGE)`), which many kernels are set to give
 //! only when asked (`/sys/kernel/mm/transparent_hugepage/enabled` = `madvise`, as on this
 //! project's machines).
 //!

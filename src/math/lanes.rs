@@ -356,16 +356,6 @@ impl M8 {
     pub fn bits(self) -> u8 {
         (0..8).fold(0, |b, l| b | (u8::from(self.0[l] != 0) << l))
     }
-    /// All lanes true if all are, else all false (as the AVX build's).
-    #[inline(always)]
-    pub fn by_halves(self) -> M8 {
-        if self.all() { self } else { M8::default() }
-    }
-    /// All eight lanes true.
-    #[inline(always)]
-    pub fn all(self) -> bool {
-        self.bits() == u8::MAX
-    }
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: M8, a: M8, b: M8) -> M8 {
@@ -396,6 +386,21 @@ impl M8 {
             a[l + 4] = hi.0[l] as u32;
         }
         M8(a)
+    }
+}
+
+/// Of either build of [`M8`], from its bits.
+impl M8 {
+    /// All lanes true if all are, else all false (the eight lanes are one half of a
+    /// kernel's: `M16::by_halves`).
+    #[inline(always)]
+    pub fn by_halves(self) -> M8 {
+        if self.all() { self } else { M8::default() }
+    }
+    /// All eight lanes true.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.bits() == u8::MAX
     }
 }
 
@@ -526,6 +531,50 @@ f32_math!(F8);
 #[cfg(target_arch = "x86_64")]
 f32_math!(F16);
 
+/// The arithmetic operator `$tr` of the vector type `$ty` (one register, `.0`) by the
+/// intrinsic `$intr`, with f64 constants on either side (splatted by [`Lane::splat`],
+/// rounded to the lane's precision): the AVX types (module `avx`) and the AVX-512 ones
+/// (module `wide`).
+#[cfg(target_arch = "x86_64")]
+macro_rules! vector_op {
+    ($ty:ident, $tr:ident, $f:ident, $intr:ident) => {
+        impl $tr for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: $ty) -> $ty {
+                $ty(unsafe { $intr(self.0, o.0) })
+            }
+        }
+        impl $tr<f64> for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: f64) -> $ty {
+                self.$f(<$ty as Lane>::splat(o))
+            }
+        }
+        impl $tr<$ty> for f64 {
+            type Output = $ty;
+            #[inline(always)]
+            fn $f(self, o: $ty) -> $ty {
+                <$ty as Lane>::splat(self).$f(o)
+            }
+        }
+    };
+}
+
+/// The comparison `$name` of the vector type `$ty` into its mask `$mask` by the compare
+/// intrinsic `$intr` with predicate `$pred`, inside the type's `impl`.
+#[cfg(target_arch = "x86_64")]
+macro_rules! vector_compare {
+    ($ty:ident, $mask:ident, $intr:ident, $name:ident, $pred:ident) => {
+        /// Lane-wise comparison (ordered: false where either is NaN).
+        #[inline(always)]
+        pub fn $name(self, o: $ty) -> $mask {
+            $mask(unsafe { $intr::<$pred>(self.0, o.0) })
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 pub use avx::{D4, F8, M8, MD4};
 #[cfg(target_arch = "x86_64")]
@@ -593,42 +642,14 @@ mod avx {
         }
     }
 
-    /// The arithmetic operator `$tr` of the vector type `$ty` by the intrinsic `$intr`, with
-    /// f64 constants on either side (splatted by [`Lane::splat`], rounded to the lane's
-    /// precision).
-    macro_rules! op {
-        ($ty:ident, $tr:ident, $f:ident, $intr:ident) => {
-            impl $tr for $ty {
-                type Output = $ty;
-                #[inline(always)]
-                fn $f(self, o: $ty) -> $ty {
-                    $ty(unsafe { $intr(self.0, o.0) })
-                }
-            }
-            impl $tr<f64> for $ty {
-                type Output = $ty;
-                #[inline(always)]
-                fn $f(self, o: f64) -> $ty {
-                    self.$f(<$ty as Lane>::splat(o))
-                }
-            }
-            impl $tr<$ty> for f64 {
-                type Output = $ty;
-                #[inline(always)]
-                fn $f(self, o: $ty) -> $ty {
-                    <$ty as Lane>::splat(self).$f(o)
-                }
-            }
-        };
-    }
-    op!(F8, Add, add, _mm256_add_ps);
-    op!(F8, Sub, sub, _mm256_sub_ps);
-    op!(F8, Mul, mul, _mm256_mul_ps);
-    op!(F8, Div, div, _mm256_div_ps);
-    op!(D4, Add, add, _mm256_add_pd);
-    op!(D4, Sub, sub, _mm256_sub_pd);
-    op!(D4, Mul, mul, _mm256_mul_pd);
-    op!(D4, Div, div, _mm256_div_pd);
+    vector_op!(F8, Add, add, _mm256_add_ps);
+    vector_op!(F8, Sub, sub, _mm256_sub_ps);
+    vector_op!(F8, Mul, mul, _mm256_mul_ps);
+    vector_op!(F8, Div, div, _mm256_div_ps);
+    vector_op!(D4, Add, add, _mm256_add_pd);
+    vector_op!(D4, Sub, sub, _mm256_sub_pd);
+    vector_op!(D4, Mul, mul, _mm256_mul_pd);
+    vector_op!(D4, Div, div, _mm256_div_pd);
 
     impl Neg for F8 {
         type Output = F8;
@@ -677,17 +698,6 @@ mod avx {
         pub fn bits(self) -> u8 {
             unsafe { _mm256_movemask_ps(self.0) as u8 }
         }
-        /// All lanes true if all are, else all false (the eight lanes are one half of a
-        /// kernel's: `M16::by_halves`).
-        #[inline(always)]
-        pub fn by_halves(self) -> M8 {
-            if self.all() { self } else { M8::default() }
-        }
-        /// All eight lanes true.
-        #[inline(always)]
-        pub fn all(self) -> bool {
-            self.bits() == u8::MAX
-        }
         /// `if m { a } else { b }`, lane by lane.
         #[inline(always)]
         pub fn select(m: M8, a: M8, b: M8) -> M8 {
@@ -721,16 +731,6 @@ mod avx {
                 M8(_mm256_permute2f128_ps::<0x20>(lo, hi))
             }
         }
-    }
-
-    macro_rules! compare {
-        ($name:ident, $pred:ident) => {
-            /// Lane-wise comparison (ordered: false where either is NaN).
-            #[inline(always)]
-            pub fn $name(self, o: F8) -> M8 {
-                M8(unsafe { _mm256_cmp_ps::<$pred>(self.0, o.0) })
-            }
-        };
     }
 
     impl F8 {
@@ -793,10 +793,10 @@ mod avx {
         pub fn from_raw(x: __m256) -> F8 {
             F8(x)
         }
-        compare!(lt, _CMP_LT_OQ);
-        compare!(le, _CMP_LE_OQ);
-        compare!(gt, _CMP_GT_OQ);
-        compare!(eq, _CMP_EQ_OQ);
+        vector_compare!(F8, M8, _mm256_cmp_ps, lt, _CMP_LT_OQ);
+        vector_compare!(F8, M8, _mm256_cmp_ps, le, _CMP_LE_OQ);
+        vector_compare!(F8, M8, _mm256_cmp_ps, gt, _CMP_GT_OQ);
+        vector_compare!(F8, M8, _mm256_cmp_ps, eq, _CMP_EQ_OQ);
         /// `if m { a } else { b }`, lane by lane.
         #[inline(always)]
         pub fn select(m: M8, a: F8, b: F8) -> F8 {
@@ -937,18 +937,9 @@ mod avx {
         pub fn from_raw(x: __m256d) -> D4 {
             D4(x)
         }
-        #[inline(always)]
-        pub fn lt(self, o: D4) -> MD4 {
-            MD4(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
-        }
-        #[inline(always)]
-        pub fn le(self, o: D4) -> MD4 {
-            MD4(unsafe { _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0) })
-        }
-        #[inline(always)]
-        pub fn gt(self, o: D4) -> MD4 {
-            MD4(unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) })
-        }
+        vector_compare!(D4, MD4, _mm256_cmp_pd, lt, _CMP_LT_OQ);
+        vector_compare!(D4, MD4, _mm256_cmp_pd, le, _CMP_LE_OQ);
+        vector_compare!(D4, MD4, _mm256_cmp_pd, gt, _CMP_GT_OQ);
         /// `if m { a } else { b }`, lane by lane.
         #[inline(always)]
         pub fn select(m: MD4, a: D4, b: D4) -> D4 {

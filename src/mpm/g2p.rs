@@ -339,13 +339,7 @@ unsafe fn transfer4_avx2(
     (xs, vs, cs, block): Run<'_>,
 ) -> Option<u32> {
     use std::arch::x86_64::*;
-    let (mul, add, sub, set, fma) = (
-        _mm256_mul_pd,
-        _mm256_add_pd,
-        _mm256_sub_pd,
-        _mm256_set1_pd,
-        _mm256_fmadd_pd,
-    );
+    let (mul, add, sub, set) = (_mm256_mul_pd, _mm256_add_pd, _mm256_sub_pd, _mm256_set1_pd);
     let inv_dx = set(f.inv_dx);
     let x: &[DVec3; 4] = xs[i..i + 4].try_into().ok()?;
     // Per axis, lane l particle l: r = (x − origin) / dx and the base floor(r − ½).
@@ -366,8 +360,7 @@ unsafe fn transfer4_avx2(
         (super::weights_avx2(fr), fr)
     };
     let ((wx, fx), (wy, fy), (wz, fz)) = (stencil(ax), stencil(ay), stencil(az));
-    let (wx2_2, wy2_2, wz2_2) = (add(wx[2], wx[2]), add(wy[2], wy[2]), add(wz[2], wz[2]));
-    let (step_y, step_z) = (4 * f.nx, 4 * f.nx * f.ny);
+    let steps = (4 * f.nx, 4 * f.nx * f.ny);
     let first = f.nx * (by + f.ny * bz) + bx;
     // SAFETY: the stencil's first node is on the grid (checked above).
     let base = unsafe { (grid.as_ptr() as *const f64).add(4 * first) };
@@ -376,39 +369,13 @@ unsafe fn transfer4_avx2(
     let mut v = [zero; 3];
     let mut cm = [[zero; 3]; 3];
     for comp in 0..3 {
-        let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
-        let mut layer = base.wrapping_add(comp);
-        for (k, &wzk) in wz.iter().enumerate() {
-            let (mut t, mut u, mut r) = (zero, zero, zero);
-            let mut row = layer;
-            for (j, &w) in wy.iter().enumerate() {
-                // SAFETY: row + 4 i is component `comp` of node (i, j, k) of the stencil, on
-                // the grid (checked above).
-                let g = |i: usize| unsafe { _mm256_broadcast_sd(&*row.add(4 * i)) };
-                let sum = fma(g(2), wx[2], fma(g(1), wx[1], mul(g(0), wx[0])));
-                let moment = fma(g(2), wx2_2, mul(g(1), wx[1]));
-                (t, r) = if j == 0 {
-                    (mul(sum, w), mul(moment, w))
-                } else {
-                    (fma(sum, w, t), fma(moment, w, r))
-                };
-                u = match j {
-                    0 => u,
-                    1 => mul(sum, w),
-                    _ => fma(sum, wy2_2, u),
-                };
-                row = row.wrapping_add(step_y);
-            }
-            layer = layer.wrapping_add(step_z);
-            nv = fma(t, wzk, nv);
-            c0 = fma(r, wzk, c0);
-            c1 = fma(u, wzk, c1);
-            c2 = match k {
-                0 => c2,
-                1 => fma(t, wzk, c2),
-                _ => fma(t, wz2_2, c2),
-            };
-        }
+        // SAFETY: each address is component `comp` of a node of the stencil, on the grid
+        // (checked above).
+        let [nv, c0, c1, c2] = unsafe {
+            separable_sums(base.wrapping_add(comp), steps, [wx, wy, wz], |p| {
+                _mm256_broadcast_sd(&*p)
+            })
+        };
         // `affine`: column a of C is (moment_a − v f_a) 4/dx, component `comp` here.
         let col = |m: __m256d, fa: __m256d| mul(sub(m, mul(nv, fa)), scale);
         v[comp] = nv;
@@ -484,6 +451,67 @@ unsafe fn store_strided(to: *mut f64, stride: usize, [x, y, z]: [std::arch::x86_
     }
 }
 
+/// The stencil's sums of the values `g(p)` at `p = first + 4 i + step_y j + step_z k` (node
+/// (i, j, k), or one component of it) with the weights `w` of each axis as lanes:
+/// `Σ w g` and the first moments `Σ w g i`, `Σ w g j`, `Σ w g k` ([`gather_body`]'s sums axis
+/// by axis, the offsets 0, 1, 2 as weights doubled). One particle's values a register
+/// ([`gather_avx2`]) or one component of four particles' ([`transfer4_avx2`]): the same
+/// products and fused multiply-adds in the same order either way. Rows by pointer steps (as
+/// `first + j nx + k nx ny`, each row's index took products: 16 `imul` a particle, 463
+/// instructions in the run's build against 435; transfers 1.03-1.06x); wrapping adds: the
+/// step past the last row or layer is not read.
+///
+/// # Safety
+/// The processor has AVX2 and FMA; `g` may be given each `p` of the stencil.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn separable_sums(
+    first: *const f64,
+    (step_y, step_z): (usize, usize),
+    [wx, wy, wz]: [[std::arch::x86_64::__m256d; 3]; 3],
+    g: impl Fn(*const f64) -> std::arch::x86_64::__m256d,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    // SAFETY (every block): the caller's.
+    unsafe {
+        let (mul, add, fma) = (_mm256_mul_pd, _mm256_add_pd, _mm256_fmadd_pd);
+        let (wx2_2, wy2_2, wz2_2) = (add(wx[2], wx[2]), add(wy[2], wy[2]), add(wz[2], wz[2]));
+        let zero = _mm256_setzero_pd();
+        let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
+        let mut layer = first;
+        for (k, &wzk) in wz.iter().enumerate() {
+            let (mut t, mut u, mut r) = (zero, zero, zero);
+            let mut row = layer;
+            for (j, &w) in wy.iter().enumerate() {
+                let at = |i: usize| g(row.wrapping_add(4 * i));
+                let sum = fma(at(2), wx[2], fma(at(1), wx[1], mul(at(0), wx[0])));
+                let moment = fma(at(2), wx2_2, mul(at(1), wx[1]));
+                (t, r) = if j == 0 {
+                    (mul(sum, w), mul(moment, w))
+                } else {
+                    (fma(sum, w, t), fma(moment, w, r))
+                };
+                u = match j {
+                    0 => u,
+                    1 => mul(sum, w),
+                    _ => fma(sum, wy2_2, u),
+                };
+                row = row.wrapping_add(step_y);
+            }
+            layer = layer.wrapping_add(step_z);
+            nv = fma(t, wzk, nv);
+            c0 = fma(r, wzk, c0);
+            c1 = fma(u, wzk, c1);
+            c2 = match k {
+                0 => c2,
+                1 => fma(t, wzk, c2),
+                _ => fma(t, wz2_2, c2),
+            };
+        }
+        [nv, c0, c1, c2]
+    }
+}
+
 /// [`gather_body`] in AVX2 registers, one node a register: the same products and fused
 /// multiply-adds in the same order, so the same bits.
 #[cfg(target_arch = "x86_64")]
@@ -494,50 +522,17 @@ fn gather_avx2(grid: &[Node], x: DVec3, f: &Frame) -> (DVec3, DMat3) {
     let nodes = f.p.nodes();
     assert!(st.on(nodes) && grid.len() >= nodes[0] * nodes[1] * nodes[2]);
     let base = grid.as_ptr() as *const f64;
-    let [wx, wy, wz] = st.w;
-    let (mul, set, fma) = (_mm256_mul_pd, _mm256_set1_pd, _mm256_fmadd_pd);
-    let (wx0, wx1, wx2, wx2_2) = (set(wx[0]), set(wx[1]), set(wx[2]), set(2.0 * wx[2]));
-    let zero = _mm256_setzero_pd();
-    let (mut nv, mut c0, mut c1, mut c2) = (zero, zero, zero, zero);
-    // Rows by pointer steps (as `first + j nx + k nx ny`, each row's index took products:
-    // 16 `imul` a particle, 463 instructions in the run's build against 435; transfers
-    // 1.03-1.06x). Wrapping adds: the step past the last row or layer is not read.
-    let (step_y, step_z) = (4 * f.nx, 4 * f.nx * f.ny);
-    // SAFETY: the stencil's first node is on the grid (asserted above).
-    let mut layer = unsafe { base.add(4 * st.row(0, 0, f.nx, f.ny)) };
-    for (k, &wzk) in wz.iter().enumerate() {
-        let (mut t, mut u, mut r) = (zero, zero, zero);
-        let mut row = layer;
-        for (j, &wyj) in wy.iter().enumerate() {
-            // SAFETY: row + 4 i is node (i, j, k) of the stencil, on the grid (asserted
-            // above), and a Node is four f64 aligned to 32 bytes.
-            let g = |i: usize| unsafe { _mm256_load_pd(row.add(4 * i)) };
-            let sum = fma(g(2), wx2, fma(g(1), wx1, mul(g(0), wx0)));
-            let moment = fma(g(2), wx2_2, mul(g(1), wx1));
-            let w = set(wyj);
-            (t, r) = if j == 0 {
-                (mul(sum, w), mul(moment, w))
-            } else {
-                (fma(sum, w, t), fma(moment, w, r))
-            };
-            u = match j {
-                0 => u,
-                1 => mul(sum, w),
-                _ => fma(sum, set(2.0 * wyj), u),
-            };
-            row = row.wrapping_add(step_y);
-        }
-        layer = layer.wrapping_add(step_z);
-        let w = set(wzk);
-        nv = fma(t, w, nv);
-        c0 = fma(r, w, c0);
-        c1 = fma(u, w, c1);
-        c2 = match k {
-            0 => c2,
-            1 => fma(t, w, c2),
-            _ => fma(t, set(2.0 * wzk), c2),
-        };
-    }
+    let set = _mm256_set1_pd;
+    // Written out: as a `map`, the closure could be a call.
+    let lanes = |w: [f64; 3]| [set(w[0]), set(w[1]), set(w[2])];
+    let w = [lanes(st.w[0]), lanes(st.w[1]), lanes(st.w[2])];
+    let steps = (4 * f.nx, 4 * f.nx * f.ny);
+    // SAFETY: the stencil's first node is on the grid (asserted above); each address is a
+    // node of the stencil, and a Node is four f64 aligned to 32 bytes.
+    let [nv, c0, c1, c2] = unsafe {
+        let first = base.add(4 * st.row(0, 0, f.nx, f.ny));
+        separable_sums(first, steps, w, |p| _mm256_load_pd(p))
+    };
     let out = |v: __m256d| {
         let mut a = Node::default();
         // SAFETY: a Node is four f64 aligned to 32 bytes.

@@ -68,41 +68,14 @@ impl std::fmt::Debug for MD8 {
     }
 }
 
-/// The arithmetic operator `$tr` of `$ty` by the intrinsic `$intr`, with f64 constants on
-/// either side (as the AVX2 types').
-macro_rules! op {
-    ($ty:ident, $tr:ident, $f:ident, $intr:ident) => {
-        impl $tr for $ty {
-            type Output = $ty;
-            #[inline(always)]
-            fn $f(self, o: $ty) -> $ty {
-                $ty(unsafe { $intr(self.0, o.0) })
-            }
-        }
-        impl $tr<f64> for $ty {
-            type Output = $ty;
-            #[inline(always)]
-            fn $f(self, o: f64) -> $ty {
-                self.$f(<$ty as Lane>::splat(o))
-            }
-        }
-        impl $tr<$ty> for f64 {
-            type Output = $ty;
-            #[inline(always)]
-            fn $f(self, o: $ty) -> $ty {
-                <$ty as Lane>::splat(self).$f(o)
-            }
-        }
-    };
-}
-op!(F16, Add, add, _mm512_add_ps);
-op!(F16, Sub, sub, _mm512_sub_ps);
-op!(F16, Mul, mul, _mm512_mul_ps);
-op!(F16, Div, div, _mm512_div_ps);
-op!(D8, Add, add, _mm512_add_pd);
-op!(D8, Sub, sub, _mm512_sub_pd);
-op!(D8, Mul, mul, _mm512_mul_pd);
-op!(D8, Div, div, _mm512_div_pd);
+vector_op!(F16, Add, add, _mm512_add_ps);
+vector_op!(F16, Sub, sub, _mm512_sub_ps);
+vector_op!(F16, Mul, mul, _mm512_mul_ps);
+vector_op!(F16, Div, div, _mm512_div_ps);
+vector_op!(D8, Add, add, _mm512_add_pd);
+vector_op!(D8, Sub, sub, _mm512_sub_pd);
+vector_op!(D8, Mul, mul, _mm512_mul_pd);
+vector_op!(D8, Div, div, _mm512_div_pd);
 
 /// The mask operations of `$mask` (bits of `$bits`, `$n` lanes).
 macro_rules! mask {
@@ -199,16 +172,6 @@ impl Neg for D8 {
     }
 }
 
-macro_rules! compare {
-    ($ty:ident, $mask:ident, $intr:ident, $name:ident, $pred:ident) => {
-        /// Lane-wise comparison (ordered: false where either is NaN).
-        #[inline(always)]
-        pub fn $name(self, o: $ty) -> $mask {
-            $mask(unsafe { $intr::<$pred>(self.0, o.0) })
-        }
-    };
-}
-
 impl F16 {
     #[inline(always)]
     pub fn splat(x: f32) -> F16 {
@@ -262,10 +225,10 @@ impl F16 {
     pub fn from_array(a: [f32; 16]) -> F16 {
         F16(unsafe { _mm512_loadu_ps(a.as_ptr()) })
     }
-    compare!(F16, M16, _mm512_cmp_ps_mask, lt, _CMP_LT_OQ);
-    compare!(F16, M16, _mm512_cmp_ps_mask, le, _CMP_LE_OQ);
-    compare!(F16, M16, _mm512_cmp_ps_mask, gt, _CMP_GT_OQ);
-    compare!(F16, M16, _mm512_cmp_ps_mask, eq, _CMP_EQ_OQ);
+    vector_compare!(F16, M16, _mm512_cmp_ps_mask, lt, _CMP_LT_OQ);
+    vector_compare!(F16, M16, _mm512_cmp_ps_mask, le, _CMP_LE_OQ);
+    vector_compare!(F16, M16, _mm512_cmp_ps_mask, gt, _CMP_GT_OQ);
+    vector_compare!(F16, M16, _mm512_cmp_ps_mask, eq, _CMP_EQ_OQ);
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: M16, a: F16, b: F16) -> F16 {
@@ -359,9 +322,9 @@ impl D8 {
             ]
         }
     }
-    compare!(D8, MD8, _mm512_cmp_pd_mask, lt, _CMP_LT_OQ);
-    compare!(D8, MD8, _mm512_cmp_pd_mask, le, _CMP_LE_OQ);
-    compare!(D8, MD8, _mm512_cmp_pd_mask, gt, _CMP_GT_OQ);
+    vector_compare!(D8, MD8, _mm512_cmp_pd_mask, lt, _CMP_LT_OQ);
+    vector_compare!(D8, MD8, _mm512_cmp_pd_mask, le, _CMP_LE_OQ);
+    vector_compare!(D8, MD8, _mm512_cmp_pd_mask, gt, _CMP_GT_OQ);
     /// `if m { a } else { b }`, lane by lane.
     #[inline(always)]
     pub fn select(m: MD8, a: D8, b: D8) -> D8 {
