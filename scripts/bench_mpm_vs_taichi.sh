@@ -35,7 +35,9 @@ info = json.loads(next(l for l in lines if l.startswith("{")))
 # The best of the timed repetitions ("rep r: ... -> X particle-substeps/s").
 rates = [float(m.group(1)) for l in lines if (m := re.search(r"-> ([0-9.e+]+) particle-substeps/s", l))]
 t = max(rates)
-print(json.dumps({"grid": s["grid"], "threads": s["threads"], "sandhom_particles": s["particles"],
+cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), None)
+print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
+                  "vector_build": s.get("vector_build"), "sandhom_particles": s["particles"],
                   "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
                   "sandhom_before_after": both,
                   "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t}))

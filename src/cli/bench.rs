@@ -164,6 +164,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
             "grid": n,
             "particles_per_cell": b.particles_per_cell,
             "threads": rayon::current_num_threads(),
+            "vector_build": sandhom::math::mpm_vector_build(),
             "steps": b.steps,
             "wall_s": wall_s,
             "particle_steps_per_s": count as f64 * b.steps as f64 / wall_s,

@@ -193,6 +193,7 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         "particle_steps_per_s": parts.len() as f64 * solver.step as f64 / wall.max(1e-9),
         "timers": solver.timers,
         "threads": rayon::current_num_threads(),
+        "vector_build": sandhom::math::mpm_vector_build(),
         "dissipated_j": solver.dissipated_j,
         "frames_written": frame_index,
         "runout_m": null,

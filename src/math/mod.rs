@@ -408,6 +408,20 @@ pub fn has_avx512vl() -> bool {
     }
 }
 
+/// Which of the MPM's vector builds this processor runs: `"avx512"` (the constitutive kernel
+/// sixteen lanes at a time, P2G's fours; [`has_avx512vl`]), `"avx2"` (eight lanes, one
+/// particle at a time in P2G; [`has_avx2_fma`]) or `"plain"` (neither: the transfers'
+/// plain builds). The speed differs from build to build, and so do the last digits of a
+/// run's results (P2G's order of summation, `mpm::p2g`): the bench line and a scene's
+/// summary.json say which ran.
+pub fn mpm_vector_build() -> &'static str {
+    match (has_avx2_fma(), has_avx512vl()) {
+        (true, true) => "avx512",
+        (true, false) => "avx2",
+        (false, _) => "plain",
+    }
+}
+
 /// Whether the processor has AVX2 and FMA (fused multiply-adds), which the MPM transfers'
 /// wide builds use; false off x86-64.
 #[inline]

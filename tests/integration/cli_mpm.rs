@@ -56,6 +56,12 @@ fn a_short_column_collapse_writes_summary_frames_and_a_recording() {
     ] {
         assert!(!s[key].is_null(), "summary.json lacks {key}: {s}");
     }
+    // The results' last digits depend on the vector build, so the summary says which ran.
+    assert_eq!(
+        s["vector_build"].as_str(),
+        Some(sandhom::math::mpm_vector_build()),
+        "{s}"
+    );
     let n = s["particles"].as_u64().unwrap();
     assert!(n > 100, "{s}");
     // The column has started to spread: runout beyond its width.
