@@ -35,7 +35,12 @@ info = json.loads(next(l for l in lines if l.startswith("{")))
 # The best of the timed repetitions ("rep r: ... -> X particle-substeps/s").
 rates = [float(m.group(1)) for l in lines if (m := re.search(r"-> ([0-9.e+]+) particle-substeps/s", l))]
 t = max(rates)
-cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), None)
+# The model name, with family and model (a VM may give only the vendor's name).
+info_cpu = {}
+for l in open("/proc/cpuinfo"):
+    k, _, v = l.partition(":")
+    info_cpu.setdefault(k.strip(), v.strip())
+cpu = "%s (family %s, model %s)" % (info_cpu.get("model name"), info_cpu.get("cpu family"), info_cpu.get("model"))
 print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
                   "vector_build": s.get("vector_build"), "sandhom_particles": s["particles"],
                   "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
