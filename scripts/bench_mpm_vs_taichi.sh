@@ -36,11 +36,11 @@ info = json.loads(next(l for l in lines if l.startswith("{")))
 rates = [float(m.group(1)) for l in lines if (m := re.search(r"-> ([0-9.e+]+) particle-substeps/s", l))]
 t = max(rates)
 # The model name, with family and model (a VM may give only the vendor's name).
-info_cpu = {}
+cpuinfo = {}
 for l in open("/proc/cpuinfo"):
     k, _, v = l.partition(":")
-    info_cpu.setdefault(k.strip(), v.strip())
-cpu = "%s (family %s, model %s)" % (info_cpu.get("model name"), info_cpu.get("cpu family"), info_cpu.get("model"))
+    cpuinfo.setdefault(k.strip(), v.strip())
+cpu = "%s (family %s, model %s)" % (cpuinfo.get("model name"), cpuinfo.get("cpu family"), cpuinfo.get("model"))
 print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
                   "vector_build": s.get("vector_build"), "sandhom_particles": s["particles"],
                   "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
