@@ -50,6 +50,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .zip(parts.v.par_chunks_mut(RUN))
         .zip(parts.c.par_chunks_mut(RUN))
         .zip(block_of.par_chunks_mut(RUN))
+        .with_max_len(LEAF_RUNS)
         .enumerate()
         .filter_map(|(r, (((x, v), c), block))| {
             let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
@@ -73,6 +74,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .zip(parts.plastic.par_chunks_mut(SUM_RUN))
         .zip(parts.basis.par_chunks_mut(SUM_RUN))
         .zip(parts.c.par_chunks(SUM_RUN))
+        .with_max_len(LEAF_RUNS)
         .map(|((((fe, tau), plastic), basis), c)| {
             let mut dissipated = 0.0;
             // Sixteen at a time (two kernels' eight in one, where the processor runs it:
@@ -140,6 +142,17 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         outside,
     }
 }
+
+/// The most runs (`RUN`, `SUM_RUN`: 256 particles) a task of the transfers' or the
+/// constitutive pass takes. Left to itself, rayon splits such a loop into pieces of about a
+/// quarter of the particles at 2 threads (a piece splits again only when stolen), so the
+/// thread that finished its pieces first waited for the other at the pass's end: 2–5% of
+/// the pass (each thread's time inside the runs against the pass's, 150 steps of the 64³
+/// bench). In pieces of at most four runs (about 1,000 particles, 20–40 µs), the two
+/// threads' times were equal to 0.1%; the constitutive pass 1.046x, the transfers 1.039x at
+/// 2 threads against P2G's 1.019x (20 interleaved rounds). Same bits: each run's results
+/// and sums do not depend on which thread takes it.
+const LEAF_RUNS: usize = 4;
 
 /// What [`grid_to_particle`] reports.
 pub struct Transferred {
