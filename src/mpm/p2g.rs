@@ -8,9 +8,11 @@
 //! 4×4×4 cells by their stencil's base node. A particle of a block writes only nodes of that
 //! block's cells and the two node layers after them, so two blocks whose indices differ by 2
 //! along some axis never write the same node. Blocks are coloured by the parity of their
-//! three indices (8 colours); one colour's blocks run in parallel, colours one after the
-//! other. The sum at a node is taken in a fixed order (colour, then block, then particle in
-//! sorted order), so the result does not depend on the number of threads.
+//! three indices (8 colours), and a block runs after the blocks of earlier colours that share
+//! nodes with it (its neighbours, each of another colour): alone, colour by colour; in
+//! parallel, each block as soon as those are done ([`scatter_dag`]), without a wait for the
+//! whole colour. Either way the sum at a node is taken in a fixed order (colour, then block,
+//! then particle in sorted order), so the result does not depend on the number of threads.
 //!
 //! Where the processor has AVX-512, four particles in a row of a block with one stencil base
 //! (a cell's: the reorder puts them together) add their four shares of a node together
@@ -111,9 +113,10 @@ impl Scratch {
             }
         }
         if rayon::current_num_threads() > 1 {
-            // Largest first, so that the threads finish a colour together (the scatter takes
-            // the blocks one by one, [`scatter_blocks`]). Alone, a thread keeps the blocks in
-            // space order, whose nodes and particles lie closer in memory.
+            // Largest first, the order in which [`scatter_dag`] hands the pool the blocks
+            // that are ready at the start (measured so with colour by colour, where it let the
+            // threads finish a colour together). Alone, a thread keeps the blocks in space
+            // order, whose nodes and particles lie closer in memory.
             let starts = &self.starts;
             let size = |b: &u32| starts[*b as usize + 1] - starts[*b as usize];
             for blocks in &mut self.by_colour {
@@ -562,8 +565,7 @@ fn scatter_blocks(
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
     let (order, starts) = (&sc.order, &sc.starts);
-    // Block `at` of a colour's list, asking first for the nodes of the next (which the
-    // same thread takes next, mostly: in order alone, by halves in parallel).
+    // Block `at` of a colour's list, asking first for the nodes of the next.
     let one = |mine: &[u32], at: usize| {
         if let Some(&next) = mine.get(at + 1) {
             keys.prefetch_block(shared.0, next, [k.nx, k.ny, k.nz]);
@@ -574,17 +576,151 @@ fn scatter_blocks(
         // task only (`Shared`: `scatter` stops at a particle not in the block).
         unsafe { scatter(parts, block, keys.coords(b), k, shared, wide) }
     };
-    // In parallel, a block a task (the colours' blocks differ in size, up to 512 particles;
-    // split in runs, the threads waited on each other at each colour's end: P2G took 7%
-    // longer at 2 threads). Alone, without the pool's splitting (2% of P2G at 1 thread).
-    let parallel = rayon::current_num_threads() > 1;
-    sc.by_colour.iter().all(|mine| match parallel {
-        true => (0..mine.len())
-            .into_par_iter()
-            .with_max_len(1)
-            .all(|at| one(mine, at)),
-        false => (0..mine.len()).all(|at| one(mine, at)),
-    })
+    // Alone, colour by colour without the pool's splitting (2% of P2G at 1 thread).
+    if rayon::current_num_threads() > 1 {
+        return scatter_dag(parts, sc, keys, k, shared, wide);
+    }
+    sc.by_colour
+        .iter()
+        .all(|mine| (0..mine.len()).all(|at| one(mine, at)))
+}
+
+/// The colour of block coordinates `b` (module doc).
+#[inline(always)]
+fn colour(b: [usize; 3]) -> usize {
+    (b[0] & 1) | ((b[1] & 1) << 1) | ((b[2] & 1) << 2)
+}
+
+/// `f` on each block with particles whose nodes block `b` (coordinates) shares: the 26 around
+/// it (a block writes its cells' nodes and the two layers after them, so blocks 1 apart along
+/// every axis share nodes and blocks 2 apart along some axis do not).
+#[inline(always)]
+fn for_each_neighbour(
+    keys: &Keys,
+    starts: &[u32],
+    b: [usize; 3],
+    mut f: impl FnMut(usize, [usize; 3]),
+) {
+    let nb = keys.nb;
+    for dz in 0..3 {
+        for dy in 0..3 {
+            for dx in 0..3 {
+                if (dx, dy, dz) == (1, 1, 1) {
+                    continue;
+                }
+                let n = [b[0] + dx, b[1] + dy, b[2] + dz];
+                if n[0] == 0
+                    || n[1] == 0
+                    || n[2] == 0
+                    || n[0] > nb[0]
+                    || n[1] > nb[1]
+                    || n[2] > nb[2]
+                {
+                    continue;
+                }
+                let n = [n[0] - 1, n[1] - 1, n[2] - 1];
+                let i = keys.index(n) as usize;
+                if starts[i + 1] > starts[i] {
+                    f(i, n);
+                }
+            }
+        }
+    }
+}
+
+/// [`scatter_blocks`] at 2 or more threads, a block a task: each block starts as soon as the
+/// blocks of earlier colours it shares nodes with are done (a count of them a block, which
+/// the last of them to finish brings to zero and then hands the block to the pool), so each
+/// node gets its blocks' shares in colour order, as with the colours one after the other:
+/// the same bits. Colour by colour, with a wait at the end of each, the thread done first
+/// waited for the other's last block eight times a step, 8–10% of the scatter at 2 threads
+/// (each thread's time inside the blocks against the scatter's, 150 steps of the 64³ bench);
+/// P2G 1.058x against the other stages' 0.98–1.02x (24 interleaved rounds, step 1.014x).
+///
+/// # Panics
+/// If a block with particles is left out (a count that never reached zero).
+fn scatter_dag(
+    parts: &Particles,
+    sc: &Scratch,
+    keys: Keys,
+    k: Consts,
+    shared: Shared<Node>,
+    wide: bool,
+) -> bool {
+    use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
+    let (order, starts) = (&sc.order[..], &sc.starts[..]);
+    let pending: Vec<AtomicU32> = (0..keys.blocks()).map(|_| AtomicU32::new(0)).collect();
+    let mut ready = Vec::new();
+    let mut total = 0;
+    for mine in &sc.by_colour {
+        for &b in mine {
+            let at = keys.coords(b as usize);
+            let c = colour(at);
+            let mut before = 0;
+            for_each_neighbour(&keys, starts, at, |_, n| before += u32::from(colour(n) < c));
+            pending[b as usize].store(before, Ordering::Relaxed);
+            if before == 0 {
+                ready.push(b as usize);
+            }
+            total += 1;
+        }
+    }
+    let failed = AtomicBool::new(false);
+    let done = AtomicUsize::new(0);
+    struct Ctx<'a> {
+        parts: &'a Particles,
+        order: &'a [u32],
+        starts: &'a [u32],
+        keys: Keys,
+        k: Consts,
+        shared: Shared<Node>,
+        wide: bool,
+        pending: &'a [AtomicU32],
+        failed: &'a AtomicBool,
+        done: &'a AtomicUsize,
+    }
+    fn run<'s>(s: &rayon::Scope<'s>, x: &'s Ctx<'s>, b: usize) {
+        let at = x.keys.coords(b);
+        if !x.failed.load(Ordering::Relaxed) {
+            let block = &x.order[x.starts[b] as usize..x.starts[b + 1] as usize];
+            // SAFETY: the grid has k's nodes; the blocks sharing nodes with this one are done
+            // or wait for it.
+            if !unsafe { scatter(x.parts, block, at, x.k, x.shared, x.wide) } {
+                x.failed.store(true, Ordering::Relaxed);
+            }
+        }
+        x.done.fetch_add(1, Ordering::Relaxed);
+        let c = colour(at);
+        for_each_neighbour(&x.keys, x.starts, at, |n, nc| {
+            if colour(nc) > c && x.pending[n].fetch_sub(1, Ordering::AcqRel) == 1 {
+                s.spawn(move |s| run(s, x, n));
+            }
+        });
+    }
+    let ctx = Ctx {
+        parts,
+        order,
+        starts,
+        keys,
+        k,
+        shared,
+        wide,
+        pending: &pending,
+        failed: &failed,
+        done: &done,
+    };
+    let ctx = &ctx;
+    rayon::scope(|s| {
+        for &b in &ready {
+            s.spawn(move |s| run(s, ctx, b));
+        }
+    });
+    assert_eq!(
+        done.load(Ordering::Relaxed),
+        total,
+        "P2G's schedule left blocks out"
+    );
+    !failed.load(Ordering::Relaxed)
 }
 
 /// How many particles ahead [`scatter`] asks for a particle's state. A block's particles
