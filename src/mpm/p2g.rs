@@ -101,7 +101,7 @@ impl Scratch {
                 continue;
             }
             let [bx, by, bz] = keys.coords(b);
-            self.by_colour[(bx & 1) | ((by & 1) << 1) | ((bz & 1) << 2)].push(b as u32);
+            self.by_colour[colour([bx, by, bz])].push(b as u32);
             for d in 0..8 {
                 let t = [bx + (d & 1), by + ((d >> 1) & 1), bz + (d >> 2)];
                 if t[0] < nb[0] && t[1] < nb[1] && t[2] < nb[2] {
@@ -564,8 +564,13 @@ fn scatter_blocks(
 ) -> bool {
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
+    // In parallel, each block a task as soon as it may start.
+    if rayon::current_num_threads() > 1 {
+        return scatter_dag(parts, sc, keys, k, shared, wide);
+    }
+    // Alone, colour by colour without the pool's splitting (2% of P2G at 1 thread): block
+    // `at` of a colour's list, asking first for the nodes of the next.
     let (order, starts) = (&sc.order, &sc.starts);
-    // Block `at` of a colour's list, asking first for the nodes of the next.
     let one = |mine: &[u32], at: usize| {
         if let Some(&next) = mine.get(at + 1) {
             keys.prefetch_block(shared.0, next, [k.nx, k.ny, k.nz]);
@@ -576,10 +581,6 @@ fn scatter_blocks(
         // task only (`Shared`: `scatter` stops at a particle not in the block).
         unsafe { scatter(parts, block, keys.coords(b), k, shared, wide) }
     };
-    // Alone, colour by colour without the pool's splitting (2% of P2G at 1 thread).
-    if rayon::current_num_threads() > 1 {
-        return scatter_dag(parts, sc, keys, k, shared, wide);
-    }
     sc.by_colour
         .iter()
         .all(|mine| (0..mine.len()).all(|at| one(mine, at)))
@@ -608,17 +609,12 @@ fn for_each_neighbour(
                 if (dx, dy, dz) == (1, 1, 1) {
                     continue;
                 }
-                let n = [b[0] + dx, b[1] + dy, b[2] + dz];
-                if n[0] == 0
-                    || n[1] == 0
-                    || n[2] == 0
-                    || n[0] > nb[0]
-                    || n[1] > nb[1]
-                    || n[2] > nb[2]
-                {
+                // Block b + (dx, dy, dz) − 1, if on the grid of blocks.
+                let shifted = [b[0] + dx, b[1] + dy, b[2] + dz];
+                if (0..3).any(|a| shifted[a] == 0 || shifted[a] > nb[a]) {
                     continue;
                 }
-                let n = [n[0] - 1, n[1] - 1, n[2] - 1];
+                let n = shifted.map(|c| c - 1);
                 let i = keys.index(n) as usize;
                 if starts[i + 1] > starts[i] {
                     f(i, n);
