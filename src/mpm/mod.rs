@@ -124,7 +124,8 @@ pub struct Particles {
     pub tau: Vec<Mat3>,
     /// Cumulated plastic Hencky strain.
     pub plastic: Vec<f64>,
-    /// Right singular vectors of F_E at the last update: where the next SVD starts.
+    /// Right singular vectors of F_E at the last update that took the eigen-solve: where
+    /// the next one starts (Drucker–Prager at sand's strains needs none and leaves it).
     pub basis: Vec<DMat3>,
     /// Each particle's index at creation: the solver keeps the particles in memory in
     /// block order ([`REORDER_EVERY`]), so the index of a particle changes over a run and

@@ -27,6 +27,20 @@ fn sand(phi: f64, c: f64) -> Material {
     )
 }
 
+/// [`sand`] with Drucker–Prager's surface matched to Mohr–Coulomb's in compression
+/// (the lane kernel updates it without the eigen-solve at sand's strains).
+fn sand_dp(phi: f64, c: f64) -> Material {
+    Material::new(
+        RHO,
+        Elastic::Constant {
+            bulk_pa: B,
+            shear_pa: MU,
+        },
+        Surface::matched_drucker_prager(phi, c),
+        0.0,
+    )
+}
+
 fn block(lo: DVec3, hi: DVec3, spacing: f64) -> Vec<DVec3> {
     let n = ((hi - lo) / spacing).floor();
     let mut out = Vec::new();
@@ -194,7 +208,7 @@ fn an_elastic_pulse_travels_at_the_p_wave_speed() {
     assert!((speed / c - 1.0).abs() < 0.05, "{speed} vs {c}");
 }
 
-fn column_stress(c: f64) -> (f64, f64, f64) {
+fn column_stress(material: Material) -> (f64, f64, f64) {
     let dx = 0.025;
     let cells = [14, 28, 14];
     let lo = DVec3::splat(3.0 * dx);
@@ -204,7 +218,7 @@ fn column_stress(c: f64) -> (f64, f64, f64) {
     let parts = Particles::at_rest(block(lo, hi, spacing), spacing.powi(3), RHO);
     let mut s = Solver::new(
         params(dx, cells, DVec3::new(0.0, -9.81, 0.0)),
-        sand(30.0, c),
+        material,
         vec![],
         parts,
     )
@@ -247,9 +261,16 @@ fn column_stress(c: f64) -> (f64, f64, f64) {
 
 #[test]
 fn a_column_at_rest_carries_its_weight_and_does_not_drift() {
-    for c in [0.0, 5e3] {
-        let (early, late, drift) = column_stress(c);
-        println!("cohesion {c}: sigma_v / (rho g d) {early:.4} then {late:.4}, drift {drift:.4}");
+    for (name, c, material) in [
+        ("MC", 0.0, sand(30.0, 0.0)),
+        ("MC", 5e3, sand(30.0, 5e3)),
+        ("DP", 0.0, sand_dp(30.0, 0.0)),
+        ("DP", 5e3, sand_dp(30.0, 5e3)),
+    ] {
+        let (early, late, drift) = column_stress(material);
+        println!(
+            "{name}, cohesion {c}: sigma_v / (rho g d) {early:.4} then {late:.4}, drift {drift:.4}"
+        );
         assert!(
             (early - 1.0).abs() < 0.05 && (late - 1.0).abs() < 0.05,
             "{early} {late}"
@@ -301,6 +322,12 @@ fn sand_stays_on_a_slope_below_its_friction_angle_and_flows_above() {
 
 #[test]
 fn a_rigid_rotation_leaves_the_body_unstressed() {
+    for (name, material) in [("MC", sand(30.0, 1e9)), ("DP", sand_dp(30.0, 1e9))] {
+        rigid_rotation(name, material);
+    }
+}
+
+fn rigid_rotation(name: &str, material: Material) {
     let dx = 0.05;
     let centre = DVec3::splat(0.6);
     let pos = block(centre - 0.2, centre + 0.2, dx / 2.0);
@@ -312,7 +339,7 @@ fn a_rigid_rotation_leaves_the_body_unstressed() {
     }
     let mut s = Solver::new(
         params(dx, [24, 24, 24], DVec3::ZERO),
-        sand(30.0, 1e9),
+        material,
         vec![],
         parts,
     )
@@ -327,7 +354,7 @@ fn a_rigid_rotation_leaves_the_body_unstressed() {
         .map(|t| sandhom::math::frobenius(t.as_dmat3()))
         .fold(0.0, f64::max);
     println!(
-        "after 1 rad of rigid rotation: largest |tau| {worst:.3e} Pa ({:.2e} of B)",
+        "{name}: after 1 rad of rigid rotation: largest |tau| {worst:.3e} Pa ({:.2e} of B)",
         worst / B
     );
     assert!(worst < 1e-4 * B, "{worst}");
@@ -339,26 +366,39 @@ const COLUMN_DX: f64 = 0.025;
 /// A column of `sand(30, 0)` 0.2 m wide and deep and `height` tall, at rest on a sticky
 /// floor, 2 particles a cell across, under gravity on a grid of `cells` of [`COLUMN_DX`].
 fn small_column(height: f64, cells: [usize; 3]) -> Solver {
+    small_column_of(height, cells, sand(30.0, 0.0))
+}
+
+/// [`small_column`] of `material`.
+fn small_column_of(height: f64, cells: [usize; 3], material: Material) -> Solver {
     let dx = COLUMN_DX;
     let lo = DVec3::splat(3.0 * dx);
     let spacing = dx / 2.0;
     let pos = block(lo, lo + DVec3::new(0.2, height, 0.2), spacing);
     let parts = Particles::at_rest(pos, spacing.powi(3), RHO);
     let p = params(dx, cells, DVec3::new(0.0, -9.81, 0.0));
-    Solver::new(p, sand(30.0, 0.0), vec![sticky_floor(3.0 * dx)], parts).unwrap()
+    Solver::new(p, material, vec![sticky_floor(3.0 * dx)], parts).unwrap()
 }
 
 /// A collapsing column gives the same bits at 1 and 7 threads: positions, F_E, stress and
-/// the plastic dissipation (summed in fixed runs of particles, not in rayon's split order).
+/// the plastic dissipation (summed in fixed runs of particles, not in rayon's split order);
+/// of Mohr–Coulomb sand and of Drucker–Prager's (its groups of eight and sixteen taking
+/// the logarithm's series or the eigen-solve).
 #[test]
 fn a_collapse_gives_the_same_bits_at_any_thread_count() {
+    for material in [sand(30.0, 0.0), sand_dp(30.0, 0.0)] {
+        collapse_bits(material);
+    }
+}
+
+fn collapse_bits(material: Material) {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         pool.install(|| {
-            let mut s = small_column(0.4, [40, 24, 16]);
+            let mut s = small_column_of(0.4, [40, 24, 16], material.clone());
             for _ in 0..80 {
                 s.step().unwrap();
             }

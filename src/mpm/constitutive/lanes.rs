@@ -30,6 +30,23 @@
 //!   strain increment and `A Vᵀ = F_E`), so the f32 correction carries the digits of Δe,
 //!   not of F_E. An elastic lane keeps its trial F_E as it is.
 //!
+//! **Drucker–Prager without the eigen-solve.** For Drucker–Prager each eight lanes whose
+//! trial `F_E F_Eᵀ − I` and plastic increment are small (Frobenius norm under
+//! [`SERIES_BELOW`], 1/16: sand's elastic strains, 1e-4 to a few 1e-2, are) take the same
+//! update in world axes instead (`dp_series` in the kernel): an isotropic law keeps
+//! everything coaxial with the left stretch `b = F_E F_Eᵀ = U Σ² Uᵀ`, so the left Hencky
+//! strain `E = ½ ln b` comes from the logarithm's series in the matrix `b − I`
+//! ([`ln_1p_sym`]), the stress and the return from E's trace and deviator, `τ` directly,
+//! and the returned `F_E = exp(ΔE) F_E` from the exponential's series in the plastic
+//! increment ([`exp_m1_sym`]), f64 as above. The series' rest is under 1e-8 of the value,
+//! below f32's round-off (test). The basis is neither read nor renewed there (the next
+//! eigen-solve of the particle starts from an older one and takes more sweeps). Against
+//! the eigen-solve, in one binary (an environment variable choosing, 64³ bench,
+//! Drucker–Prager): the constitutive pass 2.05x at 1 thread (10 interleaved rounds) and
+//! 1.73x at 2 (8 rounds); the step 1.36x and 1.16x; the DP column collapse
+//! (`scenes/column_collapse.toml` with a Drucker–Prager card) moved by 3e-9 of its runout.
+//! Mohr–Coulomb needs the principal stresses' order and keeps the eigen-solve.
+//!
 //! So the particle state stays f64 and nothing of f32 accumulates in it: an elastic step
 //! leaves F_E exact, a plastic step adds its correction to about 1e-7 of the trial strain.
 //! τ is recomputed every step to about 1e-6 of the trial stress (the test bounds; the
@@ -232,7 +249,8 @@ impl Solved {
 /// where the processor has AVX-512VL), in place: `fe` gets the returned F_E,
 /// `tau` the stress, `basis` the renewed basis (the normalised V, as the scalar update
 /// renews it), except on the lanes handed back ([`Solved::booked`]), whose F_E and basis
-/// stay as they were. Written from the lanes inside the build: through a struct of lanes
+/// stay as they were, and where Drucker–Prager's series ran (module doc), which leaves
+/// the basis as it was. Written from the lanes inside the build: through a struct of lanes
 /// read back by the caller, the eight lanes' 216 entries were a scalar load and store each
 /// outside it.
 /// The bookings go to `out`, written inside the build too (returned by value, through an
@@ -355,7 +373,7 @@ macro_rules! kernel {
     (
         $F:ident, $M:ident, $D:ident, $L:expr, $H:expr,
         $load:ident, $store:ident, $store32:ident, $join:ident, $halves:ident, $eight:ident,
-        $out:ident -> $Out:ty
+        $out:ident -> $Out:ty, $split:ident
     ) => {
         /// The kernel proper (module doc), on `$L` lanes.
         #[inline(always)]
@@ -370,17 +388,67 @@ macro_rules! kernel {
             // f64, in halves: the trial F_E = (I + Δt C) F_E (super::trial's products), G = F_E B
             // (B the start basis) and S = Gᵀ G − I, the start frame's F_Eᵀ F_E relative to the
             // identity, where f32 keeps the strains' digits.
-            let (fe4, basis4) = (fe.as_chunks::<$H>().0, basis.as_chunks::<$H>().0);
-            let c4 = step.c.as_chunks::<$H>().0;
+            let (fe4, c4) = (fe.as_chunks::<$H>().0, step.c.as_chunks::<$H>().0);
             // Written out: as `[0, 1].map(..)`, the closure was a call.
             let f = [
                 trial_lanes(&$load(&c4[0]), step.dt, &$load(&fe4[0])),
                 trial_lanes(&$load(&c4[1]), step.dt, &$load(&fe4[1])),
             ];
+            let positive = $M::join(positive_det(&f[0]), positive_det(&f[1]));
+
+            // Drucker–Prager by the logarithm's series where each eight lanes' strains allow
+            // ([`dp_series`]); else (or Mohr–Coulomb) by the eigen-solve below.
+            if let Yield::DruckerPrager { .. } = k.surface {
+                let m = sym_of(&$join(&left_shifted(&f[0]), &left_shifted(&f[1])));
+                let small = sym_norm2(&m).lt(<$F as Lane>::splat(SERIES_BELOW * SERIES_BELOW));
+                if small.by_halves().any() {
+                    let r = dp_series(k, m);
+                    let ok = small.and(r.small).by_halves();
+                    if ok.all() {
+                        let mut fe_out = f;
+                        if r.plastic.any() {
+                            let x = $halves(&sym_m3(&r.expm1));
+                            let keep = [
+                                r.plastic.low().and(positive.low()),
+                                r.plastic.high().and(positive.high()),
+                            ];
+                            for h in 0..2 {
+                                let step = mul(&x[h], &f[h]);
+                                for c in 0..3 {
+                                    for r in 0..3 {
+                                        let x = f[h][c][r];
+                                        fe_out[h][c][r] = $D::select(keep[h], x + step[c][r], x);
+                                    }
+                                }
+                            }
+                        }
+                        let fe4 = fe.as_chunks_mut::<$H>().0;
+                        $store(&fe_out[0], &mut fe4[0]);
+                        $store(&fe_out[1], &mut fe4[1]);
+                        $store32(&sym_m3(&r.tau), tau);
+                        let none = $M::default();
+                        return $out(
+                            ($eight(r.dissipation), $eight(r.plastic_strain)),
+                            [
+                                positive.bits(),
+                                r.plastic.bits(),
+                                r.apex.bits(),
+                                none.bits(),
+                                none.bits(),
+                            ],
+                        );
+                    }
+                    if ok.any() {
+                        // Sixteen lanes whose halves decide apart: each as the eight-lane kernel.
+                        return $split(k, step, fe, tau, basis);
+                    }
+                }
+            }
+
+            let basis4 = basis.as_chunks::<$H>().0;
             let b = [$load(&basis4[0]), $load(&basis4[1])];
             let g = [mul(&f[0], &b[0]), mul(&f[1], &b[1])];
             let s = $join(&shifted(&g[0]), &shifted(&g[1]));
-            let positive = $M::join(positive_det(&f[0]), positive_det(&f[1]));
 
             // f32: the eigen-solve of S scaled to entries of at most 1 (its squares stay normal).
             let zero = $F::splat(0.0);
@@ -624,6 +692,102 @@ macro_rules! kernel {
             )
         }
 
+        /// Drucker–Prager's update without the eigen-solve, from `m = F_E F_Eᵀ − I` (the
+        /// trial's, |m| under [`SERIES_BELOW`]). For an isotropic material everything is
+        /// coaxial with the left stretch, so the principal update of the module doc is,
+        /// in world axes: the left Hencky strain (compression positive) `E = −½ ln(I + m)`
+        /// ([`ln_1p_sym`]), the trial stress `s = B tr(E) I + 2μ dev E`, its p and
+        /// `q = √(3/2) |dev s|`, the same return as the eigen path's (the new stress
+        /// `p_new I + (q_new/q) dev s`, or the apex's `p_apex I`), the plastic increment
+        /// `ΔE = E − (p_new/(3B) I + dev s_new/(2μ))`, `τ = −s_new`, and the returned
+        /// `F_E = exp(ΔE) F_E = F_E + (e^{ΔE} − I) F_E` ([`exp_m1_sym`]). `small`: the lanes
+        /// whose ΔE is under [`SERIES_BELOW`] too, where its series holds.
+        #[inline(always)]
+        fn dp_series(k: &Kernel, m: Sym<$F>) -> Series<$F> {
+            let Yield::DruckerPrager {
+                slope,
+                cohesion_pa,
+                m_psi,
+                apex,
+            } = k.surface
+            else {
+                unreachable!("dp_series is Drucker–Prager's");
+            };
+            let l = ln_1p_sym(m);
+            let e: Sym<$F> = [
+                l[0] * -0.5,
+                l[1] * -0.5,
+                l[2] * -0.5,
+                l[3] * -0.5,
+                l[4] * -0.5,
+                l[5] * -0.5,
+            ];
+            let ev = e[0] + e[1] + e[2];
+            let third = ev * (1.0 / 3.0);
+            let two_mu = 2.0 * k.shear;
+            let mut s = e;
+            for i in 0..3 {
+                s[i] = ev * k.bulk + (e[i] - third) * two_mu;
+            }
+            for i in 3..6 {
+                s[i] = e[i] * two_mu;
+            }
+            let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
+            let mut d = s;
+            for i in 0..3 {
+                d[i] = s[i] - p;
+            }
+            let q = (sym_norm2(&d) * 1.5).sqrt();
+            let yield_value = q - p * slope - cohesion_pa;
+            let zero = <$F as Lane>::splat(0.0);
+            let plastic = zero.lt(yield_value);
+            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
+            let q_new = q - dg * (3.0 * k.shear);
+            let p_new = p + dg * (k.bulk * m_psi);
+            let past = match apex {
+                Some(a) => p_new.lt(<$F as Lane>::splat(a)),
+                None => $M::default(),
+            };
+            let to_apex = q_new.le(zero).or(past);
+            let p_apex = apex.map_or(p_new, <$F as Lane>::splat);
+            let ratio = q_new / q;
+            let mut s_new = s;
+            for i in 0..6 {
+                let on = if i < 3 {
+                    p_new + d[i] * ratio
+                } else {
+                    d[i] * ratio
+                };
+                let at_apex = if i < 3 { p_apex } else { zero };
+                s_new[i] = $F::select(plastic, $F::select(to_apex, at_apex, on), s[i]);
+            }
+            let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
+            let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / two_mu);
+            let mut de = e;
+            for i in 0..6 {
+                let elastic = if i < 3 {
+                    pn * inv_3b + (s_new[i] - pn) * inv_2mu
+                } else {
+                    s_new[i] * inv_2mu
+                };
+                de[i] = $F::select(plastic, e[i] - elastic, zero);
+            }
+            let mut tau = s_new;
+            for x in &mut tau {
+                *x = -*x;
+            }
+            let de_norm2 = sym_norm2(&de);
+            Series {
+                tau,
+                expm1: if plastic.any() { exp_m1_sym(de) } else { de },
+                dissipation: sym_dot(&s_new, &de),
+                plastic_strain: de_norm2.sqrt(),
+                small: de_norm2.lt(<$F as Lane>::splat(SERIES_BELOW * SERIES_BELOW)),
+                plastic,
+                apex: plastic.and(to_apex),
+            }
+        }
+
         /// The compression-positive Hencky strains `−½ ln(1 + λ)` of the eigenvalues λ of S:
         /// by the logarithm's series in each eight lanes whose |λ| are all under
         /// [`F8::LN_1P_SERIES_BELOW`] (strains under 0.8%, as sand's elastic strains are), by
@@ -681,8 +845,20 @@ mod eight_lanes {
     kernel!(
         F8, M8, D4, 8, 4,
         lanes_of_avx, store_lanes_avx, store_lanes_f32, join, halves, eight,
-        solved -> Solved
+        solved -> Solved, split
     );
+
+    /// Never called: eight lanes decide as one half (`M8::by_halves`).
+    #[inline(always)]
+    fn split(
+        _: &Kernel,
+        _: Step<'_, 8>,
+        _: &mut [DMat3; 8],
+        _: &mut [Mat3; 8],
+        _: &mut [DMat3; 8],
+    ) -> Solved {
+        unreachable!("eight lanes take the series as one")
+    }
 
     /// The bookings of eight lanes.
     #[inline(always)]
@@ -717,8 +893,48 @@ mod sixteen_lanes {
     kernel!(
         F16, M16, D8, 16, 8,
         lanes_of_8, store_lanes_8, store_lanes_16, join_d8, halves_d8, sixteen,
-        solved -> [Solved; 2]
+        solved -> [Solved; 2], split
     );
+
+    /// Sixteen lanes of which one half takes Drucker–Prager's series and the other not:
+    /// each half as the eight-lane kernel takes it, so that each lane has its bits.
+    #[inline(always)]
+    fn split(
+        k: &Kernel,
+        step: Step<'_, 16>,
+        fe: &mut [DMat3; 16],
+        tau: &mut [Mat3; 16],
+        basis: &mut [DMat3; 16],
+    ) -> [Solved; 2] {
+        let (fe, tau, basis) = (
+            fe.as_chunks_mut::<8>().0,
+            tau.as_chunks_mut::<8>().0,
+            basis.as_chunks_mut::<8>().0,
+        );
+        let c = step.c.as_chunks::<8>().0;
+        let (dt, (fe0, fe1), (t0, t1), (b0, b1)) = (
+            step.dt,
+            fe.split_at_mut(1),
+            tau.split_at_mut(1),
+            basis.split_at_mut(1),
+        );
+        [
+            eight_lanes::solve(
+                k,
+                Step { c: &c[0], dt },
+                &mut fe0[0],
+                &mut t0[0],
+                &mut b0[0],
+            ),
+            eight_lanes::solve(
+                k,
+                Step { c: &c[1], dt },
+                &mut fe1[0],
+                &mut t1[0],
+                &mut b1[0],
+            ),
+        ]
+    }
 
     /// The bookings of sixteen lanes, as two of eight.
     #[inline(always)]
@@ -802,6 +1018,151 @@ fn shifted<T: Lane>(g: &M3<T>) -> M3<T> {
         }
     }
     s
+}
+
+/// Drucker–Prager's update takes the logarithm's and the exponential's series
+/// ([`ln_1p_sym`], [`exp_m1_sym`]) where the trial `F_E F_Eᵀ − I` and the plastic increment
+/// are under this (Frobenius norm, which bounds the eigenvalues): the series' rest is then
+/// under 1e-8 of the value (x⁶/7 and x⁵/720 relative), below f32's round-off. Sand's elastic
+/// strains (1e-4 to a few 1e-2) are; the others take the eigen-solve.
+const SERIES_BELOW: f64 = 1.0 / 16.0;
+
+/// The results of Drucker–Prager's series update (`dp_series`, in the kernel), symmetric
+/// matrices as [`Sym`]: τ (tension positive), `e^{ΔE} − I` of the plastic increment, each
+/// lane's dissipation density and plastic strain increment `|ΔE|`, and masks: ΔE within
+/// [`SERIES_BELOW`], plastic, returned to the apex.
+struct Series<F: Lane> {
+    tau: Sym<F>,
+    expm1: Sym<F>,
+    dissipation: F,
+    plastic_strain: F,
+    small: F::Mask,
+    plastic: F::Mask,
+    apex: F::Mask,
+}
+
+/// A symmetric 3×3 matrix of lanes by its entries xx, yy, zz, xy, xz, yz.
+type Sym<T> = [T; 6];
+
+/// `F Fᵀ − I` (f64), both triangles.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn left_shifted<T: Lane>(f: &M3<T>) -> M3<T> {
+    // Row i of F: f[0][i], f[1][i], f[2][i] (columns f[c]).
+    let rows = [
+        [f[0][0], f[1][0], f[2][0]],
+        [f[0][1], f[1][1], f[2][1]],
+        [f[0][2], f[1][2], f[2][2]],
+    ];
+    let mut s: M3<T> = [[T::default(); 3]; 3];
+    for i in 0..3 {
+        for j in i..3 {
+            let d = dot(rows[i], rows[j]);
+            let d = if i == j { d - 1.0 } else { d };
+            (s[j][i], s[i][j]) = (d, d);
+        }
+    }
+    s
+}
+
+/// The six entries of the symmetric `m` (its upper triangle).
+#[inline(always)]
+fn sym_of<T: Lane>(m: &M3<T>) -> Sym<T> {
+    [m[0][0], m[1][1], m[2][2], m[1][0], m[2][0], m[2][1]]
+}
+
+/// The symmetric matrix of `s`.
+#[inline(always)]
+fn sym_m3<T: Lane>(s: &Sym<T>) -> M3<T> {
+    let [xx, yy, zz, xy, xz, yz] = *s;
+    [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
+}
+
+/// `a : b`, both symmetric.
+#[inline(always)]
+fn sym_dot<T: Lane>(a: &Sym<T>, b: &Sym<T>) -> T {
+    (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) + (a[3] * b[3] + a[4] * b[4] + a[5] * b[5]) * 2.0
+}
+
+/// `|a|²` (Frobenius).
+#[inline(always)]
+fn sym_norm2<T: Lane>(a: &Sym<T>) -> T {
+    sym_dot(a, a)
+}
+
+/// `a b` of two symmetric matrices that commute (polynomials in one matrix: the product
+/// is symmetric), its upper triangle.
+#[inline(always)]
+fn sym_mul<T: Lane>(a: &Sym<T>, b: &Sym<T>) -> Sym<T> {
+    [
+        a[0] * b[0] + a[3] * b[3] + a[4] * b[4],
+        a[3] * b[3] + a[1] * b[1] + a[5] * b[5],
+        a[4] * b[4] + a[5] * b[5] + a[2] * b[2],
+        a[0] * b[3] + a[3] * b[1] + a[4] * b[5],
+        a[0] * b[4] + a[3] * b[5] + a[4] * b[2],
+        a[3] * b[4] + a[1] * b[5] + a[5] * b[2],
+    ]
+}
+
+/// `x (c I + t)`, a step of Horner's rule in the matrix x.
+#[inline(always)]
+fn horner<T: Lane>(x: &Sym<T>, c: f64, t: Sym<T>) -> Sym<T> {
+    let [a, b, d, e, f, g] = t;
+    sym_mul(x, &[a + c, b + c, d + c, e, f, g])
+}
+
+/// `x` with the entries under 1e-18 zero: the series' products of them would come out
+/// subnormal (a microcode assist each) and add nothing (as [`F8::ln_1p_series`]).
+#[inline(always)]
+fn flushed<T: Lane>(x: &Sym<T>) -> Sym<T> {
+    let mut o = *x;
+    for v in &mut o {
+        *v = T::select(v.abs().lt(T::splat(1e-18)), T::splat(0.0), *v);
+    }
+    o
+}
+
+/// `x + x y`, the series' sum with its small correction `x y` rounded, not `x`.
+#[inline(always)]
+fn plus_times<T: Lane>(x: &Sym<T>, xs: &Sym<T>, y: &Sym<T>) -> Sym<T> {
+    let xy = sym_mul(xs, y);
+    let mut o = *x;
+    for i in 0..6 {
+        o[i] = x[i] + xy[i];
+    }
+    o
+}
+
+/// `ln(I + x)` of a symmetric x with eigenvalues under [`SERIES_BELOW`], by its series to
+/// x⁶ (the matrix form of [`F8::ln_1p_series`]): `x + x y`, `y = x (−½ + x (⅓ + x (−¼ +
+/// x (⅕ − x/6))))`.
+#[inline(always)]
+fn ln_1p_sym<T: Lane>(x: Sym<T>) -> Sym<T> {
+    let xs = flushed(&x);
+    let mut t = xs;
+    for v in &mut t {
+        *v = *v * (-1.0 / 6.0);
+    }
+    let t = horner(&xs, 0.2, t);
+    let t = horner(&xs, -0.25, t);
+    let t = horner(&xs, 1.0 / 3.0, t);
+    let y = horner(&xs, -0.5, t);
+    plus_times(&x, &xs, &y)
+}
+
+/// `e^x − I` of a symmetric x with eigenvalues under [`SERIES_BELOW`], by its series to x⁵
+/// (as [`F8::exp_m1_series`]): `x + x y`, `y = x (½ + x (⅙ + x (1/24 + x/120)))`.
+#[inline(always)]
+fn exp_m1_sym<T: Lane>(x: Sym<T>) -> Sym<T> {
+    let xs = flushed(&x);
+    let mut t = xs;
+    for v in &mut t {
+        *v = *v * (1.0 / 120.0);
+    }
+    let t = horner(&xs, 1.0 / 24.0, t);
+    let t = horner(&xs, 1.0 / 6.0, t);
+    let y = horner(&xs, 0.5, t);
+    plus_times(&x, &xs, &y)
 }
 
 /// Lanes with `det f > 0`.
@@ -943,11 +1304,16 @@ mod tests {
         for m in materials() {
             let k = Kernel::of(&m).expect("constant moduli, DP or MC");
             for _ in 0..1500 {
-                // One group in eight of sand's elastic strains.
-                let small = rng.random_range(0..8) == 0;
-                let fe: [DMat3; L] = std::array::from_fn(|_| match small {
-                    true => near_identity(&mut rng, 1e-6),
-                    false => trial(&mut rng),
+                // One group in eight of sand's elastic strains, and three in eight of its
+                // strains up to yield and past it (where Drucker–Prager takes the series).
+                let group = rng.random_range(0..8);
+                let fe: [DMat3; L] = std::array::from_fn(|_| match group {
+                    0 => near_identity(&mut rng, 1e-6),
+                    1..4 => {
+                        let size = 10f64.powf(rng.random_range(-4.0..-2.2));
+                        near_identity(&mut rng, size)
+                    }
+                    _ => trial(&mut rng),
                 });
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
                 let solved = taken(
@@ -973,18 +1339,31 @@ mod tests {
                         continue;
                     };
                     lanes += 1;
-                    // The basis: orthonormal, and the eigenvectors of F_Eᵀ F_E.
-                    assert!(differ(basis.transpose() * basis, DMat3::IDENTITY) < 1e-14);
-                    assert!((basis.determinant() - 1.0).abs() < 1e-14);
-                    let s = fe[l].transpose() * fe[l] - DMat3::IDENTITY;
-                    let d = basis.transpose() * s * basis;
-                    let off = d.x_axis.y.abs() + d.x_axis.z.abs() + d.y_axis.z.abs();
-                    let size = s.to_cols_array().iter().fold(0f64, |a, x| a.max(x.abs()));
-                    worst[0] = worst[0].max(off / (1e-5 * size + 2.0 * JACOBI_FLOOR));
-                    assert!(
-                        off <= 1e-5 * size + 2.0 * JACOBI_FLOOR,
-                        "off-diagonal {off:e} of {size:e}"
-                    );
+                    // Drucker–Prager's series leaves the basis as it was (the whole group's,
+                    // its strains all under SERIES_BELOW); the eigen-solve renews it: then
+                    // orthonormal, and the eigenvectors of F_Eᵀ F_E.
+                    let series = basis.to_cols_array() == start[l].to_cols_array();
+                    if series {
+                        assert!(matches!(k.surface, Yield::DruckerPrager { .. }));
+                        let m = fe[l] * fe[l].transpose() - DMat3::IDENTITY;
+                        let norm = m.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt();
+                        assert!(norm < 1.001 * SERIES_BELOW, "series at |m| {norm}");
+                        *cases
+                            .entry(format!("series {:?}", scalar.case))
+                            .or_default() += 1;
+                    } else {
+                        assert!(differ(basis.transpose() * basis, DMat3::IDENTITY) < 1e-14);
+                        assert!((basis.determinant() - 1.0).abs() < 1e-14);
+                        let s = fe[l].transpose() * fe[l] - DMat3::IDENTITY;
+                        let d = basis.transpose() * s * basis;
+                        let off = d.x_axis.y.abs() + d.x_axis.z.abs() + d.y_axis.z.abs();
+                        let size = s.to_cols_array().iter().fold(0f64, |a, x| a.max(x.abs()));
+                        worst[0] = worst[0].max(off / (1e-5 * size + 2.0 * JACOBI_FLOOR));
+                        assert!(
+                            off <= 1e-5 * size + 2.0 * JACOBI_FLOOR,
+                            "off-diagonal {off:e} of {size:e}"
+                        );
+                    }
                     // The trial stress's size: f32 carries the trial strain's digits.
                     let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                     let e = w.map(|w| 0.5 * w.ln());
@@ -1054,6 +1433,9 @@ mod tests {
             "EdgeExtension",
             "Apex",
             "handed back",
+            "series Elastic",
+            "series Plane",
+            "series Apex",
         ] {
             assert!(cases.get(c).copied().unwrap_or(0) > 100, "{c}: {cases:?}");
         }
@@ -1126,6 +1508,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The matrix series of Drucker–Prager's update, `ln(I + x)` and `e^x − I`, are the
+    /// functions of the eigenvalues (f64) to f32's round-off of |x| (1e-7 |x|), for symmetric x with
+    /// eigenvalues up to [`SERIES_BELOW`] (Frobenius norms from 1e-20 to it): a coefficient
+    /// off by a few per cent in the series' last terms shows at the largest x.
+    #[test]
+    fn the_matrix_series_are_the_functions_of_the_eigenvalues() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let mut worst = [0.0f64; 2];
+        for _ in 0..2000 {
+            let x: [DMat3; L] = std::array::from_fn(|_| {
+                let a =
+                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+                let a = a + a.transpose();
+                let norm = a.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt();
+                let size = match rng.random_range(0..4) {
+                    0 => SERIES_BELOW * rng.random_range(0.9..0.999),
+                    _ => 10f64.powf(rng.random_range(-20.0..-1.2)),
+                };
+                // Rounded to f32, as the kernel's input is.
+                let m = a * (size / norm);
+                DMat3::from_cols_array(&m.to_cols_array().map(|v| v as f32 as f64))
+            });
+            let lanes =
+                |i: usize, j: usize| F8::from_array(std::array::from_fn(|l| x[l].col(j)[i] as f32));
+            let sym: Sym<F8> = [
+                lanes(0, 0),
+                lanes(1, 1),
+                lanes(2, 2),
+                lanes(0, 1),
+                lanes(0, 2),
+                lanes(1, 2),
+            ];
+            for (n, (series, f)) in [
+                (ln_1p_sym(sym), f64::ln_1p as fn(f64) -> f64),
+                (exp_m1_sym(sym), f64::exp_m1),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let got = sym_m3(&series).map(|c| c.map(F8::to_array));
+                for l in 0..L {
+                    let (w, v) = crate::math::sym_eigen(x[l]);
+                    let exact = v * DMat3::from_diagonal(w.map(f).into()) * v.transpose();
+                    let norm = x[l]
+                        .to_cols_array()
+                        .iter()
+                        .map(|x| x * x)
+                        .sum::<f64>()
+                        .sqrt();
+                    let mut err = 0f64;
+                    for (c, col) in got.iter().enumerate() {
+                        for (r, v) in col.iter().enumerate() {
+                            err = err.max((v[l] as f64 - exact.col(c)[r]).abs());
+                        }
+                    }
+                    let bound = 1e-7 * norm;
+                    worst[n] = worst[n].max(err / bound);
+                    assert!(err <= bound, "series {n}: error {err:e} at |x| {norm:e}");
+                }
+            }
+        }
+        println!("the bounds' largest shares (ln, exp): {worst:?}");
     }
 
     /// The sixteen-lane build gives each lane the bits of the eight-lane kernel on its half,

@@ -11,8 +11,9 @@
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
 //! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the whole update runs
 //! eight particles side by side (module `lanes`), its middle in f32 on the strains relative
-//! to the identity, to f32's digits the same; other materials take the scalar update after
-//! eigen-solves four side by side.
+//! to the identity, to f32's digits the same (Drucker–Prager at sand's strains without the
+//! eigen-solve: the left Hencky strain by the logarithm's series in `F_E F_Eᵀ − I`); other
+//! materials take the scalar update after eigen-solves four side by side.
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -205,7 +206,8 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// holds F_E before it, is stepped to the trial `(I + Δt C) F_E` ([`trial`], C and Δt from `step`, in
 /// the kernel where its f64 lanes read F_E; before, G2P wrote the trial F_E and this pass
 /// read it back) and gets the returned F_E, `tau` gets the stress (in f32, as the particles
-/// keep it: `Particles::tau`), `basis` the renewed start basis.
+/// keep it: `Particles::tau`), `basis` the renewed start basis (left as it was where the
+/// lane kernel's Drucker–Prager series ran, which needs none).
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
 /// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
