@@ -155,7 +155,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
         s.step()?;
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let count = s.particles.len();
+    let count = s.particles().len();
     println!(
         "{}",
         json!({

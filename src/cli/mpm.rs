@@ -111,7 +111,7 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         let t = solver.time_s;
         if t >= next_sample {
             next_sample += n.frame_interval_s;
-            let parts = &solver.particles;
+            let parts = solver.particles();
             let speeds: Vec<f64> = parts.v.iter().map(|v| v.length()).collect();
             let vmax = speeds.iter().copied().fold(0.0, f64::max);
             let p99 = percentile(speeds, 0.99);
@@ -158,7 +158,7 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         {
             next_frame += every;
             // In creation order, so that row k of every frame is the same particle.
-            let parts = &solver.particles;
+            let parts = solver.particles();
             write_frame(
                 &frames_dir,
                 frame_index,
@@ -178,7 +178,7 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
-    let parts = &solver.particles;
+    let parts = solver.particles();
     let mut summary = json!({
         "scene": a.scene,
         "material": a.material,

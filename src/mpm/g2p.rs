@@ -10,8 +10,8 @@
 //! own, the trial `F_E ← (I + Δt C_p) F_E` and the return mapping (`constitutive`), the
 //! trial taken where the kernel reads F_E (taken in the transfers, F_E was read and written
 //! twice a step: the transfers and the kernel's 1.02–1.06x faster together). Reports the plastic
-//! dissipation of the step (J), the time spent in the constitutive update and the first
-//! particle that left the grid ([`Transferred`]).
+//! dissipation of the step (J), the time spent in the constitutive update, the first
+//! particle that left the grid and the fastest particle's |v|² ([`Transferred`]).
 
 use std::time::Instant;
 
@@ -52,11 +52,23 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .zip(block_of.par_chunks_mut(RUN))
         .with_max_len(LEAF_RUNS)
         .enumerate()
-        .filter_map(|(r, (((x, v), c), block))| {
+        .map(|(r, (((x, v), c), block))| {
             let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
-            first.map(|i| r * RUN + i)
+            // The run's fastest, its velocities still in L1 (the order does not matter).
+            let speed2 = v.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
+            (first.map(|i| r * RUN + i), speed2)
         })
-        .min();
+        .reduce(
+            || (None, 0.0),
+            |(a, sa), (b, sb)| {
+                let first = match (a, b) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    _ => a.or(b),
+                };
+                (first, f64::max(sa, sb))
+            },
+        );
+    let (outside, speed2) = outside;
     // The constitutive update, timed as its own pass (run inside the transfers' pass, it
     // measured no faster). UPDATE_LANES particles at a time (side by side),
     // the last few alone, in fixed runs of SUM_RUN particles: each run sums its dissipation
@@ -140,6 +152,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         dissipated_j: runs.iter().sum(),
         constitutive_s: t0.elapsed().as_secs_f64(),
         outside,
+        speed2,
     }
 }
 
@@ -162,6 +175,8 @@ pub struct Transferred {
     pub constitutive_s: f64,
     /// The first particle (by index) whose stencil left the grid, if any.
     pub outside: Option<usize>,
+    /// The largest |v|² of the particles' new velocities (the next time step's).
+    pub speed2: f64,
 }
 
 #[derive(Clone, Copy)]

@@ -255,7 +255,7 @@ impl Recorder {
         let rec = &self.rec;
         rec.set_time_sequence("step", s.step as i64);
         rec.set_duration_secs("sim_time", s.time_s);
-        let parts = &s.particles;
+        let parts = s.particles();
         let pressures: Vec<f64> = (0..parts.len()).map(|i| parts.pressure(i)).collect();
         let pmax = pressures.iter().copied().fold(1e-9, f64::max);
         let colors = pressures.iter().map(|p| {

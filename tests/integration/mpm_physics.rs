@@ -114,13 +114,13 @@ fn transfers_conserve_mass_and_momentum() {
     )
     .unwrap();
     // Give the particles the stress of their F_E.
-    for i in 0..s.particles.len() {
-        let u = sandhom::mpm::constitutive::update(&s.material, s.particles.fe[i]);
-        s.particles.tau[i] = u.tau.as_mat3();
+    for i in 0..s.particles().len() {
+        let u = sandhom::mpm::constitutive::update(&s.material, s.particles().fe[i]);
+        s.particles_mut().tau[i] = u.tau.as_mat3();
     }
     let p0 = s.momentum();
-    let m_particles = s.particles.mass_kg * s.particles.len() as f64;
-    s.dt = sandhom::mpm::timestep::time_step(&s);
+    let m_particles = s.particles().mass_kg * s.particles().len() as f64;
+    s.dt = sandhom::mpm::timestep::time_step(&s, None);
     sandhom::mpm::p2g::particle_to_grid(&mut s);
     let m_grid: f64 = s.grid.nodes.iter().map(|n| n.mass()).sum();
     let p_grid: DVec3 = s.grid.nodes.iter().map(|n| n.momentum()).sum();
@@ -184,9 +184,9 @@ fn an_elastic_pulse_travels_at_the_p_wave_speed() {
     let c = ((B + 4.0 / 3.0 * MU) / RHO).sqrt();
     let slab = |s: &Solver, x: f64| {
         let (mut sum, mut n) = (0.0, 0.0);
-        for i in 0..s.particles.len() {
-            if (s.particles.x[i].x - x).abs() < 0.5 * spacing + 1e-9 {
-                sum += s.particles.v[i].x;
+        for i in 0..s.particles().len() {
+            if (s.particles().x[i].x - x).abs() < 0.5 * spacing + 1e-9 {
+                sum += s.particles().v[i].x;
                 n += 1.0;
             }
         }
@@ -236,16 +236,16 @@ fn column_stress(material: Material) -> (f64, f64, f64) {
         let (mut sum, mut expect, mut n) = (0.0, 0.0, 0.0);
         while s.time_s < until {
             s.step().unwrap();
-            for i in 0..s.particles.len() {
-                let x = s.particles.x[i];
+            for i in 0..s.particles().len() {
+                let x = s.particles().x[i];
                 let inner = x.x > lo.x + 2.0 * dx
                     && x.x < hi.x - 2.0 * dx
                     && x.z > lo.z + 2.0 * dx
                     && x.z < hi.z - 2.0 * dx;
                 let depth = top - x.y;
                 if inner && depth > 0.3 && depth < 0.45 {
-                    let j = s.particles.fe[i].determinant();
-                    sum += -f64::from(s.particles.tau[i].y_axis.y) / j;
+                    let j = s.particles().fe[i].determinant();
+                    sum += -f64::from(s.particles().tau[i].y_axis.y) / j;
                     expect += RHO * 9.81 * depth;
                     n += 1.0;
                 }
@@ -297,7 +297,7 @@ fn layer_speed(tilt_deg: f64) -> f64 {
         s.step().unwrap();
     }
     // The uphill half, away from the free downhill end.
-    let p = &s.particles;
+    let p = &s.particles();
     let (sum, n) = p.v.iter().zip(&p.id).fold((0.0, 0), |(sum, n), (v, &id)| {
         if uphill[id as usize] {
             (sum + v.x, n + 1)
@@ -348,7 +348,7 @@ fn rigid_rotation(name: &str, material: Material) {
         s.step().unwrap();
     }
     let worst = s
-        .particles
+        .particles()
         .tau
         .iter()
         .map(|t| sandhom::math::frobenius(t.as_dmat3()))
@@ -407,15 +407,43 @@ fn collapse_bits(material: Material) {
     };
     let (one, seven) = (run(1), run(7));
     // Many of the dissipation's runs (256 particles), split among the threads.
-    assert!(one.particles.len() > 16 * 256, "{}", one.particles.len());
+    assert!(
+        one.particles().len() > 16 * 256,
+        "{}",
+        one.particles().len()
+    );
     assert!(one.dissipated_j > 0.0, "the collapse has begun");
     assert_eq!(one.dissipated_j.to_bits(), seven.dissipated_j.to_bits());
-    assert_eq!(bits(&one.particles.fe), bits(&seven.particles.fe));
-    assert_eq!(bits_f32(&one.particles.tau), bits_f32(&seven.particles.tau));
-    assert!(one.particles.x == seven.particles.x);
+    assert_eq!(bits(&one.particles().fe), bits(&seven.particles().fe));
+    assert_eq!(
+        bits_f32(&one.particles().tau),
+        bits_f32(&seven.particles().tau)
+    );
+    assert!(one.particles().x == seven.particles().x);
 }
 
-/// Positions changed between steps (the particles are public): P2G finds the particles no
+/// Each step's time step is the one of its particles' fastest: as the last G2P found it,
+/// bit for bit the pass over the velocities, and after the velocities were changed
+/// between steps (`particles_mut`), the changed ones'.
+#[test]
+fn the_time_step_follows_the_fastest_particle() {
+    let mut s = small_column(0.3, [24, 24, 16]);
+    for k in 0..30 {
+        if k == 20 {
+            s.particles_mut().v[7] = DVec3::new(0.0, -40.0, 0.0);
+        }
+        let fresh = sandhom::mpm::timestep::time_step(&s, None);
+        s.step().unwrap();
+        assert_eq!(s.dt.to_bits(), fresh.to_bits(), "step {k}");
+        if k == 20 {
+            let c = s.material.wave_speed_ms();
+            let expect = s.params.cfl * s.params.dx_m / (c + 40.0);
+            assert!((s.dt - expect).abs() < 1e-12 * expect, "{} {expect}", s.dt);
+        }
+    }
+}
+
+/// Positions changed between steps (`Solver::particles_mut`): P2G finds the particles no
 /// longer in the block the last G2P sorted them into, sorts afresh, and the step is bit for
 /// bit the step of a new solver started from the same state.
 #[test]
@@ -426,25 +454,25 @@ fn particles_moved_between_steps_are_sorted_afresh() {
         moved.step().unwrap();
     }
     // Off the keys' blocks for many particles (a block is 4 cells across).
-    for x in moved.particles.x.iter_mut() {
+    for x in moved.particles_mut().x.iter_mut() {
         *x += DVec3::new(1.3 * dx, 0.2 * dx, 2.6 * dx);
     }
     let mut fresh = Solver::new(
         moved.params,
         sand(30.0, 0.0),
         moved.colliders.clone(),
-        moved.particles.clone(),
+        moved.particles().clone(),
     )
     .unwrap();
     moved.step().unwrap();
     fresh.step().unwrap();
-    assert_eq!(bits(&moved.particles.fe), bits(&fresh.particles.fe));
+    assert_eq!(bits(&moved.particles().fe), bits(&fresh.particles().fe));
     assert_eq!(
-        bits_f32(&moved.particles.tau),
-        bits_f32(&fresh.particles.tau)
+        bits_f32(&moved.particles().tau),
+        bits_f32(&fresh.particles().tau)
     );
-    assert!(moved.particles.x == fresh.particles.x);
-    assert!(moved.particles.v == fresh.particles.v);
+    assert!(moved.particles().x == fresh.particles().x);
+    assert!(moved.particles().v == fresh.particles().v);
 }
 
 /// The solver reorders its particles in memory by block every few steps; `id` follows each
@@ -457,11 +485,11 @@ fn particles_moved_between_steps_are_sorted_afresh() {
 #[test]
 fn reordered_particles_are_followed_by_id() {
     let (height, cells) = (0.4, [40, 28, 20]);
-    let start = small_column(height, cells).particles.x;
+    let start = small_column(height, cells).particles().x.clone();
     let run = |every: u64| {
         let mut s = small_column(height, cells);
         // Sheared at up to 3 m/s, so that many particles cross into other blocks.
-        let (p, floor) = (&mut s.particles, 3.0 * COLUMN_DX);
+        let (p, floor) = (s.particles_mut(), 3.0 * COLUMN_DX);
         for (v, x) in p.v.iter_mut().zip(&p.x) {
             *v = DVec3::new(3.0 * (x.y - floor) / height, 0.0, 1.0);
         }
@@ -472,9 +500,9 @@ fn reordered_particles_are_followed_by_id() {
         s
     };
     let (kept, reordered) = (run(0), run(4));
-    let ids = &reordered.particles.id;
+    let ids = &reordered.particles().id;
     let identity = |ids: &[u32]| ids.iter().enumerate().all(|(k, &i)| i as usize == k);
-    assert!(identity(&kept.particles.id));
+    assert!(identity(&kept.particles().id));
     let moved = ids
         .iter()
         .enumerate()
@@ -488,12 +516,12 @@ fn reordered_particles_are_followed_by_id() {
     let mut sorted = ids.clone();
     sorted.sort_unstable();
     assert!(identity(&sorted), "a permutation");
-    let p = &reordered.particles;
+    let p = &reordered.particles();
     let (x, fe) = (p.by_id(&p.x), p.by_id(&p.fe));
     let worst = |d: &dyn Fn(usize) -> f64| (0..x.len()).map(d).fold(0.0, f64::max);
-    let travel = worst(&|k| (kept.particles.x[k] - start[k]).length());
-    let dx_worst = worst(&|k| (x[k] - kept.particles.x[k]).length());
-    let fe_worst = worst(&|k| sandhom::math::frobenius(fe[k] - kept.particles.fe[k]));
+    let travel = worst(&|k| (kept.particles().x[k] - start[k]).length());
+    let dx_worst = worst(&|k| (x[k] - kept.particles().x[k]).length());
+    let fe_worst = worst(&|k| sandhom::math::frobenius(fe[k] - kept.particles().fe[k]));
     println!(
         "after 100 steps: largest travel {travel:.3e} m; reordered against kept: positions \
          {dx_worst:.3e} m, F_E {fe_worst:.3e}"
