@@ -44,7 +44,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
     // position is off the grid (`super::outside`), here rather than in a pass of its own.
     const RUN: usize = 256;
-    let outside = parts
+    let (outside, speed2) = parts
         .x
         .par_chunks_mut(RUN)
         .zip(parts.v.par_chunks_mut(RUN))
@@ -68,7 +68,6 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                 (first, f64::max(sa, sb))
             },
         );
-    let (outside, speed2) = outside;
     // The constitutive update, timed as its own pass (run inside the transfers' pass, it
     // measured no faster). UPDATE_LANES particles at a time (side by side),
     // the last few alone, in fixed runs of SUM_RUN particles: each run sums its dissipation
