@@ -749,13 +749,24 @@ fn for_each_particle<const FOURS: bool>(
     let n = parts.x.len();
     assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
     if !FOURS {
+        // Where every stencil based in the block is on the grid, a base in the block is all
+        // the test needs (`in_block` on the others, and where it fails: it panics on a
+        // stencil off the grid). As `in_block`'s divisions and `Stencil::on`'s three
+        // branches, the test took 11% of the scatter's samples (perf, 64³ bench); so, in one
+        // binary, P2G 1.046x at 1 thread and 1.068x at 2 against the other stages' 0.97–1.04x
+        // (14 and 12 interleaved rounds).
+        let b = BLOCK as usize;
+        let lo = home.map(|h| h * b);
+        let interior = (0..3).all(|a| lo[a] + b - 1 < [k.nx, k.ny, k.nz][a].saturating_sub(2));
         for (at, &pi) in block.iter().enumerate() {
             if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
                 prefetch(parts, ahead as usize);
             }
             let i = pi as usize;
             let st = stencil(parts.x[i]);
-            if !in_block(parts, &k, &st, i, home) {
+            let off = |a: usize| st.base[a].wrapping_sub(lo[a]);
+            let within = (off(0) | off(1) | off(2)) < b;
+            if !((interior && within) || in_block(parts, &k, &st, i, home)) {
                 return false;
             }
             one(&st, i);
