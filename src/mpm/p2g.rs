@@ -748,25 +748,15 @@ fn for_each_particle<const FOURS: bool>(
     // One length for the state P2G reads, so that the check of x[i] covers the others.
     let n = parts.x.len();
     assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
+    let home = Home::new(home, &k);
     if !FOURS {
-        // Where every stencil based in the block is on the grid, a base in the block is all
-        // the test needs (`in_block` on the others, and where it fails: it panics on a
-        // stencil off the grid). As `in_block`'s divisions and `Stencil::on`'s three
-        // branches, the test took 11% of the scatter's samples (perf, 64³ bench); so, in one
-        // binary, P2G 1.046x at 1 thread and 1.068x at 2 against the other stages' 0.97–1.04x
-        // (14 and 12 interleaved rounds).
-        let b = BLOCK as usize;
-        let lo = home.map(|h| h * b);
-        let interior = (0..3).all(|a| lo[a] + b - 1 < [k.nx, k.ny, k.nz][a].saturating_sub(2));
         for (at, &pi) in block.iter().enumerate() {
             if let Some(&ahead) = block.get(at + PREFETCH_AHEAD) {
                 prefetch(parts, ahead as usize);
             }
             let i = pi as usize;
             let st = stencil(parts.x[i]);
-            let off = |a: usize| st.base[a].wrapping_sub(lo[a]);
-            let within = (off(0) | off(1) | off(2)) < b;
-            if !((interior && within) || in_block(parts, &k, &st, i, home)) {
+            if !home.holds(parts, &k, &st, i) {
                 return false;
             }
             one(&st, i);
@@ -788,7 +778,7 @@ fn for_each_particle<const FOURS: bool>(
             }
             let i = block[at + len] as usize;
             let st = stencil(parts.x[i]);
-            if !in_block(parts, &k, &st, i, home) {
+            if !home.holds(parts, &k, &st, i) {
                 return false;
             }
             let slot = (head + len) % 4;
@@ -813,19 +803,54 @@ fn for_each_particle<const FOURS: bool>(
     }
 }
 
-/// Whether particle `i`'s stencil `st` has its base in the block at block coordinates `home`.
-///
-/// # Panics
-/// If the stencil is off the grid ([`for_each_particle`]).
-#[inline(always)]
-fn in_block(parts: &Particles, k: &Consts, st: &Stencil, i: usize, home: [usize; 3]) -> bool {
-    assert!(
-        st.on([k.nx, k.ny, k.nz]),
-        "particle {i} at {} m: its stencil is off the grid",
-        parts.x[i]
-    );
-    let b = BLOCK as usize;
-    [st.base[0] / b, st.base[1] / b, st.base[2] / b] == home
+/// The block a scatter has (module doc), for the test that a particle's stencil is based in
+/// it ([`Home::holds`]).
+#[derive(Clone, Copy)]
+struct Home {
+    /// Block coordinates.
+    at: [usize; 3],
+    /// The block's first cell.
+    first: [usize; 3],
+    /// Every stencil based in the block is on the grid.
+    interior: bool,
+}
+
+impl Home {
+    fn new(at: [usize; 3], k: &Consts) -> Self {
+        let b = BLOCK as usize;
+        let first = at.map(|h| h * b);
+        let nodes = [k.nx, k.ny, k.nz];
+        let interior = (0..3).all(|a| first[a] + b - 1 < nodes[a].saturating_sub(2));
+        Self {
+            at,
+            first,
+            interior,
+        }
+    }
+
+    /// Whether particle `i`'s stencil `st` has its base in the block. In an interior block
+    /// that is the base's offsets from the first cell, or-ed, under [`BLOCK`] (as divisions
+    /// with `Stencil::on`'s three branches, the test took 11% of the scatter's samples
+    /// (perf, 64³ bench); so, in one binary, P2G 1.046x at 1 thread and 1.068x at 2 against
+    /// the other stages' 0.97–1.04x, 14 and 12 interleaved rounds); elsewhere, and where
+    /// that fails, the stencil is checked on the grid first.
+    ///
+    /// # Panics
+    /// If the stencil is off the grid ([`for_each_particle`]).
+    #[inline(always)]
+    fn holds(&self, parts: &Particles, k: &Consts, st: &Stencil, i: usize) -> bool {
+        let b = BLOCK as usize;
+        let off = |a: usize| st.base[a].wrapping_sub(self.first[a]);
+        if self.interior && (off(0) | off(1) | off(2)) < b {
+            return true;
+        }
+        assert!(
+            st.on([k.nx, k.ny, k.nz]),
+            "particle {i} at {} m: its stencil is off the grid",
+            parts.x[i]
+        );
+        [st.base[0] / b, st.base[1] / b, st.base[2] / b] == self.at
+    }
 }
 
 /// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
@@ -989,6 +1014,7 @@ unsafe fn scatter_avx512(
     assert!(parts.v.len() == n && parts.c.len() == n && parts.tau.len() == n);
     let nodes = [k.nx, k.ny, k.nz];
     let bl = BLOCK as usize;
+    let home = Home::new(home, &k);
     let inv_dx = set(k.inv_dx);
     let origin = [set(k.origin.x), set(k.origin.y), set(k.origin.z)];
     let mut at = 0;
@@ -1013,7 +1039,7 @@ unsafe fn scatter_avx512(
                 shared(ay, nodes[1]),
                 shared(az, nodes[2]),
             ) {
-                if [bx / bl, by / bl, bz / bl] != home {
+                if [bx / bl, by / bl, bz / bl] != home.at {
                     return false;
                 }
                 for l in 0..4 {
@@ -1033,7 +1059,7 @@ unsafe fn scatter_avx512(
         }
         let i = block[at] as usize;
         let st = Stencil::at_avx2(parts.x[i], k.origin, k.inv_dx);
-        if !in_block(parts, &k, &st, i, home) {
+        if !home.holds(parts, &k, &st, i) {
             return false;
         }
         // SAFETY: as above.

@@ -80,6 +80,17 @@ use crate::math::lanes::{
 };
 use crate::math::sym_eigen_near_diagonal;
 
+/// Drucker–Prager's surface `q − slope p − cohesion`; `m_psi` the potential's slope
+/// 6 sin ψ / (3 − sin ψ); `apex` the apex's mean stress (compression positive) if there is
+/// one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DruckerPrager {
+    slope: f64,
+    cohesion_pa: f64,
+    m_psi: f64,
+    apex: Option<f64>,
+}
+
 /// What the kernel needs of a material it applies to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Kernel {
@@ -90,14 +101,7 @@ pub(super) struct Kernel {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Yield {
-    /// `q − slope p − cohesion`; `m_psi` the potential's slope 6 sin ψ / (3 − sin ψ);
-    /// `apex` the apex's mean stress (compression positive) if there is one.
-    DruckerPrager {
-        slope: f64,
-        cohesion_pa: f64,
-        m_psi: f64,
-        apex: Option<f64>,
-    },
+    DruckerPrager(DruckerPrager),
     /// `(s1 − s3) − 2 c cos φ − (s1 + s3) sin φ`, and the constants of its returns
     /// (linear: each is one linear solve).
     MohrCoulomb {
@@ -117,12 +121,12 @@ impl Kernel {
         let surface = match m.surface {
             Surface::DruckerPrager { slope, cohesion_pa } => {
                 let sp = m.angles.sin_psi;
-                Yield::DruckerPrager {
+                Yield::DruckerPrager(DruckerPrager {
                     slope,
                     cohesion_pa,
                     m_psi: 6.0 * sp / (3.0 - sp),
                     apex: m.angles.apex_pa,
-                }
+                })
             }
             Surface::MohrCoulomb { cohesion_pa, .. } => {
                 let (sin, cos) = m.angles.mohr_coulomb;
@@ -398,11 +402,11 @@ macro_rules! kernel {
 
             // Drucker–Prager by the logarithm's series where each eight lanes' strains allow
             // ([`dp_series`]); else (or Mohr–Coulomb) by the eigen-solve below.
-            if let Yield::DruckerPrager { .. } = k.surface {
+            if let Yield::DruckerPrager(dp) = k.surface {
                 let m = sym_of(&$join(&left_shifted(&f[0]), &left_shifted(&f[1])));
-                let small = sym_norm2(&m).lt(<$F as Lane>::splat(SERIES_BELOW * SERIES_BELOW));
+                let small = series_holds(sym_norm2(&m));
                 if small.by_halves().any() {
-                    let r = dp_series(k, m);
+                    let r = dp_series(k, dp, m);
                     let ok = small.and(r.small).by_halves();
                     if ok.all() {
                         let mut fe_out = f;
@@ -491,27 +495,17 @@ macro_rules! kernel {
             }
 
             let kinds = match k.surface {
-                Yield::DruckerPrager {
-                    slope,
-                    cohesion_pa,
-                    m_psi,
-                    apex,
-                } => {
+                Yield::DruckerPrager(dp) => {
                     let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
                     let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
                     let q = (0.5 * (a * a + b * b + c * c)).sqrt();
-                    let yield_value = q - slope * p - cohesion_pa;
-                    let plastic = <$F as Lane>::splat(0.0).lt(yield_value);
-                    let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
-                    let q_new = q - 3.0 * k.shear * dg;
-                    let p_new = p + k.bulk * m_psi * dg;
-                    let past = match apex {
-                        Some(a) => p_new.lt(<$F as Lane>::splat(a)),
-                        None => $M::default(),
-                    };
-                    let to_apex = q_new.le(<$F as Lane>::splat(0.0)).or(past);
-                    let p_apex = apex.map_or(p_new, <$F as Lane>::splat);
-                    let ratio = q_new / q;
+                    let DpReturn {
+                        plastic,
+                        to_apex,
+                        p_new,
+                        p_apex,
+                        ratio,
+                    } = dp_return(k, dp, p, q);
                     let mut s_new: V3<$F> = s;
                     for x in &mut s_new {
                         let r = $F::select(to_apex, p_apex, p_new + ratio * (*x - p));
@@ -703,16 +697,7 @@ macro_rules! kernel {
         /// `F_E = exp(ΔE) F_E = F_E + (e^{ΔE} − I) F_E` ([`exp_m1_sym`]). `small`: the lanes
         /// whose ΔE is under [`SERIES_BELOW`] too, where its series holds.
         #[inline(always)]
-        fn dp_series(k: &Kernel, m: Sym<$F>) -> Series<$F> {
-            let Yield::DruckerPrager {
-                slope,
-                cohesion_pa,
-                m_psi,
-                apex,
-            } = k.surface
-            else {
-                unreachable!("dp_series is Drucker–Prager's");
-            };
+        fn dp_series(k: &Kernel, dp: DruckerPrager, m: Sym<$F>) -> Series<$F> {
             let l = ln_1p_sym(m);
             let e: Sym<$F> = [
                 l[0] * -0.5,
@@ -738,19 +723,14 @@ macro_rules! kernel {
                 d[i] = s[i] - p;
             }
             let q = (sym_norm2(&d) * 1.5).sqrt();
-            let yield_value = q - p * slope - cohesion_pa;
+            let DpReturn {
+                plastic,
+                to_apex,
+                p_new,
+                p_apex,
+                ratio,
+            } = dp_return(k, dp, p, q);
             let zero = <$F as Lane>::splat(0.0);
-            let plastic = zero.lt(yield_value);
-            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
-            let q_new = q - dg * (3.0 * k.shear);
-            let p_new = p + dg * (k.bulk * m_psi);
-            let past = match apex {
-                Some(a) => p_new.lt(<$F as Lane>::splat(a)),
-                None => $M::default(),
-            };
-            let to_apex = q_new.le(zero).or(past);
-            let p_apex = apex.map_or(p_new, <$F as Lane>::splat);
-            let ratio = q_new / q;
             let mut s_new = s;
             for i in 0..6 {
                 let on = if i < 3 {
@@ -782,9 +762,41 @@ macro_rules! kernel {
                 expm1: if plastic.any() { exp_m1_sym(de) } else { de },
                 dissipation: sym_dot(&s_new, &de),
                 plastic_strain: de_norm2.sqrt(),
-                small: de_norm2.lt(<$F as Lane>::splat(SERIES_BELOW * SERIES_BELOW)),
+                small: series_holds(de_norm2),
                 plastic,
                 apex: plastic.and(to_apex),
+            }
+        }
+
+        /// Drucker–Prager's return of a trial state's mean stress p and `q` (compression
+        /// positive): plastic where `q − slope p − cohesion > 0`, to the surface along the
+        /// potential (`q_new`, `p_new`; the new stress `p_new I + (q_new / q) dev s`, `ratio`
+        /// the factor) or, where that passes the tip or the apex, to the apex's `p_apex I`.
+        /// The eigen path's principal stresses and the series' matrix take it alike.
+        #[inline(always)]
+        fn dp_return(k: &Kernel, dp: DruckerPrager, p: $F, q: $F) -> DpReturn<$F> {
+            let DruckerPrager {
+                slope,
+                cohesion_pa,
+                m_psi,
+                apex,
+            } = dp;
+            let yield_value = q - slope * p - cohesion_pa;
+            let plastic = <$F as Lane>::splat(0.0).lt(yield_value);
+            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
+            let q_new = q - 3.0 * k.shear * dg;
+            let p_new = p + k.bulk * m_psi * dg;
+            let past = match apex {
+                Some(a) => p_new.lt(<$F as Lane>::splat(a)),
+                None => $M::default(),
+            };
+            let to_apex = q_new.le(<$F as Lane>::splat(0.0)).or(past);
+            DpReturn {
+                plastic,
+                to_apex,
+                p_new,
+                p_apex: apex.map_or(p_new, <$F as Lane>::splat),
+                ratio: q_new / q,
             }
         }
 
@@ -1039,6 +1051,23 @@ struct Series<F: Lane> {
     small: F::Mask,
     plastic: F::Mask,
     apex: F::Mask,
+}
+
+/// Drucker–Prager's return of a trial state (`dp_return`, in the kernel): which lanes are
+/// plastic and which go to the apex, the new mean stress, the apex's, and the factor of the
+/// deviatoric stress.
+struct DpReturn<F: Lane> {
+    plastic: F::Mask,
+    to_apex: F::Mask,
+    p_new: F,
+    p_apex: F,
+    ratio: F,
+}
+
+/// The lanes where a symmetric matrix of Frobenius norm² `norm2` is under [`SERIES_BELOW`].
+#[inline(always)]
+fn series_holds<T: Lane>(norm2: T) -> T::Mask {
+    norm2.lt(T::splat(SERIES_BELOW * SERIES_BELOW))
 }
 
 /// A symmetric 3×3 matrix of lanes by its entries xx, yy, zz, xy, xz, yz.
@@ -1344,7 +1373,7 @@ mod tests {
                     // orthonormal, and the eigenvectors of F_Eᵀ F_E.
                     let series = basis.to_cols_array() == start[l].to_cols_array();
                     if series {
-                        assert!(matches!(k.surface, Yield::DruckerPrager { .. }));
+                        assert!(matches!(k.surface, Yield::DruckerPrager(_)));
                         let m = fe[l] * fe[l].transpose() - DMat3::IDENTITY;
                         let norm = m.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt();
                         assert!(norm < 1.001 * SERIES_BELOW, "series at |m| {norm}");
