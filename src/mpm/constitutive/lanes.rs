@@ -499,21 +499,16 @@ macro_rules! kernel {
                     let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
                     let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
                     let q = (0.5 * (a * a + b * b + c * c)).sqrt();
-                    let DpReturn {
-                        plastic,
-                        to_apex,
-                        p_new,
-                        p_apex,
-                        ratio,
-                    } = dp_return(k, dp, p, q);
+                    let back = dp_return(k, dp, p, q);
                     let mut s_new: V3<$F> = s;
                     for x in &mut s_new {
-                        let r = $F::select(to_apex, p_apex, p_new + ratio * (*x - p));
-                        *x = $F::select(plastic, r, *x);
+                        let on = back.p_new + back.ratio * (*x - p);
+                        let r = $F::select(back.to_apex, back.p_apex, on);
+                        *x = $F::select(back.plastic, r, *x);
                     }
                     Kinds {
-                        plastic,
-                        apex: plastic.and(to_apex),
+                        plastic: back.plastic,
+                        apex: back.plastic.and(back.to_apex),
                         compression: $M::default(),
                         extension: $M::default(),
                         s_new,
