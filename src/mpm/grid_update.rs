@@ -9,7 +9,7 @@ use glam::DVec3;
 use super::collider::friction_response;
 use super::{Node, Solver};
 
-/// The update of the nodes the last P2G wrote (`p2g::Scratch::for_each_written_node`; the
+/// The update of the nodes the last P2G wrote (`p2g::Scratch::for_each_written_row`; the
 /// others hold no mass and stay zero).
 pub fn update(s: &mut Solver) {
     let p = s.params;
@@ -18,31 +18,41 @@ pub fn update(s: &mut Solver) {
     let t_next = s.time_s + dt;
     let colliders: Vec<_> = s.colliders.iter().map(|c| c.at(t_next)).collect();
     let grid = &mut s.grid.nodes;
+    let (gravity_dt, damping) = (p.gravity_ms2 * dt, (1.0 - p.damping_per_s * dt).max(0.0));
+    // The domain wall's normal along `axis` at node index `at` of it (0: no wall).
+    let wall = |at: usize, axis: usize| {
+        if at <= 3 {
+            1.0
+        } else if at + 3 >= nodes[axis] - 1 {
+            -1.0
+        } else {
+            0.0
+        }
+    };
+    // Row by row, the walls along y and z found once a row.
     s.scratch
-        .for_each_written_node(grid, nodes, |[i, j, k], node| {
-            let m = node.mass();
-            if m <= 0.0 {
-                *node = Node::default();
-                return;
-            }
-            let mut v =
-                (node.momentum() / m + p.gravity_ms2 * dt) * (1.0 - p.damping_per_s * dt).max(0.0);
-            let x = p.origin_m + DVec3::new(i as f64, j as f64, k as f64) * p.dx_m;
-            for c in &colliders {
-                v = c.collide(x, 0.25 * p.dx_m, v);
-            }
-            let idx = [i, j, k];
-            for axis in 0..3 {
-                let mut n_wall = DVec3::ZERO;
-                if idx[axis] <= 3 {
-                    n_wall[axis] = 1.0;
-                } else if idx[axis] + 3 >= nodes[axis] - 1 {
-                    n_wall[axis] = -1.0;
+        .for_each_written_row(grid, nodes, |[i0, j, k], row| {
+            let (wall_y, wall_z) = (wall(j, 1), wall(k, 2));
+            for (i, node) in (i0..).zip(row) {
+                let m = node.mass();
+                if m <= 0.0 {
+                    *node = Node::default();
+                    continue;
                 }
-                if n_wall != DVec3::ZERO {
-                    v = friction_response(v, DVec3::ZERO, n_wall, p.wall_friction);
+                let mut v = (node.momentum() / m + gravity_dt) * damping;
+                let x = p.origin_m + DVec3::new(i as f64, j as f64, k as f64) * p.dx_m;
+                for c in &colliders {
+                    v = c.collide(x, 0.25 * p.dx_m, v);
                 }
+                // The walls' responses in axis order, x first.
+                for (axis, n) in [(0, wall(i, 0)), (1, wall_y), (2, wall_z)] {
+                    if n != 0.0 {
+                        let mut n_wall = DVec3::ZERO;
+                        n_wall[axis] = n;
+                        v = friction_response(v, DVec3::ZERO, n_wall, p.wall_friction);
+                    }
+                }
+                *node = Node::new(v, m);
             }
-            *node = Node::new(v, m);
         });
 }

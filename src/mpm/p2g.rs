@@ -30,7 +30,7 @@
 //! P2G back to key and sort every particle afresh.
 //!
 //! Only the tiles of 4×4×4 nodes the blocks' stencils reach are cleared (the next step) and
-//! updated ([`Scratch::for_each_written_node`]); the rest of the grid stays zero. Clearing and
+//! updated ([`Scratch::for_each_written_row`]); the rest of the grid stays zero. Clearing and
 //! updating every node cost 7% of a step with the column collapse on a 64³ grid.
 
 use glam::{DMat3, DVec3, Mat3};
@@ -125,13 +125,21 @@ impl Scratch {
         }
     }
 
-    /// `f` on each node (with its grid coordinates) of the tiles the last P2G wrote, tiles in
-    /// parallel; all other nodes of `grid` (`nodes` across) are zero.
-    pub(super) fn for_each_written_node(
+    /// The written nodes back to zero (the whole grid is then zero): row by row, each a
+    /// fill of a few nodes (node by node, 1.4 ns a particle-step at 1 thread on the 64³
+    /// bench).
+    fn clear_written(&self, grid: &mut [Node], nodes: [usize; 3]) {
+        self.for_each_written_row(grid, nodes, |_, row| row.fill(Node::default()));
+    }
+
+    /// `f` on each row of nodes along x (its first node's grid coordinates, its nodes) of
+    /// the tiles the last P2G wrote, tiles in parallel, asking for the next tile's nodes
+    /// meanwhile.
+    pub(super) fn for_each_written_row(
         &self,
         grid: &mut [Node],
         nodes: [usize; 3],
-        f: impl Fn([usize; 3], &mut Node) + Sync,
+        f: impl Fn([usize; 3], &mut [Node]) + Sync,
     ) {
         assert_eq!(grid.len(), nodes[0] * nodes[1] * nodes[2]);
         let shared = Shared(grid.as_mut_ptr());
@@ -147,14 +155,15 @@ impl Scratch {
                 }
                 let corner = tile.map(|c| BLOCK as usize * c);
                 let end = |a: usize| (corner[a] + BLOCK as usize).min(nodes[a]);
+                let len = end(0) - corner[0];
                 for k in corner[2]..end(2) {
                     for j in corner[1]..end(1) {
-                        for i in corner[0]..end(0) {
-                            let n = i + nodes[0] * (j + nodes[1] * k);
-                            // SAFETY: i, j, k are within `nodes`, so n < grid.len() (asserted);
-                            // the tiles are distinct (`find_tiles`), so no other task has node n.
-                            f([i, j, k], unsafe { &mut *shared.at(n) });
-                        }
+                        let n = corner[0] + nodes[0] * (j + nodes[1] * k);
+                        // SAFETY: the row's nodes n..n + len are within `nodes` along each
+                        // axis, so within the grid (asserted); the tiles are distinct
+                        // (`find_tiles`), so no other task has them.
+                        let row = unsafe { std::slice::from_raw_parts_mut(shared.at(n), len) };
+                        f([corner[0], j, k], row);
                     }
                 }
             });
@@ -254,10 +263,27 @@ impl Scratch {
             false => 1,
         };
         let chunk = n.div_ceil(parts).max(1);
-        /// The runs of one block in `keys`: (block, length).
+        /// The runs of one block in `keys`: (block, length). Eight keys at a time where
+        /// they are all the run's (one compare of eight lanes; the runs are long, the
+        /// particles lying in memory by block): key by key, as `chunk_by`, the count took
+        /// 0.6–0.8 ns a particle-step.
         fn runs(keys: &[u32]) -> impl Iterator<Item = (usize, u32)> + '_ {
-            keys.chunk_by(|a, b| a == b)
-                .map(|r| (r[0] as usize, r.len() as u32))
+            let mut at = 0;
+            std::iter::from_fn(move || {
+                let b = *keys.get(at)?;
+                let mut end = at + 1;
+                while let Some(next) = keys.get(end..end + 8)
+                    && next.iter().fold(true, |same, &k| same & (k == b))
+                {
+                    end += 8;
+                }
+                while keys.get(end) == Some(&b) {
+                    end += 1;
+                }
+                let run = (b as usize, (end - at) as u32);
+                at = end;
+                Some(run)
+            })
         }
         // Each part's count by block, then where its particles of each block go.
         let mut fill: Vec<Vec<u32>> = (self.block_of.par_chunks(chunk))
@@ -286,14 +312,20 @@ impl Scratch {
             .for_each(|(part, (keys, fill))| {
                 let mut i = (part * chunk) as u32;
                 for (b, len) in runs(keys) {
-                    let at = &mut fill[b];
-                    for k in 0..len {
-                        // SAFETY: part `part`'s particles of block b go to
-                        // `fill[b]..fill[b] + count`, within `order` (the counts add up to
-                        // n) and apart from every other part's and block's.
-                        unsafe { *order.at((*at + k) as usize) = i + k };
+                    let at = fill[b];
+                    // SAFETY: part `part`'s particles of block b go to `at..at + len`, within
+                    // `order` (the counts add up to n) and apart from every other part's and
+                    // block's.
+                    let run = unsafe {
+                        std::slice::from_raw_parts_mut(order.at(at as usize), len as usize)
+                    };
+                    // A run's indices in a row, as a slice (a store at a time through `at`,
+                    // each index waited on reading `fill[b]` back: 1.8 ns a particle-step,
+                    // 2% of a step at 1 thread).
+                    for (k, o) in run.iter_mut().enumerate() {
+                        *o = i + k as u32;
                     }
-                    (*at, i) = (*at + len, i + len);
+                    (fill[b], i) = (at + len, i + len);
                 }
             });
     }
@@ -460,7 +492,7 @@ impl Keys {
 }
 
 /// An array that parallel tasks write in disjoint places: the grid's nodes (a block's in
-/// the scatter, module doc; a tile's in [`Scratch::for_each_written_node`]) and the sort's
+/// the scatter, module doc; a tile's in [`Scratch::for_each_written_row`]) and the sort's
 /// order (a part's places, [`Scratch::sort`]).
 struct Shared<T>(*mut T);
 impl<T> Clone for Shared<T> {
@@ -535,7 +567,7 @@ pub fn particle_to_grid(s: &mut Solver) {
     let nodes = p.nodes();
     loop {
         // The nodes written since the last clearing back to zero (the only ones that are not).
-        sc.for_each_written_node(grid, nodes, |_, n| *n = Node::default());
+        sc.clear_written(grid, nodes);
         sc.sort(keys.blocks());
         sc.find_tiles(&keys);
         if scatter_blocks(parts, sc, keys, k, grid, wide) {
@@ -1474,7 +1506,7 @@ mod tests {
             "{} tiles",
             sc.tiles.len()
         );
-        sc.for_each_written_node(&mut grid, [n + 1; 3], |_, g| *g = Node::default());
+        sc.clear_written(&mut grid, [n + 1; 3]);
         assert!(grid.iter().all(|g| *g == Node::default()));
     }
 
