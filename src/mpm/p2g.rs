@@ -214,6 +214,7 @@ impl Scratch {
     /// Each block's run of `order` sorted by the cell of the particles' stencil bases in
     /// the block (`Keys::cell`; a counting sort, stable).
     fn by_cell(&mut self, x: &[DVec3], keys: &Keys) {
+        let avx2 = crate::math::has_avx2();
         let mut runs = Vec::with_capacity(self.starts.len());
         let mut rest = &mut self.order[..];
         for w in self.starts.windows(2) {
@@ -227,8 +228,7 @@ impl Scratch {
             <(Vec<u32>, Vec<u32>)>::default,
             |(cells, sorted), run| {
                 let mut count = [0u32; CELLS + 1];
-                cells.clear();
-                cells.extend(run.iter().map(|&i| keys.cell(x[i as usize])));
+                keys.cells(x, run, cells, avx2);
                 for &c in cells.iter() {
                     count[c as usize + 1] += 1;
                 }
@@ -415,6 +415,41 @@ impl Keys {
     fn cell(&self, x: DVec3) -> u32 {
         let [bx, by, bz] = self.base(x).map(|b| (b % BLOCK) as u32);
         bx + BLOCK as u32 * (by + BLOCK as u32 * bz)
+    }
+
+    /// [`Keys::cell`] with the three axes side by side in one AVX2 register, as
+    /// [`Keys::key_avx2`]: the same cell for every base that fits an i32 (the floors are
+    /// exact, `max` gives 0 for a NaN base as the scalar conversion does, and the base is not
+    /// negative, so `% BLOCK` is `& 3`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn cell_avx2(&self, x: DVec3) -> u32 {
+        use std::arch::x86_64::*;
+        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
+        let base = _mm256_max_pd(base, _mm256_setzero_pd());
+        let c = _mm_and_si128(_mm256_cvttpd_epi32(base), _mm_set1_epi32(BLOCK as i32 - 1));
+        let at = |k: i32| k as u32;
+        let b = BLOCK as u32;
+        at(_mm_extract_epi32::<0>(c))
+            + b * (at(_mm_extract_epi32::<1>(c)) + b * at(_mm_extract_epi32::<2>(c)))
+    }
+
+    /// The cells ([`Keys::cell`]) of the particles `run` at positions `x`, into `out`
+    /// (scalar, the conversions took most of the reorder's sort by cell).
+    fn cells(&self, x: &[DVec3], run: &[u32], out: &mut Vec<u32>, avx2: bool) {
+        out.clear();
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            #[target_feature(enable = "avx2")]
+            fn wide(keys: &Keys, x: &[DVec3], run: &[u32], out: &mut Vec<u32>) {
+                out.extend(run.iter().map(|&i| keys.cell_avx2(x[i as usize])));
+            }
+            // SAFETY: the processor has AVX2.
+            return unsafe { wide(self, x, run, out) };
+        }
+        let _ = avx2;
+        out.extend(run.iter().map(|&i| self.cell(x[i as usize])));
     }
 
     /// The block of position `x`.
@@ -1377,6 +1412,22 @@ mod tests {
         assert_eq!(plain, scalar);
         assert_eq!(wide, plain);
         assert!(plain.iter().any(|&b| b > 100) && plain.contains(&0));
+        // The cells within the blocks, but for the last position's, whose base does not fit
+        // an i32 (the reorder sees no particle off the grid: the step stops before it).
+        let run: Vec<u32> = (0..x.len() as u32 - 1).collect();
+        let [wide_cells, cells] = [true, false].map(|avx2| {
+            let mut c = Vec::new();
+            keys.cells(&x, &run, &mut c, avx2);
+            c
+        });
+        assert_eq!(
+            cells,
+            run.iter()
+                .map(|&i| keys.cell(x[i as usize]))
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(wide_cells, cells);
+        assert!((0..CELLS as u32).all(|c| cells.contains(&c)));
         // Four at a time, given by axis (the four-lane transfers').
         #[cfg(target_arch = "x86_64")]
         {
