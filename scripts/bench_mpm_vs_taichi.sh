@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Side-by-side MPM throughput: sandhom against Taichi's CPU backend (PyPI `taichi`, in a venv
 # this script makes) on the same column collapse (64^3 grid, 8 particles per cell, ~154k
-# particles), same thread count, in one run. Prints both JSON lines and the ratio. Not in CI.
+# particles), same thread count, in one run. Prints both JSON lines and the ratio (sandhom's
+# mean of a run before and after Taichi's, over Taichi's best repetition) and ratio_best
+# (sandhom's best run over Taichi's best repetition). Not in CI.
 #   scripts/bench_mpm_vs_taichi.sh [GRID] [THREADS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -45,5 +47,9 @@ print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
                   "vector_build": s.get("vector_build"), "sandhom_particles": s["particles"],
                   "taichi_particles": info["N"], "sandhom_particle_steps_per_s": s["particle_steps_per_s"],
                   "sandhom_before_after": both,
-                  "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t}))
+                  "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t,
+                  # Each code's best repetition, as Taichi's figure is (its two 300-substep
+                  # reps take 25 s each; sandhom's runs a few seconds, so more of the host's
+                  # drift shows in their mean).
+                  "ratio_best": max(both) / t}))
 PY
