@@ -264,9 +264,9 @@ impl Scratch {
         };
         let chunk = n.div_ceil(parts).max(1);
         /// The runs of one block in `keys`: (block, length). Eight keys at a time where
-        /// they are all the run's (one compare of eight lanes; the runs are long, the
-        /// particles lying in memory by block): key by key, as `chunk_by`, the count took
-        /// 0.6–0.8 ns a particle-step.
+        /// they are all the run's, compared together without a branch a key (the runs are
+        /// long, the particles lying in memory by block): key by key, as `chunk_by`, the
+        /// count took 0.6–0.8 ns a particle-step, this way 0.36–0.41 (1 thread, 64³ bench).
         fn runs(keys: &[u32]) -> impl Iterator<Item = (usize, u32)> + '_ {
             let mut at = 0;
             std::iter::from_fn(move || {
