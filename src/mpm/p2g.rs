@@ -426,17 +426,27 @@ impl Keys {
     #[inline]
     fn cell_avx2(&self, x: DVec3) -> u32 {
         use std::arch::x86_64::*;
-        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
-        let base = _mm256_max_pd(base, _mm256_setzero_pd());
-        let c = _mm_and_si128(_mm256_cvttpd_epi32(base), _mm_set1_epi32(BLOCK as i32 - 1));
+        let c = _mm_and_si128(self.base_avx2(x), _mm_set1_epi32(BLOCK as i32 - 1));
         let at = |k: i32| k as u32;
         let b = BLOCK as u32;
         at(_mm_extract_epi32::<0>(c))
             + b * (at(_mm_extract_epi32::<1>(c)) + b * at(_mm_extract_epi32::<2>(c)))
     }
 
+    /// [`Keys::base`] in the lanes x, y, z of an AVX2 register, as i32 (negatives, and the
+    /// base of a NaN coordinate, as 0: `max` gives its second operand for a NaN).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn base_avx2(&self, x: DVec3) -> std::arch::x86_64::__m128i {
+        use std::arch::x86_64::*;
+        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
+        _mm256_cvttpd_epi32(_mm256_max_pd(base, _mm256_setzero_pd()))
+    }
+
     /// The cells ([`Keys::cell`]) of the particles `run` at positions `x`, into `out`
-    /// (scalar, the conversions took most of the reorder's sort by cell).
+    /// (scalar, the reorder's sort by cell took 1.0–1.2 ns a particle-step at 1 thread on
+    /// the 64³ bench).
     fn cells(&self, x: &[DVec3], run: &[u32], out: &mut Vec<u32>, avx2: bool) {
         out.clear();
         #[cfg(target_arch = "x86_64")]
@@ -467,9 +477,7 @@ impl Keys {
     #[inline]
     pub(super) fn key_avx2(&self, x: DVec3) -> u32 {
         use std::arch::x86_64::*;
-        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
-        let base = _mm256_max_pd(base, _mm256_setzero_pd());
-        let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
+        let q = _mm_srli_epi32::<2>(self.base_avx2(x));
         let at = |k: i32| k as u32 as usize;
         self.index([
             at(_mm_extract_epi32::<0>(q)),

@@ -76,7 +76,7 @@ use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
     D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
-    store_lanes_avx, store_lanes_f32,
+    store_lanes_avx, store_lanes_f32, transpose,
 };
 use crate::math::sym_eigen_near_diagonal;
 
@@ -403,7 +403,10 @@ macro_rules! kernel {
             // Drucker–Prager by the logarithm's series where each eight lanes' strains allow
             // ([`dp_series`]); else (or Mohr–Coulomb) by the eigen-solve below.
             if let Yield::DruckerPrager(dp) = k.surface {
-                let m = sym_of(&$join(&left_shifted(&f[0]), &left_shifted(&f[1])));
+                let m = sym_of(&$join(
+                    &shifted(&transpose(&f[0])),
+                    &shifted(&transpose(&f[1])),
+                ));
                 let small = series_holds(sym_norm2(&m));
                 if small.by_halves().any() {
                     let r = dp_series(k, dp, m);
@@ -417,13 +420,7 @@ macro_rules! kernel {
                                 r.plastic.high().and(positive.high()),
                             ];
                             for h in 0..2 {
-                                let step = mul(&x[h], &f[h]);
-                                for c in 0..3 {
-                                    for r in 0..3 {
-                                        let x = f[h][c][r];
-                                        fe_out[h][c][r] = $D::select(keep[h], x + step[c][r], x);
-                                    }
-                                }
+                                fe_out[h] = added_where(keep[h], &f[h], &mul(&x[h], &f[h]));
                             }
                         }
                         let fe4 = fe.as_chunks_mut::<$H>().0;
@@ -648,12 +645,7 @@ macro_rules! kernel {
                 let plastic = [plastic.low(), plastic.high()];
                 let plastic = [plastic[0].and(keep[0]), plastic[1].and(keep[1])];
                 for h in 0..2 {
-                    for c in 0..3 {
-                        for r in 0..3 {
-                            let x = f[h][c][r];
-                            fe_out[h][c][r] = $D::select(plastic[h], x + step[h][c][r], x);
-                        }
-                    }
+                    fe_out[h] = added_where(plastic[h], &f[h], &step[h]);
                 }
             }
             for h in 0..2 {
@@ -1068,25 +1060,17 @@ fn series_holds<T: Lane>(norm2: T) -> T::Mask {
 /// A symmetric 3×3 matrix of lanes by its entries xx, yy, zz, xy, xz, yz.
 type Sym<T> = [T; 6];
 
-/// `F Fᵀ − I` (f64), both triangles.
+/// `f + step` on the lanes of `keep`, `f` on the others: the returned F_E of the lanes that
+/// flowed (the eigen path's and the series' alike).
 #[inline(always)]
-#[allow(clippy::needless_range_loop)]
-fn left_shifted<T: Lane>(f: &M3<T>) -> M3<T> {
-    // Row i of F: f[0][i], f[1][i], f[2][i] (columns f[c]).
-    let rows = [
-        [f[0][0], f[1][0], f[2][0]],
-        [f[0][1], f[1][1], f[2][1]],
-        [f[0][2], f[1][2], f[2][2]],
-    ];
-    let mut s: M3<T> = [[T::default(); 3]; 3];
-    for i in 0..3 {
-        for j in i..3 {
-            let d = dot(rows[i], rows[j]);
-            let d = if i == j { d - 1.0 } else { d };
-            (s[j][i], s[i][j]) = (d, d);
+fn added_where<T: Lane>(keep: T::Mask, f: &M3<T>, step: &M3<T>) -> M3<T> {
+    let mut out = *f;
+    for c in 0..3 {
+        for r in 0..3 {
+            out[c][r] = T::select(keep, f[c][r] + step[c][r], f[c][r]);
         }
     }
-    s
+    out
 }
 
 /// The six entries of the symmetric `m` (its upper triangle).
@@ -1162,31 +1146,29 @@ fn plus_times<T: Lane>(x: &Sym<T>, xs: &Sym<T>, y: &Sym<T>) -> Sym<T> {
 /// x (⅕ − x/6))))`.
 #[inline(always)]
 fn ln_1p_sym<T: Lane>(x: Sym<T>) -> Sym<T> {
-    let xs = flushed(&x);
-    let mut t = xs;
-    for v in &mut t {
-        *v = *v * (-1.0 / 6.0);
-    }
-    let t = horner(&xs, 0.2, t);
-    let t = horner(&xs, -0.25, t);
-    let t = horner(&xs, 1.0 / 3.0, t);
-    let y = horner(&xs, -0.5, t);
-    plus_times(&x, &xs, &y)
+    sym_series(x, [-0.5, 1.0 / 3.0, -0.25, 0.2, -1.0 / 6.0])
 }
 
 /// `e^x − I` of a symmetric x with eigenvalues under [`SERIES_BELOW`], by its series to x⁵
 /// (as [`F8::exp_m1_series`]): `x + x y`, `y = x (½ + x (⅙ + x (1/24 + x/120)))`.
 #[inline(always)]
 fn exp_m1_sym<T: Lane>(x: Sym<T>) -> Sym<T> {
+    sym_series(x, [0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0])
+}
+
+/// `x + x y` with `y = x (c₀ + x (c₁ + … + x c_last))` by Horner's rule in the (flushed)
+/// matrix x: the series of [`ln_1p_sym`] and [`exp_m1_sym`] past their first term.
+#[inline(always)]
+fn sym_series<T: Lane, const N: usize>(x: Sym<T>, c: [f64; N]) -> Sym<T> {
     let xs = flushed(&x);
     let mut t = xs;
     for v in &mut t {
-        *v = *v * (1.0 / 120.0);
+        *v = *v * c[N - 1];
     }
-    let t = horner(&xs, 1.0 / 24.0, t);
-    let t = horner(&xs, 1.0 / 6.0, t);
-    let y = horner(&xs, 0.5, t);
-    plus_times(&x, &xs, &y)
+    for &c in c[..N - 1].iter().rev() {
+        t = horner(&xs, c, t);
+    }
+    plus_times(&x, &xs, &t)
 }
 
 /// Lanes with `det f > 0`.
@@ -1259,6 +1241,11 @@ mod tests {
         }
         let size = 10f64.powf(rng.random_range(-4.0..-0.5));
         near_identity(rng, size)
+    }
+
+    /// The Frobenius norm of `m` (the series' measure, `SERIES_BELOW`).
+    fn frobenius(m: DMat3) -> f64 {
+        m.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt()
     }
 
     /// I plus entries of up to `size`, with a positive determinant.
@@ -1370,7 +1357,7 @@ mod tests {
                     if series {
                         assert!(matches!(k.surface, Yield::DruckerPrager(_)));
                         let m = fe[l] * fe[l].transpose() - DMat3::IDENTITY;
-                        let norm = m.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt();
+                        let norm = frobenius(m);
                         assert!(norm < 1.001 * SERIES_BELOW, "series at |m| {norm}");
                         *cases
                             .entry(format!("series {:?}", scalar.case))
@@ -1547,7 +1534,7 @@ mod tests {
                 let a =
                     DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
                 let a = a + a.transpose();
-                let norm = a.to_cols_array().iter().map(|x| x * x).sum::<f64>().sqrt();
+                let norm = frobenius(a);
                 let size = match rng.random_range(0..4) {
                     0 => SERIES_BELOW * rng.random_range(0.9..0.999),
                     _ => 10f64.powf(rng.random_range(-20.0..-1.2)),
@@ -1577,12 +1564,7 @@ mod tests {
                 for l in 0..L {
                     let (w, v) = crate::math::sym_eigen(x[l]);
                     let exact = v * DMat3::from_diagonal(w.map(f).into()) * v.transpose();
-                    let norm = x[l]
-                        .to_cols_array()
-                        .iter()
-                        .map(|x| x * x)
-                        .sum::<f64>()
-                        .sqrt();
+                    let norm = frobenius(x[l]);
                     let mut err = 0f64;
                     for (c, col) in got.iter().enumerate() {
                         for (r, v) in col.iter().enumerate() {
