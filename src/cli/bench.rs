@@ -40,6 +40,11 @@ struct MpmBench {
     warmup: u64,
     #[arg(long, default_value_t = 300)]
     steps: u64,
+    /// Repeat the run (warm-up and timed steps, each time from the same initial column) until
+    /// the timed steps have taken this long, and report the rate over all of them: a window
+    /// as long as the peer's repetitions, so both codes see the host's drift alike.
+    #[arg(long, default_value_t = 0.0)]
+    min_seconds: f64,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -87,7 +92,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
     use glam::DVec3;
     use sandhom::fit::Surface;
     use sandhom::mpm::constitutive::Elastic;
-    use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver};
+    use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver, Timers};
     let ppa = (b.particles_per_cell as f64).cbrt().round() as usize;
     if ppa.pow(3) != b.particles_per_cell || ppa == 0 {
         return Err(super::InputError(format!(
@@ -145,17 +150,32 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
         wall_friction: 0.0,
         damping_per_s: 0.0,
     };
-    let mut s = Solver::new(params, material, vec![floor], particles)?;
-    for _ in 0..b.warmup {
-        s.step()?;
+    // Each repetition from the same initial column: the peer's state at the same step.
+    let (mut reps, mut timers, mut wall_s) = (Vec::new(), Timers::default(), 0.0);
+    let (mut count, mut dt_s) = (0, 0.0);
+    while reps.is_empty() || wall_s < b.min_seconds {
+        let mut s = Solver::new(
+            params,
+            material.clone(),
+            vec![floor.clone()],
+            particles.clone(),
+        )?;
+        for _ in 0..b.warmup {
+            s.step()?;
+        }
+        s.timers = Default::default();
+        let start = Instant::now();
+        for _ in 0..b.steps {
+            s.step()?;
+        }
+        let rep_s = start.elapsed().as_secs_f64();
+        count = s.particles().len();
+        dt_s = s.dt;
+        reps.push(count as f64 * b.steps as f64 / rep_s);
+        timers.add(&s.timers);
+        wall_s += rep_s;
     }
-    s.timers = Default::default();
-    let start = Instant::now();
-    for _ in 0..b.steps {
-        s.step()?;
-    }
-    let wall_s = start.elapsed().as_secs_f64();
-    let count = s.particles().len();
+    let steps = b.steps * reps.len() as u64;
     println!(
         "{}",
         json!({
@@ -165,11 +185,13 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
             "particles_per_cell": b.particles_per_cell,
             "threads": rayon::current_num_threads(),
             "vector_build": sandhom::math::mpm_vector_build(),
-            "steps": b.steps,
+            "steps": steps,
             "wall_s": wall_s,
-            "particle_steps_per_s": count as f64 * b.steps as f64 / wall_s,
-            "timers": s.timers,
-            "dt_s": s.dt,
+            "particle_steps_per_s": count as f64 * steps as f64 / wall_s,
+            "reps": reps.len(),
+            "rep_particle_steps_per_s": reps,
+            "timers": timers,
+            "dt_s": dt_s,
         })
     );
     Ok(())

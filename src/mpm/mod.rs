@@ -187,6 +187,16 @@ pub struct Timers {
     pub constitutive_s: f64,
 }
 
+impl Timers {
+    /// Adds `other`'s times to these (a run's repetitions summed).
+    pub fn add(&mut self, other: &Timers) {
+        self.p2g_s += other.p2g_s;
+        self.grid_s += other.grid_s;
+        self.g2p_s += other.g2p_s;
+        self.constitutive_s += other.constitutive_s;
+    }
+}
+
 /// One grid node: momentum (velocity after the grid update) in lanes 0–2 and mass in lane 3,
 /// side by side and 32-byte aligned, so a transfer moves a node as one 4-wide vector
 /// (one AVX2 register, two SSE2 ones): P2G adds `w (m_p v + affine d, m_p)` in one go.

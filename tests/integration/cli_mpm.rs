@@ -120,3 +120,43 @@ fn a_bad_card_or_scene_is_an_input_error() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("aspect"));
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_mpm_bench_repeats_its_run_for_the_window_asked_and_reports_each_repetition() {
+    let o = Command::new(env!("CARGO_BIN_EXE_sandhom"))
+        .args([
+            "bench", "mpm", "--grid", "16", "--warmup", "1", "--steps", "4",
+        ])
+        .args(["--threads", "1", "--min-seconds", "0.05"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let reps = j["reps"].as_u64().unwrap();
+    let each = j["rep_particle_steps_per_s"].as_array().unwrap();
+    assert_eq!(each.len() as u64, reps);
+    assert_eq!(j["steps"].as_u64().unwrap(), 4 * reps);
+    let wall = j["wall_s"].as_f64().unwrap();
+    assert!(
+        wall >= 0.05,
+        "the timed steps took {wall} s, under the window"
+    );
+    let (n, rate) = (
+        j["particles"].as_f64().unwrap(),
+        j["particle_steps_per_s"].as_f64().unwrap(),
+    );
+    let expected = n * (4 * reps) as f64 / wall;
+    assert!(
+        (rate / expected - 1.0).abs() < 1e-12,
+        "{rate} against {expected}"
+    );
+    // The overall rate is the repetitions' harmonic mean: between their slowest and fastest.
+    let rates: Vec<f64> = each.iter().map(|r| r.as_f64().unwrap()).collect();
+    let (lo, hi) = rates
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(l, h), &r| (l.min(r), h.max(r)));
+    assert!(
+        lo * (1.0 - 1e-12) <= rate && rate <= hi * (1.0 + 1e-12),
+        "{rate} not in {lo}..{hi}"
+    );
+}
