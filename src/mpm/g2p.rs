@@ -55,7 +55,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         .map(|(r, (((x, v), c), block))| {
             let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
             // The run's fastest, its velocities still in L1 (the order does not matter).
-            let speed2 = v.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
+            let speed2 = fastest2(v);
             (first.map(|i| r * RUN + i), speed2)
         })
         .reduce(
@@ -153,6 +153,22 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
         outside,
         speed2,
     }
+}
+
+/// The largest |v|² of `v` (0 for none; a NaN is passed over, as by `f64::max`).
+fn fastest2(v: &[DVec3]) -> f64 {
+    let mut most = [0.0f64; 4];
+    let (fours, rest) = v.as_chunks::<4>();
+    for q in fours {
+        for l in 0..4 {
+            let s = q[l].length_squared();
+            most[l] = if s > most[l] { s } else { most[l] };
+        }
+    }
+    rest.iter()
+        .map(|v| v.length_squared())
+        .chain(most)
+        .fold(0.0, f64::max)
 }
 
 /// The most runs (`RUN`, `SUM_RUN`: 256 particles) a task of the transfers' or the

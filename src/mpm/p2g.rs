@@ -1245,10 +1245,7 @@ fn prefetch(parts: &Particles, i: usize) {
             // memory, so an address past `v` would be harmless.
             let start = v.as_ptr().wrapping_add(i) as *const i8;
             // SAFETY: a prefetch does not access memory.
-            unsafe {
-                _mm_prefetch::<_MM_HINT_T0>(start);
-                _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(size_of::<T>() - 1));
-            }
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(size_of::<T>() - 1)) };
         }
         lines(&parts.x, i);
         lines(&parts.v, i);
