@@ -1234,7 +1234,9 @@ unsafe fn four_avx512(
     }
 }
 
-/// Ask for the cache lines of particle `i`'s state that P2G reads.
+/// Ask for the last cache line of each of particle `i`'s records that P2G reads: its first
+/// line is mostly the last of the particle before it in memory (both lines asked for: 4 more
+/// instructions a particle-step in the scatter, callgrind).
 #[inline(always)]
 fn prefetch(parts: &Particles, i: usize) {
     #[cfg(target_arch = "x86_64")]
