@@ -655,6 +655,36 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    #[test]
+    fn the_fastest_speed_is_the_fold_through_f64_max_nan_and_tails_included() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let plain = |v: &[DVec3]| v.iter().map(|v| v.length_squared()).fold(0.0, f64::max);
+        for len in [0, 1, 3, 4, 5, 8, 255, 256] {
+            for case in 0..4 {
+                let mut v: Vec<DVec3> = (0..len)
+                    .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()) * 4.0 - 2.0)
+                    .collect();
+                if len > 0 && case > 0 {
+                    // A NaN anywhere (the lanes and the tail); or the fastest, then a NaN four
+                    // later (the same lane), which must not take the fastest's place.
+                    let at = rng.random_range(0..len);
+                    v[at] = DVec3::new(f64::NAN, 0.0, 0.0);
+                    if case == 2 && at + 8 < len {
+                        (v[at], v[at + 4]) = (DVec3::splat(9.0), v[at]);
+                    }
+                }
+                if case == 3 {
+                    v.iter_mut().for_each(|v| *v = DVec3::ZERO);
+                }
+                assert_eq!(
+                    fastest2(&v).to_bits(),
+                    plain(&v).to_bits(),
+                    "len {len}, case {case}"
+                );
+            }
+        }
+    }
+
     /// A grid of `n`³ cells of size `dx` whose nodes hold random values in ±`g`, with its
     /// parameters, frame and block keys.
     fn cube_grid(
