@@ -24,13 +24,18 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import taichi" 2>/dev
   "$VENV/bin/pip" install -q taichi numpy
 fi
 cargo build --release --quiet
+# One window of sandhom runs, its JSON line to $1.
+sandhom_window() {
+  ./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" \
+    --min-seconds "$WINDOW_S" | tee "$1"
+}
 echo "== sandhom, grid $N^3, $T thread(s)"
-./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" --min-seconds "$WINDOW_S" | tee "$OUT/sandhom.json"
+sandhom_window "$OUT/sandhom.json"
 echo "== taichi, grid $N^3, $T thread(s)"
 "$VENV/bin/python" "$PEERS/taichi_sand3d.py" --mode bench --n "$N" --threads "$T" | tee "$OUT/taichi.log"
 # sandhom again after Taichi: the machine's speed drifts within minutes; the ratio uses the mean.
 echo "== sandhom again, after taichi"
-./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" --min-seconds "$WINDOW_S" | tee "$OUT/sandhom_after.json"
+sandhom_window "$OUT/sandhom_after.json"
 python3 - "$OUT/sandhom.json" "$OUT/taichi.log" "$OUT/sandhom_after.json" <<'PY'
 import json, re, sys
 s = json.load(open(sys.argv[1]))

@@ -152,7 +152,8 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
     };
     // Each repetition from the same initial column: the peer's state at the same step.
     let (mut reps, mut timers, mut wall_s) = (Vec::new(), Timers::default(), 0.0);
-    let (mut count, mut dt_s) = (0, 0.0);
+    // The solver keeps every particle (one leaving the grid is an error).
+    let (count, mut dt_s) = (particles.len(), 0.0);
     while reps.is_empty() || wall_s < b.min_seconds {
         let mut s = Solver::new(
             params,
@@ -169,7 +170,6 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
             s.step()?;
         }
         let rep_s = start.elapsed().as_secs_f64();
-        count = s.particles().len();
         dt_s = s.dt;
         reps.push(count as f64 * b.steps as f64 / rep_s);
         timers.add(&s.timers);

@@ -1242,17 +1242,17 @@ fn prefetch(parts: &Particles, i: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        fn lines<T>(v: &[T], i: usize) {
+        fn last_line<T>(v: &[T], i: usize) {
             // Not bounds-checked (four checks a particle): a prefetch does not access
             // memory, so an address past `v` would be harmless.
             let start = v.as_ptr().wrapping_add(i) as *const i8;
             // SAFETY: a prefetch does not access memory.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(size_of::<T>() - 1)) };
         }
-        lines(&parts.x, i);
-        lines(&parts.v, i);
-        lines(&parts.c, i);
-        lines(&parts.tau, i);
+        last_line(&parts.x, i);
+        last_line(&parts.v, i);
+        last_line(&parts.c, i);
+        last_line(&parts.tau, i);
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (parts, i);
