@@ -580,7 +580,7 @@ pub use avx::{D4, F8, M8, MD4};
 #[cfg(target_arch = "x86_64")]
 mod wide;
 #[cfg(target_arch = "x86_64")]
-pub use wide::{D8, F16, M16, MD8, lanes_of_8, store_lanes_8, store_lanes_16};
+pub use wide::{D8, F16, M16, MD8, lanes_of_8, lanes_of_8_f32, store_lanes_8, store_lanes_16};
 
 /// Four f64 lanes where AVX runs: the constitutive kernel's f64 ends (module
 /// `mpm::constitutive::lanes`). On x86-64 an AVX vector with an intrinsic an operation, as
@@ -1171,33 +1171,79 @@ pub fn lanes_of_avx(m: &[glam::DMat3; 4]) -> M3<D4> {
         use std::arch::x86_64::*;
         const { assert!(size_of::<glam::DMat3>() == 9 * size_of::<f64>()) };
         let p = m.as_ptr() as *const f64;
-        let mut o = [[D4::default(); 3]; 3];
         // SAFETY: matrix l's entry e is the f64 at 9 l + e (DMat3 is nine f64, columns in
         // order: asserted above), and the loads reach entry 7 of matrix 3 at most (31 + 4 ≤
         // 36); AVX runs (the doc's condition).
         unsafe {
-            let row = |l: usize, at: usize| _mm256_loadu_pd(p.add(9 * l + at));
-            for at in [0, 4] {
-                let (r0, r1, r2, r3) = (row(0, at), row(1, at), row(2, at), row(3, at));
-                let (lo01, hi01) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
-                let (lo23, hi23) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
-                let e = [
-                    _mm256_permute2f128_pd::<0x20>(lo01, lo23),
-                    _mm256_permute2f128_pd::<0x20>(hi01, hi23),
-                    _mm256_permute2f128_pd::<0x31>(lo01, lo23),
-                    _mm256_permute2f128_pd::<0x31>(hi01, hi23),
-                ];
-                for (k, e) in e.into_iter().enumerate() {
-                    o[(at + k) / 3][(at + k) % 3] = D4::from_raw(e);
-                }
-            }
-            let e8 = |l: usize| *p.add(9 * l + 8);
-            o[2][2] = D4::from_raw(_mm256_setr_pd(e8(0), e8(1), e8(2), e8(3)));
+            transposed4(
+                |l, at| _mm256_loadu_pd(p.add(9 * l + at)),
+                |l| *p.add(9 * l + 8),
+            )
         }
-        o
     }
     #[cfg(not(target_arch = "x86_64"))]
     lanes_of(m)
+}
+
+/// [`lanes_of_avx`] of four f32 matrices (glam's `Mat3`, nine f32 by columns), each entry
+/// taken as f64 (exactly): entries 0–3 and 4–7 of each are one 16-byte load and one
+/// conversion to four f64, then the same transposes.
+///
+/// Only where AVX runs, as [`lanes_of_avx`].
+#[inline(always)]
+pub fn lanes_of_avx_f32(m: &[glam::Mat3; 4]) -> M3<D4> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        const { assert!(size_of::<glam::Mat3>() == 9 * size_of::<f32>()) };
+        let p = m.as_ptr() as *const f32;
+        // SAFETY: matrix l's entry e is the f32 at 9 l + e (asserted above: Mat3 is nine
+        // f32, columns in order), and the loads reach entry 7 of matrix 3 at most (31 + 4
+        // ≤ 36); AVX runs (the doc's condition).
+        unsafe {
+            transposed4(
+                |l, at| _mm256_cvtps_pd(_mm_loadu_ps(p.add(9 * l + at))),
+                |l| f64::from(*p.add(9 * l + 8)),
+            )
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    lanes_of(&m.map(|m| m.as_dmat3()))
+}
+
+/// The lanes of four matrices whose entries `at..at + 4` of matrix l are `row(l, at)` (at 0
+/// and 4) and entry 8 is `e8(l)`: two 4×4 transposes (an `unpack` and a `permute2f128` an
+/// entry) and entry 8 put together from its four scalars ([`lanes_of_avx`]).
+///
+/// # Safety
+/// AVX runs.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn transposed4(
+    row: impl Fn(usize, usize) -> std::arch::x86_64::__m256d,
+    e8: impl Fn(usize) -> f64,
+) -> M3<D4> {
+    use std::arch::x86_64::*;
+    let mut o = [[D4::default(); 3]; 3];
+    // SAFETY: AVX runs (the caller's).
+    unsafe {
+        for at in [0, 4] {
+            let (r0, r1, r2, r3) = (row(0, at), row(1, at), row(2, at), row(3, at));
+            let (lo01, hi01) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+            let (lo23, hi23) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+            let e = [
+                _mm256_permute2f128_pd::<0x20>(lo01, lo23),
+                _mm256_permute2f128_pd::<0x20>(hi01, hi23),
+                _mm256_permute2f128_pd::<0x31>(lo01, lo23),
+                _mm256_permute2f128_pd::<0x31>(hi01, hi23),
+            ];
+            for (k, e) in e.into_iter().enumerate() {
+                o[(at + k) / 3][(at + k) % 3] = D4::from_raw(e);
+            }
+        }
+        o[2][2] = D4::from_raw(_mm256_setr_pd(e8(0), e8(1), e8(2), e8(3)));
+    }
+    o
 }
 
 /// The lanes of `m` into four matrices, the inverse of [`lanes_of_avx`], lane by lane: each

@@ -122,7 +122,7 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
                     <&mut [DMat3; L]>::try_from(&mut *fe),
                     <&mut [Mat3; L]>::try_from(&mut *tau),
                     <&mut [DMat3; L]>::try_from(&mut *basis),
-                    <&[DMat3; L]>::try_from(c),
+                    <&[Mat3; L]>::try_from(c),
                     <&mut [f64; L]>::try_from(&mut *plastic),
                 );
                 if let (Ok(fe), Ok(tau), Ok(basis), Ok(c), Ok(plastic)) = lanes {
@@ -214,7 +214,7 @@ fn transfer_run(
     keys: &Keys,
     dt: f64,
     [x, v]: [&mut [DVec3]; 2],
-    c: &mut [DMat3],
+    c: &mut [Mat3],
     block: &mut [u32],
     wide: bool,
 ) -> Option<usize> {
@@ -231,7 +231,7 @@ fn transfer_run(
             keys: &Keys,
             dt: f64,
             state: [&mut [DVec3]; 2],
-            c: &mut [DMat3],
+            c: &mut [Mat3],
             block: &mut [u32],
         ) -> Option<usize> {
             let gather = |x: DVec3| gather_avx2(grid, x, f);
@@ -289,7 +289,7 @@ fn transfer_with(
     dt: f64,
     p: &super::Params,
     [x, v]: [&mut [DVec3]; 2],
-    c: &mut [DMat3],
+    c: &mut [Mat3],
     block: &mut [u32],
     (gather, gather4): (
         impl Fn(DVec3) -> (DVec3, DMat3),
@@ -319,7 +319,7 @@ fn transfer_with(
             look_ahead!(i);
             let (x, v, c, b) = (&mut x[i], &mut v[i], &mut c[i], &mut block[i]);
             *v = nv;
-            *c = nc;
+            *c = nc.as_mat3();
             *x += nv * dt;
             *b = key(*x);
             if first.is_none() && super::outside(p, *x) {
@@ -351,7 +351,7 @@ fn transfer_with(
 type Run<'a> = (
     &'a mut [DVec3],
     &'a mut [DVec3],
-    &'a mut [DMat3],
+    &'a mut [Mat3],
     &'a mut [u32],
 );
 
@@ -446,18 +446,52 @@ unsafe fn transfer4_avx2(
     }
     let off = (!_mm256_movemask_pd(within) & 0b1111) as u32;
     // SAFETY: particles i..i + 4 of the run (checked above, `x`), three f64 each for x and
-    // v, nine for C, stored as four particles' in a row.
+    // v, stored as four particles' in a row.
     unsafe {
         store_strided(xs[i..].as_mut_ptr() as *mut f64, 3, moved);
         store_strided(vs[i..].as_mut_ptr() as *mut f64, 3, v);
-        let cp = cs[i..].as_mut_ptr() as *mut f64;
-        for (a, col) in cm.iter().enumerate() {
-            // Column a of particle l's C: the three f64 at 9 l + 3 a.
-            store_strided(cp.add(3 * a), 9, *col);
-        }
     }
+    store_c4_f32(&mut cs[i..i + 4], cm);
     block[i..i + 4].copy_from_slice(&key);
     Some(off)
+}
+
+/// The four lanes' C, column a component r in `cm[a][r]`, rounded to f32 (to nearest, as
+/// `DMat3::as_mat3`) into `to[l]` (`Particles::c`): each lane vector to four f32, entries
+/// 0–3 and 4–7 by 4×4 transposes and one 16-byte store a matrix each, entry 8 by lane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn store_c4_f32(to: &mut [Mat3], cm: [[std::arch::x86_64::__m256d; 3]; 3]) {
+    use std::arch::x86_64::*;
+    const { assert!(size_of::<Mat3>() == 9 * size_of::<f32>()) };
+    let to: &mut [Mat3; 4] = (to.try_into()).expect("four matrices");
+    let p = to.as_mut_ptr() as *mut f32;
+    let e: [__m128; 9] = std::array::from_fn(|k| _mm256_cvtpd_ps(cm[k / 3][k % 3]));
+    // SAFETY: matrix l's entry k is the f32 at 9 l + k (asserted: Mat3 is nine f32 by
+    // columns); the 16-byte stores reach 9·3 + 4 + 3 = 34 at most, the scalars 9·3 + 8 = 35,
+    // within the 36.
+    unsafe {
+        for at in [0, 4] {
+            let (a, b, c, d) = (e[at], e[at + 1], e[at + 2], e[at + 3]);
+            let (ab_lo, ab_hi) = (_mm_unpacklo_ps(a, b), _mm_unpackhi_ps(a, b));
+            let (cd_lo, cd_hi) = (_mm_unpacklo_ps(c, d), _mm_unpackhi_ps(c, d));
+            let rows = [
+                _mm_movelh_ps(ab_lo, cd_lo),
+                _mm_movehl_ps(cd_lo, ab_lo),
+                _mm_movelh_ps(ab_hi, cd_hi),
+                _mm_movehl_ps(cd_hi, ab_hi),
+            ];
+            for (l, row) in rows.into_iter().enumerate() {
+                _mm_storeu_ps(p.add(9 * l + at), row);
+            }
+        }
+        let put = |l: usize, x: i32| *p.add(9 * l + 8) = f32::from_bits(x as u32);
+        put(0, _mm_extract_ps::<0>(e[8]));
+        put(1, _mm_extract_ps::<1>(e[8]));
+        put(2, _mm_extract_ps::<2>(e[8]));
+        put(3, _mm_extract_ps::<3>(e[8]));
+    }
 }
 
 /// Lane l: axis a of `x[l]`.
@@ -725,12 +759,12 @@ mod tests {
                 .abs()
                 .clamp(DVec3::splat(2.0 * dx), DVec3::splat((n as f64 - 2.0) * dx));
             let [wide, plain] = [true, false].map(|wide| {
-                let (mut x, mut v, mut c, mut key) = ([x], [DVec3::ZERO], [DMat3::ZERO], [0]);
+                let (mut x, mut v, mut c, mut key) = ([x], [DVec3::ZERO], [Mat3::ZERO], [0]);
                 let state = [&mut x[..], &mut v[..]];
                 let out = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, wide);
                 assert_eq!(out.is_some(), super::super::outside(&p, x[0]));
                 let (x, v, c, key) = (x[0], v[0], c[0], key[0]);
-                let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
+                let bits = |m: Mat3| m.to_cols_array().map(f32::to_bits);
                 let (x, v) = (
                     x.to_array().map(f64::to_bits),
                     v.to_array().map(f64::to_bits),
@@ -777,7 +811,7 @@ mod tests {
             let (mut x, mut v, mut c) = (
                 x.clone(),
                 vec![DVec3::ZERO; x.len()],
-                vec![DMat3::ZERO; x.len()],
+                vec![Mat3::ZERO; x.len()],
             );
             let mut key = vec![0; x.len()];
             let state = [&mut x[..], &mut v[..]];
@@ -788,7 +822,7 @@ mod tests {
                     (
                         bits(x[i]),
                         bits(v[i]),
-                        c[i].to_cols_array().map(f64::to_bits),
+                        c[i].to_cols_array().map(f32::to_bits),
                         key[i],
                     )
                 })

@@ -24,7 +24,8 @@
 //! takes three instructions a node, G2P's gather eight a row of three nodes.
 //!
 //! Units SI. The state is f64 but for the stress τ, which the constitutive kernel takes in
-//! f32 and the particles keep so ([`Particles::tau`]). The kernel works in f32 in its
+//! f32 and the particles keep so ([`Particles::tau`]), and the affine field C, which G2P
+//! takes afresh from the grid each step ([`Particles::c`]). The kernel works in f32 in its
 //! middle, on strains relative to the identity (the eigen-solve, the return, τ), and adds
 //! its results to the f64 state so that no f32 round-off builds up in it
 //! (`constitutive::lanes`).
@@ -112,8 +113,12 @@ impl Params {
 pub struct Particles {
     pub x: Vec<DVec3>,
     pub v: Vec<DVec3>,
-    /// APIC affine velocity C, 1/s.
-    pub c: Vec<DMat3>,
+    /// APIC affine velocity C, 1/s, in f32: G2P takes it afresh from the grid each step,
+    /// so nothing builds up in it, and its round-off (6e-8 of C) is far below the
+    /// transfers' own error; the constitutive pass reads it (exactly, as f64) for the trial
+    /// `(I + Δt C) F_E` and P2G for the affine momentum. Half the bytes of f64: it is written
+    /// and read twice a step.
+    pub c: Vec<Mat3>,
     /// Elastic deformation gradient F_E.
     pub fe: Vec<DMat3>,
     /// Kirchhoff stress (tension positive) after the last return mapping, Pa, in f32: the
@@ -149,7 +154,7 @@ impl Particles {
         Self {
             x: positions,
             v: vec![DVec3::ZERO; n],
-            c: vec![DMat3::ZERO; n],
+            c: vec![Mat3::ZERO; n],
             fe: vec![DMat3::IDENTITY; n],
             tau: vec![Mat3::ZERO; n],
             plastic: vec![0.0; n],

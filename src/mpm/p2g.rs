@@ -198,7 +198,7 @@ impl Scratch {
         let (o, sp) = (&self.order[..], &mut self.spare);
         permute(&mut parts.x, &mut sp.vec3, o);
         permute(&mut parts.v, &mut sp.vec3, o);
-        permute(&mut parts.c, &mut sp.mat3, o);
+        permute(&mut parts.c, &mut sp.mat3_f32, o);
         permute(&mut parts.fe, &mut sp.mat3, o);
         permute(&mut parts.tau, &mut sp.mat3_f32, o);
         permute(&mut parts.basis, &mut sp.mat3, o);
@@ -931,7 +931,7 @@ impl Home {
 /// Particle i's affine matrix `(m_p C + stress_k τ) dx` (the scatter's, per entry).
 #[inline(always)]
 fn affine_of(parts: &Particles, i: usize, k: &Consts) -> DMat3 {
-    (parts.c[i] * k.m_p + parts.tau[i].as_dmat3() * k.stress_k) * k.dx
+    (parts.c[i].as_dmat3() * k.m_p + parts.tau[i].as_dmat3() * k.stress_k) * k.dx
 }
 
 /// A particle's terms of the scatter in AVX2 registers, lane 3 the mass's
@@ -955,27 +955,31 @@ struct Terms {
 #[inline(always)]
 unsafe fn affine_avx2(parts: &Particles, k: &Consts, i: usize) -> [std::arch::x86_64::__m256d; 4] {
     use std::arch::x86_64::*;
-    // SAFETY (every block): the caller's; column j is the three f64 (f32 for τ) from 3j of
-    // a DMat3 (Mat3), nine of them, and the mask keeps the fourth lane of each load off.
-    // τ's f32 to f64 is exact.
+    // SAFETY (every block): the caller's; column j is the three f32 from 3j of a Mat3 (C's
+    // and τ's), nine of them, and the mask keeps the fourth lane of each load off. The f32
+    // to f64 is exact.
     unsafe {
         let (mul, add, set) = (_mm256_mul_pd, _mm256_add_pd, _mm256_set1_pd);
-        let three = _mm256_setr_epi64x(-1, -1, -1, 0);
-        let three_f32 = _mm_setr_epi32(-1, -1, -1, 0);
+        let three = _mm_setr_epi32(-1, -1, -1, 0);
         let (cp, tp) = (
-            parts.c[i..].as_ptr() as *const f64,
+            parts.c[i..].as_ptr() as *const f32,
             parts.tau[i..].as_ptr() as *const f32,
         );
-        let column = |j: usize| {
-            let c = _mm256_maskload_pd(cp.add(3 * j), three);
-            let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * j), three_f32));
-            mul(add(mul(c, set(k.m_p)), mul(t, set(k.stress_k))), set(k.dx))
-        };
+        // A macro, not a closure: as a closure (with C's loads converted too), it was
+        // built on its own, outside the caller's AVX2 build, each intrinsic a call (P2G
+        // 2.5x slower).
+        macro_rules! column {
+            ($j:expr) => {{
+                let c = _mm256_cvtps_pd(_mm_maskload_ps(cp.add(3 * $j), three));
+                let t = _mm256_cvtps_pd(_mm_maskload_ps(tp.add(3 * $j), three));
+                mul(add(mul(c, set(k.m_p)), mul(t, set(k.stress_k))), set(k.dx))
+            }};
+        }
         let v = parts.v[i] * k.m_p;
         [
-            column(0),
-            column(1),
-            column(2),
+            column!(0),
+            column!(1),
+            column!(2),
             _mm256_set_pd(k.m_p, v.z, v.y, v.x),
         ]
     }
@@ -1606,7 +1610,7 @@ mod tests {
         let mut m =
             |s: f64| DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-s..s)));
         for i in 0..parts.len() {
-            parts.c[i] = m(3.0);
+            parts.c[i] = m(3.0).as_mat3();
             parts.tau[i] = m(1e4).as_mat3();
             parts.v[i] = m(1.0).x_axis;
         }

@@ -335,7 +335,8 @@ fn rigid_rotation(name: &str, material: Material) {
     let w = DVec3::new(0.3, 1.0, 0.2);
     for i in 0..parts.len() {
         parts.v[i] = w.cross(parts.x[i] - centre);
-        parts.c[i] = DMat3::from_cols(w.cross(DVec3::X), w.cross(DVec3::Y), w.cross(DVec3::Z));
+        parts.c[i] =
+            DMat3::from_cols(w.cross(DVec3::X), w.cross(DVec3::Y), w.cross(DVec3::Z)).as_mat3();
     }
     let mut s = Solver::new(
         params(dx, [24, 24, 24], DVec3::ZERO),

@@ -437,6 +437,27 @@ pub fn lanes_of_8(m: &[glam::DMat3; 8]) -> super::M3<D8> {
     }
 }
 
+/// [`lanes_of_8`] of eight f32 matrices (glam's `Mat3`), each entry taken as f64 (exactly):
+/// each matrix's first eight entries by one 32-byte load and a conversion to eight f64, the
+/// ninth by a scalar a lane.
+#[inline(always)]
+pub fn lanes_of_8_f32(m: &[glam::Mat3; 8]) -> super::M3<D8> {
+    const { assert!(size_of::<glam::Mat3>() == 9 * size_of::<f32>()) };
+    let p = m.as_ptr() as *const f32;
+    // SAFETY: matrix l's entry e is the f32 at 9 l + e (asserted: nine f32 by columns), so
+    // the 32-byte loads reach 9·7 + 7 = 70 at most and the scalars 9·7 + 8 = 71, within
+    // the 72.
+    unsafe {
+        let rows: [__m512d; 8] =
+            std::array::from_fn(|l| _mm512_cvtps_pd(_mm256_loadu_ps(p.add(9 * l))));
+        let e8 = |l: usize| f64::from(*p.add(9 * l + 8));
+        let ninth = _mm512_setr_pd(e8(0), e8(1), e8(2), e8(3), e8(4), e8(5), e8(6), e8(7));
+        let e = transpose8(rows);
+        let d = |k: usize| D8(if k == 8 { ninth } else { e[k] });
+        [[d(0), d(1), d(2)], [d(3), d(4), d(5)], [d(6), d(7), d(8)]]
+    }
+}
+
 /// The inverse of [`lanes_of_8`]: an 8×8 transpose and a 64-byte store a matrix, the ninth
 /// entries by masked stores.
 #[inline(always)]

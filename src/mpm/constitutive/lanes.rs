@@ -75,8 +75,8 @@ use super::return_map::LinearMc;
 use super::{Booked, Case, Elastic, Material};
 use crate::fit::Surface;
 use crate::math::lanes::{
-    D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, mul, sandwich, scale,
-    store_lanes_avx, store_lanes_f32, transpose,
+    D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, lanes_of_avx_f32, mul,
+    sandwich, scale, store_lanes_avx, store_lanes_f32, transpose,
 };
 use crate::math::sym_eigen_near_diagonal;
 
@@ -155,7 +155,7 @@ const L: usize = KERNEL_LANES;
 /// particles' affine velocity field from G2P.
 #[derive(Clone, Copy)]
 pub struct Step<'a, const N: usize = L> {
-    pub c: &'a [DMat3; N],
+    pub c: &'a [Mat3; N],
     pub dt: f64,
 }
 
@@ -163,7 +163,7 @@ impl Step<'_> {
     /// No step: the trial F_E is the F_E given (tests).
     #[cfg(test)]
     pub(super) const NONE: Step<'static> = Step {
-        c: &[DMat3::ZERO; L],
+        c: &[Mat3::ZERO; L],
         dt: 0.0,
     };
 }
@@ -376,8 +376,8 @@ struct Kinds<F: Lane> {
 macro_rules! kernel {
     (
         $F:ident, $M:ident, $D:ident, $L:expr, $H:expr,
-        $load:ident, $store:ident, $store32:ident, $join:ident, $halves:ident, $eight:ident,
-        $out:ident -> $Out:ty, $split:ident
+        $load:ident, $load32:ident, $store:ident, $store32:ident, $join:ident, $halves:ident,
+        $eight:ident, $out:ident -> $Out:ty, $split:ident
     ) => {
         /// The kernel proper (module doc), on `$L` lanes.
         #[inline(always)]
@@ -395,8 +395,8 @@ macro_rules! kernel {
             let (fe4, c4) = (fe.as_chunks::<$H>().0, step.c.as_chunks::<$H>().0);
             // Written out: as `[0, 1].map(..)`, the closure was a call.
             let f = [
-                trial_lanes(&$load(&c4[0]), step.dt, &$load(&fe4[0])),
-                trial_lanes(&$load(&c4[1]), step.dt, &$load(&fe4[1])),
+                trial_lanes(&$load32(&c4[0]), step.dt, &$load(&fe4[0])),
+                trial_lanes(&$load32(&c4[1]), step.dt, &$load(&fe4[1])),
             ];
             let positive = $M::join(positive_det(&f[0]), positive_det(&f[1]));
 
@@ -843,7 +843,7 @@ mod eight_lanes {
     use super::*;
     kernel!(
         F8, M8, D4, 8, 4,
-        lanes_of_avx, store_lanes_avx, store_lanes_f32, join, halves, eight,
+        lanes_of_avx, lanes_of_avx_f32, store_lanes_avx, store_lanes_f32, join, halves, eight,
         solved -> Solved, split
     );
 
@@ -888,10 +888,12 @@ use eight_lanes::solve;
 #[cfg(target_arch = "x86_64")]
 mod sixteen_lanes {
     use super::*;
-    use crate::math::lanes::{D8, F16, M16, lanes_of_8, store_lanes_8, store_lanes_16};
+    use crate::math::lanes::{
+        D8, F16, M16, lanes_of_8, lanes_of_8_f32, store_lanes_8, store_lanes_16,
+    };
     kernel!(
         F16, M16, D8, 16, 8,
-        lanes_of_8, store_lanes_8, store_lanes_16, join_d8, halves_d8, sixteen,
+        lanes_of_8, lanes_of_8_f32, store_lanes_8, store_lanes_16, join_d8, halves_d8, sixteen,
         solved -> [Solved; 2], split
     );
 
@@ -1484,8 +1486,8 @@ mod tests {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
                 // A step of the size of the bench's (|C| up to 30/s, Δt 3e-4 s).
-                let c: [DMat3; L] = std::array::from_fn(|_| {
-                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                let c: [Mat3; L] = std::array::from_fn(|_| {
+                    Mat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
                 });
                 let step = Step { c: &c, dt: 3e-4 };
                 let plain = taken(|st, f, t, b| solve(&k, st, f, t, b), step, &fe, &start);
@@ -1602,8 +1604,8 @@ mod tests {
                     false => trial(&mut rng),
                 });
                 let basis: [DMat3; 16] = std::array::from_fn(|_| start(&mut rng));
-                let c: [DMat3; 16] = std::array::from_fn(|_| {
-                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                let c: [Mat3; 16] = std::array::from_fn(|_| {
+                    Mat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
                 });
                 let (mut f16, mut t16, mut b16) = (fe, [Mat3::ZERO; 16], basis);
                 let mut out16 = [Solved::default(), Solved::default()];
@@ -1614,7 +1616,7 @@ mod tests {
                         |a: &[DMat3; 16]| -> [DMat3; 8] { a[8 * h..8 * h + 8].try_into().unwrap() };
                     let (mut f8, mut t8, mut b8) = (at(&fe), [Mat3::ZERO; 8], at(&basis));
                     let mut out8 = Solved::default();
-                    let c8 = at(&c);
+                    let c8: [Mat3; 8] = c[8 * h..8 * h + 8].try_into().unwrap();
                     let step = Step { c: &c8, dt: 3e-4 };
                     assert!(update(&k, step, &mut f8, &mut t8, &mut b8, &mut out8));
                     let bits = |m: &[DMat3]| -> Vec<u64> {

@@ -193,10 +193,11 @@ pub fn update_from(m: &Material, fe_trial: DMat3, basis: &mut DMat3) -> Update {
 /// column; the constitutive pass then took 15% longer).
 pub const EIGEN_TOLERANCE_MPM: f64 = 1e-12;
 
-/// The trial F_E of a step: `(I + Δt C) F_E`, C the particle's affine velocity field.
+/// The trial F_E of a step: `(I + Δt C) F_E`, C the particle's affine velocity field (in
+/// f32, as the particles keep it: `Particles::c`; taken as f64, exactly).
 #[inline(always)]
-pub fn trial(c: DMat3, dt: f64, fe: DMat3) -> DMat3 {
-    (DMat3::IDENTITY + c * dt) * fe
+pub fn trial(c: Mat3, dt: f64, fe: DMat3) -> DMat3 {
+    (DMat3::IDENTITY + c.as_dmat3() * dt) * fe
 }
 
 /// Particles a call of [`update_lanes`] takes.
@@ -710,8 +711,8 @@ mod tests {
                 if round % 5 == 0 {
                     fe[3] = DMat3::from_diagonal(DVec3::new(1.0, 1.0, 1e-6));
                 }
-                let c: [DMat3; UPDATE_LANES] = std::array::from_fn(|_| {
-                    DMat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
+                let c: [Mat3; UPDATE_LANES] = std::array::from_fn(|_| {
+                    Mat3::from_cols_array(&std::array::from_fn(|_| rng.random_range(-30.0..30.0)))
                 });
                 let dt = 3e-4;
                 let (mut f1, mut t1, mut b1) = (fe, [Mat3::ZERO; UPDATE_LANES], start);
