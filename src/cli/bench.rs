@@ -154,7 +154,12 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
     let (mut reps, mut timers, mut wall_s) = (Vec::new(), Timers::default(), 0.0);
     // The solver keeps every particle (one leaving the grid is an error).
     let (count, mut dt_s) = (particles.len(), 0.0);
+    // The first hand-over of a process took 1–6 µs a trip (the pool's threads starting up):
+    // not a placement, left out.
+    let _ = core_round_trip_ns();
+    let mut round_trips = Vec::new();
     while reps.is_empty() || wall_s < b.min_seconds {
+        round_trips.extend(core_round_trip_ns());
         let mut s = Solver::new(
             params,
             material.clone(),
@@ -175,6 +180,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
         timers.add(&s.timers);
         wall_s += rep_s;
     }
+    round_trips.extend(core_round_trip_ns());
     let steps = b.steps * reps.len() as u64;
     println!(
         "{}",
@@ -192,6 +198,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
             "rep_particle_steps_per_s": reps,
             "timers": timers,
             "dt_s": dt_s,
+            "core_round_trip_ns": round_trips,
         })
     );
     Ok(())
@@ -314,4 +321,52 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
     });
     println!("{line}");
     Ok(())
+}
+
+/// How far apart the pool's first two threads run: the mean round trip (ns) of a value
+/// handed from one to the other and back through one cache line, 20,000 times or for 50 ms
+/// if that comes first (a loaded machine's threads wait for the scheduler); `None` with one
+/// thread. On this project's 2-vCPU host the figure moves between about 60–80 ns and 400–500
+/// ns within minutes (the host moves the vCPUs), and the 2-thread MPM bench with it: about 45
+/// ns a particle-step near, 54 far, while one thread is unchanged. Measured before each
+/// repetition and after the last, so that each figure can be read with its placement.
+fn core_round_trip_ns() -> Option<f64> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    const TRIPS: u64 = 20_000;
+    const LIMIT_S: f64 = 0.05;
+    const STOP: u64 = u64::MAX;
+    if rayon::current_num_threads() < 2 {
+        return None;
+    }
+    let ball = AtomicU64::new(0);
+    let times = rayon::broadcast(|ctx| {
+        // Thread 0 serves odd values, thread 1 returns even ones; others sit out. Timed from
+        // thread 0's second serve: the first waits for thread 1 to take the broadcast.
+        let (serve, wait_for) = match ctx.index() {
+            0 => (1, 0),
+            1 => (2, 1),
+            _ => return None,
+        };
+        let mut start = Instant::now();
+        for i in 0..=TRIPS {
+            loop {
+                match ball.load(Ordering::Acquire) {
+                    b if b == 2 * i + wait_for => break,
+                    STOP => return None,
+                    _ => std::hint::spin_loop(),
+                }
+            }
+            if i == 1 {
+                start = Instant::now();
+            }
+            if serve == 1 && i > 1 && start.elapsed().as_secs_f64() > LIMIT_S {
+                ball.store(STOP, Ordering::Release);
+                return Some(start.elapsed().as_secs_f64() / (i - 1) as f64);
+            }
+            ball.store(2 * i + serve, Ordering::Release);
+        }
+        (serve == 1).then(|| start.elapsed().as_secs_f64() / TRIPS as f64)
+    });
+    let s = times.into_iter().flatten().next()?;
+    Some(s * 1e9)
 }

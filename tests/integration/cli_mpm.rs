@@ -160,3 +160,33 @@ fn the_mpm_bench_repeats_its_run_for_the_window_asked_and_reports_each_repetitio
         "{rate} not in {lo}..{hi}"
     );
 }
+
+/// With two threads the MPM bench says, before each repetition and after the last, how long
+/// a value takes between its threads and back (the host's placement of them, which moves
+/// the 2-thread figures); with one it has none to give.
+#[test]
+fn the_mpm_bench_reports_its_threads_round_trip_with_each_repetition() {
+    for threads in ["1", "2"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_sandhom"))
+            .args([
+                "bench", "mpm", "--grid", "16", "--warmup", "1", "--steps", "3",
+            ])
+            .args(["--threads", threads, "--min-seconds", "0.02"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let trips = j["core_round_trip_ns"].as_array().unwrap();
+        if threads == "1" {
+            assert!(trips.is_empty(), "{trips:?}");
+            continue;
+        }
+        assert_eq!(trips.len() as u64, j["reps"].as_u64().unwrap() + 1);
+        for t in trips {
+            // Through a cache line between two cores: tens of ns at least (on a loaded
+            // machine, as long as the scheduler takes).
+            let t = t.as_f64().unwrap();
+            assert!(t > 5.0 && t.is_finite(), "{t} ns");
+        }
+    }
+}
