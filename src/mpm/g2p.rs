@@ -4,9 +4,10 @@
 //!   v_p = Σ w_ip v_i,   C_p = (4/dx²) Σ w_ip v_i ⊗ (x_i − x_p),   x_p += Δt v_p,
 //! ```
 //!
-//! in parallel over particles (each writes only its own state), keying each particle by the
-//! block of its new position for the next P2G's sort (`p2g::Keys`), four particles side by
-//! side where they share a stencil base ([`transfer4_avx2`]); then, in a pass of its
+//! in parallel, each thread over the particles it owns (`super::owner_bounds`; each writes
+//! only its own state), keying each particle by the block of its new position for the next
+//! P2G's sort (`p2g::Keys`), four particles side by side where they share a stencil base
+//! ([`transfer4_avx2`]); then, in a pass of its
 //! own, the trial `F_E ← (I + Δt C_p) F_E` and the return mapping (`constitutive`), the
 //! trial taken where the kernel reads F_E (taken in the transfers, F_E was read and written
 //! twice a step: the transfers and the kernel's 1.02–1.06x faster together). Reports the plastic
@@ -16,11 +17,10 @@
 use std::time::Instant;
 
 use glam::{DMat3, DVec3, Mat3};
-use rayon::prelude::*;
 
 use super::constitutive;
 use super::p2g::Keys;
-use super::{Node, Solver, Stencil};
+use super::{Node, Owned, Solver, Stencil};
 
 /// The step's transfers and constitutive update (module doc).
 pub fn grid_to_particle(s: &mut Solver) -> Transferred {
@@ -44,115 +44,153 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
     // position is off the grid (`super::outside`), here rather than in a pass of its own.
     const RUN: usize = 256;
-    let (outside, speed2) = parts
-        .x
-        .par_chunks_mut(RUN)
-        .zip(parts.v.par_chunks_mut(RUN))
-        .zip(parts.c.par_chunks_mut(RUN))
-        .zip(block_of.par_chunks_mut(RUN))
-        .with_max_len(LEAF_RUNS)
-        .enumerate()
-        .map(|(r, (((x, v), c), block))| {
-            let first = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
-            // The run's fastest, its velocities still in L1 (the order does not matter).
-            let speed2 = fastest2(v);
-            (first.map(|i| r * RUN + i), speed2)
-        })
-        .reduce(
-            || (None, 0.0),
-            |(a, sa), (b, sb)| {
-                let first = match (a, b) {
-                    (Some(a), Some(b)) => Some(a.min(b)),
-                    _ => a.or(b),
-                };
-                (first, f64::max(sa, sb))
-            },
+    let threads = rayon::current_num_threads();
+    let n = parts.len();
+    let bounds = super::owner_bounds(n, RUN, threads);
+    let mine = (
+        Owned::split(&mut parts.x, &bounds),
+        Owned::split(&mut parts.v, &bounds),
+        Owned::split(&mut parts.c, &bounds),
+        Owned::split(block_of, &bounds),
+    );
+    let each: Vec<(Option<usize>, f64)> = rayon::broadcast(|ctx| {
+        let t = ctx.index();
+        let (x, v, c, block) = (
+            mine.0.take(t),
+            mine.1.take(t),
+            mine.2.take(t),
+            mine.3.take(t),
         );
+        let (mut first, mut speed2) = (None, 0.0f64);
+        for (r, (((x, v), c), block)) in (x.chunks_mut(RUN))
+            .zip(v.chunks_mut(RUN))
+            .zip(c.chunks_mut(RUN))
+            .zip(block.chunks_mut(RUN))
+            .enumerate()
+        {
+            let off = transfer_run(grid, &frame, &keys, dt, [x, v], c, block, wide);
+            first = first.or(off.map(|i| bounds[t] + r * RUN + i));
+            // The run's fastest, its velocities still in L1 (the order does not matter).
+            speed2 = f64::max(speed2, fastest2(v));
+        }
+        (first, speed2)
+    });
+    let outside = each.iter().find_map(|e| e.0);
+    let speed2 = each.iter().fold(0.0, |m, e| f64::max(m, e.1));
     // The constitutive update, timed as its own pass (run inside the transfers' pass, it
     // measured no faster). UPDATE_LANES particles at a time (side by side),
     // the last few alone, in fixed runs of SUM_RUN particles: each run sums its dissipation
     // in particle order and the runs' sums are added in order, so the total does not depend
     // on the thread count.
     let t0 = Instant::now();
-    const L: usize = constitutive::UPDATE_LANES;
-    const W: usize = constitutive::UPDATE_LANES_WIDE;
-    const SUM_RUN: usize = 32 * L;
-    const _: () = assert!(SUM_RUN.is_multiple_of(W));
-    let runs: Vec<f64> = parts
-        .fe
-        .par_chunks_mut(SUM_RUN)
-        .zip(parts.tau.par_chunks_mut(SUM_RUN))
-        .zip(parts.plastic.par_chunks_mut(SUM_RUN))
-        .zip(parts.basis.par_chunks_mut(SUM_RUN))
-        .zip(parts.c.par_chunks(SUM_RUN))
-        .with_max_len(LEAF_RUNS)
-        .map(|((((fe, tau), plastic), basis), c)| {
-            let mut dissipated = 0.0;
-            // Sixteen at a time (two kernels' eight in one, where the processor runs it:
-            // `constitutive::update_lanes_summed16`), the rest by eights.
-            let (fe16, fe) = fe.as_chunks_mut::<W>();
-            let (tau16, tau) = tau.as_chunks_mut::<W>();
-            let (plastic16, plastic) = plastic.as_chunks_mut::<W>();
-            let (basis16, basis) = basis.as_chunks_mut::<W>();
-            let (c16, c) = c.as_chunks::<W>();
-            for ((((fe, tau), plastic), basis), c) in fe16
-                .iter_mut()
-                .zip(tau16.iter_mut())
-                .zip(plastic16.iter_mut())
-                .zip(basis16.iter_mut())
-                .zip(c16)
-            {
-                constitutive::update_lanes_summed16(
-                    material,
-                    constitutive::Step { c, dt },
-                    (fe, tau, basis),
-                    plastic,
-                    vol,
-                    &mut dissipated,
-                );
-            }
-            for ((((fe, tau), plastic), basis), c) in fe
-                .chunks_mut(L)
-                .zip(tau.chunks_mut(L))
-                .zip(plastic.chunks_mut(L))
-                .zip(basis.chunks_mut(L))
-                .zip(c.chunks(L))
-            {
-                let lanes = (
-                    <&mut [DMat3; L]>::try_from(&mut *fe),
-                    <&mut [Mat3; L]>::try_from(&mut *tau),
-                    <&mut [DMat3; L]>::try_from(&mut *basis),
-                    <&[Mat3; L]>::try_from(c),
-                    <&mut [f64; L]>::try_from(&mut *plastic),
-                );
-                if let (Ok(fe), Ok(tau), Ok(basis), Ok(c), Ok(plastic)) = lanes {
-                    constitutive::update_lanes_summed(
-                        material,
-                        constitutive::Step { c, dt },
-                        (fe, tau, basis),
-                        plastic,
-                        vol,
-                        &mut dissipated,
-                    );
-                } else {
-                    for k in 0..fe.len() {
-                        let trial = constitutive::trial(c[k], dt, fe[k]);
-                        let u = constitutive::update_from(material, trial, &mut basis[k]);
-                        (fe[k], tau[k]) = (u.fe, u.tau.as_mat3());
-                        plastic[k] += u.plastic_strain;
-                        dissipated += u.dissipation_jm3 * vol;
-                    }
-                }
-            }
-            dissipated
-        })
-        .collect();
+    const SUM_RUN: usize = RUN;
+    const _: () = assert!(SUM_RUN.is_multiple_of(constitutive::UPDATE_LANES_WIDE));
+    let mine = (
+        Owned::split(&mut parts.fe, &bounds),
+        Owned::split(&mut parts.tau, &bounds),
+        Owned::split(&mut parts.plastic, &bounds),
+        Owned::split(&mut parts.basis, &bounds),
+    );
+    let c = &parts.c;
+    let runs: Vec<Vec<f64>> = rayon::broadcast(|ctx| {
+        let t = ctx.index();
+        let state = (
+            mine.0.take(t),
+            mine.1.take(t),
+            mine.2.take(t),
+            mine.3.take(t),
+        );
+        let c = &c[bounds[t]..bounds[t + 1]];
+        (state.0.chunks_mut(SUM_RUN))
+            .zip(state.1.chunks_mut(SUM_RUN))
+            .zip(state.2.chunks_mut(SUM_RUN))
+            .zip(state.3.chunks_mut(SUM_RUN))
+            .zip(c.chunks(SUM_RUN))
+            .map(|((((fe, tau), plastic), basis), c)| {
+                constitutive_run(material, dt, vol, (fe, tau, plastic, basis), c)
+            })
+            .collect()
+    });
+    let runs: Vec<f64> = runs.into_iter().flatten().collect();
     Transferred {
         dissipated_j: runs.iter().sum(),
         constitutive_s: t0.elapsed().as_secs_f64(),
         outside,
         speed2,
     }
+}
+
+/// The constitutive update of a run of particles after their transfers
+/// (`constitutive::update_lanes_summed16` sixteen at a time where the processor runs it, the
+/// rest by [`constitutive::UPDATE_LANES`], the last few alone): F_E, τ, the plastic strain
+/// and the start basis in place; returns the run's dissipation (J), summed in particle order.
+fn constitutive_run(
+    material: &constitutive::Material,
+    dt: f64,
+    vol: f64,
+    (fe, tau, plastic, basis): (&mut [DMat3], &mut [Mat3], &mut [f64], &mut [DMat3]),
+    c: &[Mat3],
+) -> f64 {
+    const L: usize = constitutive::UPDATE_LANES;
+    const W: usize = constitutive::UPDATE_LANES_WIDE;
+    let mut dissipated = 0.0;
+    // Sixteen at a time (two kernels' eight in one, where the processor runs it:
+    // `constitutive::update_lanes_summed16`), the rest by eights.
+    let (fe16, fe) = fe.as_chunks_mut::<W>();
+    let (tau16, tau) = tau.as_chunks_mut::<W>();
+    let (plastic16, plastic) = plastic.as_chunks_mut::<W>();
+    let (basis16, basis) = basis.as_chunks_mut::<W>();
+    let (c16, c) = c.as_chunks::<W>();
+    for ((((fe, tau), plastic), basis), c) in fe16
+        .iter_mut()
+        .zip(tau16.iter_mut())
+        .zip(plastic16.iter_mut())
+        .zip(basis16.iter_mut())
+        .zip(c16)
+    {
+        constitutive::update_lanes_summed16(
+            material,
+            constitutive::Step { c, dt },
+            (fe, tau, basis),
+            plastic,
+            vol,
+            &mut dissipated,
+        );
+    }
+    for ((((fe, tau), plastic), basis), c) in fe
+        .chunks_mut(L)
+        .zip(tau.chunks_mut(L))
+        .zip(plastic.chunks_mut(L))
+        .zip(basis.chunks_mut(L))
+        .zip(c.chunks(L))
+    {
+        let lanes = (
+            <&mut [DMat3; L]>::try_from(&mut *fe),
+            <&mut [Mat3; L]>::try_from(&mut *tau),
+            <&mut [DMat3; L]>::try_from(&mut *basis),
+            <&[Mat3; L]>::try_from(c),
+            <&mut [f64; L]>::try_from(&mut *plastic),
+        );
+        if let (Ok(fe), Ok(tau), Ok(basis), Ok(c), Ok(plastic)) = lanes {
+            constitutive::update_lanes_summed(
+                material,
+                constitutive::Step { c, dt },
+                (fe, tau, basis),
+                plastic,
+                vol,
+                &mut dissipated,
+            );
+        } else {
+            for k in 0..fe.len() {
+                let trial = constitutive::trial(c[k], dt, fe[k]);
+                let u = constitutive::update_from(material, trial, &mut basis[k]);
+                (fe[k], tau[k]) = (u.fe, u.tau.as_mat3());
+                plastic[k] += u.plastic_strain;
+                dissipated += u.dissipation_jm3 * vol;
+            }
+        }
+    }
+    dissipated
 }
 
 /// The largest |v|² of `v` (0 for none; a NaN is passed over, as by `f64::max`).
@@ -170,17 +208,6 @@ fn fastest2(v: &[DVec3]) -> f64 {
         .chain(most)
         .fold(0.0, f64::max)
 }
-
-/// The most runs (`RUN`, `SUM_RUN`: 256 particles) a task of the transfers' or the
-/// constitutive pass takes. Left to itself, rayon splits such a loop into pieces of about a
-/// quarter of the particles at 2 threads (a piece splits again only when stolen), so the
-/// thread that finished its pieces first waited for the other at the pass's end: 2–5% of
-/// the pass (each thread's time inside the runs against the pass's, 150 steps of the 64³
-/// bench). In pieces of at most four runs (about 1,000 particles, 20–40 µs), the two
-/// threads' times were equal to 0.1%; the constitutive pass 1.046x, the transfers 1.039x at
-/// 2 threads against P2G's 1.019x (20 interleaved rounds). Same bits: each run's results
-/// and sums do not depend on which thread takes it.
-const LEAF_RUNS: usize = 4;
 
 /// What [`grid_to_particle`] reports.
 pub struct Transferred {

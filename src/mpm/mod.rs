@@ -586,6 +586,43 @@ pub fn floor(x: f64) -> f64 {
     if t > x { t - 1.0 } else { t }
 }
 
+/// Each pool thread's share of the particles, the same in every pass of a step: thread t
+/// (`rayon::broadcast`'s index) owns the particles from `bounds[t]` to `bounds[t + 1]`,
+/// whole runs of `run` (the particles lie in memory by block, so that is a slab of the
+/// body) and, in P2G and the grid update, the blocks and tiles whose particles those are.
+/// A particle's state and its nodes stay in one core's caches from pass to pass: with the
+/// work handed out as it came (rayon's stealing), about half of what a pass read had last
+/// been written by the other core, and where the host ran the two vCPUs far apart (a round
+/// trip of ~450 ns between them against ~70, `sandhom bench mpm`'s `core_round_trip_ns`),
+/// the 2-thread step took 54 ns a particle against 45.
+pub(crate) fn owner_bounds(n: usize, run: usize, threads: usize) -> Vec<usize> {
+    let runs = n.div_ceil(run);
+    (0..=threads)
+        .map(|t| (runs * t / threads * run).min(n))
+        .collect()
+}
+
+/// `v` cut at `bounds` into one part a thread, each taken once by its owner
+/// ([`owner_bounds`]) inside a `rayon::broadcast`.
+pub(crate) struct Owned<'a, T>(Vec<std::sync::Mutex<Option<&'a mut [T]>>>);
+
+impl<'a, T> Owned<'a, T> {
+    pub fn split(mut v: &'a mut [T], bounds: &[usize]) -> Self {
+        let mut parts = Vec::with_capacity(bounds.len().saturating_sub(1));
+        for w in bounds.windows(2) {
+            let (part, rest) = v.split_at_mut(w[1] - w[0]);
+            parts.push(std::sync::Mutex::new(Some(part)));
+            v = rest;
+        }
+        Self(parts)
+    }
+    /// Thread `t`'s part (once).
+    pub fn take(&self, t: usize) -> &'a mut [T] {
+        let mut part = self.0[t].lock().expect("a part's lock is not poisoned");
+        part.take().expect("each part is taken once, by its thread")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -613,6 +650,29 @@ mod tests {
         while x < 40.0 {
             assert_eq!(super::floor(x), x.floor(), "{x}");
             x += 0.013_7;
+        }
+    }
+
+    /// The owners' shares cover the particles once, in order, in whole runs (the last
+    /// thread takes the last, short run), as evenly as whole runs allow; with more threads
+    /// than runs some own none.
+    #[test]
+    fn the_owners_shares_cover_the_particles_in_whole_runs() {
+        for (n, run, threads) in [(0, 256, 2), (1, 256, 2), (1000, 256, 2), (153_816, 256, 2)]
+            .into_iter()
+            .chain([(153_816, 256, 7), (5000, 256, 3), (300, 256, 4)])
+        {
+            let b = super::owner_bounds(n, run, threads);
+            assert_eq!(b.len(), threads + 1);
+            assert_eq!((b[0], b[threads]), (0, n), "{n} {threads}: {b:?}");
+            let runs = n.div_ceil(run);
+            for w in b.windows(2) {
+                assert!(w[0] <= w[1], "{b:?}");
+                assert!(w[0] % run == 0, "{b:?}");
+                let owned = (w[1] - w[0]).div_ceil(run);
+                assert!(owned <= runs.div_ceil(threads), "{n} {threads}: {b:?}");
+                assert!(owned + 1 >= runs / threads, "{n} {threads}: {b:?}");
+            }
         }
     }
 }

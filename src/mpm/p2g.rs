@@ -10,8 +10,8 @@
 //! along some axis never write the same node. Blocks are coloured by the parity of their
 //! three indices (8 colours), and a block runs after the blocks of earlier colours that share
 //! nodes with it (its neighbours, each of another colour): alone, colour by colour; in
-//! parallel, each block as soon as those are done ([`scatter_dag`]), without a wait for the
-//! whole colour. Either way the sum at a node is taken in a fixed order (colour, then block,
+//! parallel, each block by the thread that owns its particles (`super::owner_bounds`), as
+//! soon as those are done ([`scatter_owned`]), without a wait for the whole colour. Either way the sum at a node is taken in a fixed order (colour, then block,
 //! then particle in sorted order), so the result does not depend on the number of threads.
 //!
 //! Where the processor has AVX-512, four particles in a row of a block with one stencil base
@@ -59,6 +59,10 @@ pub struct Scratch {
     /// along each axis); every other node of the grid is zero. The grid update and the next
     /// P2G's clearing visit only these.
     tiles: Vec<[usize; 3]>,
+    /// The thread that owns each of `tiles` (`super::owner_bounds`: the owner of the block
+    /// of the same coordinates, by where its particles start in `order`), in the pool of the
+    /// step that listed them.
+    tile_owner: Vec<u32>,
     /// The blocks with particles, by colour (module doc), and which tiles are in `tiles`:
     /// worked out in one pass over the blocks ([`Scratch::find_tiles`]). Listed colour by
     /// colour in the scatter and tested tile by tile against each tile's eight blocks, the
@@ -112,17 +116,15 @@ impl Scratch {
                 }
             }
         }
-        if rayon::current_num_threads() > 1 {
-            // Largest first, the order in which [`scatter_dag`] hands the pool the blocks
-            // that are ready at the start (measured so with colour by colour, where it let the
-            // threads finish a colour together). Alone, a thread keeps the blocks in space
-            // order, whose nodes and particles lie closer in memory.
-            let starts = &self.starts;
-            let size = |b: &u32| starts[*b as usize + 1] - starts[*b as usize];
-            for blocks in &mut self.by_colour {
-                blocks.sort_by_key(|b| std::cmp::Reverse(size(b)));
-            }
-        }
+        let threads = rayon::current_num_threads();
+        let bounds = super::owner_bounds(self.order.len(), OWNER_RUN, threads);
+        let starts = &self.starts;
+        self.tile_owner.clear();
+        self.tile_owner.extend(
+            self.tiles
+                .iter()
+                .map(|&t| owner_of(&bounds, starts[keys.index(t) as usize])),
+        );
     }
 
     /// The written nodes back to zero (the whole grid is then zero): row by row, each a
@@ -142,15 +144,19 @@ impl Scratch {
         f: impl Fn([usize; 3], &mut [Node]) + Sync,
     ) {
         assert_eq!(grid.len(), nodes[0] * nodes[1] * nodes[2]);
+        assert_eq!(self.tiles.len(), self.tile_owner.len());
         let shared = Shared(grid.as_mut_ptr());
-        let tiles = &self.tiles;
-        (0..tiles.len())
-            .into_par_iter()
-            .with_min_len(8)
-            .for_each(|t| {
+        let (tiles, owners) = (&self.tiles, &self.tile_owner);
+        rayon::broadcast(|ctx| {
+            // Modulo: the owners may have been found in a pool of more threads than this one.
+            let (me, threads) = (ctx.index() as u32, ctx.num_threads() as u32);
+            let mut mine = (0..tiles.len())
+                .filter(|&t| owners[t] % threads == me)
+                .peekable();
+            while let Some(t) = mine.next() {
                 let tile = tiles[t];
-                if let Some(&next) = tiles.get(t + 1) {
-                    let corner = next.map(|c| BLOCK as usize * c);
+                if let Some(&next) = mine.peek() {
+                    let corner = tiles[next].map(|c| BLOCK as usize * c);
                     prefetch_nodes(shared.0, corner, BLOCK as usize, nodes);
                 }
                 let corner = tile.map(|c| BLOCK as usize * c);
@@ -166,7 +172,8 @@ impl Scratch {
                         f([corner[0], j, k], row);
                     }
                 }
-            });
+            }
+        });
     }
 
     /// Put the particles (and their block keys) in memory by the block of their present
@@ -641,7 +648,7 @@ fn scatter_blocks(
     let shared = Shared(grid.as_mut_ptr());
     // In parallel, each block a task as soon as it may start.
     if rayon::current_num_threads() > 1 {
-        return scatter_dag(parts, sc, keys, k, shared, wide);
+        return scatter_owned(parts, sc, keys, k, shared, wide);
     }
     // Alone, colour by colour without the pool's splitting (2% of P2G at 1 thread): block
     // `at` of a colour's list, asking first for the nodes of the next.
@@ -699,18 +706,30 @@ fn for_each_neighbour(
     }
 }
 
-/// [`scatter_blocks`] at 2 or more threads, a block a task: each block starts as soon as the
-/// blocks of earlier colours it shares nodes with are done (a count of them a block, which
-/// the last of them to finish brings to zero and then hands the block to the pool), so each
-/// node gets its blocks' shares in colour order, as with the colours one after the other:
-/// the same bits. Colour by colour, with a wait at the end of each, the thread done first
-/// waited for the other's last block eight times a step, 8–10% of the scatter at 2 threads
-/// (each thread's time inside the blocks against the scatter's, 150 steps of the 64³ bench);
-/// P2G 1.058x against the other stages' 0.98–1.02x (24 interleaved rounds, step 1.014x).
+/// The runs the particles' owners are counted in (`super::owner_bounds`): G2P's.
+const OWNER_RUN: usize = 256;
+
+/// The thread whose particles (`bounds`, `super::owner_bounds`) hold position `at` of the
+/// sorted order.
+fn owner_of(bounds: &[usize], at: u32) -> u32 {
+    let t = bounds.partition_point(|&b| b <= at as usize);
+    (t.max(1) - 1).min(bounds.len().saturating_sub(2)) as u32
+}
+
+/// [`scatter_blocks`] at 2 or more threads: each block by the thread that owns its particles
+/// (`super::owner_bounds`), a thread's blocks in colour order, each started once the blocks
+/// of earlier colours it shares nodes with are done (a count a block, which each of them
+/// brings down when done), so each node gets its blocks' shares in colour order, as with the
+/// colours one after the other: the same bits. No deadlock: a thread waits only on blocks of
+/// lower colours, and the thread that owns such a block has done its own blocks of lower
+/// colours still before it.
 ///
-/// # Panics
-/// If a block with particles is left out (a count that never reached zero).
-fn scatter_dag(
+/// Colour by colour, with a wait at the end of each, the thread done first waited for the
+/// other's last block eight times a step, 8–10% of the scatter at 2 threads; each block
+/// handed to the pool when ready (rayon's stealing, before the owners) took the 2-thread
+/// step to 54 ns a particle where the host ran the vCPUs far apart (owned: 48.5; near, 44.8
+/// and 44.5; `super::owner_bounds`).
+fn scatter_owned(
     parts: &Particles,
     sc: &Scratch,
     keys: Keys,
@@ -718,11 +737,12 @@ fn scatter_dag(
     shared: Shared<Node>,
     wide: bool,
 ) -> bool {
-    use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
+    use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
     let (order, starts) = (&sc.order[..], &sc.starts[..]);
+    let threads = rayon::current_num_threads();
+    let bounds = super::owner_bounds(order.len(), OWNER_RUN, threads);
     let pending: Vec<AtomicU32> = (0..keys.blocks()).map(|_| AtomicU32::new(0)).collect();
-    let mut ready = Vec::new();
-    let mut total = 0;
+    let mut lists = vec![Vec::new(); threads];
     for mine in &sc.by_colour {
         for &b in mine {
             let at = keys.coords(b as usize);
@@ -730,67 +750,48 @@ fn scatter_dag(
             let mut before = 0;
             for_each_neighbour(&keys, starts, at, |_, n| before += u32::from(colour(n) < c));
             pending[b as usize].store(before, Ordering::Relaxed);
-            if before == 0 {
-                ready.push(b as usize);
-            }
-            total += 1;
+            lists[owner_of(&bounds, starts[b as usize]) as usize].push(b as usize);
         }
+    }
+    // Within a colour, the blocks nearest the thread's slab's ends first: those are the
+    // ones the next colour's blocks of the neighbouring slab wait for.
+    for (t, list) in lists.iter_mut().enumerate() {
+        let (lo, hi) = (bounds[t], bounds[t + 1]);
+        let edge = |b: usize| {
+            let at = starts[b] as usize;
+            at.saturating_sub(lo).min(hi.saturating_sub(at))
+        };
+        list.sort_by_key(|&b| (colour(keys.coords(b)), edge(b)));
     }
     let failed = AtomicBool::new(false);
-    let done = AtomicUsize::new(0);
-    struct Ctx<'a> {
-        parts: &'a Particles,
-        order: &'a [u32],
-        starts: &'a [u32],
-        keys: Keys,
-        k: Consts,
-        shared: Shared<Node>,
-        wide: bool,
-        pending: &'a [AtomicU32],
-        failed: &'a AtomicBool,
-        done: &'a AtomicUsize,
-    }
-    fn run<'s>(s: &rayon::Scope<'s>, x: &'s Ctx<'s>, b: usize) {
-        let at = x.keys.coords(b);
-        if !x.failed.load(Ordering::Relaxed) {
-            let block = &x.order[x.starts[b] as usize..x.starts[b + 1] as usize];
-            // SAFETY: the grid has k's nodes; the blocks sharing nodes with this one are done
-            // or wait for it.
-            if !unsafe { scatter(x.parts, block, at, x.k, x.shared, x.wide) } {
-                x.failed.store(true, Ordering::Relaxed);
+    rayon::broadcast(|ctx| {
+        for &b in &lists[ctx.index()] {
+            let mut spins = 0u32;
+            while pending[b].load(Ordering::Acquire) != 0 {
+                // More threads than cores: let the one waited for run.
+                spins += 1;
+                if spins.is_multiple_of(1024) {
+                    std::thread::yield_now();
+                }
+                std::hint::spin_loop();
             }
-        }
-        x.done.fetch_add(1, Ordering::Relaxed);
-        let c = colour(at);
-        for_each_neighbour(&x.keys, x.starts, at, |n, nc| {
-            if colour(nc) > c && x.pending[n].fetch_sub(1, Ordering::AcqRel) == 1 {
-                s.spawn(move |s| run(s, x, n));
+            let at = keys.coords(b);
+            if !failed.load(Ordering::Relaxed) {
+                let block = &order[starts[b] as usize..starts[b + 1] as usize];
+                // SAFETY: the grid has k's nodes; the blocks sharing nodes with this one are
+                // done or wait for it.
+                if !unsafe { scatter(parts, block, at, k, shared, wide) } {
+                    failed.store(true, Ordering::Relaxed);
+                }
             }
-        });
-    }
-    let ctx = Ctx {
-        parts,
-        order,
-        starts,
-        keys,
-        k,
-        shared,
-        wide,
-        pending: &pending,
-        failed: &failed,
-        done: &done,
-    };
-    let ctx = &ctx;
-    rayon::scope(|s| {
-        for &b in &ready {
-            s.spawn(move |s| run(s, ctx, b));
+            let c = colour(at);
+            for_each_neighbour(&keys, starts, at, |n, nc| {
+                if colour(nc) > c {
+                    pending[n].fetch_sub(1, Ordering::AcqRel);
+                }
+            });
         }
     });
-    assert_eq!(
-        done.load(Ordering::Relaxed),
-        total,
-        "P2G's schedule left blocks out"
-    );
     !failed.load(Ordering::Relaxed)
 }
 

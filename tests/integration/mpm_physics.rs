@@ -423,6 +423,33 @@ fn collapse_bits(material: Material) {
     assert!(one.particles().x == seven.particles().x);
 }
 
+/// A solver stepped in pools of different sizes in turn (the threads own the particles,
+/// blocks and tiles by the pool of each step: `owner_bounds`) gives the bits of one stepped
+/// at one thread throughout, the grid's nodes cleared between steps whichever pool listed
+/// them.
+#[test]
+fn a_solver_moved_between_pools_gives_the_same_bits() {
+    let pool = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let (one, four, two) = (pool(1), pool(4), pool(2));
+    let mut alone = small_column_of(0.4, [40, 24, 16], sand(30.0, 0.0));
+    let mut moved = small_column_of(0.4, [40, 24, 16], sand(30.0, 0.0));
+    for k in 0..30 {
+        one.install(|| alone.step().unwrap());
+        let p = [&four, &one, &two, &four, &two][k % 5];
+        p.install(|| moved.step().unwrap());
+    }
+    assert!(alone.dissipated_j > 0.0, "the collapse has begun");
+    assert_eq!(alone.dissipated_j.to_bits(), moved.dissipated_j.to_bits());
+    assert_eq!(bits(&alone.particles().fe), bits(&moved.particles().fe));
+    assert!(alone.particles().x == moved.particles().x);
+    assert!(alone.grid.nodes == moved.grid.nodes);
+}
+
 /// Each step's time step is the one of its particles' fastest: as the last G2P found it,
 /// bit for bit the pass over the velocities, and after the velocities were changed
 /// between steps (`particles_mut`), the changed ones'.
