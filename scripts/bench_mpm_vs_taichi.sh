@@ -6,8 +6,10 @@
 # repetitions here), so that both codes' figures average the host's drift over windows of
 # the same length. Prints both JSON lines and the ratio (the mean of sandhom's run before and
 # after Taichi's, over Taichi's best repetition), ratio_best (sandhom's better run over
-# Taichi's best repetition: the same statistic on both sides) and ratio_first_rep (the mean
-# of each run's first 300-step repetition, the short window earlier versions used). Not in CI.
+# Taichi's best repetition: the same statistic on both sides), ratio_first_rep (the mean
+# of each run's first 300-step repetition, the short window earlier versions used) and
+# sandhom_round_trip_ns (each window's median thread-to-thread round trip, which moves the
+# 2-thread figures on a host that moves its vCPUs). Not in CI.
 #   scripts/bench_mpm_vs_taichi.sh [GRID] [THREADS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,7 +39,7 @@ echo "== taichi, grid $N^3, $T thread(s)"
 echo "== sandhom again, after taichi"
 sandhom_window "$OUT/sandhom_after.json"
 python3 - "$OUT/sandhom.json" "$OUT/taichi.log" "$OUT/sandhom_after.json" <<'PY'
-import json, re, sys
+import json, re, statistics, sys
 s = json.load(open(sys.argv[1]))
 after = json.load(open(sys.argv[3]))
 both = [s["particle_steps_per_s"], after["particle_steps_per_s"]]
@@ -65,5 +67,10 @@ print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
                   "taichi_particle_steps_per_s": t, "ratio": s["particle_steps_per_s"] / t,
                   # Each code's better window, as Taichi's figure is.
                   "ratio_best": max(both) / t,
-                  "ratio_first_rep": 0.5 * sum(first) / t}))
+                  "ratio_first_rep": 0.5 * sum(first) / t,
+                  # The median round trip between sandhom's threads in each window
+                  # (`core_round_trip_ns`; none at 1 thread): the host's placement of them.
+                  "sandhom_round_trip_ns": [statistics.median(w["core_round_trip_ns"])
+                                            if w.get("core_round_trip_ns") else None
+                                            for w in (s, after)]}))
 PY
