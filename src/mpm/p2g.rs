@@ -764,10 +764,25 @@ fn scatter_owned(
         list.sort_by_key(|&b| (colour(keys.coords(b)), edge(b)));
     }
     let failed = AtomicBool::new(false);
+    // Set by a thread that panics (a stencil off the grid, `Home::holds`), so that the
+    // others stop waiting for its blocks and the broadcast passes the panic on.
+    let abandoned = AtomicBool::new(false);
+    struct Abandon<'a>(&'a AtomicBool);
+    impl Drop for Abandon<'_> {
+        fn drop(&mut self) {
+            if std::thread::panicking() {
+                self.0.store(true, Ordering::Release);
+            }
+        }
+    }
     rayon::broadcast(|ctx| {
+        let _abandon = Abandon(&abandoned);
         for &b in &lists[ctx.index()] {
             let mut spins = 0u32;
             while pending[b].load(Ordering::Acquire) != 0 {
+                if abandoned.load(Ordering::Acquire) {
+                    return;
+                }
                 // More threads than cores: let the one waited for run.
                 spins += 1;
                 if spins.is_multiple_of(1024) {

@@ -450,6 +450,35 @@ fn a_solver_moved_between_pools_gives_the_same_bits() {
     assert!(alone.grid.nodes == moved.grid.nodes);
 }
 
+/// A particle put off the grid between steps (`particles_mut`, which the solver does not
+/// check) stops the next step's P2G with a panic that names it, at two threads as at one:
+/// the thread that does not panic stops waiting for the blocks of the one that did.
+#[test]
+fn a_particle_put_off_the_grid_stops_p2g_at_two_threads_too() {
+    for threads in [1, 2] {
+        let (send, receive) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut s = small_column_of(0.4, [40, 24, 16], sand(30.0, 0.0));
+            pool.install(|| s.step().unwrap());
+            // The particle in the middle of memory: near the two threads' slabs' edge.
+            let i = s.particles().len() / 2;
+            s.particles_mut().x[i] = DVec3::new(-1.0, 0.1, 0.1);
+            let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                pool.install(|| s.step())
+            }));
+            let _ = send.send(stepped.is_err());
+        });
+        let panicked = receive
+            .recv_timeout(std::time::Duration::from_secs(60))
+            .expect("the step neither finished nor panicked within a minute");
+        assert!(panicked, "{threads} threads: the step went on");
+    }
+}
+
 /// Each step's time step is the one of its particles' fastest: as the last G2P found it,
 /// bit for bit the pass over the velocities, and after the velocities were changed
 /// between steps (`particles_mut`), the changed ones'.
