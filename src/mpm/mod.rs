@@ -14,7 +14,8 @@
 //! them (by block, and by cell within the block), so that P2G reads their state in runs and
 //! G2P's grid reads follow the grid; a particle's `id` follows it ([`Particles::id`]).
 //!
-//! The stages are rayon loops: step the solver from a worker of the pool that runs them
+//! The stages are rayon loops, each thread over the particles, blocks and tiles it owns in
+//! every pass (`owner_bounds`): step the solver from a worker of the pool that runs them
 //! (`ThreadPool::install`, as the CLI does). From any other thread each loop hands its work
 //! to the pool and sleeps until it is done; at 1 thread on the 64³ bench that cost a
 //! quarter of the step.
