@@ -43,10 +43,10 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     // Transfers: velocity, affine field, position; the block of the new position,
     // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
     // position is off the grid (`super::outside`), here rather than in a pass of its own.
-    const RUN: usize = 256;
+    const RUN: usize = super::OWNER_RUN;
     let threads = rayon::current_num_threads();
     let n = parts.len();
-    let bounds = super::owner_bounds(n, RUN, threads);
+    let bounds = super::owner_bounds(n, threads);
     let mine = (
         Owned::split(&mut parts.x, &bounds),
         Owned::split(&mut parts.v, &bounds),

@@ -589,19 +589,23 @@ pub fn floor(x: f64) -> f64 {
 
 /// Each pool thread's share of the particles, the same in every pass of a step: thread t
 /// (`rayon::broadcast`'s index) owns the particles from `bounds[t]` to `bounds[t + 1]`,
-/// whole runs of `run` (the particles lie in memory by block, so that is a slab of the
+/// whole runs of [`OWNER_RUN`] (the particles lie in memory by block, so that is a slab of the
 /// body) and, in P2G and the grid update, the blocks and tiles whose particles those are.
 /// A particle's state and its nodes stay in one core's caches from pass to pass: with the
 /// work handed out as it came (rayon's stealing), about half of what a pass read had last
 /// been written by the other core, and where the host ran the two vCPUs far apart (a round
 /// trip of ~450 ns between them against ~70, `sandhom bench mpm`'s `core_round_trip_ns`),
 /// the 2-thread step took 54 ns a particle against 45.
-pub(crate) fn owner_bounds(n: usize, run: usize, threads: usize) -> Vec<usize> {
-    let runs = n.div_ceil(run);
+pub(crate) fn owner_bounds(n: usize, threads: usize) -> Vec<usize> {
+    let runs = n.div_ceil(OWNER_RUN);
     (0..=threads)
-        .map(|t| (runs * t / threads * run).min(n))
+        .map(|t| (runs * t / threads * OWNER_RUN).min(n))
         .collect()
 }
+
+/// The runs of particles the owners' shares are made of ([`owner_bounds`]): G2P's runs,
+/// whose dissipation sums are added in order.
+pub(crate) const OWNER_RUN: usize = 256;
 
 /// `v` cut at `bounds` into one part a thread, each taken once by its owner
 /// ([`owner_bounds`]) inside a `rayon::broadcast`.
@@ -659,11 +663,12 @@ mod tests {
     /// than runs some own none.
     #[test]
     fn the_owners_shares_cover_the_particles_in_whole_runs() {
-        for (n, run, threads) in [(0, 256, 2), (1, 256, 2), (1000, 256, 2), (153_816, 256, 2)]
+        let run = super::OWNER_RUN;
+        for (n, threads) in [(0, 2), (1, 2), (1000, 2), (153_816, 2)]
             .into_iter()
-            .chain([(153_816, 256, 7), (5000, 256, 3), (300, 256, 4)])
+            .chain([(153_816, 7), (5000, 3), (300, 4)])
         {
-            let b = super::owner_bounds(n, run, threads);
+            let b = super::owner_bounds(n, threads);
             assert_eq!(b.len(), threads + 1);
             assert_eq!((b[0], b[threads]), (0, n), "{n} {threads}: {b:?}");
             let runs = n.div_ceil(run);

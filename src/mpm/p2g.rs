@@ -11,8 +11,9 @@
 //! three indices (8 colours), and a block runs after the blocks of earlier colours that share
 //! nodes with it (its neighbours, each of another colour): alone, colour by colour; in
 //! parallel, each block by the thread that owns its particles (`super::owner_bounds`), as
-//! soon as those are done ([`scatter_owned`]), without a wait for the whole colour. Either way the sum at a node is taken in a fixed order (colour, then block,
-//! then particle in sorted order), so the result does not depend on the number of threads.
+//! soon as those are done ([`scatter_owned`]), without a wait for the whole colour. Either
+//! way the sum at a node is taken in a fixed order (colour, then block, then particle in
+//! sorted order), so the result does not depend on the number of threads.
 //!
 //! Where the processor has AVX-512, four particles in a row of a block with one stencil base
 //! (a cell's: the reorder puts them together) add their four shares of a node together
@@ -63,6 +64,9 @@ pub struct Scratch {
     /// of the same coordinates, by where its particles start in `order`), in the pool of the
     /// step that listed them.
     tile_owner: Vec<u32>,
+    /// The threads' shares of `order` (`super::owner_bounds`) that `tile_owner` and the
+    /// scatter's blocks go by, found with `tiles`.
+    owners: Vec<usize>,
     /// The blocks with particles, by colour (module doc), and which tiles are in `tiles`:
     /// worked out in one pass over the blocks ([`Scratch::find_tiles`]). Listed colour by
     /// colour in the scatter and tested tile by tile against each tile's eight blocks, the
@@ -116,14 +120,13 @@ impl Scratch {
                 }
             }
         }
-        let threads = rayon::current_num_threads();
-        let bounds = super::owner_bounds(self.order.len(), OWNER_RUN, threads);
-        let starts = &self.starts;
+        self.owners = super::owner_bounds(self.order.len(), rayon::current_num_threads());
+        let (starts, owners) = (&self.starts, &self.owners);
         self.tile_owner.clear();
         self.tile_owner.extend(
             self.tiles
                 .iter()
-                .map(|&t| owner_of(&bounds, starts[keys.index(t) as usize])),
+                .map(|&t| owner_of(owners, starts[keys.index(t) as usize])),
         );
     }
 
@@ -646,7 +649,7 @@ fn scatter_blocks(
 ) -> bool {
     assert_eq!(grid.len(), k.nx * k.ny * k.nz);
     let shared = Shared(grid.as_mut_ptr());
-    // In parallel, each block a task as soon as it may start.
+    // In parallel, each block by its owner as soon as it may start.
     if rayon::current_num_threads() > 1 {
         return scatter_owned(parts, sc, keys, k, shared, wide);
     }
@@ -706,9 +709,6 @@ fn for_each_neighbour(
     }
 }
 
-/// The runs the particles' owners are counted in (`super::owner_bounds`): G2P's.
-const OWNER_RUN: usize = 256;
-
 /// The thread whose particles (`bounds`, `super::owner_bounds`) hold position `at` of the
 /// sorted order.
 fn owner_of(bounds: &[usize], at: u32) -> u32 {
@@ -739,8 +739,8 @@ fn scatter_owned(
 ) -> bool {
     use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
     let (order, starts) = (&sc.order[..], &sc.starts[..]);
-    let threads = rayon::current_num_threads();
-    let bounds = super::owner_bounds(order.len(), OWNER_RUN, threads);
+    let bounds = &sc.owners[..];
+    let threads = bounds.len() - 1;
     let pending: Vec<AtomicU32> = (0..keys.blocks()).map(|_| AtomicU32::new(0)).collect();
     let mut lists = vec![Vec::new(); threads];
     for mine in &sc.by_colour {
@@ -750,7 +750,7 @@ fn scatter_owned(
             let mut before = 0;
             for_each_neighbour(&keys, starts, at, |_, n| before += u32::from(colour(n) < c));
             pending[b as usize].store(before, Ordering::Relaxed);
-            lists[owner_of(&bounds, starts[b as usize]) as usize].push(b as usize);
+            lists[owner_of(bounds, starts[b as usize]) as usize].push(b as usize);
         }
     }
     // Within a colour, the blocks nearest the thread's slab's ends first: those are the
