@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 use sandhom::fit::elasticity::{monotone_table, power_law};
-use sandhom::fit::material::{
-    DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
-    NonlinearMcCard, Provenance, SCHEMA_VERSION, YieldTable,
-};
 use sandhom::fit::plots::{self, ElasticPanel};
-use sandhom::fit::yield_surface::{self, Model, Principal, Surface};
+use sandhom::fit::yield_surface::{self, Model};
+use sandhom::material::{
+    DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
+    NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
+};
 use sandhom::output::write_atomic;
 use sandhom::viz::Recorder;
 
@@ -383,7 +383,7 @@ pub fn run(a: FitArgs) -> Result<()> {
     }
     let header = format!(
         "# sandhom material card, fitted by `sandhom fit {} --kind {}` to {} yield points.\n\
-         # Yield stresses are compression-positive principal stresses; see src/fit/material.rs.\n",
+         # Yield stresses are compression-positive principal stresses; see src/material/card.rs.\n",
         a.dir.display(),
         a.kind,
         data.points.len()

@@ -12,8 +12,8 @@ pub mod sweep;
 pub mod view;
 
 use sandhom::dem::DemError;
-use sandhom::fit::material::CardError;
 use sandhom::grain::GrainError;
+use sandhom::material::CardError;
 use sandhom::rve::prepare::PackingError;
 use sandhom::scene::SceneError;
 

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use sandhom::analysis::slope::slope_angle_deg;
 use sandhom::export::npy::write_frame;
-use sandhom::fit::MaterialCard;
+use sandhom::material::MaterialCard;
 use sandhom::mpm::{Material, Particles, Solver};
 use sandhom::output::{CsvWriter, write_json};
 use sandhom::scene::mpm::{Measure, MpmScene};
@@ -23,7 +23,7 @@ pub struct MpmArgs {
     /// Scene file (TOML, see scenes/README.md).
     #[arg(long)]
     pub(crate) scene: PathBuf,
-    /// Material card (TOML, see src/fit/material.rs).
+    /// Material card (TOML, see src/material/card.rs).
     #[arg(long)]
     pub(crate) material: PathBuf,
     /// Override a scene value: key=value (aliases: aspect, dx_m, end_time_s).

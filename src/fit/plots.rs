@@ -16,8 +16,8 @@ use std::sync::Once;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use super::elasticity::Curve;
-use super::yield_surface::{Principal, Surface};
+use crate::material::Curve;
+use crate::material::{Principal, Surface};
 
 static FONT: Once = Once::new();
 

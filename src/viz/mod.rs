@@ -1,4 +1,4 @@
-//! Rerun logging: the one place that knows entity paths (STYLE.md, "Rerun").
+//! Rerun logging: the one place that knows entity paths (docs/DESIGN.md, "See it").
 //!
 //! | entity path | archetype | what | when |
 //! |---|---|---|---|
@@ -228,8 +228,8 @@ impl Recorder {
     /// meshes, kPa.
     pub fn log_fit(
         &self,
-        points: &[crate::fit::Principal],
-        surfaces: &[crate::fit::Surface],
+        points: &[crate::material::Principal],
+        surfaces: &[crate::material::Surface],
     ) -> anyhow::Result<()> {
         let kpa = |v: f64| (v / 1e3) as f32;
         self.rec.log_static(
@@ -404,7 +404,7 @@ pub type SurfaceMesh = (Vec<[f64; 3]>, Vec<(u32, u32, u32)>);
 /// A yield surface as a triangle mesh in principal stress space (Pa): rings of its deviatoric
 /// section at `rings` pressures up to `p_max`, `around` vertices each.
 pub fn surface_mesh(
-    s: &crate::fit::Surface,
+    s: &crate::material::Surface,
     p_max: f64,
     rings: usize,
     around: usize,

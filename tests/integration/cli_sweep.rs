@@ -171,7 +171,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     ] {
         assert!(table.contains(model), "{table}");
     }
-    let c = sandhom::fit::MaterialCard::load(&card).unwrap();
+    let c = sandhom::material::MaterialCard::load(&card).unwrap();
     let mc = c.yield_surface.mohr_coulomb.unwrap();
     assert!(
         mc.friction_angle_deg > 10.0 && mc.friction_angle_deg < 40.0,

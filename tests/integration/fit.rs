@@ -4,9 +4,9 @@ use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sandhom::fit::elasticity::{Curve, monotone_table, power_law};
-use sandhom::fit::material::{CardError, MaterialCard};
-use sandhom::fit::yield_surface::{Model, Principal, Surface, fit};
+use sandhom::fit::elasticity::{monotone_table, power_law};
+use sandhom::fit::yield_surface::{Model, fit};
+use sandhom::material::{CardError, Curve, MaterialCard, Principal, Surface};
 
 fn gauss(rng: &mut impl Rng) -> f64 {
     let (u, v): (f64, f64) = (rng.random(), rng.random());

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sandhom::fit::elasticity::Curve;
-use sandhom::fit::{Principal, Surface};
+use sandhom::material::Curve;
+use sandhom::material::{Principal, Surface};
 use sandhom::mpm::constitutive::return_map::{Case, return_map, return_sorted};
 use sandhom::mpm::constitutive::{Elastic, Material, update};
 

@@ -4,7 +4,7 @@
 use glam::{DMat3, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sandhom::fit::Surface;
+use sandhom::material::Surface;
 use sandhom::mpm::constitutive::Elastic;
 use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver};
 

@@ -11,11 +11,11 @@
 //! (constant moduli: `s = B e_v + 2μ d`, the usual Hencky law). The energy density is
 //! `∫P de_v + ∫S d‖d‖`, so the law is hyperelastic; `P` and `S` increase, so it inverts
 //! ([`Elastic::strain`]) by bisection on the tables. Tables are held at their end values outside
-//! their range (`fit::elasticity`), so a stretched (e_v < 0) packing has the smallest bulk
+//! their range (`material::elasticity`), so a stretched (e_v < 0) packing has the smallest bulk
 //! modulus measured.
 
-use crate::fit::elasticity::Curve;
-use crate::fit::material::Elasticity;
+use crate::material::Curve;
+use crate::material::Elasticity;
 
 /// The elastic law of a material.
 #[derive(Debug, Clone, PartialEq)]

@@ -73,7 +73,7 @@ use glam::{DMat3, Mat3};
 
 use super::return_map::LinearMc;
 use super::{Booked, Case, Elastic, Material};
-use crate::fit::Surface;
+use crate::material::Surface;
 use crate::math::lanes::{
     D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, lanes_of_avx_f32, mul,
     sandwich, scale, store_lanes_avx, store_lanes_f32, transpose,
@@ -1310,6 +1310,11 @@ mod tests {
     /// returns, which agree there (the return is continuous): at most 1 lane in 1,000.
     #[test]
     fn the_lanes_are_the_scalar_update_to_f32() {
+        if cfg!(target_arch = "x86_64") && !crate::math::has_avx2() {
+            // The kernel runs in its AVX2 builds only; without them (or with
+            // SANDHOM_SIMD=plain) every particle takes the scalar update it is tested against.
+            return;
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut cases: HashMap<String, usize> = HashMap::new();
         let (mut lanes, mut other_case) = (0usize, 0usize);

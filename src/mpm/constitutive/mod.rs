@@ -1,4 +1,4 @@
-//! The MPM's material law (DESIGN.md, "The MPM"): Hencky elasticity from the material card's
+//! The MPM's material law (docs/DESIGN.md, "The MPM"): Hencky elasticity from the material card's
 //! B and μ_L curves, plasticity by return mapping in principal Hencky strain onto the card's
 //! yield surface.
 //!
@@ -24,8 +24,8 @@ pub mod return_map;
 
 use glam::{DMat3, DVec3, Mat3};
 
-use crate::fit::MaterialCard;
-use crate::fit::Surface;
+use crate::material::MaterialCard;
+use crate::material::Surface;
 use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
 
 pub use hencky::Elastic;

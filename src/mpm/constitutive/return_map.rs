@@ -1,5 +1,5 @@
 //! Return mapping in principal stresses (compression positive, sorted s1 ≥ s2 ≥ s3) onto the
-//! card's yield surface ([`crate::fit::yield_surface`] defines each surface).
+//! card's yield surface ([`crate::material::surface`] defines each surface).
 //!
 //! A trial state `s_tr = s(e_tr)` with `f(s_tr) > 0` returns along the plastic flow
 //! `Δe_p = Δγ ∂g/∂s` of the potential with dilatancy angle ψ, through the elastic stiffness
@@ -29,8 +29,8 @@
 //! principal values (backward Euler of τ : ∇v_P, supplement D).
 
 use super::{Angles, Material};
-use crate::fit::yield_surface::mohr_coulomb_planes;
-use crate::fit::{Principal, Surface};
+use crate::material::mohr_coulomb_planes;
+use crate::material::{Principal, Surface};
 
 /// Which branch of the return was taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -90,7 +90,7 @@ fn yield_13(surface: &Surface, a: &Angles, s: [f64; 3], i: usize, k: usize) -> (
 fn value_and_gradient(surface: &Surface, a: &Angles, s: Principal) -> (f64, [f64; 3]) {
     match *surface {
         Surface::MohrCoulomb { cohesion_pa, .. } => {
-            crate::fit::yield_surface::mohr_coulomb(s, cohesion_pa, a.mohr_coulomb)
+            crate::material::mohr_coulomb(s, cohesion_pa, a.mohr_coulomb)
         }
         _ => surface.value_and_gradient(s),
     }

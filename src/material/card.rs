@@ -1,4 +1,4 @@
-//! The material card: what the MPM runs (DESIGN.md stages 3 and 4), a versioned TOML file.
+//! The material card: what the MPM runs (docs/DESIGN.md stages 3 and 4), a versioned TOML file.
 //!
 //! ```toml
 //! schema_version = 1                  # this file's format; other versions are refused
@@ -34,7 +34,7 @@
 //! ```
 //!
 //! Stresses in the yield models are compression-positive principal stresses (see
-//! [`super::yield_surface`], where each surface is defined precisely). Curves are held at
+//! [`super::surface`], where each surface is defined precisely). Curves are held at
 //! their end values outside their strain range ([`super::elasticity`]). Unknown keys are
 //! refused, so a key in the wrong unit (`cohesion_kpa`) is an error, not ignored.
 
@@ -43,7 +43,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::elasticity::{Curve, PowerLaw};
-use super::yield_surface::{Estimate, Quality, Surface};
+use super::surface::Surface;
 
 /// The card format's version.
 pub const SCHEMA_VERSION: u32 = 1;
@@ -190,6 +190,26 @@ impl YieldTable {
             _ => None,
         }
     }
+}
+
+/// Fit quality (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quality {
+    pub points: usize,
+    pub parameters: usize,
+    pub rms_pa: f64,
+    /// RMS over the mean pressure of the points.
+    pub rms_relative: f64,
+    pub r_squared: f64,
+    pub aic: f64,
+}
+
+/// A parameter with its 95% bootstrap interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    pub name: String,
+    pub value: f64,
+    pub ci95: [f64; 2],
 }
 
 /// One model's fit in `[fit]`.
