@@ -1,4 +1,4 @@
-//! The periodic deforming cell (DESIGN.md, "The DEM"; supplement A.3).
+//! The periodic deforming cell (docs/DESIGN.md, "The DEM"; supplement A.3).
 //!
 //! The cell is the parallelepiped spanned by the columns of the lattice matrix `H` (metres).
 //! A point `x` has reduced coordinates `s = H⁻¹ x`; the cell holds `s ∈ [0, 1)³`, and the

@@ -1,4 +1,4 @@
-//! Grain dynamics in a triply periodic deforming cell (DESIGN.md stage 2's engine; supplement
+//! Grain dynamics in a triply periodic deforming cell (docs/DESIGN.md stage 2's engine; supplement
 //! A and D).
 //!
 //! The pipeline of one [`World::step`], each stage in its own module:
@@ -8,29 +8,32 @@
 //! | boundary | [`cell`] | lattice H, velocity gradient L, wrapping, images, Lees–Edwards flips |
 //! | broad phase | [`broad`] | Rapier's BVH over grains and their ghost images -> pairs (i, j, n) |
 //! | narrow phase | [`contact::geometry`] | touching sub-shapes: point, normal, overlap |
+//! | pair constants | [`contact::physics`] | per pair of grain kinds: reduced mass, R* of two spheres |
 //! | force law | [`contact::law`] | linear or Hertz–Mindlin, dashpot from restitution, Coulomb spring |
-//! | integration | [`world`], [`body`] | SLLOD velocity Verlet, exact free rotation (DLM) |
-//! | measurement | [`stress`] | homogenized stress, coordination, solid fraction, energy ledger |
+//! | force loop | `forces` | every pair through geometry and law, summed per grain (blocked, parallel) |
+//! | contact memory | [`pairs`] | pairs (i, j, n), their points' features and tangential springs |
+//! | integration | `integrate`, [`body`] | SLLOD velocity Verlet, exact free rotation (DLM) |
+//! | measurement | [`stress`] | homogenized stress, coordination, solid fraction, energies |
+//! | energy ledger | [`ledger`] | work on the cell against stored and dissipated energy |
 //!
-//! [`Boundary`] is the seam for walls: today the only boundary is the periodic cell.
+//! [`world`] holds the grains and runs the step through these stages.
 
 pub mod body;
 pub mod broad;
 pub mod cell;
 pub mod contact;
+mod forces;
+mod integrate;
+pub mod ledger;
 pub mod pack;
+pub mod pairs;
 pub mod stress;
 pub mod world;
 
 pub use body::{Body, BodyShape, GrainKind};
 pub use cell::PeriodicCell;
 pub use contact::{ContactModel, Law};
-pub use stress::{Ledger, Measurement, invariants};
-pub use world::{ContactHistory, DemError, Integrator, World};
-
-/// What bounds the grains. Walls given as signed distance fields (planes, boxes, cylinders,
-/// moving and rotating) join this enum with the drum and slope scenes.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Boundary {
-    Periodic(PeriodicCell),
-}
+pub use ledger::Ledger;
+pub use pairs::ContactHistory;
+pub use stress::{Measurement, invariants};
+pub use world::{DemError, Integrator, World};

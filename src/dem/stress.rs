@@ -1,4 +1,5 @@
-//! Homogenized stress and the energy ledger (supplement A.4, D; DESIGN.md conventions).
+//! Measurement of the packing (supplement A.4; docs/DESIGN.md, conventions): homogenized stress,
+//! energies, coordination, solid fraction.
 //!
 //! Stress (tension positive), from the Hill–Mandel principle of virtual power:
 //! `σ = −(1/|Ω|) [Σ_c f_c ⊗ l_c + Σ_p m_p v'_p ⊗ v'_p]`, `f_c` the force on j from i and
@@ -6,49 +7,17 @@
 //! symmetrized, with the norm of its antisymmetric part as the check of rotational
 //! equilibrium (it vanishes when every grain's torque balances).
 //!
-//! The ledger: the work done on the cell `W = ∫ |Ω| σ : L dt` (trapezoidal in time) must equal
-//! the change of stored energy (kinetic of fluctuations and rotations, elastic in contacts)
-//! plus what was dissipated (Coulomb slip, normal dashpots, local damping, and the numerical
-//! removal of mean fluctuation momentum). [`Ledger::imbalance_j`] is the difference.
+//! Measurement also holds the energies the ledger ([`super::ledger`]) is checked against:
+//! the kinetic energy of fluctuations and rotations and the elastic energy of the contacts.
 
-use glam::DMat3;
+use glam::{DMat3, DVec3};
 use serde::Serialize;
 
+use super::body::Body;
+use super::integrate::{KineticSum, kinetic_chunk};
+use super::ledger::Ledger;
 use super::world::World;
 use crate::math::{frobenius, sym, sym_eigen};
-
-/// Cumulated energies since the start, J.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct Ledger {
-    pub work_j: f64,
-    pub dissipated_friction_j: f64,
-    pub dissipated_damping_j: f64,
-    pub dissipated_local_j: f64,
-    pub dissipated_numerical_j: f64,
-    /// Kinetic + elastic energy at the start, J.
-    pub stored_start_j: f64,
-}
-
-impl Ledger {
-    pub fn start(&mut self, kinetic_j: f64, elastic_j: f64) {
-        *self = Self {
-            stored_start_j: kinetic_j + elastic_j,
-            ..Self::default()
-        };
-    }
-
-    pub fn dissipated_j(&self) -> f64 {
-        self.dissipated_friction_j
-            + self.dissipated_damping_j
-            + self.dissipated_local_j
-            + self.dissipated_numerical_j
-    }
-
-    /// W − ΔE_stored − D, J: zero for an exact ledger.
-    pub fn imbalance_j(&self, kinetic_j: f64, elastic_j: f64) -> f64 {
-        self.work_j - (kinetic_j + elastic_j - self.stored_start_j) - self.dissipated_j()
-    }
-}
 
 /// Invariants of a stress tensor in the soil-mechanics convention.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -115,6 +84,110 @@ pub struct Measurement {
 }
 
 impl World {
+    /// The homogenized Cauchy stress (tension positive, Pa, not symmetrized):
+    /// σ = −(1/|Ω|) [Σ_c f_c ⊗ l_c + Σ_p m_p v'_p ⊗ v'_p].
+    pub fn stress(&self) -> DMat3 {
+        let (contact, kinetic) = self.stress_parts();
+        contact + kinetic
+    }
+
+    /// The contact and kinetic parts of the stress, Pa.
+    pub fn stress_parts(&self) -> (DMat3, DMat3) {
+        self.stress_from(self.kinetic_sum())
+    }
+
+    /// Σ_p m_p v'_p ⊗ v'_p, kg m2/s2: in body order within chunks of [`kinetic_chunk`]
+    /// bodies, the chunks in order (as the step sums it).
+    fn kinetic_sum(&self) -> DMat3 {
+        let chunk = |bodies: &[Body]| {
+            let mut kin = KineticSum::default();
+            for b in bodies {
+                kin.add(b, &self.kinds[b.kind as usize]);
+            }
+            kin.matrix()
+        };
+        let size = kinetic_chunk(self.bodies.len());
+        self.bodies
+            .chunks(size)
+            .map(chunk)
+            .fold(DMat3::ZERO, |a, b| a + b)
+    }
+
+    /// The contact and kinetic stress parts, given the kinetic sum.
+    pub(super) fn stress_from(&self, kin: DMat3) -> (DMat3, DMat3) {
+        let v = self.cell.volume_m3();
+        (self.fabric_sum() * (-1.0 / v), kin * (-1.0 / v))
+    }
+
+    /// Kinetic energy of the fluctuations and of rotation, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.bodies
+            .iter()
+            .map(|b| {
+                let k = &self.kinds[b.kind as usize];
+                let w = b.angular_velocity(k.inertia_kgm2);
+                0.5 * k.mass_kg * b.velocity_ms.length_squared() + 0.5 * w.dot(b.angular_momentum)
+            })
+            .sum()
+    }
+
+    /// Kinetic energy (as [`World::kinetic_energy`]) of the grains that touch another: a
+    /// rattler flying free in its cage carries no stress, and local damping (proportional to
+    /// the force) cannot slow it.
+    pub fn kinetic_energy_in_contact(&self) -> f64 {
+        let mut touching = vec![false; self.bodies.len()];
+        for p in self.pairs().iter().filter(|p| !p.points.is_empty()) {
+            touching[p.key.i as usize] = true;
+            touching[p.key.j as usize] = true;
+        }
+        self.bodies
+            .iter()
+            .zip(touching)
+            .filter(|(_, t)| *t)
+            .map(|(b, _)| {
+                let k = &self.kinds[b.kind as usize];
+                let w = b.angular_velocity(k.inertia_kgm2);
+                0.5 * k.mass_kg * b.velocity_ms.length_squared() + 0.5 * w.dot(b.angular_momentum)
+            })
+            .sum()
+    }
+
+    /// Elastic energy stored in the contacts, J.
+    pub fn elastic_energy(&self) -> f64 {
+        self.pairs()
+            .iter()
+            .flat_map(|p| &p.points)
+            .map(|p| {
+                let (_, _, kt, e_n) = self.model.stiffness(p.overlap.depth_m, p.overlap.radius_m);
+                e_n + p.tangential_n.length_squared() / (2.0 * kt)
+            })
+            .sum()
+    }
+
+    /// Unbalanced-force ratio: the mean net contact force on a grain over the mean force of a
+    /// contact point (YADE's `unbalancedForce`); 0 in static equilibrium, 0 without contacts.
+    pub fn unbalanced_force_ratio(&self) -> f64 {
+        let (sum, count) = self
+            .pairs()
+            .iter()
+            .flat_map(|p| &p.points)
+            .fold((0.0, 0usize), |(s, c), p| (s + p.force_n.length(), c + 1));
+        if count == 0 || sum == 0.0 {
+            return 0.0;
+        }
+        let force = self.forces().0;
+        let net = force.iter().map(|f| f.length()).sum::<f64>() / force.len() as f64;
+        net / (sum / count as f64)
+    }
+
+    /// Momentum of the fluctuations Σ m v', kg m/s.
+    pub fn fluctuation_momentum(&self) -> DVec3 {
+        self.bodies
+            .iter()
+            .map(|b| b.velocity_ms * self.kinds[b.kind as usize].mass_kg)
+            .sum()
+    }
+
     /// Measure the current state (supplement A.4).
     pub fn measure(&self) -> Measurement {
         let (contact, kinetic) = self.stress_parts();

@@ -3,6 +3,7 @@
 
 pub mod geometry;
 pub mod law;
+pub mod physics;
 
 pub use geometry::{Overlap, Touch};
 pub use law::{ContactModel, Law, PointForce};

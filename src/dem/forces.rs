@@ -1,0 +1,583 @@
+//! The contact force loop: for every candidate pair, the narrow phase
+//! ([`super::contact::geometry`]) and the force law ([`super::contact::law`]), each pair's
+//! force and torques added to its two grains, its part of the fabric Σ f ⊗ l and the energy
+//! its contact dissipated to the sums.
+//!
+//! Sphere pairs go through the law's vector lanes; other shapes one pair at a time. Below
+//! [`PAIR_BLOCK`] pairs one serial pass adds each pair to its bodies as it is done; above, the
+//! pair list is cut into fixed blocks run in parallel, each into its own per-body arrays, then
+//! added per body in block order: the blocks depend on the pair count alone, so the result
+//! does not depend on the number of threads.
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+use super::body::{Body, GrainKind};
+use super::broad::PairKey;
+use super::contact::geometry::{Placed, touches};
+use super::contact::law::{LANES, Lanes, LanesOut};
+use super::contact::physics::KindPair;
+use super::contact::{ContactModel, Overlap, Touch};
+use super::integrate::{Motion, PARALLEL_BODIES, parallel};
+use super::pairs::{Pair, PointState};
+use crate::math::outer;
+
+/// Pairs per block of the blocked force loop, and the pair count from which it is used.
+const PAIR_BLOCK: usize = 8_192;
+/// Bodies per task of the per-body reduction.
+const BODY_CHUNK: usize = 2_048;
+
+/// What one pair contributes to the sums.
+#[derive(Debug, Clone, Copy)]
+struct PairOut {
+    /// Total force on j (−on i), N; torques on i and j, N m; the image shift H n of j, m
+    /// (exactly zero within the cell).
+    f: DVec3,
+    ti: DVec3,
+    tj: DVec3,
+    shift: DVec3,
+    slip: f64,
+    damping: f64,
+}
+
+/// What the per-pair force computation reads.
+pub(super) struct PairContext<'a> {
+    /// The lattice H (columns are the cell vectors) and L H, the velocity of its vectors.
+    pub h: DMat3,
+    pub lh: DMat3,
+    pub kinds: &'a [GrainKind],
+    /// [`KindPair::table`] of `kinds`.
+    pub kind_pairs: &'a [KindPair],
+    pub n_kinds: usize,
+    pub bodies: &'a [Body],
+    pub model: &'a ContactModel,
+    pub motion: &'a [Motion],
+    pub dt: f64,
+}
+
+/// The per-body and global sums the pairs feed.
+struct Sums<'a> {
+    force: &'a mut [DVec3],
+    torque: &'a mut [DVec3],
+    fabric: DMat3,
+    slip: f64,
+    damping: f64,
+}
+
+impl<'a> Sums<'a> {
+    fn new(force: &'a mut [DVec3], torque: &'a mut [DVec3]) -> Self {
+        Self {
+            force,
+            torque,
+            fabric: DMat3::ZERO,
+            slip: 0.0,
+            damping: 0.0,
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, key: &PairKey, o: &PairOut) {
+        let (i, j) = (key.i as usize, key.j as usize);
+        self.force[i] -= o.f;
+        self.torque[i] += o.ti;
+        self.force[j] += o.f;
+        self.torque[j] += o.tj;
+        self.fabric = o.add_image_fabric(self.fabric);
+        self.slip += o.slip;
+        self.damping += o.damping;
+    }
+}
+
+/// One block of the blocked force loop: its own per-body sums and scratch.
+#[derive(Default, Clone)]
+struct Block {
+    force: Vec<DVec3>,
+    torque: Vec<DVec3>,
+    scratch: Scratch,
+}
+
+/// Per-thread scratch space of the force computation.
+#[derive(Default, Clone)]
+struct Scratch {
+    found: Vec<Touch>,
+    next: Vec<PointState>,
+    /// Indices into the run of the pairs of other shapes.
+    shaped: Vec<u32>,
+}
+
+/// A touching sphere pair in the lanes, waiting for its force: its contact point's memory,
+/// and what the sums, the torques and the fabric need of it.
+struct Waiting<'p> {
+    point: &'p mut PointState,
+    /// The two grains.
+    i: u32,
+    j: u32,
+    /// Distances of the contact point from the two centres, m.
+    ai: f64,
+    aj: f64,
+    /// The image shift H n (m) of a pair across the boundary.
+    shift: Option<DVec3>,
+}
+
+impl PairContext<'_> {
+    /// Narrow phase and force laws for a run of pairs, each pair's result added to `sums`
+    /// (at most once per pair). Returns the number of contact points.
+    ///
+    /// Sphere pairs: the geometry (which touch, normal, overlap, relative velocity at the
+    /// contact point) goes straight into the [`LANES`] of the force law; each full set of lanes
+    /// is run and handed out at once ([`PairContext::run_lanes`]), while its pairs are still in
+    /// the first-level cache. (One scalar pass doing geometry and force law per pair was 1.12x
+    /// slower: its body was longer than the processor's reorder window. Two passes over the
+    /// run, geometry into a per-pair buffer then the lanes, were 1.03x slower on 1,000 spheres
+    /// (8 rounds, paired) and the same on 10,000; strips of 64-512 pairs through those two
+    /// passes, and the square roots in a vector pass of their own, were slower still.) Pairs
+    /// of other shapes go to [`PairContext::shaped_pair`], after the spheres.
+    ///
+    /// The first `within` pairs are within the cell, the rest across its boundary: each part
+    /// has a loop of its own ([`PairContext::sphere_pairs`]), with no image arithmetic or
+    /// branch in the first (together 6% fewer instructions a step on 1,000 spheres).
+    fn run_forces(
+        &self,
+        scratch: &mut Scratch,
+        pairs: &mut [Pair],
+        within: usize,
+        sums: &mut Sums,
+    ) -> usize {
+        scratch.shaped.clear();
+        let (within, across) = pairs.split_at_mut(within.min(pairs.len()));
+        let shaped = &mut scratch.shaped;
+        let mut points = 0;
+        if let [kp] = self.kind_pairs {
+            // One grain kind: what the law needs of the pair's kinds is the same for all.
+            let kp = |_: &Motion, _: &Motion| *kp;
+            points += self.sphere_pairs::<false>(within, 0, shaped, sums, kp);
+            points += self.sphere_pairs::<true>(across, within.len(), shaped, sums, kp);
+        } else {
+            let (table, n) = (self.kind_pairs, self.n_kinds);
+            let kp = |mi: &Motion, mj: &Motion| table[mi.kind as usize * n + mj.kind as usize];
+            points += self.sphere_pairs::<false>(within, 0, shaped, sums, kp);
+            points += self.sphere_pairs::<true>(across, within.len(), shaped, sums, kp);
+        }
+        let shaped = std::mem::take(&mut scratch.shaped);
+        for &k in &shaped {
+            let k = k as usize;
+            let mut out = PairOut::default();
+            self.shaped_pair(scratch, &mut pairs[k], &mut out);
+            sums.add(&pairs[k].key, &out);
+            points += pairs[k].points.len();
+        }
+        scratch.shaped = shaped;
+        points
+    }
+
+    /// The sphere pairs of a run (module doc of [`PairContext::run_forces`]), all within the
+    /// cell or all `ACROSS` its boundary (so neither loop branches on the image); the other
+    /// pairs' indices (plus `offset`) go to `shaped`. `kind_pair` gives the [`KindPair`] of
+    /// two grains. Returns the contact points.
+    #[inline(always)]
+    fn sphere_pairs<const ACROSS: bool>(
+        &self,
+        pairs: &mut [Pair],
+        offset: usize,
+        shaped: &mut Vec<u32>,
+        sums: &mut Sums,
+        kind_pair: impl Fn(&Motion, &Motion) -> KindPair,
+    ) -> usize {
+        let PairContext {
+            h,
+            lh,
+            model,
+            motion,
+            ..
+        } = *self;
+        let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
+        let mut waiting: [Option<Waiting>; LANES] = std::array::from_fn(|_| None);
+        let (mut count, mut points) = (0, 0);
+        for (k, pair) in pairs.iter_mut().enumerate() {
+            let (mi, mj) = (&motion[pair.key.i as usize], &motion[pair.key.j as usize]);
+            let kp = kind_pair(mi, mj);
+            let Some((ri, rj)) = kp.spheres else {
+                shaped.push((offset + k) as u32);
+                continue;
+            };
+            let (xj, vj0) = if ACROSS {
+                image_of(mj, pair.key, h, lh)
+            } else {
+                (mj.x, mj.v)
+            };
+            let xi = mi.x;
+            let d = xj - xi;
+            let reach = ri + rj;
+            let dist2 = d.length_squared();
+            if dist2 >= reach * reach {
+                if let Some(p) = pair.points.pop() {
+                    let out = PairOut {
+                        slip: released_energy(model, &p),
+                        ..PairOut::default()
+                    };
+                    sums.add(&pair.key, &out);
+                }
+                continue;
+            }
+            let dist = dist2.sqrt();
+            let normal = if dist > 0.0 {
+                d * dist.recip()
+            } else {
+                DVec3::Z
+            };
+            let overlap = reach - dist;
+            // The contact point sits a_i = r_i − δ/2 from x_i along n and a_j from x_j against
+            // it, so the rotations enter the relative velocity as −(a_i ω_i + a_j ω_j) × n.
+            let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);
+            let t = Overlap {
+                normal,
+                depth_m: overlap,
+                radius_m: kp.sphere_r_star,
+            };
+            let Pair { key, points: pts } = pair;
+            let point = pts.sole(|| PointState {
+                feature: (0, 0),
+                tangential_n: DVec3::ZERO,
+                overlap: t,
+                force_n: DVec3::ZERO,
+            });
+            let (n_old, ft) = (point.overlap.normal, point.tangential_n);
+            point.overlap = t;
+            let v_rel = vj0 - mi.v - (mi.w * ai + mj.w * aj).cross(normal);
+            lanes.set(
+                count,
+                normal,
+                n_old,
+                v_rel,
+                ft,
+                overlap,
+                kp.sphere_r_star,
+                kp.sqrt_m_eff,
+            );
+            waiting[count] = Some(Waiting {
+                point,
+                i: key.i,
+                j: key.j,
+                ai,
+                aj,
+                shift: ACROSS.then(|| xj - mj.x),
+            });
+            count += 1;
+            if count == LANES {
+                points += self.run_lanes(&lanes, &mut done, &mut waiting, sums);
+                count = 0;
+            }
+        }
+        if count > 0 {
+            lanes.idle_from(count);
+            points += self.run_lanes(&lanes, &mut done, &mut waiting[..count], sums);
+        }
+        points
+    }
+
+    /// The force law on a set of lanes of touching sphere pairs (vector instructions), each
+    /// pair's result stored in its history and added to `sums`. Returns the pairs done.
+    #[inline(always)]
+    fn run_lanes(
+        &self,
+        lanes: &Lanes,
+        done: &mut LanesOut,
+        waiting: &mut [Option<Waiting>],
+        sums: &mut Sums,
+    ) -> usize {
+        let (model, dt) = (self.model, self.dt);
+        model.force_lanes(dt, lanes, done);
+        for (l, w) in waiting.iter_mut().enumerate() {
+            // Always set by the caller (an entry is overwritten before it is read again).
+            let Some(w) = w.as_mut() else { continue };
+            let p = &mut *w.point;
+            let (f, slip, damping) = if done.exact[l] {
+                p.tangential_n = done.tangential(l);
+                (done.force(l), done.slip[l], done.damping[l])
+            } else {
+                // The normal turned too far for the vector branch: the scalar law.
+                let pf = model.force(
+                    &p.overlap,
+                    lanes.n_old(l),
+                    lanes.v(l),
+                    lanes.sqrt_m[l],
+                    dt,
+                    &mut p.tangential_n,
+                );
+                (pf.force_n, pf.slip_j, pf.damping_j)
+            };
+            p.force_n = f;
+            // Both torques are along n × f (one cross product for the two grains).
+            let nf = p.overlap.normal.cross(f);
+            // Sums::add's sums, with the torques' minus signs folded into subtractions
+            // (through a shared helper taking −a n × f they cost 4.5 instructions a contact).
+            let (i, j) = (w.i as usize, w.j as usize);
+            sums.force[i] -= f;
+            sums.torque[i] -= w.ai * nf;
+            sums.force[j] += f;
+            sums.torque[j] -= w.aj * nf;
+            if let Some(shift) = w.shift {
+                sums.fabric += outer(f, shift);
+            }
+            sums.slip += slip;
+            sums.damping += damping;
+        }
+        waiting.len()
+    }
+
+    /// The force of a pair that is not two spheres: every touching pair of sub-shapes, each
+    /// point with its own history.
+    fn shaped_pair(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
+        let PairContext {
+            h,
+            lh,
+            kinds,
+            kind_pairs,
+            n_kinds,
+            bodies,
+            model,
+            motion,
+            dt,
+        } = *self;
+        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+        let (mi, mj) = (&motion[i], &motion[j]);
+        let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
+        let (xj, vj0) = image_of(mj, pair.key, h, lh);
+        let xi = mi.x;
+        out.shift = xj - mj.x;
+        let apply = |t: &Touch, n_old: DVec3, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
+            let vi = mi.v + mi.w.cross(t.point - xi);
+            let vj = vj0 + mj.w.cross(t.point - xj);
+            let pf = model.force(&t.overlap(), n_old, vj - vi, kp.sqrt_m_eff, dt, ft);
+            let f = pf.force_n;
+            out.f += f;
+            out.tj += (t.point - xj).cross(f);
+            out.ti -= (t.point - xi).cross(f);
+            out.slip += pf.slip_j;
+            out.damping += pf.damping_j;
+            f
+        };
+        let (ki, kj) = (&kinds[mi.kind as usize], &kinds[mj.kind as usize]);
+        let Scratch { found, next, .. } = scratch;
+        found.clear();
+        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
+        if (xj - xi).length_squared() < reach * reach {
+            touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found);
+        }
+        next.clear();
+        for t in found.iter() {
+            let (mut ft, n_old) = pair
+                .points
+                .iter()
+                .find(|p| p.feature == t.feature)
+                .map_or((DVec3::ZERO, t.normal), |p| {
+                    (p.tangential_n, p.overlap.normal)
+                });
+            let f = apply(t, n_old, &mut ft, out);
+            next.push(PointState {
+                feature: t.feature,
+                tangential_n: ft,
+                overlap: t.overlap(),
+                force_n: f,
+            });
+        }
+        // Points that stopped touching release their tangential springs.
+        for p in &pair.points {
+            if !next.iter().any(|q| q.feature == p.feature) {
+                out.slip += released_energy(model, p);
+            }
+        }
+        pair.points.set(next);
+    }
+}
+
+/// Where grain j's image `n` of a pair is and how its material moves there: `x_j + H n` and
+/// `v_j + L H n` (the affine field at the image's own place). Pairs within the cell come
+/// first in the list, so this branch is taken in one run.
+#[inline(always)]
+fn image_of(mj: &Motion, key: PairKey, h: DMat3, lh: DMat3) -> (DVec3, DVec3) {
+    if key.n.0 == [0; 3] {
+        (mj.x, mj.v)
+    } else {
+        let n = key.n.vec().as_dvec3();
+        (mj.x + h * n, mj.v + lh * n)
+    }
+}
+
+/// The energy of a contact point's tangential spring, released when the point opens.
+pub(super) fn released_energy(model: &ContactModel, p: &PointState) -> f64 {
+    let (_, _, kt, _) = model.stiffness(p.overlap.depth_m, p.overlap.radius_m);
+    p.tangential_n.length_squared() / (2.0 * kt)
+}
+
+fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
+    Placed {
+        shape: &k.shape,
+        position: x,
+        orientation: b.orientation,
+        curvature_radius_m: k.equivalent_radius_m,
+    }
+}
+
+impl PairOut {
+    /// `m` plus this pair's part of the fabric that is not summed over bodies
+    /// ([`body_fabric`] takes the part within the cell): f ⊗ H n, skipped within the cell.
+    #[inline(always)]
+    fn add_image_fabric(&self, m: DMat3) -> DMat3 {
+        if self.shift == DVec3::ZERO {
+            m
+        } else {
+            m + outer(self.f, self.shift)
+        }
+    }
+}
+
+impl Default for PairOut {
+    // Not derived: glam's `DMat3::default()` is the identity.
+    fn default() -> Self {
+        Self {
+            f: DVec3::ZERO,
+            ti: DVec3::ZERO,
+            tj: DVec3::ZERO,
+            shift: DVec3::ZERO,
+            slip: 0.0,
+            damping: 0.0,
+        }
+    }
+}
+
+/// Σ_b F_b ⊗ x_b over the net contact forces: with Σ_c f_c ⊗ H n_c over the pairs, this is
+/// the fabric Σ_c f_c ⊗ l_c (each pair adds f ⊗ x_j to j and −f ⊗ x_i to i), summed over the
+/// bodies rather than the (three times more) contacts. In fixed chunks, so the result does not
+/// depend on the number of threads.
+fn body_fabric(force: &[DVec3], motion: &[Motion]) -> DMat3 {
+    let chunk = |(f, m): (&[DVec3], &[Motion])| {
+        f.iter()
+            .zip(m)
+            .fold(DMat3::ZERO, |s, (f, m)| s + outer(*f, m.x))
+    };
+    const CHUNK: usize = 4096;
+    if !parallel(force.len(), PARALLEL_BODIES) {
+        force
+            .chunks(CHUNK)
+            .zip(motion.chunks(CHUNK))
+            .map(chunk)
+            .fold(DMat3::ZERO, |a, b| a + b)
+    } else {
+        let parts: Vec<DMat3> = force
+            .par_chunks(CHUNK)
+            .zip(motion.par_chunks(CHUNK))
+            .map(chunk)
+            .collect();
+        parts.into_iter().fold(DMat3::ZERO, |a, b| a + b)
+    }
+}
+
+/// What the pair loop gives the world for a step: the touching points, the fabric
+/// Σ_c f_c ⊗ l_c (N m), and the energy dissipated by slip and by the dashpots (J).
+pub(super) struct Totals {
+    pub points: usize,
+    pub fabric: DMat3,
+    pub slip: f64,
+    pub damping: f64,
+}
+
+/// The force loop's scratch, kept between steps: the serial loop's, and each block's
+/// per-body arrays.
+#[derive(Default, Clone)]
+pub(super) struct ForceLoop {
+    blocks: Vec<Block>,
+    scratch: Scratch,
+}
+
+impl ForceLoop {
+    /// Every pair's force added to `force` and `torque` (zero on entry), per body (module
+    /// doc). The pairs within the cell come first in `pairs` (the rebuild puts them there).
+    pub(super) fn run(
+        &mut self,
+        ctx: &PairContext,
+        pairs: &mut [Pair],
+        force: &mut [DVec3],
+        torque: &mut [DVec3],
+    ) -> Totals {
+        let mut sums = Sums::new(force, torque);
+        let pairs_within = pairs.partition_point(|p| p.key.n.0 == [0; 3]);
+        let mut points = 0;
+        if pairs.len() < PAIR_BLOCK {
+            // Small: one block, no pool hand-offs, each pair added as it is done.
+            points = ctx.run_forces(&mut self.scratch, pairs, pairs_within, &mut sums);
+        } else {
+            // Fixed blocks of the pair list, each summed in pair order into its own arrays,
+            // then added per body in block order: the same bits on any number of threads
+            // (the blocks depend on the pair count alone).
+            let n = sums.force.len();
+            self.blocks
+                .resize_with(pairs.len().div_ceil(PAIR_BLOCK), Block::default);
+            let parts: Vec<(usize, DMat3, f64, f64)> = pairs
+                .par_chunks_mut(PAIR_BLOCK)
+                .zip(self.blocks.par_iter_mut())
+                .enumerate()
+                .map(|(b, (pairs, block))| {
+                    let Block {
+                        force,
+                        torque,
+                        scratch,
+                    } = block;
+                    // Zero from the reduction below, which clears what it reads (one pass
+                    // over the block's arrays, not two): only a new block needs filling.
+                    if force.len() != n {
+                        force.clear();
+                        force.resize(n, DVec3::ZERO);
+                        torque.clear();
+                        torque.resize(n, DVec3::ZERO);
+                    }
+                    let mut own = Sums::new(force, torque);
+                    let within = pairs_within.saturating_sub(b * PAIR_BLOCK);
+                    let points = ctx.run_forces(scratch, pairs, within, &mut own);
+                    (points, own.fabric, own.slip, own.damping)
+                })
+                .collect();
+            // Each block's arrays as chunks of BODY_CHUNK bodies: chunk c of every block goes
+            // to the task that sums body chunk c.
+            let mut by_chunk: Vec<Vec<(&mut [DVec3], &mut [DVec3])>> =
+                (0..n.div_ceil(BODY_CHUNK)).map(|_| Vec::new()).collect();
+            for b in &mut self.blocks {
+                let parts = b
+                    .force
+                    .chunks_mut(BODY_CHUNK)
+                    .zip(b.torque.chunks_mut(BODY_CHUNK));
+                for (c, part) in parts.enumerate() {
+                    by_chunk[c].push(part);
+                }
+            }
+            sums.force
+                .par_chunks_mut(BODY_CHUNK)
+                .zip(sums.torque.par_chunks_mut(BODY_CHUNK))
+                .zip(by_chunk.par_iter_mut())
+                .for_each(|((f, t), blocks)| {
+                    for (bf, bt) in blocks.iter_mut() {
+                        for (f, bf) in f.iter_mut().zip(bf.iter_mut()) {
+                            *f += *bf;
+                            *bf = DVec3::ZERO;
+                        }
+                        for (t, bt) in t.iter_mut().zip(bt.iter_mut()) {
+                            *t += *bt;
+                            *bt = DVec3::ZERO;
+                        }
+                    }
+                });
+            for (p, fabric, slip, damping) in parts {
+                points += p;
+                sums.fabric += fabric;
+                sums.slip += slip;
+                sums.damping += damping;
+            }
+        }
+        Totals {
+            points,
+            fabric: sums.fabric + body_fabric(sums.force, ctx.motion),
+            slip: sums.slip,
+            damping: sums.damping,
+        }
+    }
+}
