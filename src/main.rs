@@ -51,6 +51,12 @@ enum Command {
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    // A cap on the vector builds that is not one of the three is bad input, refused before
+    // anything runs (the library would take it as no cap).
+    if let Err(message) = sandhom::math::simd_from_env() {
+        eprintln!("error: {message}");
+        return ExitCode::from(2);
+    }
     let result = match args.command {
         Command::Demo(a) => cli::demo::run(a),
         Command::Mass(a) => cli::mass::run(a),

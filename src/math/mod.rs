@@ -6,10 +6,12 @@
 //! time for the MPM ([`sym_eigen_f4`] on lanes, [`sym_eigen_lanes`] on matrices) and its
 //! Jacobi sweeps for lanes of either precision ([`sym_eigen_near_diagonal`]), lane
 //! arithmetic (f64 with its own `ln` and `exp`, f32) and 3-vectors and 3x3 matrices of lanes
-//! ([`lanes`]), and the run-time choice of vector builds ([`has_avx2`]) the lane kernels
-//! share.
+//! ([`lanes`]), and the run-time choice of vector builds ([`has_avx2`], capped by
+//! `SANDHOM_SIMD`: [`SIMD_VAR`]) the lane kernels share.
 
 pub mod lanes;
+
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use glam::{DMat3, DVec3};
 
@@ -372,17 +374,79 @@ pub fn rows(m: DMat3) -> [[f64; 3]; 3] {
     ]
 }
 
+/// The vector builds a process may take, in order: `Plain` (no AVX2), `Avx2` (AVX2 with
+/// FMA), `Avx512` (the AVX2 kernels built a second time with AVX-512VL's 32 registers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Simd {
+    Plain,
+    Avx2,
+    Avx512,
+}
+
+impl Simd {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Plain => "plain",
+            Self::Avx2 => "avx2",
+            Self::Avx512 => "avx512",
+        }
+    }
+}
+
+/// The environment variable that caps the vector builds (`plain`, `avx2` or `avx512`): the
+/// kernels take the best build the processor has, but none above this. `plain` runs every
+/// fast path's plain twin, which CI tests so that it is run, not only compiled.
+pub const SIMD_VAR: &str = "SANDHOM_SIMD";
+
+/// The cap [`SIMD_VAR`] asks for: `None` where it is unset or empty, an error naming the
+/// variable and the value where it is not one of the three.
+pub fn simd_from_env() -> Result<Option<Simd>, String> {
+    let Ok(v) = std::env::var(SIMD_VAR) else {
+        return Ok(None);
+    };
+    match v.trim() {
+        "" => Ok(None),
+        "plain" => Ok(Some(Simd::Plain)),
+        "avx2" => Ok(Some(Simd::Avx2)),
+        "avx512" => Ok(Some(Simd::Avx512)),
+        other => Err(format!(
+            "{SIMD_VAR}={other:?}: expected plain, avx2 or avx512 (or unset: the best the \
+             processor has)"
+        )),
+    }
+}
+
+/// The cap of [`SIMD_VAR`], read once (0: not read yet). A value that is not one of the three
+/// caps nothing here; the binary refuses it before it runs anything.
+static SIMD_CAP: AtomicU8 = AtomicU8::new(0);
+
+#[inline]
+fn simd_cap() -> Simd {
+    match SIMD_CAP.load(Ordering::Relaxed) {
+        1 => Simd::Plain,
+        2 => Simd::Avx2,
+        3 => Simd::Avx512,
+        _ => read_simd_cap(),
+    }
+}
+
+#[cold]
+fn read_simd_cap() -> Simd {
+    let cap = simd_from_env().ok().flatten().unwrap_or(Simd::Avx512);
+    SIMD_CAP.store(cap as u8 + 1, Ordering::Relaxed);
+    cap
+}
+
 /// Whether to take the AVX2 build of a vector kernel: the processor has AVX2 (a cached
-/// run-time check). Kernels are straight-line loops over fixed-size arrays, written once as
-/// an `#[inline(always)]` body and compiled twice — plain, and inside a
-/// `#[target_feature(enable = "avx2")]` function — since a closure handed to a generic
-/// target-feature wrapper is not inlined into it (measured: it ran in SSE2). AVX-512 was
-/// measured too, on the DEM force lanes: no faster than AVX2.
+/// run-time check) and [`SIMD_VAR`] allows it. Kernels are straight-line loops over
+/// fixed-size arrays, written once as an `#[inline(always)]` body and compiled twice — plain,
+/// and inside a `#[target_feature(enable = "avx2")]` function — since a closure handed to a
+/// generic target-feature wrapper is not inlined into it (it ran in SSE2).
 #[inline]
 pub fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        simd_cap() >= Simd::Avx2 && std::arch::is_x86_feature_detected!("avx2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -390,16 +454,16 @@ pub fn has_avx2() -> bool {
     }
 }
 
-/// Whether the processor has AVX-512F and AVX-512VL, with which the MPM's AVX2 kernels (the
-/// constitutive lanes, the P2G scatter) are built a second time: the same 256-bit
-/// instructions, the same bits, but 32 vector registers instead of 16 (AVX-512VL encodes
-/// ymm16–31), so that their lanes stay in registers (the kernel's stack accesses went from
-/// 753 instructions to 351, the scatter's from 74 to 26). False off x86-64.
+/// Whether the processor has AVX-512F and AVX-512VL (and [`SIMD_VAR`] allows them), with which
+/// the MPM's AVX2 kernels (the constitutive lanes, the P2G scatter) are built a second time:
+/// the same 256-bit instructions, the same bits, but 32 vector registers instead of 16
+/// (AVX-512VL encodes ymm16–31), so that their lanes stay in registers. False off x86-64.
 #[inline]
 pub fn has_avx512vl() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx512f")
+        simd_cap() >= Simd::Avx512
+            && std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
     }
     #[cfg(not(target_arch = "x86_64"))]
@@ -408,22 +472,27 @@ pub fn has_avx512vl() -> bool {
     }
 }
 
-/// Which of the MPM's vector builds this processor runs: `"avx512"` (the constitutive kernel
-/// sixteen lanes at a time, P2G's fours; [`has_avx512vl`]), `"avx2"` (eight lanes, one
-/// particle at a time in P2G; [`has_avx2_fma`]) or `"plain"` (neither: the transfers'
-/// plain builds). The speed differs from build to build, and so do the last digits of a
-/// run's results (P2G's order of summation, `mpm::p2g`): the bench line and a scene's
-/// summary.json say which ran.
-pub fn mpm_vector_build() -> &'static str {
+/// Which of the MPM's vector builds this process runs: [`Simd::Avx512`] (the constitutive
+/// kernel sixteen lanes at a time, P2G's fours; [`has_avx512vl`]), [`Simd::Avx2`] (eight
+/// lanes, one particle at a time in P2G; [`has_avx2_fma`]) or [`Simd::Plain`] (neither: the
+/// transfers' plain builds). The speed differs from build to build, and so do the last
+/// digits of a run's results (P2G's order of summation, `mpm::p2g`).
+pub fn mpm_simd() -> Simd {
     match (has_avx2_fma(), has_avx512vl()) {
-        (true, true) => "avx512",
-        (true, false) => "avx2",
-        (false, _) => "plain",
+        (true, true) => Simd::Avx512,
+        (true, false) => Simd::Avx2,
+        (false, _) => Simd::Plain,
     }
 }
 
+/// [`mpm_simd`]'s name: the bench line and a scene's summary.json say which ran
+/// (`vector_build`).
+pub fn mpm_vector_build() -> &'static str {
+    mpm_simd().name()
+}
+
 /// Whether the processor has AVX2 and FMA (fused multiply-adds), which the MPM transfers'
-/// wide builds use; false off x86-64.
+/// wide builds use, and [`SIMD_VAR`] allows AVX2; false off x86-64.
 #[inline]
 pub fn has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]

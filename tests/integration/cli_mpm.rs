@@ -190,3 +190,27 @@ fn the_mpm_bench_reports_its_threads_round_trip_with_each_repetition() {
         }
     }
 }
+
+/// `SANDHOM_SIMD` caps the vector build that `bench mpm` (and a scene's summary) reports; a
+/// value that is not plain, avx2 or avx512 is bad input, refused with exit code 2 before
+/// anything runs.
+#[test]
+fn the_simd_cap_is_reported_and_a_bad_one_refused() {
+    let bench = |simd: &str| {
+        Command::new(env!("CARGO_BIN_EXE_sandhom"))
+            .args([
+                "bench", "mpm", "--grid", "16", "--steps", "1", "--warmup", "0",
+            ])
+            .env("SANDHOM_SIMD", simd)
+            .output()
+            .unwrap()
+    };
+    let o = bench("plain");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line = String::from_utf8_lossy(&o.stdout);
+    assert!(line.contains("\"vector_build\":\"plain\""), "{line}");
+    let o = bench("avx9000");
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("SANDHOM_SIMD") && e.contains("avx9000"), "{e}");
+}
