@@ -1,4 +1,4 @@
-//! The MPM continuum solver (DESIGN.md stage 4, "The MPM"): explicit 3D MLS-MPM with APIC
+//! The MPM continuum solver (docs/DESIGN.md stage 4, "The MPM"): explicit 3D MLS-MPM with APIC
 //! transfers (Hu et al. 2018) on a uniform grid with quadratic B-splines.
 //!
 //! One [`Solver::step`]:
@@ -36,6 +36,7 @@ pub mod constitutive;
 pub mod g2p;
 pub mod grid_update;
 pub mod p2g;
+pub mod reference;
 pub mod timestep;
 
 use std::time::Instant;

@@ -4,21 +4,23 @@
 
 use rayon::prelude::*;
 
-use super::Solver;
+use super::{Material, Params, Solver};
 
 /// The time step of `s`, its fastest particle's |v|² `speed2` if known (the last G2P's),
 /// else found here.
 pub fn time_step(s: &Solver, speed2: Option<f64>) -> f64 {
-    let c = s.material.wave_speed_ms();
     // In parallel: the maximum does not depend on the order (at 2 threads this pass was
     // serial time in every step).
-    let vmax = speed2
-        .unwrap_or_else(|| {
-            (s.particles.v.par_iter())
-                .with_min_len(4096)
-                .map(|v| v.length_squared())
-                .reduce(|| 0.0, f64::max)
-        })
-        .sqrt();
-    s.params.cfl * s.params.dx_m / (c + vmax)
+    let speed2 = speed2.unwrap_or_else(|| {
+        (s.particles.v.par_iter())
+            .with_min_len(4096)
+            .map(|v| v.length_squared())
+            .reduce(|| 0.0, f64::max)
+    });
+    time_step_for(&s.params, &s.material, speed2)
+}
+
+/// The formula of the module doc for grid `p`, material `m` and fastest |v|² `speed2`.
+pub fn time_step_for(p: &Params, m: &Material, speed2: f64) -> f64 {
+    p.cfl * p.dx_m / (m.wave_speed_ms() + speed2.sqrt())
 }

@@ -14,6 +14,7 @@ mod fit;
 mod grains;
 mod mpm_constitutive;
 mod mpm_physics;
+mod mpm_reference;
 mod rve;
 mod scenes;
 mod viewer;
