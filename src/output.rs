@@ -1,5 +1,5 @@
 //! Output files: written atomically (a temporary name in the same folder, then a rename), so a
-//! crash never leaves a half-written file under the final name (DESIGN.md, conventions).
+//! crash never leaves a half-written file under the final name (docs/DESIGN.md, conventions).
 
 use std::path::Path;
 

@@ -80,7 +80,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
     }
 }
 
-/// The scene of `../shared/peers/taichi_sand3d.py --mode bench`: the unit cube on an n³ grid,
+/// The scene of the Taichi peer's bench (`taichi_sand3d.py --mode bench`, run beside sandhom by
+/// `scripts/bench_mpm_vs_taichi.sh`): the unit cube on an n³ grid,
 /// a column 0.2 m wide and 0.4 m high spanning the depth (z), against the back wall, Hencky
 /// elasticity E = 3.537e5 Pa, ν = 0.3, ρ = 2200 kg/m3, Drucker–Prager φ = 30° without
 /// cohesion, CFL 0.3, gravity, sticky floor (the peer's default).
@@ -90,7 +91,7 @@ fn mpm(b: MpmBench) -> Result<()> {
 
 fn mpm_in_pool(b: MpmBench) -> Result<()> {
     use glam::DVec3;
-    use sandhom::fit::Surface;
+    use sandhom::material::Surface;
     use sandhom::mpm::constitutive::Elastic;
     use sandhom::mpm::{Collider, Material, Motion, Params, Particles, Shape, Solver, Timers};
     let ppa = (b.particles_per_cell as f64).cbrt().round() as usize;

@@ -1,4 +1,4 @@
-//! Grain shapes and their exact mass properties (DESIGN.md stage 1; supplement C).
+//! Grain shapes and their exact mass properties (docs/DESIGN.md stage 1; supplement C).
 //!
 //! A [`Grain`] is a shape with a uniform density: a sphere, one of the paper's rod grains
 //! (hexapod, dolos, dodecafang: unions of capsules, see [`capsule`]), or any closed triangle

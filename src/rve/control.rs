@@ -1,4 +1,4 @@
-//! Mixed stress/strain control of the periodic cell (DESIGN.md stage 2).
+//! Mixed stress/strain control of the periodic cell (docs/DESIGN.md stage 2).
 //!
 //! Each of the six independent components of the deformation rate (xx, yy, zz, xy, xz, yz)
 //! is either imposed or servo-controlled to a target stress (tension positive, Pa). A

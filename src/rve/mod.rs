@@ -1,4 +1,4 @@
-//! The RVE lab: controlled loading of periodic packings (DESIGN.md stage 2; supplement A, D).
+//! The RVE lab: controlled loading of periodic packings (docs/DESIGN.md stage 2; supplement A, D).
 //!
 //! [`prepare`] makes quasi-static packings and saves them; [`control`] servo-controls any of
 //! the six deformation-rate components to a target stress; [`protocol`] runs loading paths

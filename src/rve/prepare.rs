@@ -1,4 +1,4 @@
-//! Packing preparation (DESIGN.md stage 2): servo-controlled isotropic compaction to a
+//! Packing preparation (docs/DESIGN.md stage 2): servo-controlled isotropic compaction to a
 //! quasi-static state, and packing files so every test of a sweep starts from the same state.
 //!
 //! Compaction starts from a seeded random insertion ([`crate::dem::pack::random_loose`]) and

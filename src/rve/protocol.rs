@@ -1,4 +1,4 @@
-//! Loading paths of the RVE lab (DESIGN.md stage 2), each quasi-static with its strain rate
+//! Loading paths of the RVE lab (docs/DESIGN.md stage 2), each quasi-static with its strain rate
 //! set from a target inertial number `I = ε̇ d sqrt(ρ / p)` (d the grain's equivalent
 //! diameter, ρ the grain density, p the confining pressure).
 //!

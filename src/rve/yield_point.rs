@@ -1,4 +1,4 @@
-//! Failure and yield of one test (DESIGN.md stage 2; supplement D).
+//! Failure and yield of one test (docs/DESIGN.md stage 2; supplement D).
 //!
 //! From the samples of a loading path:
 //! - **peak**: the state of largest mobilized friction, `sin φ = (s1 − s3) / (s1 + s3)` on the

@@ -1,4 +1,4 @@
-//! Scene files (TOML) -> simulation setups (DESIGN.md layout: `scene/`).
+//! Scene files (TOML) -> simulation setups (docs/DESIGN.md layout: `scene/`).
 //!
 //! Owns reading a scene: the TOML text, `--set key=value` overrides applied to it by dotted
 //! path (with short aliases such as `friction` for `contact.friction`), and deserialization

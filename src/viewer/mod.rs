@@ -1,4 +1,4 @@
-//! The live viewer (`sandhom view`, feature "viewer"; DESIGN.md "viewer/"): an eframe/egui
+//! The live viewer (`sandhom view`, feature "viewer"; docs/DESIGN.md, layout): an eframe/egui
 //! window that runs one RVE test live — the grains shearing in a 3D view, the stress ratio,
 //! solid fraction, stress path and energy ledger plotted as they come, friction, pressure and
 //! inertial number on sliders that act from the next step on — and records the session to
