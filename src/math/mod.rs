@@ -344,8 +344,8 @@ fn sort_pair_f4<const X: usize, const Y: usize>(d: &mut lanes::V3, v: &mut lanes
 }
 
 /// The indices of `d` in ascending order (`total_cmp`, ties in index order): the order a
-/// stable `sort_by` gives, in three compare-and-swaps without a branch. In the MPM's
-/// eigen-solves the slice sort cost about 90 instructions a particle and step (callgrind).
+/// stable `sort_by` gives, in three compare-and-swaps without a branch (a slice sort is a
+/// call and a loop, once a particle and step in the MPM's eigen-solves).
 #[inline(always)]
 pub fn ascending(d: [f64; 3]) -> [usize; 3] {
     // `total_cmp`'s key (the bits, with the magnitude flipped for negatives) next to the
@@ -416,42 +416,58 @@ pub fn simd_from_env() -> Result<Option<Simd>, String> {
     }
 }
 
-/// The cap of [`SIMD_VAR`], read once (0: not read yet). A value that is not one of the three
-/// caps nothing here; the binary refuses it before it runs anything.
-static SIMD_CAP: AtomicU8 = AtomicU8::new(0);
+/// What the kernels may take, worked out once from the processor and [`SIMD_VAR`]'s cap: a
+/// mask of [`HAVE_AVX2`], [`HAVE_FMA`] and [`HAVE_AVX512VL`], with [`KNOWN`] once read (0:
+/// not yet). One load and a test where a kernel chooses its build. A value of the variable
+/// that is not one of the three caps nothing here; the binary refuses it before it runs
+/// anything.
+static BUILDS: AtomicU8 = AtomicU8::new(0);
+const KNOWN: u8 = 1;
+const HAVE_AVX2: u8 = 2;
+const HAVE_FMA: u8 = 4;
+const HAVE_AVX512VL: u8 = 8;
 
 #[inline]
-fn simd_cap() -> Simd {
-    match SIMD_CAP.load(Ordering::Relaxed) {
-        1 => Simd::Plain,
-        2 => Simd::Avx2,
-        3 => Simd::Avx512,
-        _ => read_simd_cap(),
+fn builds() -> u8 {
+    match BUILDS.load(Ordering::Relaxed) {
+        0 => read_builds(),
+        m => m,
     }
 }
 
 #[cold]
-fn read_simd_cap() -> Simd {
+fn read_builds() -> u8 {
     let cap = simd_from_env().ok().flatten().unwrap_or(Simd::Avx512);
-    SIMD_CAP.store(cap as u8 + 1, Ordering::Relaxed);
-    cap
-}
-
-/// Whether to take the AVX2 build of a vector kernel: the processor has AVX2 (a cached
-/// run-time check) and [`SIMD_VAR`] allows it. Kernels are straight-line loops over
-/// fixed-size arrays, written once as an `#[inline(always)]` body and compiled twice — plain,
-/// and inside a `#[target_feature(enable = "avx2")]` function — since a closure handed to a
-/// generic target-feature wrapper is not inlined into it (it ran in SSE2).
-#[inline]
-pub fn has_avx2() -> bool {
+    let mut m = KNOWN;
     #[cfg(target_arch = "x86_64")]
     {
-        simd_cap() >= Simd::Avx2 && std::arch::is_x86_feature_detected!("avx2")
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        if cap >= Simd::Avx2 && avx2 {
+            m |= HAVE_AVX2;
+            if std::arch::is_x86_feature_detected!("fma") {
+                m |= HAVE_FMA;
+            }
+        }
+        if cap >= Simd::Avx512
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            m |= HAVE_AVX512VL;
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    let _ = cap;
+    BUILDS.store(m, Ordering::Relaxed);
+    m
+}
+
+/// Whether to take the AVX2 build of a vector kernel: the processor has AVX2 and
+/// [`SIMD_VAR`] allows it. Kernels are straight-line loops over fixed-size arrays, written
+/// once as an `#[inline(always)]` body and compiled twice — plain, and inside a
+/// `#[target_feature(enable = "avx2")]` function — since a closure handed to a generic
+/// target-feature wrapper is not inlined into it (it ran in SSE2).
+#[inline]
+pub fn has_avx2() -> bool {
+    builds() & HAVE_AVX2 != 0
 }
 
 /// Whether the processor has AVX-512F and AVX-512VL (and [`SIMD_VAR`] allows them), with which
@@ -460,16 +476,7 @@ pub fn has_avx2() -> bool {
 /// (AVX-512VL encodes ymm16–31), so that their lanes stay in registers. False off x86-64.
 #[inline]
 pub fn has_avx512vl() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        simd_cap() >= Simd::Avx512
-            && std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    builds() & HAVE_AVX512VL != 0
 }
 
 /// Which of the MPM's vector builds this process runs: [`Simd::Avx512`] (the constitutive
@@ -495,14 +502,7 @@ pub fn mpm_vector_build() -> &'static str {
 /// wide builds use, and [`SIMD_VAR`] allows AVX2; false off x86-64.
 #[inline]
 pub fn has_avx2_fma() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        has_avx2() && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    builds() & (HAVE_AVX2 | HAVE_FMA) == HAVE_AVX2 | HAVE_FMA
 }
 
 #[cfg(test)]
