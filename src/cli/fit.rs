@@ -14,6 +14,7 @@ use sandhom::material::{
     NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
 };
 use sandhom::output::write_atomic;
+use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
 use sandhom::viz::Recorder;
 
 use super::InputError;
@@ -42,82 +43,6 @@ pub struct FitArgs {
     pub(crate) rrd: Option<PathBuf>,
 }
 
-/// A CSV file as header and rows, with the faults named by file and line.
-struct Table {
-    path: PathBuf,
-    header: Vec<String>,
-    rows: Vec<(usize, Vec<String>)>,
-}
-
-impl Table {
-    fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| InputError(format!("{}: cannot read: {e}", path.display())))?;
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| !l.trim().is_empty());
-        let header: Vec<String> = lines
-            .next()
-            .ok_or_else(|| InputError(format!("{}: empty file", path.display())))?
-            .1
-            .split(',')
-            .map(|s| s.trim().to_owned())
-            .collect();
-        let rows = lines
-            .map(|(i, l)| (i + 1, l.split(',').map(|s| s.trim().to_owned()).collect()))
-            .collect();
-        Ok(Self {
-            path: path.to_owned(),
-            header,
-            rows,
-        })
-    }
-
-    fn column(&self, name: &str) -> Result<usize> {
-        self.header.iter().position(|h| h == name).ok_or_else(|| {
-            InputError(format!(
-                "{}: missing column {name:?} (has {})",
-                self.path.display(),
-                self.header.join(",")
-            ))
-            .into()
-        })
-    }
-
-    fn text(&self, line: usize, row: &[String], col: usize) -> Result<String> {
-        row.get(col).cloned().ok_or_else(|| {
-            InputError(format!(
-                "{}:{line}: the row has {} fields, the header {}",
-                self.path.display(),
-                row.len(),
-                self.header.len()
-            ))
-            .into()
-        })
-    }
-
-    fn number(&self, line: usize, row: &[String], col: usize) -> Result<f64> {
-        let t = self.text(line, row, col)?;
-        let v: f64 = t.parse().map_err(|_| {
-            InputError(format!(
-                "{}:{line}: column {} is not a number: {t:?}",
-                self.path.display(),
-                self.header[col]
-            ))
-        })?;
-        if !v.is_finite() {
-            return Err(InputError(format!(
-                "{}:{line}: column {} is not finite: {t}",
-                self.path.display(),
-                self.header[col]
-            ))
-            .into());
-        }
-        Ok(v)
-    }
-}
-
 /// What the yield-point file says about its tests.
 struct YieldData {
     points: Vec<Principal>,
@@ -129,16 +54,8 @@ struct YieldData {
 }
 
 fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
-    let t = Table::read(path)?;
-    let c = |n: &str| t.column(n);
-    let (ck, c1, c2, c3) = (c("kind")?, c("s1_pa")?, c("s2_pa")?, c("s3_pa")?);
-    let (cphi, cp, cshape, cmu, claw) = (
-        c("solid_fraction")?,
-        c("pressure_pa")?,
-        c("shape")?,
-        c("friction")?,
-        c("contact_law")?,
-    );
+    let rows = records::read(path, &YIELD_COLUMNS, records::yield_row_finite)
+        .map_err(|e| InputError(e.to_string()))?;
     let mut d = YieldData {
         points: vec![],
         solid_fraction: vec![],
@@ -147,51 +64,32 @@ fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
         frictions: vec![],
         laws: BTreeSet::new(),
     };
-    for (line, row) in &t.rows {
-        if t.text(*line, row, ck)? != kind {
-            continue;
-        }
-        let s = [
-            t.number(*line, row, c1)?,
-            t.number(*line, row, c2)?,
-            t.number(*line, row, c3)?,
-        ];
-        d.points.push(Principal::sorted(s));
-        d.solid_fraction.push(t.number(*line, row, cphi)?);
-        let p = t.number(*line, row, cp)?;
+    for (_, r) in rows.into_iter().filter(|(_, r)| r.kind == kind) {
+        d.points
+            .push(Principal::sorted([r.s1_pa, r.s2_pa, r.s3_pa]));
+        d.solid_fraction.push(r.solid_fraction);
+        let p = r.pressure_pa;
         if !d.pressures.iter().any(|q| (q / p - 1.0).abs() < 1e-9) {
             d.pressures.push(p);
         }
-        d.shapes.insert(t.text(*line, row, cshape)?);
-        let mu = t.number(*line, row, cmu)?;
-        if !d.frictions.contains(&mu) {
-            d.frictions.push(mu);
+        d.shapes.insert(r.shape);
+        if !d.frictions.contains(&r.friction) {
+            d.frictions.push(r.friction);
         }
-        d.laws.insert(t.text(*line, row, claw)?);
+        d.laws.insert(r.contact_law);
     }
     d.pressures.sort_by(f64::total_cmp);
     Ok(d)
 }
 
-/// Elastic rows by kind: (strain, modulus, p).
+/// Elastic rows by kind: (kind, strain, modulus, p).
 fn read_elastic(path: &Path) -> Result<Vec<(String, f64, f64, f64)>> {
-    let t = Table::read(path)?;
-    let (ck, ce, cm, cp) = (
-        t.column("kind")?,
-        t.column("strain")?,
-        t.column("modulus_pa")?,
-        t.column("p_pa")?,
-    );
-    let mut out = Vec::new();
-    for (line, row) in &t.rows {
-        out.push((
-            t.text(*line, row, ck)?,
-            t.number(*line, row, ce)?,
-            t.number(*line, row, cm)?,
-            t.number(*line, row, cp)?,
-        ));
-    }
-    Ok(out)
+    let rows = records::read(path, &ELASTIC_COLUMNS, records::elastic_row_finite)
+        .map_err(|e| InputError(e.to_string()))?;
+    Ok(rows
+        .into_iter()
+        .map(|(_, r)| (r.kind, r.strain, r.modulus_pa, r.p_pa))
+        .collect())
 }
 
 /// The grain density, grains and seeds from the sweep's own records, where present.
@@ -214,11 +112,9 @@ fn sweep_records(dir: &Path) -> (Option<f64>, Vec<u64>, Vec<u64>) {
     let (mut grains, mut seeds) = (BTreeSet::new(), BTreeSet::new());
     if let Ok(entries) = std::fs::read_dir(dir.join("points")) {
         for e in entries.flatten() {
-            if let Ok(text) = std::fs::read_to_string(e.path().join("summary.json"))
-                && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
-            {
-                grains.extend(v["grains"].as_u64());
-                seeds.extend(v["seed"].as_u64());
+            if let Some(s) = TestSummary::load(&e.path().join("summary.json")) {
+                grains.insert(s.grains);
+                seeds.insert(s.seed);
             }
         }
     }

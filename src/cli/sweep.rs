@@ -22,7 +22,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use rayon::prelude::*;
-use sandhom::output::{CsvWriter, write_json};
+use sandhom::output::write_json;
+use sandhom::rve::prepare::packing_key;
+use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
 use sandhom::scene::dem::{packing_provenance, prepare_packing};
 use sandhom::scene::rve::RveScene;
 use sandhom::viz::{LabelledPoint, Recorder};
@@ -51,46 +53,11 @@ pub struct SweepArgs {
     pub(crate) rrd: Option<PathBuf>,
 }
 
-/// Columns of yield_points.csv.
-pub const YIELD_HEADER: [&str; 13] = [
-    "shape",
-    "friction",
-    "contact_law",
-    "pressure_pa",
-    "lode_target_deg",
-    "kind",
-    "s1_pa",
-    "s2_pa",
-    "s3_pa",
-    "p_pa",
-    "q_pa",
-    "lode_deg",
-    "solid_fraction",
-];
-
-/// Columns of elastic.csv.
-pub const ELASTIC_HEADER: [&str; 8] = [
-    "shape",
-    "friction",
-    "contact_law",
-    "kind",
-    "strain",
-    "stress_pa",
-    "modulus_pa",
-    "p_pa",
-];
-
 /// One test of the grid.
 struct Point {
     id: String,
     scene: RveScene,
     packing: PathBuf,
-}
-
-fn fnv(text: &str) -> u64 {
-    text.bytes().fold(0xcbf29ce484222325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100000001b3)
-    })
 }
 
 fn tag(v: f64) -> String {
@@ -126,9 +93,9 @@ fn grid(scene: &RveScene, out: &Path) -> Result<Vec<Point>> {
                     packing_provenance(&base.grain, &base.packing, &base.contact, &base.integrator);
                 let name = shape.replace(['/', '\\', '.'], "_");
                 let packing = out.join("packings").join(format!(
-                    "{name}_p{}_{:016x}.json",
+                    "{name}_p{}_{}.json",
                     tag(p),
-                    fnv(&prov.to_string())
+                    packing_key(&prov)
                 ));
                 let mut tests = Vec::new();
                 if sw.bulk {
@@ -162,72 +129,23 @@ fn grid(scene: &RveScene, out: &Path) -> Result<Vec<Point>> {
     Ok(points)
 }
 
-fn done(out: &Path, p: &Point) -> Option<Value> {
-    let path = out.join("points").join(&p.id).join("summary.json");
-    let text = std::fs::read_to_string(path).ok()?;
-    serde_json::from_str(&text).ok()
-}
-
-fn num(v: &Value) -> String {
-    match v {
-        Value::Null => String::new(),
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
+fn done(out: &Path, p: &Point) -> Option<TestSummary> {
+    TestSummary::load(&out.join("points").join(&p.id).join("summary.json"))
 }
 
 /// Rewrite yield_points.csv and elastic.csv from every finished test, in grid order.
 fn aggregate(out: &Path, points: &[Point]) -> Result<(usize, usize)> {
-    let yp = out.join("yield_points.csv");
-    let el = out.join("elastic.csv");
-    let tmp_y = out.join(".yield_points.csv.part");
-    let tmp_e = out.join(".elastic.csv.part");
-    let mut y = CsvWriter::create(&tmp_y, &YIELD_HEADER)?;
-    let mut e = CsvWriter::create(&tmp_e, &ELASTIC_HEADER)?;
-    let (mut ny, mut ne) = (0, 0);
-    for p in points {
-        let Some(s) = done(out, p) else { continue };
-        let head = [
-            num(&s["shape"]),
-            num(&s["friction"]),
-            num(&s["contact_law"]),
-            num(&s["pressure_pa"]),
-        ];
-        let lode_target = match s["protocol"].as_str() {
-            Some("triaxial_compression") => "-30".to_string(),
-            Some("triaxial_extension") => "30".to_string(),
-            _ => num(&s["lode_target_deg"]),
-        };
-        for q in s["yield_points"].as_array().into_iter().flatten() {
-            let mut row: Vec<String> = head.to_vec();
-            row.push(lode_target.clone());
-            for k in [
-                "kind",
-                "s1_pa",
-                "s2_pa",
-                "s3_pa",
-                "p_pa",
-                "q_pa",
-                "lode_deg",
-                "solid_fraction",
-            ] {
-                row.push(num(&q[k]));
-            }
-            y.row(&row)?;
-            ny += 1;
-        }
-        for r in s["elastic"].as_array().into_iter().flatten() {
-            let mut row: Vec<String> = head[..3].to_vec();
-            for k in ["kind", "strain", "stress_pa", "modulus_pa", "p_pa"] {
-                row.push(num(&r[k]));
-            }
-            e.row(&row)?;
-            ne += 1;
-        }
-    }
-    drop((y, e));
-    std::fs::rename(&tmp_y, &yp)?;
-    std::fs::rename(&tmp_e, &el)?;
+    let finished: Vec<TestSummary> = points.iter().filter_map(|p| done(out, p)).collect();
+    let ny = records::write(
+        &out.join("yield_points.csv"),
+        &YIELD_COLUMNS,
+        finished.iter().flat_map(TestSummary::yield_rows),
+    )?;
+    let ne = records::write(
+        &out.join("elastic.csv"),
+        &ELASTIC_COLUMNS,
+        finished.iter().flat_map(TestSummary::elastic_rows),
+    )?;
     Ok((ny, ne))
 }
 
@@ -314,16 +232,18 @@ pub fn run(a: SweepArgs) -> Result<()> {
                 Ok(summary) => {
                     if let Some(rec) = &recorder {
                         let mut all = found.lock().expect("lock");
-                        for q in summary["yield_points"].as_array().into_iter().flatten() {
-                            let f = |k: &str| q[k].as_f64().unwrap_or(f64::NAN);
-                            all.push(LabelledPoint {
-                                label: format!("{} {}", p.id, q["kind"].as_str().unwrap_or("")),
-                                principal_pa: [f("s1_pa"), f("s2_pa"), f("s3_pa")],
-                                p_pa: f("p_pa"),
-                                q_pa: f("q_pa"),
+                        let logged = serde_json::from_value::<TestSummary>(summary)
+                            .map_err(anyhow::Error::from)
+                            .and_then(|s| {
+                                all.extend(s.yield_points.iter().map(|q| LabelledPoint {
+                                    label: format!("{} {}", p.id, q.kind),
+                                    principal_pa: [q.s1_pa, q.s2_pa, q.s3_pa],
+                                    p_pa: q.p_pa,
+                                    q_pa: q.q_pa,
+                                }));
+                                rec.lock().expect("lock").log_yield_points(&all)
                             });
-                        }
-                        if let Err(e) = rec.lock().expect("lock").log_yield_points(&all) {
+                        if let Err(e) = logged {
                             failures
                                 .lock()
                                 .expect("lock")

@@ -33,6 +33,19 @@ use crate::dem::{
 /// The packing file format's version; files of another version are refused.
 pub const PACKING_VERSION: u32 = 1;
 
+/// The name of a packing's cache file: the 64-bit FNV-1a hash of its provenance (the JSON
+/// text of the settings that shape it), as 16 hex digits. One key for every cache: a sweep's
+/// `packings/` folder and the viewer's.
+pub fn packing_key(provenance: &serde_json::Value) -> String {
+    let hash = provenance
+        .to_string()
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+        });
+    format!("{hash:016x}")
+}
+
 /// When a packing counts as quasi-static (module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct QuasiStatic {

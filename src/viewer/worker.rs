@@ -493,16 +493,12 @@ struct Sim {
     last_estimate: Instant,
 }
 
-/// 64-bit FNV-1a: a stable name for a packing's provenance.
-fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
-/// The cache file of a packing with this provenance.
+/// The cache file of a packing with this provenance (`rve::prepare::packing_key`).
 pub fn packing_file(cache: &Path, provenance: &serde_json::Value) -> PathBuf {
-    cache.join(format!("{:016x}.json", fnv1a(&provenance.to_string())))
+    cache.join(format!(
+        "{}.json",
+        crate::rve::prepare::packing_key(provenance)
+    ))
 }
 
 impl Sim {
