@@ -7,10 +7,7 @@
 //! read and written through every step in an order that jumps between pages: a 3×3×3
 //! stencil touches three z-layers of nodes 135 kB apart on a 64³ grid, a block's particles
 //! come from several arrays. On 4 kB pages each such jump can be a TLB miss, which in a
-//! virtual machine costs a two-level page walk. Measured on the 64³ bench against the
-//! system allocator (interleaved rounds of 300 steps, medians of the per-round ratios): at
-//! 1 thread the same (1.00x, 8 rounds); at 2 threads 1.07x, 0.97x and 1.05x in three sets of
-//! 8, 8 and 12 rounds — within this machine's noise, but not below it.
+//! virtual machine costs a two-level page walk (what it measured: docs/perf.md, "MPM").
 //!
 //! Elsewhere (not Linux) the system allocator as it is. A refused `madvise` (a kernel
 //! without transparent huge pages) changes nothing.

@@ -79,9 +79,8 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
 
 /// Run `f` from a worker of a rayon pool of `threads` workers ([`thread_count`]), so that
 /// the parallel loops it starts begin inside the pool. Started from the main thread (a
-/// global pool), each loop handed its work over and put the caller to sleep until done:
-/// with the MPM's dozen or so loops a step, at 1 thread, the kernel's scheduling took 15% of
-/// the samples of the 32³ bench (perf).
+/// global pool), each loop hands its work over and puts the caller to sleep until done, a
+/// dozen times an MPM step.
 pub fn in_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
     let n = thread_count(threads)?;
     rayon::ThreadPoolBuilder::new()

@@ -126,16 +126,12 @@ impl PairContext<'_> {
     /// Sphere pairs: the geometry (which touch, normal, overlap, relative velocity at the
     /// contact point) goes straight into the [`LANES`] of the force law; each full set of lanes
     /// is run and handed out at once ([`PairContext::run_lanes`]), while its pairs are still in
-    /// the first-level cache. (One scalar pass doing geometry and force law per pair was 1.12x
-    /// slower: its body was longer than the processor's reorder window. Two passes over the
-    /// run, geometry into a per-pair buffer then the lanes, were 1.03x slower on 1,000 spheres
-    /// (8 rounds, paired) and the same on 10,000; strips of 64-512 pairs through those two
-    /// passes, and the square roots in a vector pass of their own, were slower still.) Pairs
+    /// the first-level cache (the alternatives measured are in docs/perf.md, "DEM"). Pairs
     /// of other shapes go to [`PairContext::shaped_pair`], after the spheres.
     ///
     /// The first `within` pairs are within the cell, the rest across its boundary: each part
     /// has a loop of its own ([`PairContext::sphere_pairs`]), with no image arithmetic or
-    /// branch in the first (together 6% fewer instructions a step on 1,000 spheres).
+    /// branch in the first.
     fn run_forces(
         &self,
         scratch: &mut Scratch,
@@ -309,8 +305,7 @@ impl PairContext<'_> {
             p.force_n = f;
             // Both torques are along n × f (one cross product for the two grains).
             let nf = p.overlap.normal.cross(f);
-            // Sums::add's sums, with the torques' minus signs folded into subtractions
-            // (through a shared helper taking −a n × f they cost 4.5 instructions a contact).
+            // Sums::add's sums, with the torques' minus signs folded into subtractions.
             let (i, j) = (w.i as usize, w.j as usize);
             sums.force[i] -= f;
             sums.torque[i] -= w.ai * nf;

@@ -40,8 +40,8 @@ pub(super) struct Moved {
     pub turned_m: f64,
 }
 
-/// Below this many bodies a fork–join of the pool costs more than the work it shares (measured:
-/// 1000 spheres run slower on 2 threads than on 1 when every loop forks).
+/// Below this many bodies a fork–join of the pool costs more than the work it shares (1000
+/// spheres ran slower on 2 threads than on 1 when every loop forked).
 pub(super) const PARALLEL_BODIES: usize = 4_096;
 /// Bodies per chunk of the kinetic stress sum: one chunk below [`PARALLEL_BODIES`] (the
 /// plain sum in body order), else fixed chunks, summed in parallel when there are threads,
@@ -176,8 +176,7 @@ impl KineticSum {
 
 /// Whether [`blow_up`] may find something wrong with a body: true whenever it does (a
 /// non-finite velocity makes |v|² NaN or infinite, and a sum is finite only if every term
-/// is), in a third of its instructions (its six finiteness tests were 35 of a sphere's 144
-/// at the end of a step).
+/// is), in a third of its instructions.
 #[inline(always)]
 pub(super) fn may_have_blown(b: &Body, limit2: f64) -> bool {
     let (x, v2) = (b.position_m, b.velocity_ms.length_squared());
@@ -240,8 +239,8 @@ impl Drift {
 }
 
 /// The free rotation of a body of anisotropic inertia over `dt`; returns its angular
-/// velocity at the start, rad/s. Out of line: inlined, it cost the per-body loop of spheres
-/// 13 instructions a body (callgrind).
+/// velocity at the start, rad/s. Out of line, so the spheres' per-body loop does not carry
+/// it.
 #[inline(never)]
 pub(super) fn turn_free(b: &mut Body, k: &GrainKind, dt: f64) -> DVec3 {
     let w = b.angular_velocity(k.inertia_kgm2);

@@ -39,15 +39,15 @@ pub struct Pair {
 
 /// The contact points of a pair, read as a slice: one inline (a sphere pair never has more,
 /// nor do most others), or all on the heap. The sphere force loop reaches its one point
-/// without the slice ([`Points::sole`]): through a `SmallVec` it cost 18 instructions more a
-/// contact (callgrind).
+/// without the slice ([`Points::sole`]), which a `SmallVec` could not give it cheaply
+/// (docs/perf.md, "DEM").
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Points {
     /// The only point, when `more` holds none.
     one: Option<PointState>,
     /// Every point, when there are several (then `one` is `None`). The box is a thin
-    /// pointer: a pair is 16 bytes shorter than with a bare `Vec` (144 instead of 160; 3%
-    /// faster on 10,000 spheres), and it keeps its buffer for the pairs that do have more.
+    /// pointer, so a pair is 16 bytes shorter than with a bare `Vec`, and it keeps its buffer
+    /// for the pairs that do have more.
     #[allow(clippy::box_collection)]
     more: Option<Box<Vec<PointState>>>,
 }

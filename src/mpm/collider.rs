@@ -234,8 +234,8 @@ pub struct Placed<'a> {
 impl Placed<'_> {
     /// Apply the collider to a grid node velocity `v` at `x` (module doc), the normal by
     /// differences of step `h` (a plane's is its unit normal). The normal (six more SDF
-    /// evaluations) is only computed for nodes inside the solid. Inlined into the grid update's loop: as a call (where the
-    /// compiler chose one, by the crate's layout) the grid stage took 1.3–1.5x as long.
+    /// evaluations) is only computed for nodes inside the solid. Inlined into the grid
+    /// update's loop, which it otherwise slows by a call a node.
     #[inline(always)]
     pub fn collide(&self, x: DVec3, h: f64, v: DVec3) -> DVec3 {
         let r = x - self.d - self.c;

@@ -252,7 +252,7 @@ pub struct Solver {
     particles: Particles,
     /// The largest |v|² of the particles as the last G2P left them (found there, run by
     /// run, where the velocities are at hand): the next step's time step needs no pass of
-    /// its own over them (1.7% of a step at 1 and 2 threads). `None` before the first step
+    /// its own over them. `None` before the first step
     /// and once the particles were lent out to be changed.
     speed2: Option<f64>,
     pub grid: Grid,
@@ -467,8 +467,8 @@ impl Stencil {
 
     /// [`Stencil::at`] with the three axes side by side in one AVX2 register: the same
     /// operations lane by lane (`floor` exact, `powi(2)` one product), so the same stencil for
-    /// every finite position whose base fits an `i32`. Scalar, the floors' saturating
-    /// conversions and the weights took a quarter of each transfer's samples (perf).
+    /// every finite position whose base fits an `i32`, without the scalar floors' saturating
+    /// conversions.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -580,8 +580,7 @@ pub(crate) fn shared_base_avx2(base: std::arch::x86_64::__m256d, nodes: usize) -
 
 /// `x.floor()` for |x| < 2⁶³ without the call into libm the baseline x86-64 build makes
 /// (it has no rounding instruction before SSE4.1): truncate, then step down for negatives.
-/// Exact: the same value as `f64::floor` in that range. Measured: `floor` took 2% of an
-/// MPM step as a call.
+/// Exact: the same value as `f64::floor` in that range, without a call.
 #[inline(always)]
 pub fn floor(x: f64) -> f64 {
     let t = x as i64 as f64;
@@ -594,9 +593,7 @@ pub fn floor(x: f64) -> f64 {
 /// body) and, in P2G and the grid update, the blocks and tiles whose particles those are.
 /// A particle's state and its nodes stay in one core's caches from pass to pass: with the
 /// work handed out as it came (rayon's stealing), about half of what a pass read had last
-/// been written by the other core, and where the host ran the two vCPUs far apart (a round
-/// trip of ~450 ns between them against ~70, `sandhom bench mpm`'s `core_round_trip_ns`),
-/// the 2-thread step took 54 ns a particle against 45.
+/// been written by the other core (what that cost: docs/perf.md, "MPM").
 pub(crate) fn owner_bounds(n: usize, threads: usize) -> Vec<usize> {
     let runs = n.div_ceil(OWNER_RUN);
     (0..=threads)

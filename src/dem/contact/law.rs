@@ -414,8 +414,7 @@ impl ContactModel {
     /// point whether it slides or not: four points for the price of one).
     ///
     /// Every lane of `out` is overwritten: a caller keeps one `LanesOut` for a whole loop
-    /// (returning a fresh one per call cost a 520-byte clear each time: 3.7% of a 1000-sphere
-    /// step).
+    /// (a fresh one per call is a 520-byte clear each time).
     pub fn force_lanes(&self, dt: f64, lanes: &Lanes, out: &mut LanesOut) {
         #[cfg(target_arch = "x86_64")]
         if crate::math::has_avx2() {
