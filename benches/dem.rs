@@ -15,7 +15,8 @@ fn packing() -> World {
         },
         0.5,
         0.5,
-    );
+    )
+    .expect("a valid contact model");
     dense_packing(kind, 500, 1e5, model, Integrator::default(), 1).unwrap()
 }
 

@@ -12,7 +12,8 @@ fn main() {
         },
         0.5,
         0.5,
-    );
+    )
+    .expect("a valid contact model");
     let pool1 = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

@@ -190,7 +190,7 @@ pub fn run_test(
         "seed": scene.packing.seed,
         "grains": world.bodies.len(),
         "shape": scene.grain.shape,
-        "friction": world.model.friction,
+        "friction": world.model.friction(),
         "contact_law": scene.contact.law,
         "pressure_pa": p0,
         "inertial_number": t.inertial_number,

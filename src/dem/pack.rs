@@ -183,9 +183,8 @@ pub fn dense_packing(
     seed: u64,
 ) -> Result<World, DemError> {
     let (cell, bodies) = random_loose(&kind, count, 0.3, seed)?;
-    let friction = model.friction;
-    let mut compaction = model;
-    compaction.friction = 0.0;
+    let friction = model.friction();
+    let compaction = model.with_friction(0.0);
     let damped = super::world::Integrator {
         local_damping: 0.3,
         ..integrator

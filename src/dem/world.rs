@@ -169,12 +169,6 @@ impl World {
         if kinds.is_empty() || bodies.iter().any(|b| b.kind as usize >= kinds.len()) {
             return Err(DemError::Invalid("every body needs a grain kind".into()));
         }
-        if !(model.friction >= 0.0 && model.restitution > 0.0 && model.restitution <= 1.0) {
-            return Err(DemError::Invalid(format!(
-                "friction must be >= 0 and restitution in (0, 1]: got {} and {}",
-                model.friction, model.restitution
-            )));
-        }
         let r_min = kinds
             .iter()
             .map(|k| k.equivalent_radius_m)
@@ -329,7 +323,7 @@ impl World {
     /// Change the friction of every contact from the next step on, re-capping the stored
     /// tangential springs (the energy released is booked as friction dissipation).
     pub fn set_friction(&mut self, mu: f64) {
-        self.model.friction = mu.max(0.0);
+        self.model = self.model.with_friction(mu);
         let model = self.model;
         let mut released = 0.0;
         for pair in &mut self.pairs {

@@ -190,19 +190,7 @@ impl ContactSpec {
                 ));
             }
         };
-        if !(self.friction >= 0.0 && self.friction.is_finite()) {
-            return Err(format!(
-                "contact.friction must be >= 0, got {}",
-                self.friction
-            ));
-        }
-        if !(self.restitution > 0.0 && self.restitution <= 1.0) {
-            return Err(format!(
-                "contact.restitution must be in (0, 1], got {}",
-                self.restitution
-            ));
-        }
-        Ok(ContactModel::new(law, self.friction, self.restitution))
+        ContactModel::new(law, self.friction, self.restitution).map_err(|e| e.to_string())
     }
 }
 
@@ -488,7 +476,7 @@ impl PackingPlan {
     /// The friction the prepared world gets (not part of the provenance: a packing is reused
     /// at any test friction).
     pub fn set_friction(&mut self, mu: f64) {
-        self.model.friction = mu.max(0.0);
+        self.model = self.model.with_friction(mu);
     }
 
     /// Load a packing saved with the same settings (the provenance is checked).
@@ -511,8 +499,7 @@ impl PackingPlan {
         let p = &self.packing;
         let (cell, bodies) =
             crate::dem::pack::random_loose(&self.kind, p.grains, p.initial_solid_fraction, p.seed)?;
-        let mut compaction_model = self.model;
-        compaction_model.friction = p.compaction_friction;
+        let compaction_model = self.model.with_friction(p.compaction_friction);
         let compaction_integ = crate::dem::Integrator {
             local_damping: p.compaction_local_damping,
             ..self.integrator

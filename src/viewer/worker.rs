@@ -756,7 +756,7 @@ impl Sim {
         let friction = self
             .state
             .world()
-            .map_or(self.settings.friction, |w| w.model.friction);
+            .map_or(self.settings.friction, |w| w.model.friction());
         let point = Point::new(&s, friction);
         self.shared.lock().expect("viewer state").series.push(point);
         // Recordings get every sample.
@@ -873,7 +873,7 @@ impl Sim {
         };
         if let State::Loading { loading, world, .. } = &self.state {
             frame.strain = loading.loading_strain(world);
-            frame.friction = world.model.friction;
+            frame.friction = world.model.friction();
         }
         if let Some(world) = self.state.world() {
             // Kinds do not change within a generation: copied once, then shared.
@@ -923,5 +923,5 @@ fn log_sample(rec: &mut Recorder, world: &World, s: &Sample) -> anyhow::Result<(
     rec.log_rve(world, &s.m)?;
     rec.log_stress_path(&s.m)?;
     rec.log_scalar("strain", s.strain)?;
-    rec.log_scalar("friction", world.model.friction)
+    rec.log_scalar("friction", world.model.friction())
 }

@@ -23,6 +23,7 @@ fn linear(mu: f64, e: f64) -> ContactModel {
         mu,
         e,
     )
+    .expect("a valid contact model")
 }
 
 fn hertz(mu: f64, e: f64) -> ContactModel {
@@ -34,6 +35,7 @@ fn hertz(mu: f64, e: f64) -> ContactModel {
         mu,
         e,
     )
+    .expect("a valid contact model")
 }
 
 fn quiet() -> Integrator {
@@ -103,10 +105,10 @@ fn head_on_collision_returns_the_set_restitution() {
         let v1 = (w.bodies[1].velocity_ms - w.bodies[0].velocity_ms).x;
         let e = v1 / v0;
         assert!(
-            (e - model.restitution).abs() < 5e-3 * model.restitution,
+            (e - model.restitution()).abs() < 5e-3 * model.restitution(),
             "{:?}: e = {e}, set {}",
-            model.law,
-            model.restitution
+            model.law(),
+            model.restitution()
         );
     }
 }
@@ -140,7 +142,8 @@ fn oblique_impact_slides_and_sticks_where_impulse_theory_says() {
         },
         mu,
         e,
-    );
+    )
+    .expect("a valid contact model");
 
     // Gross sliding: the slip drops by exactly the threshold.
     let vt = 2.0 * threshold;
@@ -236,7 +239,7 @@ fn simple_cubic_lattice_has_the_analytic_stress() {
             assert!(
                 (s - expect).abs() < 1e-10 * expect.abs(),
                 "{:?}: {s} vs {expect}",
-                model.law
+                model.law()
             );
         }
         assert!(m.stress_pa.x_axis.y.abs() < 1e-10 * expect.abs());
@@ -289,7 +292,8 @@ fn rubbing_pair(x_mid: f64) -> World {
         },
         10.0,
         0.8,
-    );
+    )
+    .expect("a valid contact model");
     World::new(
         PeriodicCell::cube(side),
         vec![sphere_kind()],
@@ -484,7 +488,7 @@ fn lowering_the_friction_mid_run_recaps_every_spring_and_keeps_the_ledger() {
     // The run goes on at the new friction with the ledger closed.
     w.run((0.02 / 2.0 / w.dt) as u64).unwrap();
     let m = w.measure();
-    assert_eq!(w.model.friction, 0.1);
+    assert_eq!(w.model.friction(), 0.1);
     let rel = m.imbalance_j.abs() / m.ledger.work_j;
     assert!(rel < 1e-3, "imbalance {rel:e} of the work");
 }

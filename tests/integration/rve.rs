@@ -23,6 +23,7 @@ fn linear(mu: f64) -> ContactModel {
         mu,
         0.5,
     )
+    .expect("a valid contact model")
 }
 
 fn dense_spheres(count: usize, pressure_pa: f64, mu: f64) -> World {

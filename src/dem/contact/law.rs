@@ -42,13 +42,14 @@ pub enum Law {
 }
 
 /// A contact model: law, Coulomb friction, restitution, and the damping ratio it implies.
+/// Made only through [`ContactModel::new`], which checks it, so a model is always valid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactModel {
-    pub law: Law,
+    law: Law,
     /// Coulomb friction coefficient μ.
-    pub friction: f64,
+    friction: f64,
     /// Coefficient of restitution of a head-on collision, in (0, 1].
-    pub restitution: f64,
+    restitution: f64,
     damping_ratio: f64,
     /// 2 ζ sqrt(k_n) of the linear law (its dashpot is c = this · sqrt(m*)), 0 for Hertz.
     linear_damping_root: f64,
@@ -67,8 +68,47 @@ pub struct PointForce {
     pub sliding: bool,
 }
 
+/// Why a contact model cannot be made: the key (as a scene names it) and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("contact.{key} must be {must}, got {value}")]
+pub struct ContactError {
+    pub key: &'static str,
+    pub must: &'static str,
+    pub value: f64,
+}
+
 impl ContactModel {
-    pub fn new(law: Law, friction: f64, restitution: f64) -> Self {
+    /// A model of `law` with Coulomb friction `friction` (finite, ≥ 0) and coefficient of
+    /// restitution `restitution` (in (0, 1]); the law's stiffnesses finite and positive, a
+    /// Hertz law's Poisson ratio in (−1, ½).
+    pub fn new(law: Law, friction: f64, restitution: f64) -> Result<Self, ContactError> {
+        let check = |ok: bool, key, must, value| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ContactError { key, must, value })
+            }
+        };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        match law {
+            Law::Linear { kn_npm, kt_npm } => {
+                check(positive(kn_npm), "kn_npm", "positive", kn_npm)?;
+                check(positive(kt_npm), "kt_npm", "positive", kt_npm)?;
+            }
+            Law::Hertz { youngs_pa, poisson } => {
+                check(positive(youngs_pa), "youngs_pa", "positive", youngs_pa)?;
+                let ok = poisson > -1.0 && poisson < 0.5;
+                check(ok, "poisson", "in (-1, 0.5)", poisson)?;
+            }
+        }
+        let ok = friction >= 0.0 && friction.is_finite();
+        check(ok, "friction", ">= 0", friction)?;
+        let ok = restitution > 0.0 && restitution <= 1.0;
+        check(ok, "restitution", "in (0, 1]", restitution)?;
+        Ok(Self::checked(law, friction, restitution))
+    }
+
+    fn checked(law: Law, friction: f64, restitution: f64) -> Self {
         let exponent = match law {
             Law::Linear { .. } => 1.0,
             Law::Hertz { .. } => 1.5,
@@ -84,6 +124,29 @@ impl ContactModel {
             restitution,
             damping_ratio,
             linear_damping_root,
+        }
+    }
+
+    pub fn law(&self) -> Law {
+        self.law
+    }
+
+    /// Coulomb friction coefficient μ.
+    pub fn friction(&self) -> f64 {
+        self.friction
+    }
+
+    /// Coefficient of restitution of a head-on collision.
+    pub fn restitution(&self) -> f64 {
+        self.restitution
+    }
+
+    /// The same model with friction `mu` (a negative or NaN one taken as 0): the damping
+    /// does not depend on it.
+    pub fn with_friction(self, mu: f64) -> Self {
+        Self {
+            friction: mu.max(0.0),
+            ..self
         }
     }
 
@@ -545,6 +608,36 @@ mod tests {
         }
     }
 
+    /// A model is checked once, where it is made: each bad value is refused, naming its key.
+    #[test]
+    fn a_model_is_made_valid_or_not_at_all() {
+        let linear = Law::Linear {
+            kn_npm: 1e5,
+            kt_npm: 3e4,
+        };
+        let hertz = |poisson| Law::Hertz {
+            youngs_pa: 1e8,
+            poisson,
+        };
+        assert!(ContactModel::new(linear, 0.5, 0.5).is_ok());
+        let key = |law, mu, e| ContactModel::new(law, mu, e).unwrap_err().key;
+        assert_eq!(key(linear, -0.1, 0.5), "friction");
+        assert_eq!(key(linear, f64::NAN, 0.5), "friction");
+        assert_eq!(key(linear, 0.5, 0.0), "restitution");
+        assert_eq!(key(linear, 0.5, 1.5), "restitution");
+        let soft = Law::Linear {
+            kn_npm: 0.0,
+            kt_npm: 3e4,
+        };
+        assert_eq!(key(soft, 0.5, 0.5), "kn_npm");
+        assert_eq!(key(hertz(0.5), 0.5, 0.5), "poisson");
+        let e = ContactModel::new(linear, 0.5, 2.0).unwrap_err().to_string();
+        assert_eq!(e, "contact.restitution must be in (0, 1], got 2");
+        let m = ContactModel::new(linear, 0.5, 0.5).unwrap();
+        assert_eq!(m.with_friction(-1.0).friction(), 0.0);
+        assert_eq!(m.with_friction(0.3).damping_ratio(), m.damping_ratio());
+    }
+
     #[test]
     fn a_remembered_damping_ratio_is_the_one_for_its_own_restitution_and_law() {
         // Interleaved, so an entry found under the wrong key would show.
@@ -582,7 +675,7 @@ mod tests {
                 poisson: 0.25,
             },
         ] {
-            let model = ContactModel::new(law, 0.5, 0.6);
+            let model = ContactModel::new(law, 0.5, 0.6).unwrap();
             let dt = 1e-6;
             let (mut slid, mut stuck, mut redo) = (0, 0, 0);
             for round in 0..20 {
