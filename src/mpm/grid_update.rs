@@ -19,16 +19,7 @@ pub fn update(s: &mut Solver) {
     let colliders: Vec<_> = s.colliders.iter().map(|c| c.at(t_next)).collect();
     let grid = &mut s.grid.nodes;
     let (gravity_dt, damping) = (p.gravity_ms2 * dt, (1.0 - p.damping_per_s * dt).max(0.0));
-    // The domain wall's normal along `axis` at node index `at` of it (0: no wall).
-    let wall = |at: usize, axis: usize| {
-        if at <= 3 {
-            1.0
-        } else if at + 3 >= nodes[axis] - 1 {
-            -1.0
-        } else {
-            0.0
-        }
-    };
+    let wall = |at: usize, axis: usize| wall_normal(at, nodes[axis]);
     // Row by row, the walls along y and z found once a row.
     s.scratch
         .for_each_written_row(grid, nodes, |[i0, j, k], row| {
@@ -55,4 +46,18 @@ pub fn update(s: &mut Solver) {
                 *node = Node::new(v, m);
             }
         });
+}
+
+/// The inward normal of the domain's wall along an axis of `nodes` nodes at node index `at`
+/// (module doc): +1 for the first four nodes (up to the wall plane at index 3), −1 for the
+/// last four, 0 between.
+#[inline(always)]
+pub fn wall_normal(at: usize, nodes: usize) -> f64 {
+    if at <= 3 {
+        1.0
+    } else if at + 3 >= nodes - 1 {
+        -1.0
+    } else {
+        0.0
+    }
 }

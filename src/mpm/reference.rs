@@ -32,6 +32,7 @@ use glam::{DMat3, DVec3};
 
 use super::collider::friction_response;
 use super::constitutive::{self, Material};
+use super::grid_update::wall_normal;
 use super::{Collider, MpmError, Params, Particles, outside, timestep, weights};
 use crate::math::outer;
 
@@ -163,16 +164,6 @@ impl Reference {
             .map(|c| c.at(self.time_s + dt))
             .collect();
         let damping = (1.0 - p.damping_per_s * dt).max(0.0);
-        // The domain wall's outward normal along `axis` at node index `at` (0: no wall).
-        let wall = |at: usize, axis: usize| {
-            if at <= 3 {
-                1.0
-            } else if at + 3 >= nodes[axis] - 1 {
-                -1.0
-            } else {
-                0.0
-            }
-        };
         for k in 0..nodes[2] {
             for j in 0..nodes[1] {
                 for i in 0..nodes[0] {
@@ -188,7 +179,7 @@ impl Reference {
                         v = c.collide(x, 0.25 * p.dx_m, v);
                     }
                     for (axis, at) in [i, j, k].into_iter().enumerate() {
-                        let normal = wall(at, axis);
+                        let normal = wall_normal(at, nodes[axis]);
                         if normal != 0.0 {
                             let mut n_wall = DVec3::ZERO;
                             n_wall[axis] = normal;
