@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 N="${1:-1000}"
 T="${2:-1}"
-PEERS="${PEERS:-../shared/peers}"
+PEERS="${PEERS:-scripts/peers}"
 OUT="${OUT:-out/bench_vs_yade}"
 mkdir -p "$OUT"
 

@@ -536,11 +536,11 @@ impl World {
     /// One time step (module doc).
     ///
     /// Without local damping, the per-body loops are fused: the first half kick with the
-    /// drift, and the second with the kinetic stress and the finite check ([`end_of_step`]);
+    /// drift, and the second with the kinetic stress and the finite check (`end_of_step`);
     /// the same arithmetic per body, in the same order, so the same bits, in one pass over the
     /// bodies instead of two or three. (With local damping each kick stays a pass of its own:
     /// the mean momentum is removed after it.) Both run in parallel for many bodies; the
-    /// kinetic sum then goes in fixed chunks ([`kinetic_chunk`]), so it does not depend on the
+    /// kinetic sum then goes in fixed chunks (`integrate::kinetic_chunk`), so it does not depend on the
     /// thread count.
     pub fn step(&mut self) -> Result<(), DemError> {
         let dt = self.dt;
