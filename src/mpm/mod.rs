@@ -345,18 +345,14 @@ impl Solver {
 
     /// The error of particle `i` found [`outside`].
     fn left_the_grid(&self, i: usize) -> MpmError {
-        let x = self.particles.x[i];
-        MpmError::BlowUp {
-            step: self.step,
-            time_s: self.time_s,
-            particle: self.particles.id[i] as usize,
-            what: if x.is_finite() {
-                format!("left the grid (at {x:?} m)")
-            } else {
-                "a non-finite position".into()
-            },
-            cfl: self.params.cfl,
-        }
+        let id = self.particles.id[i] as usize;
+        left_the_grid(
+            &self.params,
+            self.step,
+            self.time_s,
+            id,
+            self.particles.x[i],
+        )
     }
 
     /// One step (module doc).
@@ -409,6 +405,28 @@ impl Solver {
     pub fn node(&self, i: usize, j: usize, k: usize) -> usize {
         let n = self.params.nodes();
         i + n[0] * (j + n[1] * k)
+    }
+}
+
+/// The error of particle `particle` (its id), found at `x` [`outside`] the grid of `p` at
+/// step `step` and time `time_s`.
+pub(crate) fn left_the_grid(
+    p: &Params,
+    step: u64,
+    time_s: f64,
+    particle: usize,
+    x: DVec3,
+) -> MpmError {
+    MpmError::BlowUp {
+        step,
+        time_s,
+        particle,
+        what: if x.is_finite() {
+            format!("left the grid (at {x:?} m)")
+        } else {
+            "a non-finite position".into()
+        },
+        cfl: p.cfl,
     }
 }
 

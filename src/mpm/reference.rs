@@ -28,7 +28,7 @@
 //! shares in another order (sorted by block and colour). None of that is physics; the
 //! `mpm_reference` integration test states how far apart the two may drift.
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 
 use super::collider::friction_response;
 use super::constitutive::{self, Material};
@@ -74,24 +74,18 @@ impl Reference {
         colliders: Vec<Collider>,
         particles: &Particles,
     ) -> Result<Self, MpmError> {
-        let by_id = |v| particles.by_id(v);
+        // C and τ, which the particles keep in f32, as f64.
+        let wide =
+            |m: &[Mat3]| -> Vec<DMat3> { particles.by_id(m).iter().map(Mat3::as_dmat3).collect() };
         let s = Self {
             params,
             material,
             colliders,
-            x: by_id(&particles.x),
-            v: by_id(&particles.v),
-            c: particles
-                .by_id(&particles.c)
-                .iter()
-                .map(|c| c.as_dmat3())
-                .collect(),
+            x: particles.by_id(&particles.x),
+            v: particles.by_id(&particles.v),
+            c: wide(&particles.c),
             fe: particles.by_id(&particles.fe),
-            tau: particles
-                .by_id(&particles.tau)
-                .iter()
-                .map(|t| t.as_dmat3())
-                .collect(),
+            tau: wide(&particles.tau),
             basis: particles.by_id(&particles.basis),
             plastic: particles.by_id(&particles.plastic),
             volume_m3: particles.volume_m3,
@@ -110,13 +104,7 @@ impl Reference {
     }
 
     fn left_the_grid(&self, p: usize) -> MpmError {
-        MpmError::BlowUp {
-            step: self.step,
-            time_s: self.time_s,
-            particle: p,
-            what: format!("left the grid (at {:?} m)", self.x[p]),
-            cfl: self.params.cfl,
-        }
+        super::left_the_grid(&self.params, self.step, self.time_s, p, self.x[p])
     }
 
     /// One step (module doc).

@@ -22,7 +22,7 @@
 
 use std::path::Path;
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 use sandhom::material::{MaterialCard, Surface};
 use sandhom::mpm::reference::Reference;
 use sandhom::mpm::{Material, Particles, Solver};
@@ -83,18 +83,15 @@ fn apart(material: Material) -> ([f64; 3], f64) {
     };
     let dx = setup.params.dx_m;
     let fastest = reference.v.iter().map(|v| v.length()).fold(0.0, f64::max);
-    let largest = (reference.tau.iter())
-        .map(|t| t.to_cols_array().iter().fold(0.0f64, |m, e| m.max(e.abs())))
-        .fold(0.0, f64::max);
-    let stress = tau
+    // The largest entry of a stress, in magnitude.
+    let max_abs = |m: DMat3| m.to_cols_array().iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    let largest = reference
+        .tau
         .iter()
-        .zip(&reference.tau)
-        .map(|(a, b)| {
-            (*a - *b)
-                .to_cols_array()
-                .iter()
-                .fold(0.0f64, |m, e| m.max(e.abs()))
-        })
+        .map(|t| max_abs(*t))
+        .fold(0.0, f64::max);
+    let stress = (tau.iter().zip(&reference.tau))
+        .map(|(a, b)| max_abs(*a - *b))
         .fold(0.0, f64::max);
     assert!(
         fastest > 0.05 && largest > 1e3,
