@@ -261,14 +261,9 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
         },
     };
     let prep = Instant::now();
-    let mut world = sandhom::scene::dem::prepare_packing(
-        &scene.grain,
-        &scene.packing,
-        &scene.contact,
-        &scene.integrator,
-        std::path::Path::new("."),
-        b.packing.as_deref(),
-        |w| {
+    let plan = scene.packing_plan(std::path::Path::new("."))?;
+    let mut world = plan
+        .prepare(b.packing.as_deref(), |w| {
             // Compaction can take minutes for large packings: say where it is.
             if w.step.is_multiple_of(20_000) {
                 let r = sandhom::rve::prepare::quasi_static_state(w, w.step, Default::default());
@@ -285,9 +280,8 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
                     r.kinetic_over_elastic
                 );
             }
-        },
-    )?
-    .world;
+        })?
+        .world;
     let prepare_s = prep.elapsed().as_secs_f64();
     world.set_velocity_gradient(DMat3::from_diagonal(glam::DVec3::new(0.0, 0.0, -rate)));
     world.timers = Default::default();

@@ -9,6 +9,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use sandhom::dem::{Measurement, World};
 use sandhom::output::{CsvWriter, write_json};
+use sandhom::rve::records::StateRecord;
 use sandhom::scene::dem::DemScene;
 use sandhom::viz::Recorder;
 use serde_json::json;
@@ -116,7 +117,7 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
     let bar = progress(0, "compaction");
     let mut failure: Option<anyhow::Error> = None;
     let mut count = 0u64;
-    let world = scene.prepare(base, |w: &World| {
+    let world = scene.packing_plan(base)?.prepare(None, |w: &World| {
         count += 1;
         bar.tick();
         if count.is_multiple_of(interval) {
@@ -188,9 +189,9 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
         "compaction_steps": compaction_steps,
         "loading_steps": loading_steps,
         "velocity_gradient_per_s": scene.loading.velocity_gradient_per_s,
-        "prepared": measurement_json(&prepared),
+        "prepared": StateRecord::from(&prepared),
         "preparation": preparation,
-        "final": measurement_json(&last),
+        "final": StateRecord::from(&last),
         "ledger": {
             "work_j": last.ledger.work_j,
             "stored_change_j": last.kinetic_j + last.elastic_j - last.ledger.stored_start_j,
@@ -223,27 +224,4 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
         a.out.display()
     );
     outcome.map_err(anyhow::Error::from)
-}
-
-/// The headline numbers of a measurement, for summary.json.
-pub fn measurement_json(m: &Measurement) -> serde_json::Value {
-    json!({
-        "time_s": m.time_s,
-        "step": m.step,
-        "p_pa": m.invariants.p_pa,
-        "q_pa": m.invariants.q_pa,
-        "lode_deg": m.invariants.lode_deg,
-        "principal_compression_pa": m.invariants.principal_pa,
-        "stress_pa": sandhom::math::rows(m.stress_pa),
-        "strain": sandhom::math::rows(m.strain),
-        "antisymmetric_pa": m.antisymmetric_pa,
-        "solid_fraction": m.solid_fraction,
-        "coordination": m.coordination,
-        "coordination_no_rattlers": m.coordination_no_rattlers,
-        "rattler_fraction": m.rattler_fraction,
-        "contacts": m.contacts,
-        "contact_points": m.contact_points,
-        "kinetic_j": m.kinetic_j,
-        "elastic_j": m.elastic_j,
-    })
 }

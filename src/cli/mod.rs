@@ -14,7 +14,7 @@ pub mod view;
 use sandhom::dem::DemError;
 use sandhom::grain::GrainError;
 use sandhom::material::CardError;
-use sandhom::rve::prepare::PackingError;
+use sandhom::rve::packing::PackingError;
 use sandhom::scene::SceneError;
 
 /// 2 for an error caused by the user's input (a file, a field, a value), 1 otherwise (a

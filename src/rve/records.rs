@@ -8,7 +8,9 @@
 //!   volumetric Hencky strain from the stress-free state; `shear_secant`, `shear_tangent`:
 //!   against the deviatoric strain norm) with the pressure it was measured at;
 //! - [`Modulus`]: the same modulus as one test's `summary.json` lists it (`elastic`);
-//! - [`TestSummary`]: what a sweep and the fit read back of a test's `summary.json`.
+//! - [`StateRecord`]: a packing's state as a summary gives it;
+//! - [`TestSummary`]: what a sweep and the fit read back of a test's `summary.json`
+//!   (written as a [`super::lab::TestReport`]).
 //!
 //! The CSV files are written and read through these types with the `csv` crate and serde:
 //! the columns are the fields, in order ([`YIELD_COLUMNS`], [`ELASTIC_COLUMNS`]), numbers in
@@ -18,6 +20,8 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+use crate::dem::Measurement;
 
 /// Columns of yield_points.csv, in order (the fields of [`YieldRow`]).
 pub const YIELD_COLUMNS: [&str; 13] = [
@@ -94,6 +98,54 @@ pub struct Modulus {
     pub stress_pa: f64,
     pub modulus_pa: f64,
     pub p_pa: f64,
+}
+
+/// The state of a packing as a test's summary.json gives it (`prepared`, `final`) and
+/// `sandhom dem`'s summary: time, the stress invariants (compression positive), the stress
+/// and strain tensors by rows (tension positive), structure and energies.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateRecord {
+    pub time_s: f64,
+    pub step: u64,
+    pub p_pa: f64,
+    pub q_pa: f64,
+    pub lode_deg: f64,
+    pub principal_compression_pa: [f64; 3],
+    pub stress_pa: [[f64; 3]; 3],
+    pub strain: [[f64; 3]; 3],
+    pub antisymmetric_pa: f64,
+    pub solid_fraction: f64,
+    pub coordination: f64,
+    pub coordination_no_rattlers: f64,
+    pub rattler_fraction: f64,
+    pub contacts: usize,
+    pub contact_points: usize,
+    pub kinetic_j: f64,
+    pub elastic_j: f64,
+}
+
+impl From<&Measurement> for StateRecord {
+    fn from(m: &Measurement) -> Self {
+        Self {
+            time_s: m.time_s,
+            step: m.step,
+            p_pa: m.invariants.p_pa,
+            q_pa: m.invariants.q_pa,
+            lode_deg: m.invariants.lode_deg,
+            principal_compression_pa: m.invariants.principal_pa,
+            stress_pa: crate::math::rows(m.stress_pa),
+            strain: crate::math::rows(m.strain),
+            antisymmetric_pa: m.antisymmetric_pa,
+            solid_fraction: m.solid_fraction,
+            coordination: m.coordination,
+            coordination_no_rattlers: m.coordination_no_rattlers,
+            rattler_fraction: m.rattler_fraction,
+            contacts: m.contacts,
+            contact_points: m.contact_points,
+            kinetic_j: m.kinetic_j,
+            elastic_j: m.elastic_j,
+        }
+    }
 }
 
 /// A yield point as a test's summary.json lists it (`rve::yield_point::YieldPoint`); a value

@@ -6,8 +6,10 @@ use glam::DMat3;
 use serde::{Deserialize, Serialize};
 
 use super::{SceneError, deserialize, read_table};
-use crate::dem::{ContactModel, Integrator, Law};
+use crate::dem::{ContactModel, GrainKind, Integrator, Law};
 use crate::grain::{self, Grain, RodShape};
+use crate::rve::packing::PackingPlan;
+use crate::rve::prepare::{Compaction, QuasiStatic};
 
 /// `[grain]`: the shape of every grain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -366,30 +368,16 @@ impl IntegratorSpec {
 }
 
 impl DemScene {
-    /// Make the initial packing (see [`prepare_packing`]).
-    pub fn prepare(
-        &self,
-        base: &Path,
-        on_step: impl FnMut(&crate::dem::World),
-    ) -> anyhow::Result<Prepared> {
-        prepare_packing(
+    /// How the scene's packing is made (mesh paths are relative to `base`).
+    pub fn packing_plan(&self, base: &Path) -> anyhow::Result<PackingPlan> {
+        packing_plan(
             &self.grain,
             &self.packing,
             &self.contact,
             &self.integrator,
             base,
-            None,
-            on_step,
         )
     }
-}
-
-/// A packing ready for a test.
-pub struct Prepared {
-    pub world: crate::dem::World,
-    pub report: crate::rve::prepare::PrepReport,
-    /// Read from a packing file rather than compacted now.
-    pub loaded: bool,
 }
 
 /// What a packing file must have been made with to be reused: every setting that shapes the
@@ -412,106 +400,31 @@ pub fn packing_provenance(
     })
 }
 
-/// Make an initial packing: insert at random, then compact isotropically with the servo of
-/// `rve::prepare` to `packing.pressure_pa` at `packing.compaction_friction` with the
-/// compaction damping, until quasi-static. With `file`, a packing already there (made with the
-/// same settings) is loaded instead, and a new one is saved there. Either way the world comes
-/// from the saved form, so a test from a fresh packing and from its file are identical. The
-/// world comes back at rest with the contact friction and the integrator of the scene, its
-/// ledger restarted. `on_step` sees every compaction step.
-pub fn prepare_packing(
+/// The packing plan of these settings (`rve::packing`): the grain built (mesh paths relative
+/// to `base`), the contact model at the scene's friction, the compaction of `[packing]`.
+pub fn packing_plan(
     grain: &GrainSpec,
     packing: &PackingSpec,
     contact: &ContactSpec,
     integrator: &IntegratorSpec,
     base: &Path,
-    file: Option<&Path>,
-    on_step: impl FnMut(&crate::dem::World),
-) -> anyhow::Result<Prepared> {
-    use anyhow::Context;
-    let plan = PackingPlan::new(grain, packing, contact, integrator, base)?;
-    if let Some(path) = file.filter(|f| f.exists()) {
-        return plan.load(path);
-    }
-    let (mut world, compaction) = plan.start()?;
-    let report = crate::rve::prepare::compact(&mut world, &compaction, on_step)
-        .context("compacting the packing")?;
-    plan.finish(&world, report, file)
-}
-
-/// The steps of [`prepare_packing`] apart, for callers that run the compaction themselves
-/// (the live viewer steps it between frames).
-pub struct PackingPlan {
-    kind: crate::dem::GrainKind,
-    model: ContactModel,
-    integrator: Integrator,
-    packing: PackingSpec,
-    /// [`packing_provenance`] of the settings.
-    pub provenance: serde_json::Value,
-}
-
-impl PackingPlan {
-    /// Build the grain and the contact model of the settings.
-    pub fn new(
-        grain: &GrainSpec,
-        packing: &PackingSpec,
-        contact: &ContactSpec,
-        integrator: &IntegratorSpec,
-        base: &Path,
-    ) -> anyhow::Result<Self> {
-        let built = grain.build(base)?;
-        let kind = crate::dem::GrainKind::from_grain(&built);
-        let model = contact
-            .model(kind.equivalent_radius_m)
-            .map_err(anyhow::Error::msg)?;
-        Ok(Self {
-            kind,
-            model,
-            integrator: integrator.integrator(),
-            packing: packing.clone(),
-            provenance: packing_provenance(grain, packing, contact, integrator),
-        })
-    }
-
-    /// The friction the prepared world gets (not part of the provenance: a packing is reused
-    /// at any test friction).
-    pub fn set_friction(&mut self, mu: f64) {
-        self.model = self.model.with_friction(mu);
-    }
-
-    /// Load a packing saved with the same settings (the provenance is checked).
-    pub fn load(&self, path: &Path) -> anyhow::Result<Prepared> {
-        use crate::rve::prepare::PackingFile;
-        let saved = PackingFile::load(path)?;
-        saved.check_provenance(path, &self.provenance)?;
-        let world = saved.world(vec![self.kind.clone()], self.model, self.integrator)?;
-        Ok(Prepared {
-            world,
-            report: saved.report,
-            loaded: true,
-        })
-    }
-
-    /// The random insertion, set up for compaction (its friction and damping), and how to
-    /// compact it.
-    pub fn start(&self) -> anyhow::Result<(crate::dem::World, crate::rve::prepare::Compaction)> {
-        use crate::rve::prepare::{Compaction, QuasiStatic};
-        let p = &self.packing;
-        let (cell, bodies) =
-            crate::dem::pack::random_loose(&self.kind, p.grains, p.initial_solid_fraction, p.seed)?;
-        let compaction_model = self.model.with_friction(p.compaction_friction);
-        let compaction_integ = crate::dem::Integrator {
-            local_damping: p.compaction_local_damping,
-            ..self.integrator
-        };
-        let world = crate::dem::World::new(
-            cell,
-            vec![self.kind.clone()],
-            bodies,
-            compaction_model,
-            compaction_integ,
-        )?;
-        let c = Compaction {
+) -> anyhow::Result<PackingPlan> {
+    let built = grain.build(base)?;
+    let kind = GrainKind::from_grain(&built);
+    let model = contact
+        .model(kind.equivalent_radius_m)
+        .map_err(anyhow::Error::msg)?;
+    let p = packing;
+    Ok(PackingPlan {
+        kind,
+        model,
+        integrator: integrator.integrator(),
+        grains: p.grains,
+        seed: p.seed,
+        initial_solid_fraction: p.initial_solid_fraction,
+        compaction_friction: p.compaction_friction,
+        compaction_local_damping: p.compaction_local_damping,
+        compaction: Compaction {
             pressure_pa: p.pressure_pa,
             max_rate_per_s: p.max_compaction_rate_per_s,
             response_steps: 200.0,
@@ -522,31 +435,7 @@ impl PackingPlan {
                 check_every_steps: 200,
             },
             max_steps: p.max_compaction_steps,
-        };
-        Ok((world, c))
-    }
-
-    /// The compacted world, saved to `file` if given and rebuilt from its saved form with the
-    /// scene's friction and integrator.
-    pub fn finish(
-        &self,
-        world: &crate::dem::World,
-        report: crate::rve::prepare::PrepReport,
-        file: Option<&Path>,
-    ) -> anyhow::Result<Prepared> {
-        use crate::rve::prepare::PackingFile;
-        use anyhow::Context;
-        let saved = PackingFile::capture(world, self.provenance.clone(), report);
-        if let Some(path) = file {
-            saved
-                .save(path)
-                .with_context(|| format!("writing the packing {}", path.display()))?;
-        }
-        let world = saved.world(vec![self.kind.clone()], self.model, self.integrator)?;
-        Ok(Prepared {
-            world,
-            report,
-            loaded: false,
-        })
-    }
+        },
+        provenance: packing_provenance(grain, packing, contact, integrator),
+    })
 }

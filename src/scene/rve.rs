@@ -1,12 +1,18 @@
 //! The RVE test scene (`sandhom rve`): a packing and one loading path.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::dem::{ContactSpec, GrainSpec, IntegratorSpec, PackingSpec, check_setup};
+use super::dem::{
+    ContactSpec, GrainSpec, IntegratorSpec, PackingSpec, check_setup, packing_plan,
+    packing_provenance,
+};
 use super::{SceneError, deserialize, read_table};
+use crate::rve::lab::TestSetup;
+use crate::rve::packing::{PackingPlan, packing_key};
 use crate::rve::protocol::{LoadPath, PROTOCOLS, Probes, Test};
+use crate::rve::sweep::{Grid, Recipe, SweepPoint, packing_path};
 
 /// `[test]`: the loading path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -239,5 +245,105 @@ impl TestSpec {
                 rate_fraction: self.probe_rate_fraction,
             },
         }
+    }
+}
+
+impl RveScene {
+    /// How the scene's packing is made (mesh paths are relative to `base`).
+    pub fn packing_plan(&self, base: &Path) -> anyhow::Result<PackingPlan> {
+        packing_plan(
+            &self.grain,
+            &self.packing,
+            &self.contact,
+            &self.integrator,
+            base,
+        )
+    }
+
+    /// The lab test of this scene, read from `path` with the overrides `sets` (which the
+    /// report names; mesh paths are relative to the scene's folder).
+    pub fn setup(&self, path: &Path, sets: &[String]) -> anyhow::Result<TestSetup> {
+        let base = path.parent().unwrap_or(Path::new("."));
+        Ok(TestSetup {
+            plan: self.packing_plan(base)?,
+            test: self.test.test(self.packing.pressure_pa),
+            dissipation_threshold: self.test.dissipation_threshold,
+            scene: path.to_owned(),
+            sets: sets.to_vec(),
+            shape: self.grain.shape.clone(),
+            contact_law: self.contact.law.clone(),
+        })
+    }
+
+    /// The grid of the `[sweep]` table, empty lists filled with the scene's value; `None`
+    /// without a table.
+    pub fn grid(&self) -> Option<Grid> {
+        let sw = self.sweep.as_ref()?;
+        let or = |v: &Vec<f64>, d: f64| if v.is_empty() { vec![d] } else { v.clone() };
+        Some(Grid {
+            shapes: if sw.shapes.is_empty() {
+                vec![self.grain.shape.clone()]
+            } else {
+                sw.shapes.clone()
+            },
+            frictions: or(&sw.frictions, self.contact.friction),
+            pressures_pa: or(&sw.pressures_pa, self.packing.pressure_pa),
+            lode_deg: sw.lode_deg.clone(),
+            bulk: sw.bulk,
+            protocol: self.test.protocol.clone(),
+            scene_lode_deg: self.test.lode_deg,
+        })
+    }
+
+    /// The sweep's tests (`rve::sweep`) of the scene read from `path` with `sets`, their
+    /// packings under `out`; `None` without a `[sweep]` table.
+    pub fn sweep_points(
+        &self,
+        path: &Path,
+        sets: &[String],
+        out: &Path,
+    ) -> Option<Vec<SweepPoint<SceneTest>>> {
+        let points = self.grid()?.points();
+        Some(
+            points
+                .into_iter()
+                .map(|g| {
+                    let mut s = self.clone();
+                    s.sweep = None;
+                    s.grain.shape = g.shape.clone();
+                    s.contact.friction = g.friction;
+                    s.packing.pressure_pa = g.pressure_pa;
+                    s.test.protocol = g.protocol.clone();
+                    s.test.lode_deg = g.lode_deg;
+                    if g.bulk {
+                        s.test.probe_strains.clear();
+                    }
+                    let provenance =
+                        packing_provenance(&s.grain, &s.packing, &s.contact, &s.integrator);
+                    SweepPoint {
+                        packing: packing_path(out, &g, &packing_key(&provenance)),
+                        grid: g,
+                        recipe: SceneTest {
+                            scene: s,
+                            path: path.to_owned(),
+                            sets: sets.to_vec(),
+                        },
+                    }
+                })
+                .collect(),
+        )
+    }
+}
+
+/// One test of a sweep as the scene makes it: the scene with the grid point's values.
+pub struct SceneTest {
+    pub scene: RveScene,
+    pub path: PathBuf,
+    pub sets: Vec<String>,
+}
+
+impl Recipe for SceneTest {
+    fn setup(&self) -> anyhow::Result<TestSetup> {
+        self.scene.setup(&self.path, &self.sets)
     }
 }

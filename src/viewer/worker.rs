@@ -11,10 +11,11 @@
 //!   and the inertial number retarget the servo and the strain rate, [`Loading`]);
 //! - grain shape, number of grains, contact law, seed, loading path: on reset, which rebuilds
 //!   the packing, or loads the one saved earlier with the same settings from the packing
-//!   cache (file name: a hash of [`crate::scene::dem::packing_provenance`], the provenance
-//!   checked again on load).
+//!   cache ([`PackingPlan::cache_file`]: the one packing key of `rve::packing`, the
+//!   provenance checked again on load). The packing plan, the compactor, the loading path and
+//!   the yield points are the lab's own (`rve`), the same code `sandhom rve` runs.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -23,10 +24,10 @@ use std::time::{Duration, Instant};
 use glam::{DMat3, DQuat, DVec3};
 
 use crate::dem::{GrainKind, Measurement, World};
+use crate::rve::packing::PackingPlan;
 use crate::rve::prepare::Compactor;
 use crate::rve::protocol::{Loading, PROTOCOLS, Progress, Sample};
 use crate::rve::yield_point::{friction_angle_deg, yield_points};
-use crate::scene::dem::PackingPlan;
 use crate::scene::rve::RveScene;
 use crate::viz::{Recorder, TouchingPair, touching_pairs};
 
@@ -493,14 +494,6 @@ struct Sim {
     last_estimate: Instant,
 }
 
-/// The cache file of a packing with this provenance (`rve::prepare::packing_key`).
-pub fn packing_file(cache: &Path, provenance: &serde_json::Value) -> PathBuf {
-    cache.join(format!(
-        "{}.json",
-        crate::rve::prepare::packing_key(provenance)
-    ))
-}
-
 impl Sim {
     fn run(&mut self) {
         loop {
@@ -620,14 +613,8 @@ impl Sim {
 
     fn try_reset(&mut self, settings: &Settings) -> anyhow::Result<()> {
         let scene = settings.apply(&self.scene).map_err(anyhow::Error::msg)?;
-        let plan = PackingPlan::new(
-            &scene.grain,
-            &scene.packing,
-            &scene.contact,
-            &scene.integrator,
-            &self.options.base,
-        )?;
-        let file = packing_file(&self.options.packing_cache, &plan.provenance);
+        let plan = scene.packing_plan(&self.options.base)?;
+        let file = plan.cache_file(&self.options.packing_cache);
         self.scene = scene;
         if file.exists() {
             match plan.load(&file) {
@@ -683,7 +670,7 @@ impl Sim {
                     Ok(None) => taken += 1,
                     Ok(Some(report)) => {
                         let plan = self.plan.as_ref().expect("a plan while compacting");
-                        let file = packing_file(&self.options.packing_cache, &plan.provenance);
+                        let file = plan.cache_file(&self.options.packing_cache);
                         let prepared = match plan.finish(world, report, Some(&file)) {
                             Ok(p) => {
                                 self.packing = format!(

@@ -1,0 +1,394 @@
+//! A sweep: a grid of lab tests (shapes × frictions × pressures × Lode angles, plus an
+//! isotropic compression–unloading per shape, friction and pressure), run in parallel, one
+//! test per job, resumable (docs/DESIGN.md stage 2).
+//!
+//! Layout of the output folder:
+//! - `packings/<shape>_p<pressure>_<key>.json`: one packing per shape and pressure (the key is
+//!   [`super::packing::packing_key`] of every setting that shapes the packing), prepared
+//!   first, shared by its tests;
+//! - `points/<id>/series.csv`, `points/<id>/summary.json`: one folder per test
+//!   ([`super::lab`]); a test whose `summary.json` exists is done and skipped on a rerun (it is
+//!   written last, atomically, so a killed run loses only the tests it was running);
+//! - `yield_points.csv`, `elastic.csv`: every finished test's yield points and elastic moduli
+//!   in grid order ([`super::records`]), rewritten as tests finish;
+//! - `sweep.json`: the grid and, at the end, what ran, what was skipped and what failed.
+//!
+//! Every test starts from its packing file, so a resumed sweep gives the same results as an
+//! uninterrupted one. What a grid point's test is (its [`TestSetup`]) is the scene's to say,
+//! through [`Recipe`].
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::Context;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::lab::{TestReport, TestSetup, Unobserved, run_test};
+use super::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
+use crate::output::write_json;
+
+/// The lists of a grid; every combination runs. The scene fills an empty list with its single
+/// value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    pub shapes: Vec<String>,
+    pub frictions: Vec<f64>,
+    pub pressures_pa: Vec<f64>,
+    /// Lode angles of true-triaxial tests, degrees; empty: the scene's own path.
+    pub lode_deg: Vec<f64>,
+    /// Also an isotropic compression–unloading per shape, friction and pressure.
+    pub bulk: bool,
+    /// The scene's path and Lode angle.
+    pub protocol: String,
+    pub scene_lode_deg: f64,
+}
+
+/// One test of a grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridPoint {
+    /// `<shape>_mu<friction>_p<pressure>_<path>`, the test's folder under `points/`.
+    pub id: String,
+    pub shape: String,
+    pub friction: f64,
+    pub pressure_pa: f64,
+    /// The path's name and Lode angle.
+    pub protocol: String,
+    pub lode_deg: f64,
+    /// The grid's isotropic compression–unloading (run without shear probes).
+    pub bulk: bool,
+}
+
+/// A number as a file name takes it: `-` as `m`, `.` as `_`.
+fn tag(v: f64) -> String {
+    format!("{v}").replace('-', "m").replace('.', "_")
+}
+
+/// A shape (a name or a mesh path) as a file name takes it.
+fn shape_name(shape: &str) -> String {
+    shape.replace(['/', '\\', '.'], "_")
+}
+
+impl Grid {
+    /// The grid's tests in order: by shape, friction, pressure, then the isotropic test and the
+    /// shear paths.
+    pub fn points(&self) -> Vec<GridPoint> {
+        let mut points = Vec::new();
+        for shape in &self.shapes {
+            let name = shape_name(shape);
+            for &friction in &self.frictions {
+                for &pressure_pa in &self.pressures_pa {
+                    let point = |protocol: &str, lode_deg: f64, what: &str, bulk: bool| GridPoint {
+                        id: format!("{name}_mu{}_p{}_{what}", tag(friction), tag(pressure_pa)),
+                        shape: shape.clone(),
+                        friction,
+                        pressure_pa,
+                        protocol: protocol.into(),
+                        lode_deg,
+                        bulk,
+                    };
+                    if self.bulk {
+                        points.push(point("isotropic", self.scene_lode_deg, "isotropic", true));
+                    }
+                    if self.lode_deg.is_empty() {
+                        let p = &self.protocol;
+                        points.push(point(p, self.scene_lode_deg, p, false));
+                    }
+                    for &lode in &self.lode_deg {
+                        let what = format!("true_triaxial_lode{}", tag(lode));
+                        points.push(point("true_triaxial", lode, &what, false));
+                    }
+                }
+            }
+        }
+        points
+    }
+}
+
+/// The packing file of a grid point's shape and pressure under the sweep folder `out`, `key`
+/// being [`super::packing::packing_key`] of its settings.
+pub fn packing_path(out: &Path, point: &GridPoint, key: &str) -> PathBuf {
+    out.join("packings").join(format!(
+        "{}_p{}_{key}.json",
+        shape_name(&point.shape),
+        tag(point.pressure_pa)
+    ))
+}
+
+/// What a grid point's test is: the scene's to say.
+pub trait Recipe: Sync {
+    /// The test's setup (its grain is built now: a mesh is read here).
+    fn setup(&self) -> anyhow::Result<TestSetup>;
+}
+
+/// A grid point with its packing file and its recipe.
+pub struct SweepPoint<R> {
+    pub grid: GridPoint,
+    pub packing: PathBuf,
+    pub recipe: R,
+}
+
+/// What watches a sweep (its jobs call it from several threads); every method has a default
+/// that does nothing.
+pub trait SweepObserver: Sync {
+    /// What will run: tests in all, those already done, packings to prepare first.
+    fn planned(&self, _tests: usize, _skipped: usize, _packings: usize) {}
+    /// A test starts.
+    fn started(&self, _id: &str) {}
+    /// A packing or a test is done (or failed).
+    fn step_done(&self) {}
+    /// A test finished; an error is reported as that test's failure.
+    fn finished(&self, _id: &str, _report: &TestReport) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// A sweep to run: the grid's points, the output folder, the jobs at once, and the scene and
+/// overrides that sweep.json names.
+pub struct Sweep<R> {
+    pub points: Vec<SweepPoint<R>>,
+    pub out: PathBuf,
+    pub jobs: usize,
+    pub scene: PathBuf,
+    pub sets: Vec<String>,
+}
+
+/// A test or packing that failed, and why.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Failure {
+    pub id: String,
+    pub error: String,
+}
+
+/// What a sweep did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepOutcome {
+    pub ran: usize,
+    pub skipped: usize,
+    pub failed: Vec<Failure>,
+    pub yield_point_rows: usize,
+    pub elastic_rows: usize,
+    pub wall_s: f64,
+}
+
+/// One grid point as sweep.json lists it.
+#[derive(Serialize)]
+struct PointLog<'a> {
+    id: &'a str,
+    protocol: &'a str,
+    lode_deg: f64,
+    packing: &'a Path,
+}
+
+/// sweep.json: the grid, and what ran once the sweep is over.
+#[derive(Serialize)]
+struct SweepLog<'a> {
+    scene: &'a Path,
+    sets: &'a [String],
+    jobs: usize,
+    points: Vec<PointLog<'a>>,
+    #[serde(flatten)]
+    outcome: Option<&'a SweepOutcome>,
+}
+
+impl<R: Recipe> Sweep<R> {
+    fn summary_path(&self, p: &SweepPoint<R>) -> PathBuf {
+        self.out
+            .join("points")
+            .join(&p.grid.id)
+            .join("summary.json")
+    }
+
+    fn done(&self, p: &SweepPoint<R>) -> Option<TestSummary> {
+        TestSummary::load(&self.summary_path(p))
+    }
+
+    /// Rewrite yield_points.csv and elastic.csv from every finished test, in grid order; the
+    /// rows written of each.
+    pub fn aggregate(&self) -> anyhow::Result<(usize, usize)> {
+        let finished: Vec<TestSummary> = self.points.iter().filter_map(|p| self.done(p)).collect();
+        let ny = records::write(
+            &self.out.join("yield_points.csv"),
+            &YIELD_COLUMNS,
+            finished.iter().flat_map(TestSummary::yield_rows),
+        )?;
+        let ne = records::write(
+            &self.out.join("elastic.csv"),
+            &ELASTIC_COLUMNS,
+            finished.iter().flat_map(TestSummary::elastic_rows),
+        )?;
+        Ok((ny, ne))
+    }
+
+    fn write_log(&self, outcome: Option<&SweepOutcome>) -> anyhow::Result<()> {
+        let log = SweepLog {
+            scene: &self.scene,
+            sets: &self.sets,
+            jobs: self.jobs,
+            points: self
+                .points
+                .iter()
+                .map(|p| PointLog {
+                    id: &p.grid.id,
+                    protocol: &p.grid.protocol,
+                    lode_deg: p.grid.lode_deg,
+                    packing: &p.packing,
+                })
+                .collect(),
+            outcome,
+        };
+        let path = self.out.join("sweep.json");
+        // Through a Value, so the keys are in alphabetical order.
+        let value = serde_json::to_value(&log).context("serializing sweep.json")?;
+        write_json(&path, &value).with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Run the tests not done yet: their packings first, then the tests, `jobs` at once. A
+    /// failed test is listed in the outcome (and sweep.json), the others go on.
+    pub fn run(&self, observer: &dyn SweepObserver) -> anyhow::Result<SweepOutcome> {
+        std::fs::create_dir_all(self.out.join("packings"))
+            .with_context(|| format!("creating {}", self.out.display()))?;
+        let started = Instant::now();
+        self.write_log(None)?;
+        let todo: Vec<&SweepPoint<R>> = self
+            .points
+            .iter()
+            .filter(|p| self.done(p).is_none())
+            .collect();
+        let skipped = self.points.len() - todo.len();
+        let mut packings: Vec<&SweepPoint<R>> = Vec::new();
+        for p in &todo {
+            if !p.packing.exists() && !packings.iter().any(|q| q.packing == p.packing) {
+                packings.push(p);
+            }
+        }
+        observer.planned(self.points.len(), skipped, packings.len());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.jobs)
+            .build()
+            .context("starting the worker pool")?;
+        let failures: Mutex<Vec<Failure>> = Mutex::new(Vec::new());
+        let fail = |id: String, e: anyhow::Error| {
+            failures.lock().expect("lock").push(Failure {
+                id,
+                error: format!("{e:#}"),
+            })
+        };
+        pool.install(|| {
+            packings.par_iter().with_max_len(1).for_each(|p| {
+                let r = p
+                    .recipe
+                    .setup()
+                    .and_then(|s| s.plan.prepare(Some(&p.packing), |_| {}));
+                if let Err(e) = r {
+                    fail(p.packing.display().to_string(), e);
+                }
+                observer.step_done();
+            });
+        });
+        let csv_lock = Mutex::new(());
+        pool.install(|| {
+            todo.par_iter().with_max_len(1).for_each(|p| {
+                if !p.packing.exists() {
+                    observer.step_done();
+                    return; // its packing failed, listed above
+                }
+                observer.started(&p.grid.id);
+                let dir = self.out.join("points").join(&p.grid.id);
+                let ran = p
+                    .recipe
+                    .setup()
+                    .and_then(|s| run_test(&s, &p.packing, &dir, &mut Unobserved));
+                match ran {
+                    Ok(report) => {
+                        if let Err(e) = observer.finished(&p.grid.id, &report) {
+                            fail(p.grid.id.clone(), e);
+                        }
+                        let _g = csv_lock.lock().expect("lock");
+                        if let Err(e) = self.aggregate() {
+                            fail(p.grid.id.clone(), e);
+                        }
+                    }
+                    Err(e) => fail(p.grid.id.clone(), e),
+                }
+                observer.step_done();
+            });
+        });
+        let (yield_point_rows, elastic_rows) = self.aggregate()?;
+        let outcome = SweepOutcome {
+            ran: todo.len(),
+            skipped,
+            failed: failures.into_inner().expect("lock"),
+            yield_point_rows,
+            elastic_rows,
+            wall_s: started.elapsed().as_secs_f64(),
+        };
+        self.write_log(Some(&outcome))?;
+        Ok(outcome)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> Grid {
+        Grid {
+            shapes: vec!["sphere".into(), "meshes/rock.obj".into()],
+            frictions: vec![0.3],
+            pressures_pa: vec![1e5, 2.5e4],
+            lode_deg: vec![],
+            bulk: true,
+            protocol: "triaxial_compression".into(),
+            scene_lode_deg: -30.0,
+        }
+    }
+
+    #[test]
+    fn a_grid_lists_its_tests_in_order_with_names_a_folder_takes() {
+        let ids: Vec<String> = grid().points().into_iter().map(|p| p.id).collect();
+        assert_eq!(
+            ids,
+            [
+                "sphere_mu0_3_p100000_isotropic",
+                "sphere_mu0_3_p100000_triaxial_compression",
+                "sphere_mu0_3_p25000_isotropic",
+                "sphere_mu0_3_p25000_triaxial_compression",
+                "meshes_rock_obj_mu0_3_p100000_isotropic",
+                "meshes_rock_obj_mu0_3_p100000_triaxial_compression",
+                "meshes_rock_obj_mu0_3_p25000_isotropic",
+                "meshes_rock_obj_mu0_3_p25000_triaxial_compression",
+            ]
+        );
+    }
+
+    #[test]
+    fn lode_angles_replace_the_scene_path_with_true_triaxial_tests() {
+        let g = Grid {
+            lode_deg: vec![-30.0, 0.0, 12.5],
+            bulk: false,
+            shapes: vec!["sphere".into()],
+            pressures_pa: vec![1e5],
+            ..grid()
+        };
+        let points = g.points();
+        let ids: Vec<&str> = points.iter().map(|p| p.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "sphere_mu0_3_p100000_true_triaxial_lodem30",
+                "sphere_mu0_3_p100000_true_triaxial_lode0",
+                "sphere_mu0_3_p100000_true_triaxial_lode12_5",
+            ]
+        );
+        assert!(
+            points
+                .iter()
+                .all(|p| p.protocol == "true_triaxial" && !p.bulk)
+        );
+        assert_eq!(points[2].lode_deg, 12.5);
+        let path = packing_path(Path::new("out"), &points[0], "00ff");
+        assert_eq!(path, Path::new("out/packings/sphere_p100000_00ff.json"));
+    }
+}
