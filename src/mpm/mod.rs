@@ -6,9 +6,13 @@
 //! | stage | file | does |
 //! |---|---|---|
 //! | time step | [`timestep`] | Δt = CFL dx / (c + max particle speed), c = sqrt((B + 4/3 μ)/ρ) |
-//! | particle to grid | [`p2g`] | mass and APIC momentum with the MLS stress force, parallel by coloured blocks |
+//! | particle to grid | [`fast::p2g`] | mass and APIC momentum with the MLS stress force, parallel by coloured blocks |
 //! | grid update | [`grid_update`] | velocities, gravity, colliders with friction, domain walls |
-//! | grid to particle | [`g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
+//! | grid to particle | [`fast::g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
+//!
+//! The same step written as the equations read, scalar and f64, is [`reference`]: the executable
+//! spec of the fast path ([`fast`]: sorting, blocks, colours, owners, prefetch, the vector
+//! builds), tested against it.
 //!
 //! Every [`REORDER_EVERY`] steps the particles are put in memory in the order P2G visits
 //! them (by block, and by cell within the block), so that P2G reads their state in runs and
@@ -29,13 +33,12 @@
 //! takes afresh from the grid each step ([`Particles::c`]). The kernel works in f32 in its
 //! middle, on strains relative to the identity (the eigen-solve, the return, τ), and adds
 //! its results to the f64 state so that no f32 round-off builds up in it
-//! (`constitutive::lanes`).
+//! (`fast::constitutive`).
 
 pub mod collider;
 pub mod constitutive;
-pub mod g2p;
+pub mod fast;
 pub mod grid_update;
-pub mod p2g;
 pub mod reference;
 pub mod timestep;
 
@@ -46,7 +49,7 @@ use glam::{DMat3, DVec3, Mat3};
 pub use collider::{Collider, Motion, Shape};
 pub use constitutive::Material;
 
-/// Steps between two reorderings of the particles in memory by block (`p2g::Scratch::reorder`).
+/// Steps between two reorderings of the particles in memory by block (`fast::p2g::Scratch::reorder`).
 /// A particle moves under a cell a step (the CFL number), so between two reorderings the
 /// order stays close to P2G's.
 pub const REORDER_EVERY: u64 = 16;
@@ -124,7 +127,7 @@ pub struct Particles {
     /// Elastic deformation gradient F_E.
     pub fe: Vec<DMat3>,
     /// Kirchhoff stress (tension positive) after the last return mapping, Pa, in f32: the
-    /// lane kernel takes τ in f32 (`constitutive::lanes`), so it is stored exactly, and τ
+    /// lane kernel takes τ in f32 (`fast::constitutive`), so it is stored exactly, and τ
     /// is taken afresh from F_E each step, so nothing builds up in it (the scalar update's
     /// f64 τ is rounded to it, 6e-8 of the stress). Half the bytes of f64 each step: the
     /// constitutive pass writes it and P2G reads it.
@@ -265,7 +268,7 @@ pub struct Solver {
     /// Steps between reorderings of the particles in memory ([`REORDER_EVERY`]; 0: never,
     /// and the particles keep their indices).
     pub reorder_every: u64,
-    scratch: p2g::Scratch,
+    scratch: fast::p2g::Scratch,
 }
 
 impl Solver {
@@ -315,7 +318,7 @@ impl Solver {
             dissipated_j: 0.0,
             timers: Timers::default(),
             reorder_every: REORDER_EVERY,
-            scratch: p2g::Scratch::default(),
+            scratch: fast::p2g::Scratch::default(),
         };
         s.check_inside()?;
         Ok(s)
@@ -360,11 +363,11 @@ impl Solver {
         let speed2 = self.speed2.take();
         self.dt = timestep::time_step(self, speed2);
         let t0 = Instant::now();
-        p2g::particle_to_grid(self);
+        fast::p2g::particle_to_grid(self);
         let t1 = Instant::now();
         grid_update::update(self);
         let t2 = Instant::now();
-        let done = g2p::grid_to_particle(self);
+        let done = fast::g2p::grid_to_particle(self);
         self.timers.p2g_s += (t1 - t0).as_secs_f64();
         self.timers.grid_s += (t2 - t1).as_secs_f64();
         self.timers.g2p_s += t2.elapsed().as_secs_f64();
@@ -378,7 +381,7 @@ impl Solver {
         }
         if self.reorder_every > 0 && self.step.is_multiple_of(self.reorder_every) {
             let t = Instant::now();
-            let keys = p2g::Keys::new(&self.params);
+            let keys = fast::p2g::Keys::new(&self.params);
             self.scratch.reorder(&mut self.particles, &keys);
             self.timers.p2g_s += t.elapsed().as_secs_f64();
         }
@@ -536,7 +539,7 @@ impl Stencil {
 
 /// The grid coordinates `r = (x − origin) / dx` of position `x` (lanes x, y, z, 0) and its
 /// stencil's base node `floor(r − ½)` as a float, in AVX2 registers: the first steps of
-/// [`weights`], exact, for [`Stencil::at_avx2`] and the block keys (`p2g::Keys::key_avx2`).
+/// [`weights`], exact, for [`Stencil::at_avx2`] and the block keys (`fast::p2g::Keys::key_avx2`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]

@@ -121,7 +121,7 @@ fn transfers_conserve_mass_and_momentum() {
     let p0 = s.momentum();
     let m_particles = s.particles().mass_kg * s.particles().len() as f64;
     s.dt = sandhom::mpm::timestep::time_step(&s, None);
-    sandhom::mpm::p2g::particle_to_grid(&mut s);
+    sandhom::mpm::fast::p2g::particle_to_grid(&mut s);
     let m_grid: f64 = s.grid.nodes.iter().map(|n| n.mass()).sum();
     let p_grid: DVec3 = s.grid.nodes.iter().map(|n| n.momentum()).sum();
     assert!(

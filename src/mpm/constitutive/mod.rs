@@ -10,7 +10,7 @@
 //! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
 //! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the whole update runs
-//! eight particles side by side (module `lanes`), its middle in f32 on the strains relative
+//! eight particles side by side (`mpm::fast::constitutive`), its middle in f32 on the strains relative
 //! to the identity, to f32's digits the same (Drucker–Prager at sand's strains without the
 //! eigen-solve: the left Hencky strain by the logarithm's series in `F_E F_Eᵀ − I`); other
 //! materials take the scalar update after eigen-solves four side by side.
@@ -18,15 +18,19 @@
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
 
+mod drucker_prager;
 pub mod hencky;
-mod lanes;
+pub(crate) mod mohr_coulomb;
+mod nonlinear_f;
 pub mod return_map;
 
 use glam::{DMat3, DVec3, Mat3};
 
 use crate::material::MaterialCard;
 use crate::material::Surface;
-use crate::math::{EIGEN_LANES, sym_eigen_from, sym_eigen_lanes};
+use crate::math::sym_eigen_from;
+use crate::mpm::fast::constitutive as lanes;
+use crate::mpm::fast::eigen::{EIGEN_LANES, sym_eigen_lanes};
 
 pub use hencky::Elastic;
 pub use lanes::Step;
@@ -114,6 +118,10 @@ impl Material {
     }
     pub fn surface(&self) -> &Surface {
         &self.surface
+    }
+    /// The trigonometry worked out once ([`Angles`]).
+    pub(crate) fn angles(&self) -> &Angles {
+        &self.angles
     }
     pub fn dilatancy_angle_deg(&self) -> f64 {
         self.dilatancy_angle_deg
@@ -212,7 +220,7 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// For the materials the lane kernel covers (module `lanes`: constant moduli,
 /// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
-/// eigen-solves of `F_Eᵀ F_E` go four side by side ([`crate::math::sym_eigen_f4`]) and the
+/// eigen-solves of `F_Eᵀ F_E` go four side by side ([`crate::mpm::fast::eigen::sym_eigen_f4`]) and the
 /// rest is the scalar update.
 ///
 /// In place because the lanes' results go straight from the lanes to the particle state:
@@ -259,9 +267,8 @@ pub const UPDATE_LANES_WIDE: usize = 2 * UPDATE_LANES;
 
 /// [`update_lanes_summed`] of two groups of eight in order (the same results, sums and
 /// bits), through the kernel's sixteen-lane build where the processor runs it
-/// (`lanes::update16`; on the 64³ bench its constitutive timer ran 1.14x faster at 1 thread
-/// and 1.11x at 2 than the eight-lane build's, the other stages 0.94–1.03x in the same six
-/// interleaved rounds), else by halves.
+/// (`lanes::update16`: half the instructions of two eight-lane calls in one 512-bit register
+/// each, docs/perf.md), else by halves.
 #[inline]
 pub fn update_lanes_summed16(
     m: &Material,
@@ -502,13 +509,13 @@ fn update_degenerate(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     /// Sand with constant moduli (the lane tests share it).
-    pub(super) fn sand_psi(surface: Surface, psi_deg: f64) -> Material {
+    pub(crate) fn sand_psi(surface: Surface, psi_deg: f64) -> Material {
         Material::new(
             1600.0,
             Elastic::Constant {
@@ -525,7 +532,7 @@ mod tests {
     }
 
     /// The largest entry of `a − b` in magnitude (the lane tests share it).
-    pub(super) fn differ(a: DMat3, b: DMat3) -> f64 {
+    pub(crate) fn differ(a: DMat3, b: DMat3) -> f64 {
         (a - b)
             .to_cols_array()
             .iter()

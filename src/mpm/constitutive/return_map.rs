@@ -1,29 +1,24 @@
 //! Return mapping in principal stresses (compression positive, sorted s1 ≥ s2 ≥ s3) onto the
-//! card's yield surface ([`crate::material::surface`] defines each surface).
+//! card's yield surface ([`crate::material::surface`] defines each surface): the driver and the
+//! part the Mohr–Coulomb family shares. Each surface's own step is in its file:
+//! [`super::mohr_coulomb`], [`super::nonlinear_f`], [`super::drucker_prager`].
 //!
 //! A trial state `s_tr = s(e_tr)` with `f(s_tr) > 0` returns along the plastic flow
 //! `Δe_p = Δγ ∂g/∂s` of the potential with dilatancy angle ψ, through the elastic stiffness
 //! `D = λ 1⊗1 + 2μ I` (tangent moduli at the trial strain; exact for constant moduli):
-//! `s = s_tr − Δγ D n_g`. For the Mohr–Coulomb family the potential is
-//! `g = (s1 − s3) − (s1 + s3) sin ψ`, `n_g = (1 − sin ψ, 0, −1 − sin ψ)`; ψ = 0 (the default)
-//! flows without volume change, ψ = φ is associated (the closest point in the energy norm).
-//!
-//! **Mohr–Coulomb, exact** (the "improved" return of de Souza Neto et al., Computational
-//! Methods for Plasticity, §8.2, with no smoothing):
-//! 1. main plane: `Δγ = f_tr / (n_f · D n_g)`; valid if the order s1 ≥ s2 ≥ s3 survives;
+//! `s = s_tr − Δγ D n_g`. For the Mohr–Coulomb family (linear Mohr–Coulomb and F, whose yield
+//! functions depend on s1 and s3 only) the potential is `g = (s1 − s3) − (s1 + s3) sin ψ`,
+//! `n_g = (1 − sin ψ, 0, −1 − sin ψ)`; ψ = 0 (the default) flows without volume change, ψ = φ
+//! is associated (the closest point in the energy norm). Its return has three cases (the
+//! "improved" return of de Souza Neto et al., Computational Methods for Plasticity, §8.2,
+//! with no smoothing):
+//! 1. main plane: the surface's own Δγ; valid if the order s1 ≥ s2 ≥ s3 survives;
 //! 2. else the edge it crossed — s1 = s2 (extension, when s2 would pass s1) or s2 = s3
-//!    (compression) — with both planes active: a 2×2 linear system for (Δγ_a, Δγ_b), valid
-//!    if both are ≥ 0 and the state is not past the apex;
-//! 3. else the apex: the hydrostatic state `p = −c cos φ / sin φ` (zero stress without
-//!    cohesion: the tension cut-off, separating material keeps no stress).
-//!
-//! **Nonlinear F**: the same three cases with the F yield function (which also depends on
-//! s1 and s3 only): the main return solves `f(s_tr − Δγ D n_g) = 0` by safeguarded Newton
-//! (f decreases along the path; bracketed by the Δγ at which the Mohr circle vanishes), the
-//! edge return by Newton on the two active functions; the apex is isotropic tension T.
-//!
-//! **Drucker–Prager**: radial return, `Δγ = f_tr / (3μ + B M M_ψ)`,
-//! `M_ψ = 6 sin ψ/(3 − sin ψ)`; apex `p = −k/M` when the deviatoric stress would reverse.
+//!    (compression) — with both planes active: Newton on the two active functions for
+//!    (Δγ_a, Δγ_b) (one step is exact for linear Mohr–Coulomb), valid if both are ≥ 0 and the
+//!    state is not past the apex;
+//! 3. else the apex: the hydrostatic state of the surface (zero stress without cohesion or
+//!    tension: separating material keeps no stress).
 //!
 //! The plastic dissipation of the step, per unit volume, is `s_new · (e_tr − e_new)` in
 //! principal values (backward Euler of τ : ∇v_P, supplement D).
@@ -55,21 +50,27 @@ pub struct Returned {
     pub case: Case,
 }
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub(super) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// `D v` for D = λ 1⊗1 + 2μ I.
-fn stiff(lambda: f64, mu: f64, v: [f64; 3]) -> [f64; 3] {
+pub(super) fn stiff(lambda: f64, mu: f64, v: [f64; 3]) -> [f64; 3] {
     let t = lambda * (v[0] + v[1] + v[2]);
     v.map(|x| t + 2.0 * mu * x)
 }
 
-fn axpy(s: [f64; 3], a: f64, v: [f64; 3]) -> [f64; 3] {
+pub(super) fn axpy(s: [f64; 3], a: f64, v: [f64; 3]) -> [f64; 3] {
     [s[0] + a * v[0], s[1] + a * v[1], s[2] + a * v[2]]
 }
 
-fn yield_13(surface: &Surface, a: &Angles, s: [f64; 3], i: usize, k: usize) -> (f64, [f64; 3]) {
+pub(super) fn yield_13(
+    surface: &Surface,
+    a: &Angles,
+    s: [f64; 3],
+    i: usize,
+    k: usize,
+) -> (f64, [f64; 3]) {
     // The function of the pair (s_i major, s_k minor), its gradient placed at i and k.
     let (f, g) = value_and_gradient(
         surface,
@@ -143,27 +144,11 @@ fn return_sorted_with(
     let lambda = bulk - 2.0 * mu / 3.0;
     let p_tr = (s_tr[0] + s_tr[1] + s_tr[2]) / 3.0;
     let apex = angles.apex_pa;
-    let sp = angles.sin_psi;
     let at_apex = |p: f64| ([p, p, p], Case::Apex);
     if let Surface::DruckerPrager { slope, cohesion_pa } = *surface {
-        let q_tr = Principal {
-            s1: s_tr[0],
-            s2: s_tr[1],
-            s3: s_tr[2],
-        }
-        .q();
-        let f_tr = q_tr - slope * p_tr - cohesion_pa;
-        let m_psi = 6.0 * sp / (3.0 - sp);
-        let dg = f_tr / (3.0 * mu + bulk * slope * m_psi);
-        let q = q_tr - 3.0 * mu * dg;
-        let p = p_tr + bulk * m_psi * dg;
-        if q <= 0.0 || apex.is_some_and(|a| p < a) {
-            return at_apex(apex.unwrap_or(p));
-        }
-        let k = q / q_tr;
-        return (s_tr.map(|x| p + k * (x - p_tr)), Case::Plane);
+        return super::drucker_prager::radial_return(slope, cohesion_pa, angles, bulk, mu, s_tr);
     }
-    let flows = mohr_coulomb_planes(sp);
+    let flows = mohr_coulomb_planes(angles.sin_psi);
     let dn_a = stiff(lambda, mu, flows[0]);
     let past_apex = |s: [f64; 3]| {
         apex.is_some_and(|a| (s[0] + s[1] + s[2]) / 3.0 < a - 1e-9 * a.abs().max(1.0))
@@ -172,43 +157,18 @@ fn return_sorted_with(
     // 1. Main plane.
     let (f_tr, grad) = yield_13(surface, angles, s_tr, 0, 2);
     let dg = match surface {
-        Surface::MohrCoulomb { .. } => Some(f_tr / dot(grad, dn_a)),
-        _ => {
-            // f decreases along s_tr − Δγ D n_g; the circle radius vanishes at r_tr / (2μ).
-            // If it is still positive there (the circle's centre is past the apex while the
-            // mean stress is not), no point of this plane is reached: try the edges.
-            let path = |g: f64| yield_13(surface, angles, axpy(s_tr, -g, dn_a), 0, 2);
-            let g_max = 0.5 * (s_tr[0] - s_tr[2]) / (2.0 * mu);
-            if path(g_max).0 > 0.0 {
-                None
-            } else {
-                let (mut lo, mut hi) = (0.0, g_max);
-                let mut g = f_tr / dot(grad, dn_a).max(1e-300);
-                for _ in 0..100 {
-                    if !(g > lo && g < hi) {
-                        g = 0.5 * (lo + hi);
-                    }
-                    let (f, gr) = path(g);
-                    if f > 0.0 {
-                        lo = g;
-                    } else {
-                        hi = g;
-                    }
-                    let slope = dot(gr, dn_a);
-                    g = if slope > 0.0 {
-                        g + f / slope
-                    } else {
-                        0.5 * (lo + hi)
-                    };
-                    if (hi - lo) <= 1e-14 * g_max.max(1e-300)
-                        || f.abs() <= 1e-12 * p_tr.abs().max(1.0)
-                    {
-                        break;
-                    }
-                }
-                Some(g.clamp(0.0, g_max))
-            }
+        Surface::MohrCoulomb { .. } => {
+            Some(super::mohr_coulomb::plane_multiplier(f_tr, grad, dn_a))
         }
+        _ => super::nonlinear_f::plane_multiplier(
+            surface,
+            angles,
+            mu,
+            s_tr,
+            p_tr,
+            (f_tr, grad),
+            dn_a,
+        ),
     };
     // Without a main-plane root, the edge is the one s1 and s3 would cross first: s2 above
     // the point where they meet means s1 reaches s2 (extension).
@@ -276,50 +236,6 @@ fn return_sorted_with(
 
     // 3. The apex.
     at_apex(apex.unwrap_or(p_tr))
-}
-
-/// The constants of linear Mohr–Coulomb's returns with constant moduli (sorted frame), which
-/// [`return_sorted_with`] works out per return: the main plane's `D n_g` and
-/// `j11 = n_f · D n_g`, and per edge (compression, extension) the second plane's `D n_g` and
-/// the rest of the 2×2 Jacobian. For the lane kernel.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct LinearMc {
-    pub dn_a: [f64; 3],
-    pub j11: f64,
-    pub edges: [Edge; 2],
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct Edge {
-    pub dn_b: [f64; 3],
-    pub j12: f64,
-    pub j21: f64,
-    pub j22: f64,
-}
-
-impl LinearMc {
-    pub(super) fn of(bulk: f64, mu: f64, angles: &Angles) -> Self {
-        let lambda = bulk - 2.0 * mu / 3.0;
-        // The potential's flow directions and the yield function's gradients, as in
-        // `return_sorted_with`: main plane, compression edge's second plane, extension's.
-        let ng = mohr_coulomb_planes(angles.sin_psi);
-        let nf = mohr_coulomb_planes(angles.mohr_coulomb.0);
-        let dn_a = stiff(lambda, mu, ng[0]);
-        let edge = |ng_b: [f64; 3], nb: [f64; 3]| {
-            let dn_b = stiff(lambda, mu, ng_b);
-            Edge {
-                dn_b,
-                j12: dot(nf[0], dn_b),
-                j21: dot(nb, dn_a),
-                j22: dot(nb, dn_b),
-            }
-        };
-        Self {
-            dn_a,
-            j11: dot(nf[0], dn_a),
-            edges: [edge(ng[1], nf[1]), edge(ng[2], nf[2])],
-        }
-    }
 }
 
 /// Whether `s` is on the surface (to the solver's tolerance).

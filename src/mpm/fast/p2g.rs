@@ -10,7 +10,7 @@
 //! along some axis never write the same node. Blocks are coloured by the parity of their
 //! three indices (8 colours), and a block runs after the blocks of earlier colours that share
 //! nodes with it (its neighbours, each of another colour): alone, colour by colour; in
-//! parallel, each block by the thread that owns its particles (`super::owner_bounds`), as
+//! parallel, each block by the thread that owns its particles (`crate::mpm::owner_bounds`), as
 //! soon as those are done ([`scatter_owned`]), without a wait for the whole colour. Either
 //! way the sum at a node is taken in a fixed order (colour, then block, then particle in
 //! sorted order), so the result does not depend on the number of threads.
@@ -37,7 +37,7 @@
 use glam::{DMat3, DVec3, Mat3};
 use rayon::prelude::*;
 
-use super::{Node, Particles, Solver, Stencil};
+use crate::mpm::{Node, Particles, Solver, Stencil};
 
 const BLOCK: i64 = 4;
 /// Cells in a block.
@@ -60,11 +60,11 @@ pub struct Scratch {
     /// along each axis); every other node of the grid is zero. The grid update and the next
     /// P2G's clearing visit only these.
     tiles: Vec<[usize; 3]>,
-    /// The thread that owns each of `tiles` (`super::owner_bounds`: the owner of the block
+    /// The thread that owns each of `tiles` (`crate::mpm::owner_bounds`: the owner of the block
     /// of the same coordinates, by where its particles start in `order`), in the pool of the
     /// step that listed them.
     tile_owner: Vec<u32>,
-    /// The threads' shares of `order` (`super::owner_bounds`) that `tile_owner` and the
+    /// The threads' shares of `order` (`crate::mpm::owner_bounds`) that `tile_owner` and the
     /// scatter's blocks go by, found with `tiles`.
     owners: Vec<usize>,
     /// The blocks with particles, by colour (module doc), and which tiles are in `tiles`:
@@ -89,7 +89,7 @@ struct Spare {
 impl Scratch {
     /// The block keys of `n` particles, for G2P to write from their new positions
     /// ([`Keys::key`]); the next P2G sorts by them.
-    pub(super) fn fresh_block_keys(&mut self, n: usize) -> &mut [u32] {
+    pub(crate) fn fresh_block_keys(&mut self, n: usize) -> &mut [u32] {
         self.block_of.resize(n, 0);
         self.keys_fresh = true;
         &mut self.block_of
@@ -120,7 +120,7 @@ impl Scratch {
                 }
             }
         }
-        self.owners = super::owner_bounds(self.order.len(), rayon::current_num_threads());
+        self.owners = crate::mpm::owner_bounds(self.order.len(), rayon::current_num_threads());
         let (starts, owners) = (&self.starts, &self.owners);
         self.tile_owner.clear();
         self.tile_owner.extend(
@@ -140,7 +140,7 @@ impl Scratch {
     /// `f` on each row of nodes along x (its first node's grid coordinates, its nodes) of
     /// the tiles the last P2G wrote, tiles in parallel, asking for the next tile's nodes
     /// meanwhile.
-    pub(super) fn for_each_written_row(
+    pub(crate) fn for_each_written_row(
         &self,
         grid: &mut [Node],
         nodes: [usize; 3],
@@ -188,11 +188,10 @@ impl Scratch {
     ///
     /// In creation order a block's particles lie scattered through memory, so P2G reads each
     /// particle's state from cache lines of its own (perf put an eighth of the scatter's
-    /// samples on the prefetches of that state). Reordered every 16 steps, P2G took about
-    /// 10% less time, the copies counted (64³ bench column, 1 thread). By cell within the
-    /// block as well (in creation order, neighbours along x alternate between two bases),
-    /// the step ran 1.06x faster at 1 thread and 1.12x at 2 (8 interleaved rounds each).
-    pub(super) fn reorder(&mut self, parts: &mut Particles, keys: &Keys) {
+    /// samples on the prefetches of that state). By cell within the block as well (in
+    /// creation order, neighbours along x alternate between two bases), so that a run of
+    /// particles shares a stencil base (docs/perf.md for both).
+    pub(crate) fn reorder(&mut self, parts: &mut Particles, keys: &Keys) {
         if self.order.len() != parts.len() || self.block_of.len() != parts.len() {
             return;
         }
@@ -345,8 +344,8 @@ impl Scratch {
 /// along each axis (cut at the grid's end): each row of `span` nodes from its first line,
 /// a line at a time. The rows lie a grid row apart, and the visits that call this jump
 /// from one region to the next, where the hardware's prefetch does not follow: the grid
-/// update and the clearing ask for the next tile's nodes (the grid update took 1.42x as
-/// long without), the scatter for the next block's (P2G 1.05x).
+/// update and the clearing ask for the next tile's nodes, the scatter for the next block's
+/// (docs/perf.md).
 #[inline(always)]
 fn prefetch_nodes(grid: *const Node, corner: [usize; 3], span: usize, nodes: [usize; 3]) {
     #[cfg(target_arch = "x86_64")]
@@ -371,7 +370,7 @@ fn prefetch_nodes(grid: *const Node, corner: [usize; 3], span: usize, nodes: [us
 /// (negatives as 0) over [`BLOCK`], clamped to the last block (a particle past the grid is
 /// then stopped by its stencil check, [`for_each_particle`]); blocks x fastest.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Keys {
+pub(crate) struct Keys {
     origin: DVec3,
     inv_dx: f64,
     /// Blocks along each axis.
@@ -379,7 +378,7 @@ pub(super) struct Keys {
 }
 
 impl Keys {
-    pub(super) fn new(p: &super::Params) -> Self {
+    pub(crate) fn new(p: &crate::mpm::Params) -> Self {
         Self {
             origin: p.origin_m,
             inv_dx: 1.0 / p.dx_m,
@@ -393,7 +392,7 @@ impl Keys {
 
     /// Ask for the nodes the stencils of block `b`'s particles read ([`prefetch_nodes`]).
     #[inline(always)]
-    pub(super) fn prefetch_block(&self, grid: *const Node, b: u32, nodes: [usize; 3]) {
+    pub(crate) fn prefetch_block(&self, grid: *const Node, b: u32, nodes: [usize; 3]) {
         let corner = self.coords(b as usize).map(|c| BLOCK as usize * c);
         prefetch_nodes(grid, corner, BLOCK as usize + 2, nodes);
     }
@@ -416,7 +415,7 @@ impl Keys {
     fn base(&self, x: DVec3) -> [i64; 3] {
         let r = (x - self.origin) * self.inv_dx;
         // Spelled out: `[0, 1, 2].map(..)` here was not inlined (1–2% of a step).
-        let at = |x: f64| (super::floor(x - 0.5) as i64).max(0);
+        let at = |x: f64| (crate::mpm::floor(x - 0.5) as i64).max(0);
         [at(r.x), at(r.y), at(r.z)]
     }
 
@@ -450,7 +449,7 @@ impl Keys {
     #[inline]
     fn base_avx2(&self, x: DVec3) -> std::arch::x86_64::__m128i {
         use std::arch::x86_64::*;
-        let (_, base) = super::base_avx2(x, self.origin, self.inv_dx);
+        let (_, base) = crate::mpm::base_avx2(x, self.origin, self.inv_dx);
         _mm256_cvttpd_epi32(_mm256_max_pd(base, _mm256_setzero_pd()))
     }
 
@@ -474,7 +473,7 @@ impl Keys {
 
     /// The block of position `x`.
     #[inline(always)]
-    pub(super) fn key(&self, x: DVec3) -> u32 {
+    pub(crate) fn key(&self, x: DVec3) -> u32 {
         let [bx, by, bz] = self.base(x);
         self.index([bx, by, bz].map(|b| (b / BLOCK) as usize))
     }
@@ -485,7 +484,7 @@ impl Keys {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub(super) fn key_avx2(&self, x: DVec3) -> u32 {
+    pub(crate) fn key_avx2(&self, x: DVec3) -> u32 {
         use std::arch::x86_64::*;
         let q = _mm_srli_epi32::<2>(self.base_avx2(x));
         let at = |k: i32| k as u32 as usize;
@@ -502,13 +501,13 @@ impl Keys {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub(super) fn key4_avx2(&self, x: [std::arch::x86_64::__m256d; 3]) -> [u32; 4] {
+    pub(crate) fn key4_avx2(&self, x: [std::arch::x86_64::__m256d; 3]) -> [u32; 4] {
         use std::arch::x86_64::*;
         let nb = self.nb.map(|n| _mm_set1_epi32(n as i32));
         let one = _mm_set1_epi32(1);
         let inv_dx = _mm256_set1_pd(self.inv_dx);
         let at = |a: usize| {
-            let (_, base) = super::coords_avx2(x[a], _mm256_set1_pd(self.origin[a]), inv_dx);
+            let (_, base) = crate::mpm::coords_avx2(x[a], _mm256_set1_pd(self.origin[a]), inv_dx);
             let base = _mm256_max_pd(base, _mm256_setzero_pd());
             let q = _mm_srli_epi32::<2>(_mm256_cvttpd_epi32(base));
             _mm_min_epu32(q, _mm_sub_epi32(nb[a], one))
@@ -581,7 +580,7 @@ struct Consts {
 
 impl Consts {
     /// For the particles `parts` on the grid `p`, with time step `dt`.
-    fn new(p: &super::Params, dt: f64, parts: &Particles) -> Self {
+    fn new(p: &crate::mpm::Params, dt: f64, parts: &Particles) -> Self {
         let inv_dx = 1.0 / p.dx_m;
         let [nx, ny, nz] = p.nodes();
         Self {
@@ -709,7 +708,7 @@ fn for_each_neighbour(
     }
 }
 
-/// The thread whose particles (`bounds`, `super::owner_bounds`) hold position `at` of the
+/// The thread whose particles (`bounds`, `crate::mpm::owner_bounds`) hold position `at` of the
 /// sorted order.
 fn owner_of(bounds: &[usize], at: u32) -> u32 {
     let t = bounds.partition_point(|&b| b <= at as usize);
@@ -717,7 +716,7 @@ fn owner_of(bounds: &[usize], at: u32) -> u32 {
 }
 
 /// [`scatter_blocks`] at 2 or more threads: each block by the thread that owns its particles
-/// (`super::owner_bounds`), a thread's blocks in colour order, each started once the blocks
+/// (`crate::mpm::owner_bounds`), a thread's blocks in colour order, each started once the blocks
 /// of earlier colours it shares nodes with are done (a count a block, which each of them
 /// brings down when done), so each node gets its blocks' shares in colour order, as with the
 /// colours one after the other: the same bits. No deadlock: a thread waits only on blocks of
@@ -728,7 +727,7 @@ fn owner_of(bounds: &[usize], at: u32) -> u32 {
 /// other's last block eight times a step, 8–10% of the scatter at 2 threads; each block
 /// handed to the pool when ready (rayon's stealing, before the owners) took the 2-thread
 /// step to 54 ns a particle where the host ran the vCPUs far apart (owned: 48.5; near, 44.8
-/// and 44.5; `super::owner_bounds`).
+/// and 44.5; `crate::mpm::owner_bounds`).
 fn scatter_owned(
     parts: &Particles,
     sc: &Scratch,
@@ -920,11 +919,9 @@ impl Home {
     }
 
     /// Whether particle `i`'s stencil `st` has its base in the block. In an interior block
-    /// that is the base's offsets from the first cell, or-ed, under [`BLOCK`] (as divisions
-    /// with `Stencil::on`'s three branches, the test took 11% of the scatter's samples
-    /// (perf, 64³ bench); so, in one binary, P2G 1.046x at 1 thread and 1.068x at 2 against
-    /// the other stages' 0.97–1.04x, 14 and 12 interleaved rounds); elsewhere, and where
-    /// that fails, the stencil is checked on the grid first.
+    /// that is the base's offsets from the first cell, or-ed, under [`BLOCK`] (divisions
+    /// with `Stencil::on`'s three branches took a tenth of the scatter, docs/perf.md);
+    /// elsewhere, and where that fails, the stencil is checked on the grid first.
     ///
     /// # Panics
     /// If the stencil is off the grid ([`for_each_particle`]).
@@ -1485,7 +1482,7 @@ mod tests {
     #[test]
     fn the_reorder_sorts_by_block_then_cell() {
         let mut rng = ChaCha8Rng::seed_from_u64(10);
-        let p = super::super::Params::cube(20, 0.05);
+        let p = crate::mpm::Params::cube(20, 0.05);
         let keys = Keys::new(&p);
         let x: Vec<DVec3> = (0..5000)
             .map(|_| DVec3::from_array(std::array::from_fn(|_| rng.random_range(0.1..0.9))))

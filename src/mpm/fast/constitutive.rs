@@ -1,20 +1,20 @@
 //! The constitutive update of eight particles side by side, for the materials scenes use
 //! most: constant moduli with a Drucker–Prager or a Mohr–Coulomb surface.
 //!
-//! The same update as [`super::update_given`] (the module doc of [`super`]: Hencky strains
+//! The same update as [`crate::mpm::constitutive::update_given`] (the module doc of [`crate::mpm::constitutive`]: Hencky strains
 //! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
 //! F_E rebuilt in `A = F_E V` without forming U), written branch-free over lanes, its middle
 //! in f32 ([`F8`], one AVX2 register of eight) and its ends in f64 ([`D4`] halves, one AVX2
 //! register of four):
 //!
 //! - f64: the step's trial `F_E ← (I + Δt C) F_E` ([`Step`]; particle by particle, the
-//!   products of `super::trial`), then with B the particle's start basis (last step's V),
+//!   products of `constitutive::trial`), then with B the particle's start basis (last step's V),
 //!   `G = F_E B` and the shifted
 //!   matrix `S = Gᵀ G − I = Bᵀ F_Eᵀ F_E B − I`. Near the identity, f32 would keep only the
 //!   stretches' first digits of `F_Eᵀ F_E` itself (σ² = 1 + 2e-4 to 7 digits is the strain to
 //!   3); S keeps seven digits of the strains themselves;
 //! - f32: the Jacobi sweeps of S scaled to entries of at most 1
-//!   ([`crate::math::sym_eigen_near_diagonal`]): its eigenvalues λ (σ² = 1 + λ) and the
+//!   ([`super::eigen::sym_eigen_near_diagonal`]): its eigenvalues λ (σ² = 1 + λ) and the
 //!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` ([`F8::ln_1p`],
 //!   which does not round 1 + λ for sand's strains, or its series where all eight are
 //!   under 0.8%, [`strains`]), the trial stress `s = B e_v 1 + 2μ d`
@@ -40,10 +40,8 @@
 //! and the returned `F_E = exp(ΔE) F_E` from the exponential's series in the plastic
 //! increment ([`exp_m1_sym`]), f64 as above. The series' rest is under 1e-8 of the value,
 //! below f32's round-off (test). The basis is neither read nor renewed there (the next
-//! eigen-solve of the particle starts from an older one and takes more sweeps). Against
-//! the eigen-solve, in one binary (an environment variable choosing, 64³ bench,
-//! Drucker–Prager): the constitutive pass 2.05x at 1 thread (10 interleaved rounds) and
-//! 1.73x at 2 (8 rounds); the step 1.36x and 1.16x; the DP column collapse
+//! eigen-solve of the particle starts from an older one and takes more sweeps). It halves
+//! the constitutive pass against the eigen-solve (docs/perf.md); the DP column collapse
 //! (`scenes/column_collapse.toml` with a Drucker–Prager card) moved by 3e-9 of its runout.
 //! Mohr–Coulomb needs the principal stresses' order and keeps the eigen-solve.
 //!
@@ -62,23 +60,20 @@
 //! A lane the kernel does not finish goes back to the caller (`None`), which runs the scalar
 //! update on it: degenerate stretches (σ² ≤ 1e-4 here, where 1 + λ keeps too few digits in
 //! f32, or det F_E ≤ 0). The results agree with the scalar update to the kernel's f32
-//! digits (test). Against the f64 four-lane kernel this replaced, the constitutive pass of
-//! the 64³ bench (Drucker–Prager, 300 steps, three interleaved runs each, its timer against
-//! the transfers') runs 1.87–1.93x faster at 1 thread and 1.90–1.91x at 2: about 1.2x from
-//! the f32 middle with F8 as arrays of eight (which the vectorizer half split into 128-bit
-//! halves and scalars), 1.2x more from F8 as AVX vectors with the logarithm and exponential
-//! in f32, 1.2x more from writing the state from inside the AVX2 build (100-step runs).
+//! digits (test). The f32 middle in AVX registers is what makes the kernel fast: it runs the
+//! constitutive pass about twice as fast as the f64 four-lane kernel it replaced
+//! (docs/perf.md).
 
 use glam::{DMat3, Mat3};
 
-use super::return_map::LinearMc;
-use super::{Booked, Case, Elastic, Material};
-use crate::material::Surface;
-use crate::math::lanes::{
+use super::eigen::sym_eigen_near_diagonal;
+use super::lanes::{
     D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, lanes_of_avx_f32, mul,
     sandwich, scale, store_lanes_avx, store_lanes_f32, transpose,
 };
-use crate::math::sym_eigen_near_diagonal;
+use crate::material::Surface;
+use crate::mpm::constitutive::mohr_coulomb::LinearMc;
+use crate::mpm::constitutive::{Booked, Case, Elastic, Material};
 
 /// Drucker–Prager's surface `q − slope p − cohesion`; `m_psi` the potential's slope
 /// 6 sin ψ / (3 − sin ψ); `apex` the apex's mean stress (compression positive) if there is
@@ -93,7 +88,7 @@ struct DruckerPrager {
 
 /// What the kernel needs of a material it applies to.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct Kernel {
+pub(crate) struct Kernel {
     bulk: f64,
     shear: f64,
     surface: Yield,
@@ -114,27 +109,27 @@ enum Yield {
 
 impl Kernel {
     /// The kernel of `m`, if it applies.
-    pub(super) fn of(m: &Material) -> Option<Self> {
-        let Elastic::Constant { bulk_pa, shear_pa } = m.elastic else {
+    pub(crate) fn of(m: &Material) -> Option<Self> {
+        let Elastic::Constant { bulk_pa, shear_pa } = *m.elastic() else {
             return None;
         };
-        let surface = match m.surface {
+        let surface = match *m.surface() {
             Surface::DruckerPrager { slope, cohesion_pa } => {
-                let sp = m.angles.sin_psi;
+                let sp = m.angles().sin_psi;
                 Yield::DruckerPrager(DruckerPrager {
                     slope,
                     cohesion_pa,
                     m_psi: 6.0 * sp / (3.0 - sp),
-                    apex: m.angles.apex_pa,
+                    apex: m.angles().apex_pa,
                 })
             }
             Surface::MohrCoulomb { cohesion_pa, .. } => {
-                let (sin, cos) = m.angles.mohr_coulomb;
+                let (sin, cos) = m.angles().mohr_coulomb;
                 Yield::MohrCoulomb {
                     two_c_cos: 2.0 * cohesion_pa * cos,
                     sin,
-                    returns: LinearMc::of(bulk_pa, shear_pa, &m.angles),
-                    apex: m.angles.apex_pa,
+                    returns: LinearMc::of(bulk_pa, shear_pa, m.angles()),
+                    apex: m.angles().apex_pa,
                 }
             }
             Surface::NonlinearMc { .. } => return None,
@@ -148,7 +143,7 @@ impl Kernel {
 }
 
 /// Particles a call of [`update`] takes: eight f32 lanes, one AVX2 register.
-pub(super) const KERNEL_LANES: usize = 8;
+pub(crate) const KERNEL_LANES: usize = 8;
 const L: usize = KERNEL_LANES;
 
 /// The step the particles' F_E take before the update: `F_E ← (I + Δt C) F_E`, with C the
@@ -162,7 +157,7 @@ pub struct Step<'a, const N: usize = L> {
 impl Step<'_> {
     /// No step: the trial F_E is the F_E given (tests).
     #[cfg(test)]
-    pub(super) const NONE: Step<'static> = Step {
+    pub(crate) const NONE: Step<'static> = Step {
         c: &[Mat3::ZERO; L],
         dt: 0.0,
     };
@@ -195,7 +190,7 @@ const EDGE_SLACK: f64 = 1e-5;
 /// which lanes it finished and which return each took, as bits (lane l in bit l), and the
 /// dissipation and plastic strain of each.
 #[derive(Default, Clone, Copy)]
-pub(super) struct Solved {
+pub(crate) struct Solved {
     /// Each lane's, as f64 written inside the kernel's build (as `[D4; 2]` read by the
     /// caller, outside it, each of the four reads was a call to `_mm256_storeu_pd`).
     dissipation: [f64; L],
@@ -261,7 +256,7 @@ impl Solved {
 /// `Option`, they were a 160-byte `memcpy` call a group: 2.7% of a step in perf).
 /// False on an x86-64 processor without AVX2, where [`F8`] does not run (the caller takes
 /// the scalar update; nothing written); elsewhere [`F8`] is plain arrays of eight.
-pub(super) fn update(
+pub(crate) fn update(
     kernel: &Kernel,
     step: Step<'_>,
     fe: &mut [DMat3; L],
@@ -295,7 +290,7 @@ pub(super) fn update(
 /// lane's result and booking is the bit-for-bit same as [`update`]'s (test), in fewer
 /// instructions (one 512-bit operation for two 256-bit ones). False, nothing written, on
 /// other processors (the caller takes [`update`] by halves).
-pub(super) fn update16(
+pub(crate) fn update16(
     kernel: &Kernel,
     step: Step<'_, 16>,
     fe: &mut [DMat3; 16],
@@ -352,8 +347,7 @@ solve_in!(
 );
 solve_in!(
     /// [`solve`] in AVX2 with AVX-512VL's 32 registers (`crate::math::has_avx512vl`): the
-    /// same instructions and bits; the constitutive pass 1.10x (1 thread) and 1.14x (2
-    /// threads) against [`solve_avx2`] (medians of 10–12 interleaved rounds, 64³ bench).
+    /// same instructions and bits, fewer spills (docs/perf.md).
     solve_avx512,
     "avx2,avx512f,avx512vl"
 );
@@ -791,8 +785,8 @@ macro_rules! kernel {
         /// by the logarithm's series in each eight lanes whose |λ| are all under
         /// [`F8::LN_1P_SERIES_BELOW`] (strains under 0.8%, as sand's elastic strains are), by
         /// [`F8::ln_1p`] in the others (the choice a kernel of eight lanes makes, so sixteen
-        /// give the same bits); both within f32's round-off of the exact value (against
-        /// `ln_1p` everywhere, the constitutive pass of the 64³ bench is 1.02–1.04x faster).
+        /// give the same bits); both within f32's round-off of the exact value, the series
+        /// cheaper (docs/perf.md).
         #[inline(always)]
         fn strains(lambda: [$F; 3]) -> V3<$F> {
             let size = lambda[0].abs().max(lambda[1].abs()).max(lambda[2].abs());
@@ -888,7 +882,7 @@ use eight_lanes::solve;
 #[cfg(target_arch = "x86_64")]
 mod sixteen_lanes {
     use super::*;
-    use crate::math::lanes::{
+    use crate::mpm::fast::lanes::{
         D8, F16, M16, lanes_of_8, lanes_of_8_f32, store_lanes_8, store_lanes_16,
     };
     kernel!(
@@ -991,7 +985,7 @@ mod sixteen_lanes {
     }
 }
 
-/// [`super::trial`] in lanes, `(I + Δt C) F_E` with the same products and sums in the same
+/// [`constitutive::trial`] in lanes, `(I + Δt C) F_E` with the same products and sums in the same
 /// order (glam's), so the same bits. Particle by particle, with the lanes put together
 /// after, it took 14% of the kernel's samples (perf, 64³ bench) and 421 of its 3765
 /// instructions.
@@ -1198,9 +1192,9 @@ fn renewed<T: Lane>(b: &M3<T>, q: &M3<T>) -> M3<T> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::Update;
-    use super::super::tests::{differ, sand_psi as material};
     use super::*;
+    use crate::mpm::constitutive::Update;
+    use crate::mpm::constitutive::tests::{differ, sand_psi as material};
 
     /// Each lane's update from `fe` stepped by `step` and its renewed basis, if the kernel
     /// finished it (`run`: [`update`] or the plain build); a lane handed back has its trial
@@ -1215,7 +1209,7 @@ mod tests {
         let solved = run(step, &mut f, &mut tau, &mut basis);
         std::array::from_fn(|l| {
             let Some(b) = solved.booked(l) else {
-                let trial = super::super::trial(step.c[l], step.dt, fe[l]);
+                let trial = crate::mpm::constitutive::trial(step.c[l], step.dt, fe[l]);
                 let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
                 assert_eq!(bits(f[l]), bits(trial));
                 assert_eq!(basis[l].to_cols_array(), start[l].to_cols_array());
@@ -1347,7 +1341,7 @@ mod tests {
                 let mut elastic = 0;
                 for l in 0..L {
                     let mut b = start[l];
-                    let scalar = super::super::update_from(&m, fe[l], &mut b);
+                    let scalar = crate::mpm::constitutive::update_from(&m, fe[l], &mut b);
                     let Some((u, basis)) = solved[l] else {
                         let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                         let degenerate = w.iter().any(|&w| w <= 1.1 * TINY_STRETCH2_F32 as f64)

@@ -32,7 +32,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// What the kernels need of a lane type ([`F4`], [`F8`]): IEEE arithmetic lane by lane,
 /// with `f64` constants (rounded to the lane's precision), compares into masks, selects.
-/// The Jacobi rotations of [`super::sym_eigen_f4`] and [`super::sym_eigen_near_diagonal`]
+/// The Jacobi rotations of [`super::eigen::sym_eigen_f4`] and [`super::eigen::sym_eigen_near_diagonal`]
 /// and the matrix helpers below are written once against it.
 pub trait Lane:
     Copy
@@ -288,7 +288,7 @@ lane_type!(
     [0 1 2 3 4 5 6 7],
     1e-18,
     "Eight f32 lanes: the constitutive kernel's middle, where the work is on strains \
-     relative to the identity (module `mpm::constitutive::lanes`)."
+     relative to the identity (module `mpm::fast::constitutive`)."
 );
 
 #[cfg(not(target_arch = "x86_64"))]
@@ -583,7 +583,7 @@ mod wide;
 pub use wide::{D8, F16, M16, MD8, lanes_of_8, lanes_of_8_f32, store_lanes_8, store_lanes_16};
 
 /// Four f64 lanes where AVX runs: the constitutive kernel's f64 ends (module
-/// `mpm::constitutive::lanes`). On x86-64 an AVX vector with an intrinsic an operation, as
+/// `mpm::fast::constitutive`). On x86-64 an AVX vector with an intrinsic an operation, as
 /// [`F8`]; elsewhere [`F4`].
 #[cfg(not(target_arch = "x86_64"))]
 pub type D4 = F4;
@@ -606,7 +606,7 @@ mod avx {
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
     /// Eight f32 lanes (one AVX register): the constitutive kernel's middle, where the work
-    /// is on strains relative to the identity (module `mpm::constitutive::lanes`).
+    /// is on strains relative to the identity (module `mpm::fast::constitutive`).
     #[derive(Clone, Copy)]
     #[repr(transparent)]
     pub struct F8(__m256);
@@ -1162,7 +1162,7 @@ pub fn lanes_of(m: &[glam::DMat3; 4]) -> M3 {
 /// kernel's two halves of its start basis took 130 instructions).
 ///
 /// Only where AVX runs: inlined into an AVX2 build (the constitutive kernel's; on x86-64
-/// that is the only build of the kernel that runs, `mpm::constitutive::lanes::update`).
+/// that is the only build of the kernel that runs, `mpm::fast::constitutive::update`).
 /// Elsewhere than on x86-64, [`lanes_of`].
 #[inline(always)]
 pub fn lanes_of_avx(m: &[glam::DMat3; 4]) -> M3<D4> {
@@ -1249,9 +1249,8 @@ unsafe fn transposed4(
 /// The lanes of `m` into four matrices, the inverse of [`lanes_of_avx`], lane by lane: each
 /// entry's two 128-bit halves, each half's two f64 stored alone (`movlpd`, `movhpd`). The
 /// 4×4 transposes of [`lanes_of_avx`] with 32-byte stores take fewer instructions, but
-/// three in eight of those stores cross a cache line (the matrices are 72 bytes apart);
-/// over interleaved runs of the 64³ bench the two measured alike within this machine's
-/// noise (the constitutive pass 0.95–1.0x with the transposes, three runs of medians).
+/// three in eight of those stores cross a cache line (the matrices are 72 bytes apart), and
+/// the two measured alike (docs/perf.md).
 ///
 /// Only where AVX runs, as [`lanes_of_avx`].
 #[inline(always)]
@@ -1285,8 +1284,7 @@ pub fn store_lanes_avx(m: &M3<D4>, to: &mut [glam::DMat3; 4]) {
 /// The eight lanes of `m` into eight f32 matrices (glam's `Mat3`, nine f32 by columns),
 /// lane by lane (`extractps` to memory), as [`store_lanes_avx`]: with 4×4 transposes of
 /// each half and 16-byte stores (the matrices 36 bytes apart, some stores across a cache
-/// line), and the f64 stores transposed too, the constitutive pass measured 0.93x in one
-/// set of interleaved runs.
+/// line), and the f64 stores transposed too, it measured slower (docs/perf.md).
 ///
 /// Only where AVX runs, as [`lanes_of_avx`].
 #[inline(always)]

@@ -4,13 +4,13 @@
 //!   v_p = Σ w_ip v_i,   C_p = (4/dx²) Σ w_ip v_i ⊗ (x_i − x_p),   x_p += Δt v_p,
 //! ```
 //!
-//! in parallel, each thread over the particles it owns (`super::owner_bounds`; each writes
+//! in parallel, each thread over the particles it owns (`crate::mpm::owner_bounds`; each writes
 //! only its own state), keying each particle by the block of its new position for the next
 //! P2G's sort (`p2g::Keys`), four particles side by side where they share a stencil base
 //! ([`transfer4_avx2`]); then, in a pass of its
 //! own, the trial `F_E ← (I + Δt C_p) F_E` and the return mapping (`constitutive`), the
 //! trial taken where the kernel reads F_E (taken in the transfers, F_E was read and written
-//! twice a step: the transfers and the kernel's 1.02–1.06x faster together). Reports the plastic
+//! twice a step). Reports the plastic
 //! dissipation of the step (J), the time spent in the constitutive update, the first
 //! particle that left the grid and the fastest particle's |v|² ([`Transferred`]).
 
@@ -18,9 +18,9 @@ use std::time::Instant;
 
 use glam::{DMat3, DVec3, Mat3};
 
-use super::constitutive;
 use super::p2g::Keys;
-use super::{Node, Owned, Solver, Stencil};
+use crate::mpm::constitutive;
+use crate::mpm::{Node, Owned, Solver, Stencil};
 
 /// The step's transfers and constitutive update (module doc).
 pub fn grid_to_particle(s: &mut Solver) -> Transferred {
@@ -42,11 +42,11 @@ pub fn grid_to_particle(s: &mut Solver) -> Transferred {
     let block_of = s.scratch.fresh_block_keys(parts.len());
     // Transfers: velocity, affine field, position; the block of the new position,
     // which the next P2G sorts by (`p2g::Scratch`); and the first particle whose new
-    // position is off the grid (`super::outside`), here rather than in a pass of its own.
-    const RUN: usize = super::OWNER_RUN;
+    // position is off the grid (`crate::mpm::outside`), here rather than in a pass of its own.
+    const RUN: usize = crate::mpm::OWNER_RUN;
     let threads = rayon::current_num_threads();
     let n = parts.len();
-    let bounds = super::owner_bounds(n, threads);
+    let bounds = crate::mpm::owner_bounds(n, threads);
     let mine = (
         Owned::split(&mut parts.x, &bounds),
         Owned::split(&mut parts.v, &bounds),
@@ -223,7 +223,7 @@ pub struct Transferred {
 
 #[derive(Clone, Copy)]
 struct Frame {
-    p: super::Params,
+    p: crate::mpm::Params,
     nx: usize,
     ny: usize,
     inv_dx: f64,
@@ -232,7 +232,7 @@ struct Frame {
 /// The transfers of a run of particles: each one's velocity and affine field from the grid
 /// ([`gather_body`]), its position moved by `dt`, and in `block` the block key of its new
 /// position (`p2g::Keys`); returns the first particle of the run (its index in the run)
-/// whose new position is off the grid (`super::outside`). `wide`: the processor has AVX2
+/// whose new position is off the grid (`crate::mpm::outside`). `wide`: the processor has AVX2
 /// and FMA (`crate::math::has_avx2_fma`).
 #[allow(clippy::too_many_arguments)]
 fn transfer_run(
@@ -308,13 +308,12 @@ const AHEAD: usize = 32;
 /// block. The particles lie in memory by block ([`super::p2g::Scratch::reorder`]), so
 /// `block` still holds, past the particle being moved, the keys the last sort went by:
 /// where the gather goes next. (A stale key only asks for the wrong lines.) Each new
-/// block's nodes come from L3 or memory; asked for, the transfers ran 1.03–1.05x faster at
-/// 1 thread (three sets of 14–16 interleaved rounds), the same at 2.
+/// block's nodes come from L3 or memory, so asking for them early pays (docs/perf.md).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn transfer_with(
     dt: f64,
-    p: &super::Params,
+    p: &crate::mpm::Params,
     [x, v]: [&mut [DVec3]; 2],
     c: &mut [Mat3],
     block: &mut [u32],
@@ -349,7 +348,7 @@ fn transfer_with(
             *c = nc.as_mat3();
             *x += nv * dt;
             *b = key(*x);
-            if first.is_none() && super::outside(p, *x) {
+            if first.is_none() && crate::mpm::outside(p, *x) {
                 first = Some(i);
             }
         }};
@@ -386,7 +385,7 @@ type Run<'a> = (
 /// side by side ([`transfer_with`]'s work but the prefetch): one particle a lane, each
 /// node's velocity component broadcast to the four, one velocity component at a time; then
 /// the moves, the block keys (`p2g::Keys::key4_avx2`) and the test against the grid
-/// (`super::outside`), in lanes. Each lane takes the same products, sums and fused
+/// (`crate::mpm::outside`), in lanes. Each lane takes the same products, sums and fused
 /// multiply-adds in the same order as [`gather_avx2`] (and [`gather_body`]) and the scalar
 /// move, key and test for its particle, so the same bits. Returns the lanes whose new
 /// position is off the grid (bit l, particle i + l); `None`, nothing written, where the four
@@ -413,11 +412,11 @@ unsafe fn transfer4_avx2(
     let inv_dx = set(f.inv_dx);
     let x: &[DVec3; 4] = xs[i..i + 4].try_into().ok()?;
     // Per axis, lane l particle l: r = (x − origin) / dx and the base floor(r − ½).
-    let axis = |a: usize| super::coords_avx2(axis_lanes(x, a), set(f.p.origin_m[a]), inv_dx);
+    let axis = |a: usize| crate::mpm::coords_avx2(axis_lanes(x, a), set(f.p.origin_m[a]), inv_dx);
     let (ax, ay, az) = (axis(0), axis(1), axis(2));
     let nodes = f.p.nodes();
     // The shared base along one axis, if the four lanes have one on the grid.
-    let shared = |(_, b): (__m256d, __m256d), n: usize| super::shared_base_avx2(b, n);
+    let shared = |(_, b): (__m256d, __m256d), n: usize| crate::mpm::shared_base_avx2(b, n);
     let (bx, by, bz) = (
         shared(ax, nodes[0])?,
         shared(ay, nodes[1])?,
@@ -427,7 +426,7 @@ unsafe fn transfer4_avx2(
     // The weights and offsets, as `Stencil::at_avx2`.
     let stencil = |(r, b): (__m256d, __m256d)| {
         let fr = sub(r, b);
-        (super::weights_avx2(fr), fr)
+        (crate::mpm::weights_avx2(fr), fr)
     };
     let ((wx, fx), (wy, fy), (wz, fz)) = (stencil(ax), stencil(ay), stencil(az));
     let steps = (4 * f.nx, 4 * f.nx * f.ny);
@@ -753,11 +752,11 @@ mod tests {
         n: usize,
         dx: f64,
         g: f64,
-    ) -> (Vec<Node>, super::super::Params, Frame, Keys) {
+    ) -> (Vec<Node>, crate::mpm::Params, Frame, Keys) {
         let grid: Vec<Node> = (0..(n + 1).pow(3))
             .map(|_| Node(std::array::from_fn(|_| rng.random_range(-g..g))))
             .collect();
-        let p = super::super::Params::cube(n, dx);
+        let p = crate::mpm::Params::cube(n, dx);
         let f = Frame {
             p,
             nx: n + 1,
@@ -789,7 +788,7 @@ mod tests {
                 let (mut x, mut v, mut c, mut key) = ([x], [DVec3::ZERO], [Mat3::ZERO], [0]);
                 let state = [&mut x[..], &mut v[..]];
                 let out = transfer_run(&grid, &f, &keys, 0.01, state, &mut c, &mut key, wide);
-                assert_eq!(out.is_some(), super::super::outside(&p, x[0]));
+                assert_eq!(out.is_some(), crate::mpm::outside(&p, x[0]));
                 let (x, v, c, key) = (x[0], v[0], c[0], key[0]);
                 let bits = |m: Mat3| m.to_cols_array().map(f32::to_bits);
                 let (x, v) = (
@@ -854,14 +853,14 @@ mod tests {
                     )
                 })
                 .collect();
-            let off = x.iter().position(|&y| super::super::outside(&p, y));
+            let off = x.iter().position(|&y| crate::mpm::outside(&p, y));
             assert_eq!(first, off);
             (first, out)
         });
         // Some fours with a shared base have a particle that moves off the grid.
         let leaves = |i: usize| {
             let x = plain.1[i].0.map(f64::from_bits);
-            super::super::outside(&p, DVec3::from_array(x))
+            crate::mpm::outside(&p, DVec3::from_array(x))
         };
         let off_in_shared = (0..x.len() / 4)
             .filter(|&q| (0..4).all(|l| base(x[4 * q + l]) == base(x[4 * q])))

@@ -2,7 +2,7 @@
 //! eight f64 lanes ([`D8`]), each one 512-bit register, with masks in mask registers
 //! ([`M16`], [`MD8`]). The same IEEE operations lane by lane as the AVX2 types (no fused
 //! multiply-adds), so a kernel written once for both gives each lane the same bits; the
-//! constitutive kernel runs sixteen particles on them (`mpm::constitutive::lanes`), where a
+//! constitutive kernel runs sixteen particles on them (`mpm::fast::constitutive`), where a
 //! processor that splits 512-bit work into two 256-bit halves (AMD Zen 4) still takes one
 //! instruction for the two.
 //!
@@ -142,7 +142,7 @@ impl M16 {
         M16(lo.0 as u16 | (hi.0 as u16) << 8)
     }
     /// Each half of eight lanes all true if all its lanes are, else all false: what a
-    /// kernel of eight lanes decides for its eight (`mpm::constitutive::lanes::strains`).
+    /// kernel of eight lanes decides for its eight (`mpm::fast::constitutive::strains`).
     #[inline(always)]
     pub fn by_halves(self) -> M16 {
         let half = |b: u16| if b == 0xff { 0xff } else { 0 };
@@ -187,7 +187,7 @@ impl F16 {
     }
     /// The lanes whose bits are `(b & and) | or` of this one's bits `b`.
     #[inline(always)]
-    pub(in crate::math) fn and_or_bits(self, and: u32, or: u32) -> F16 {
+    pub(in crate::mpm::fast) fn and_or_bits(self, and: u32, or: u32) -> F16 {
         unsafe {
             let b = _mm512_and_si512(self.int(), _mm512_set1_epi32(and as i32));
             F16::from_int(_mm512_or_si512(b, _mm512_set1_epi32(or as i32)))
@@ -196,7 +196,7 @@ impl F16 {
     /// The lanes whose bits are `(b >> 23) | or`: the biased exponent in the mantissa of
     /// `or`.
     #[inline(always)]
-    pub(in crate::math) fn exponent_or_bits(self, or: u32) -> F16 {
+    pub(in crate::mpm::fast) fn exponent_or_bits(self, or: u32) -> F16 {
         unsafe {
             let b = _mm512_srli_epi32::<23>(self.int());
             F16::from_int(_mm512_or_si512(b, _mm512_set1_epi32(or as i32)))
@@ -204,7 +204,7 @@ impl F16 {
     }
     /// `2^k` of lanes `t = k + round` (a rounding sum whose low bits are k).
     #[inline(always)]
-    pub(in crate::math) fn power_of_two_of_rounded(self, round: u32) -> F16 {
+    pub(in crate::mpm::fast) fn power_of_two_of_rounded(self, round: u32) -> F16 {
         unsafe {
             let k = _mm512_sub_epi32(
                 self.int(),
