@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::body::{Body, GrainKind};
 use super::broad::PairKey;
-use super::contact::geometry::{Placed, touches};
+use super::contact::geometry::{Placed, sphere_overlap, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::physics::KindPair;
 use super::contact::{ContactModel, Overlap, Touch};
@@ -169,7 +169,10 @@ impl PairContext<'_> {
     /// The sphere pairs of a run (module doc of [`PairContext::run_forces`]), all within the
     /// cell or all `ACROSS` its boundary (so neither loop branches on the image); the other
     /// pairs' indices (plus `offset`) go to `shaped`. `kind_pair` gives the [`KindPair`] of
-    /// two grains. Returns the contact points.
+    /// two grains. The touch is the geometry's ([`sphere_overlap`]), the pair's constants
+    /// the [`KindPair`]'s, the force the law's lanes ([`ContactModel::force_lanes`]): only
+    /// the loop is this path's own (tested against the general path,
+    /// `the_sphere_loop_is_the_general_contact_path`). Returns the contact points.
     #[inline(always)]
     fn sphere_pairs<const ACROSS: bool>(
         &self,
@@ -201,11 +204,7 @@ impl PairContext<'_> {
             } else {
                 (mj.x, mj.v)
             };
-            let xi = mi.x;
-            let d = xj - xi;
-            let reach = ri + rj;
-            let dist2 = d.length_squared();
-            if dist2 >= reach * reach {
+            let Some((normal, overlap)) = sphere_overlap(xj - mi.x, ri + rj) else {
                 if let Some(p) = pair.points.pop() {
                     let out = PairOut {
                         slip: released_energy(model, &p),
@@ -214,14 +213,7 @@ impl PairContext<'_> {
                     sums.add(&pair.key, &out);
                 }
                 continue;
-            }
-            let dist = dist2.sqrt();
-            let normal = if dist > 0.0 {
-                d * dist.recip()
-            } else {
-                DVec3::Z
             };
-            let overlap = reach - dist;
             // The contact point sits a_i = r_i − δ/2 from x_i along n and a_j from x_j against
             // it, so the rotations enter the relative velocity as −(a_i ω_i + a_j ω_j) × n.
             let (ai, aj) = (ri - 0.5 * overlap, rj - 0.5 * overlap);

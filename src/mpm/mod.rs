@@ -10,7 +10,7 @@
 //! | grid update | [`grid_update`] | velocities, gravity, colliders with friction, domain walls |
 //! | grid to particle | [`fast::g2p`] | velocity, affine C, positions, F_E ← (I + Δt C) F_E, return mapping ([`constitutive`]) |
 //!
-//! The same step written as the equations read, scalar and f64, is [`reference`]: the executable
+//! The same step written as the equations read, scalar and f64, is [`mod@reference`]: the executable
 //! spec of the fast path ([`fast`]: sorting, blocks, colours, owners, prefetch, the vector
 //! builds), tested against it.
 //!

@@ -843,3 +843,80 @@ fn a_blow_up_stops_the_step_and_names_the_grain() {
         }
     }
 }
+
+/// The sphere loop (the force path of sphere pairs, `dem::forces`) against the general one:
+/// the same grains as one capsule of zero length each go through the contact geometry's
+/// `touches` and the scalar law, the path of every other shape. Both share the sphere–sphere
+/// test (`geometry::sphere_overlap`); they differ in how the rotation enters the relative
+/// velocity (lever arms along n against the contact point) and in the law's lanes against
+/// the scalar law, so they agree to round-off: over 300 steps of a dense sheared packing,
+/// 4e-16 of the stress and 2e-15 R in the positions when written.
+#[test]
+fn the_sphere_loop_is_the_general_contact_path() {
+    let n = 8;
+    let a = 2.0 * R;
+    let mut state = 11u64;
+    let mut jitter = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * R
+    };
+    let mut bodies = Vec::new();
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a
+                    + DVec3::new(jitter(), jitter(), jitter());
+                bodies.push(Body::at_rest(0, x, DQuat::IDENTITY));
+            }
+        }
+    }
+    let sphere = sphere_kind();
+    let mut point_capsule = sphere.clone();
+    point_capsule.shape = sandhom::dem::BodyShape::Capsules(vec![sandhom::grain::Capsule {
+        a_m: DVec3::ZERO,
+        b_m: DVec3::ZERO,
+        radius_m: R,
+    }]);
+    let run = |kind: &GrainKind| {
+        let mut w = World::new(
+            PeriodicCell::cube(n as f64 * a),
+            vec![kind.clone()],
+            bodies.clone(),
+            linear(0.5, 0.5),
+            quiet(),
+        )
+        .unwrap();
+        w.set_velocity_gradient(simple_shear(0.05 / (300.0 * w.dt)));
+        let mut points = 0;
+        for _ in 0..300 {
+            w.step().unwrap();
+            points += w.contact_points();
+        }
+        (w, points)
+    };
+    let ((fast, pf), (general, pg)) = (run(&sphere), run(&point_capsule));
+    assert_eq!(pf, pg, "the two paths must see the same contacts");
+    assert!(
+        pf > 300 * 500,
+        "a dense packing: {pf} contact points over the run"
+    );
+    let s = fast.stress();
+    let ds = sandhom::math::frobenius(s - general.stress()) / sandhom::math::frobenius(s);
+    let dx = fast
+        .bodies
+        .iter()
+        .zip(&general.bodies)
+        .map(|(b, c)| (b.position_m - c.position_m).length())
+        .fold(0.0, f64::max);
+    let (ks, kg) = (fast.kinetic_energy(), general.kinetic_energy());
+    let dk = (ks - kg).abs() / ks;
+    eprintln!(
+        "stress {ds:e} of itself, positions {:e} R, kinetic energy {dk:e}",
+        dx / R
+    );
+    assert!(ds < 1e-12, "stress differs by {ds:e} of itself");
+    assert!(dx < 1e-12 * R, "a grain moved {:e} R apart", dx / R);
+    assert!(dk < 1e-12, "kinetic energy differs by {dk:e} of itself");
+}

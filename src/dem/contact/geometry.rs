@@ -105,16 +105,28 @@ pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64)
 }
 
 /// Two spheres (segments of zero length are spheres too): centres, radii.
-fn sphere_pair(ci: DVec3, ri: f64, cj: DVec3, rj: f64, feature: (u16, u16)) -> Option<Touch> {
-    let d = cj - ci;
+/// Two spheres whose centres are `d` apart (from i to j) and whose radii sum to `reach`:
+/// `(n, δ)`, the unit normal from i to j and the overlap depth, if they overlap. Coincident
+/// centres take n = z. The one sphere–sphere test: [`touches`] and the DEM's sphere loop
+/// (`dem::forces`) both call it.
+#[inline(always)]
+pub fn sphere_overlap(d: DVec3, reach: f64) -> Option<(DVec3, f64)> {
     let dist2 = d.length_squared();
-    let reach = ri + rj;
     if dist2 >= reach * reach {
         return None;
     }
     let dist = dist2.sqrt();
-    let normal = if dist > 1e-300 { d / dist } else { DVec3::Z };
-    let overlap = reach - dist;
+    let normal = if dist > 1e-300 {
+        d * dist.recip()
+    } else {
+        DVec3::Z
+    };
+    Some((normal, reach - dist))
+}
+
+fn sphere_pair(ci: DVec3, ri: f64, cj: DVec3, rj: f64, feature: (u16, u16)) -> Option<Touch> {
+    let reach = ri + rj;
+    let (normal, overlap) = sphere_overlap(cj - ci, reach)?;
     Some(Touch {
         point: ci + normal * (ri - 0.5 * overlap),
         normal,

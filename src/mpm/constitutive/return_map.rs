@@ -1,7 +1,7 @@
 //! Return mapping in principal stresses (compression positive, sorted s1 ≥ s2 ≥ s3) onto the
 //! card's yield surface ([`crate::material::surface`] defines each surface): the driver and the
 //! part the Mohr–Coulomb family shares. Each surface's own step is in its file:
-//! [`super::mohr_coulomb`], [`super::nonlinear_f`], [`super::drucker_prager`].
+//! `mohr_coulomb.rs`, `nonlinear_f.rs`, `drucker_prager.rs` beside this file.
 //!
 //! A trial state `s_tr = s(e_tr)` with `f(s_tr) > 0` returns along the plastic flow
 //! `Δe_p = Δγ ∂g/∂s` of the potential with dilatancy angle ψ, through the elastic stiffness

@@ -13,7 +13,7 @@ use crate::math::has_avx2;
 /// Matrices per call of [`sym_eigen_lanes`].
 pub const EIGEN_LANES: usize = 4;
 
-/// [`sym_eigen_from`] for [`EIGEN_LANES`] matrices at once, each with its own start basis:
+/// [`sym_eigen_from`](crate::math::sym_eigen_from) for [`EIGEN_LANES`] matrices at once, each with its own start basis:
 /// [`sym_eigen_f4`] on the matrices' lanes (AVX2 where the processor has it), each lane's
 /// result the bits [`sym_eigen_f4`] gives it.
 pub fn sym_eigen_lanes(
@@ -44,8 +44,8 @@ pub fn sym_eigen_lanes(
 
 /// The eigen-decompositions of four symmetric matrices `m` (lanes, only the upper triangle
 /// read) started from the orthonormal bases `start`: the values ascending (ties in index
-/// order, as [`ascending`]) and the vectors as columns of a proper rotation, as
-/// [`sym_eigen_from`].
+/// order, as [`ascending`](crate::math::ascending)) and the vectors as columns of a proper rotation, as
+/// [`sym_eigen_from`](crate::math::sym_eigen_from).
 ///
 /// Cyclic Jacobi is a chain of dependent square roots and divisions: one matrix alone keeps
 /// the processor waiting on each. Here the lanes go through the same rotations side by side,
@@ -66,7 +66,7 @@ pub fn sym_eigen_lanes(
 /// third sweep went from 1 in 10,000 to 1 in 330, and the constitutive timer fell about 13%.
 ///
 /// A lane stops when the sum of its off-diagonal magnitudes is at most `tolerance` times
-/// its largest entry ([`sym_eigen_from`] uses [`EIGEN_TOLERANCE`]): the stopping rule is the
+/// its largest entry ([`sym_eigen_from`](crate::math::sym_eigen_from) uses [`EIGEN_TOLERANCE`](crate::math::EIGEN_TOLERANCE)): the stopping rule is the
 /// same whichever sweeps ran. Inline it into a kernel's target-feature build.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // index loops over the 3x3 entries read best here
@@ -234,7 +234,7 @@ fn turn<T: lanes::Lane, const P: usize, const R: usize, const K: usize>(
     }
 }
 
-/// [`ascending`]'s compare-and-swap of values X and Y (X < Y), with the columns of `v`.
+/// [`ascending`](crate::math::ascending)'s compare-and-swap of values X and Y (X < Y), with the columns of `v`.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // r indexes two columns
 fn sort_pair_f4<const X: usize, const Y: usize>(d: &mut lanes::V3, v: &mut lanes::M3) {
@@ -256,7 +256,7 @@ mod tests {
     use crate::math::{EIGEN_TOLERANCE, ascending, frobenius, sym_eigen_from};
     use glam::DVec3;
 
-    /// The lanes' compare-and-swaps put values and columns in [`ascending`]'s order, ties,
+    /// The lanes' compare-and-swaps put values and columns in [`ascending`](crate::math::ascending)'s order, ties,
     /// signed zeros and NaN included, each lane on its own.
     #[test]
     fn the_lane_sort_is_ascending() {

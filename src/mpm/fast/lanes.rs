@@ -10,7 +10,7 @@
 //!
 //! F4's operations are spelled out lane by lane, `#[inline(always)]`, so a kernel written
 //! with them and inlined into a `#[target_feature(enable = "avx2")]` function compiles to
-//! one AVX2 instruction an operation (see [`super::has_avx2`]), and to SSE2 pairs otherwise.
+//! one AVX2 instruction an operation (see [`crate::math::has_avx2`]), and to SSE2 pairs otherwise.
 //! (Written as loops over the lanes, the operations made each closure of a kernel look
 //! large enough to the inliner that it stayed a call, in SSE2.) Spelled out the same way,
 //! eight f32 lanes came out of the vectorizer as 128-bit halves and scalars for about a
@@ -596,7 +596,7 @@ pub type MD4 = M4;
 /// a third of the kernel's f32 arithmetic came out as 128-bit halves and scalars).
 ///
 /// **Only where the processor has AVX2**: the intrinsics are inlined into the kernels'
-/// `#[target_feature(enable = "avx2")]` builds, which run after [`super::has_avx2`]; outside
+/// `#[target_feature(enable = "avx2")]` builds, which run after [`crate::math::has_avx2`]; outside
 /// them they are calls that need AVX all the same. The solver reaches an F8 only through the
 /// constitutive kernel, which it calls only after that check.
 #[cfg(target_arch = "x86_64")]
