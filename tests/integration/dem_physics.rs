@@ -692,14 +692,11 @@ fn large_shear_flips_the_cell_without_a_jump() {
     assert!(w.measure().contacts > 200);
 }
 
-#[test]
-fn two_threads_give_the_one_thread_answer() {
-    // 4096 lattice spheres jittered by up to 10% of a radius: enough pairs (> 8192) for the
-    // parallel force path, and a disordered start, so that contacts open and close and the
-    // pair list is rebuilt in another order while the run goes on.
-    let n = 16;
+/// `n`³ spheres on a simple cubic lattice of spacing 2R, each moved by up to 10% of a radius
+/// along each axis (a seeded LCG): a dense packing with a disordered start.
+fn jittered_lattice(n: usize, seed: u64) -> Vec<Body> {
     let a = 2.0 * R;
-    let mut state = 7u64;
+    let mut state = seed;
     let mut jitter = || {
         state = state
             .wrapping_mul(6364136223846793005)
@@ -716,6 +713,17 @@ fn two_threads_give_the_one_thread_answer() {
             }
         }
     }
+    bodies
+}
+
+#[test]
+fn two_threads_give_the_one_thread_answer() {
+    // 4096 lattice spheres jittered by up to 10% of a radius: enough pairs (> 8192) for the
+    // parallel force path, and a disordered start, so that contacts open and close and the
+    // pair list is rebuilt in another order while the run goes on.
+    let n = 16;
+    let a = 2.0 * R;
+    let bodies = jittered_lattice(n, 7);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -855,23 +863,7 @@ fn a_blow_up_stops_the_step_and_names_the_grain() {
 fn the_sphere_loop_is_the_general_contact_path() {
     let n = 8;
     let a = 2.0 * R;
-    let mut state = 11u64;
-    let mut jitter = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * R
-    };
-    let mut bodies = Vec::new();
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let x = (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * a
-                    + DVec3::new(jitter(), jitter(), jitter());
-                bodies.push(Body::at_rest(0, x, DQuat::IDENTITY));
-            }
-        }
-    }
+    let bodies = jittered_lattice(n, 11);
     let sphere = sphere_kind();
     let mut point_capsule = sphere.clone();
     point_capsule.shape = sandhom::dem::BodyShape::Capsules(vec![sandhom::grain::Capsule {
