@@ -8,8 +8,7 @@
 //! `p = p_tr + B M_ψ Δγ`, and `f = 0` gives `Δγ = f_tr / (3μ + B M M_ψ)`; the apex
 //! `p = −k/M` when the deviatoric stress would reverse (or the mean stress pass it).
 
-use super::Angles;
-use super::return_map::Case;
+use super::principal::{Angles, Case};
 use crate::material::Principal;
 
 /// The return of the sorted trial principal stresses `s_tr` (compression positive) with bulk

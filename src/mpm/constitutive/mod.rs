@@ -20,119 +20,23 @@
 
 mod drucker_prager;
 pub mod hencky;
+mod material;
 pub(crate) mod mohr_coulomb;
 mod nonlinear_f;
+pub(crate) mod principal;
 pub mod return_map;
 
 use glam::{DMat3, DVec3, Mat3};
 
-use crate::material::MaterialCard;
-use crate::material::Surface;
 use crate::math::sym_eigen_from;
 use crate::mpm::fast::constitutive as lanes;
 use crate::mpm::fast::eigen::{EIGEN_LANES, sym_eigen_lanes};
 
 pub use hencky::Elastic;
 pub use lanes::Step;
-pub use return_map::{Case, Returned, return_map};
-
-/// A material ready for the solver. Built by [`Material::new`], which also works out the
-/// trigonometry the yield check and the return mapping would otherwise redo per particle
-/// ([`Angles`]); the fields are read-only so that it cannot go stale.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Material {
-    density_kgm3: f64,
-    elastic: Elastic,
-    surface: Surface,
-    dilatancy_angle_deg: f64,
-    angles: Angles,
-    /// The four-lane update, if it applies to this material ([`lanes`]).
-    kernel: Option<lanes::Kernel>,
-}
-
-/// The trigonometry of a material's angles, worked out once: a sine or cosine per particle
-/// and step (the Mohr–Coulomb yield value, the plastic potential's ψ) cost as much as the
-/// rest of an elastic particle's yield check.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Angles {
-    /// sin ψ.
-    pub sin_psi: f64,
-    /// (sin φ, cos φ) of a Mohr–Coulomb surface (zeros for the others).
-    pub mohr_coulomb: (f64, f64),
-    /// The hydrostatic stress of the surface's apex (Pa, compression positive), if any.
-    pub apex_pa: Option<f64>,
-}
-
-impl Angles {
-    pub(crate) fn of(surface: &Surface, dilatancy_angle_deg: f64) -> Self {
-        let mohr_coulomb = match *surface {
-            Surface::MohrCoulomb {
-                friction_angle_deg, ..
-            } => friction_angle_deg.to_radians().sin_cos(),
-            _ => (0.0, 0.0),
-        };
-        Self {
-            sin_psi: dilatancy_angle_deg.to_radians().sin(),
-            mohr_coulomb,
-            apex_pa: return_map::apex_pressure(surface),
-        }
-    }
-}
-
-impl Material {
-    pub fn new(
-        density_kgm3: f64,
-        elastic: Elastic,
-        surface: Surface,
-        dilatancy_angle_deg: f64,
-    ) -> Self {
-        let mut m = Self {
-            density_kgm3,
-            elastic,
-            angles: Angles::of(&surface, dilatancy_angle_deg),
-            surface,
-            dilatancy_angle_deg,
-            kernel: None,
-        };
-        m.kernel = lanes::Kernel::of(&m);
-        m
-    }
-
-    /// From a checked card.
-    pub fn from_card(card: &MaterialCard) -> Self {
-        Self::new(
-            card.density_kgm3,
-            Elastic::from_card(&card.elasticity),
-            card.yield_surface
-                .surface()
-                .expect("a checked card has its surface"),
-            card.dilatancy_angle_deg,
-        )
-    }
-
-    pub fn density_kgm3(&self) -> f64 {
-        self.density_kgm3
-    }
-    pub fn elastic(&self) -> &Elastic {
-        &self.elastic
-    }
-    pub fn surface(&self) -> &Surface {
-        &self.surface
-    }
-    /// The trigonometry worked out once ([`Angles`]).
-    pub(crate) fn angles(&self) -> &Angles {
-        &self.angles
-    }
-    pub fn dilatancy_angle_deg(&self) -> f64 {
-        self.dilatancy_angle_deg
-    }
-
-    /// The P-wave speed sqrt((B + 4/3 μ)/ρ) at the stiffest moduli, m/s.
-    pub fn wave_speed_ms(&self) -> f64 {
-        let (b, m) = self.elastic.max_moduli();
-        ((b + 4.0 / 3.0 * m) / self.density_kgm3).sqrt()
-    }
-}
+pub use material::Material;
+pub use principal::{Booked, Case};
+pub use return_map::{Returned, return_map};
 
 /// The result of one particle's constitutive update.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -146,6 +50,17 @@ pub struct Update {
     /// Norm of the plastic Hencky strain increment.
     pub plastic_strain: f64,
     pub case: Case,
+}
+
+impl Update {
+    /// What the update books besides the state.
+    pub fn booked(&self) -> Booked {
+        Booked {
+            dissipation_jm3: self.dissipation_jm3,
+            plastic_strain: self.plastic_strain,
+            case: self.case,
+        }
+    }
 }
 
 /// SVD of a 3x3 matrix with positive determinant: `f = U diag(σ) Vᵀ`, U and V rotations.
@@ -360,7 +275,7 @@ fn updated(m: &Material, step: Step<'_>, (fe, tau, basis): LaneState<'_>) -> Upd
     }
     for (l, u) in eigen_side_by_side(m, fe, basis).iter().enumerate() {
         (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
-        booked[l] = Booked::of(u);
+        booked[l] = u.booked();
     }
     Updated::Lanes(booked)
 }
@@ -377,7 +292,7 @@ fn finished(m: &Material, solved: &lanes::Solved, (fe, tau, basis): LaneState<'_
         None => {
             let u = update_from(m, fe[l], &mut basis[l]);
             (fe[l], tau[l]) = (u.fe, u.tau.as_mat3());
-            Booked::of(&u)
+            u.booked()
         }
     }))
 }
@@ -404,26 +319,6 @@ fn eigen_side_by_side(
         }
     }
     out
-}
-
-/// What a particle's update books besides its state ([`Update`] without F_E and τ).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Booked {
-    /// Plastic dissipation of the step per unit reference volume, J/m3.
-    pub dissipation_jm3: f64,
-    /// Norm of the plastic Hencky strain increment.
-    pub plastic_strain: f64,
-    pub case: Case,
-}
-
-impl Booked {
-    pub fn of(u: &Update) -> Self {
-        Self {
-            dissipation_jm3: u.dissipation_jm3,
-            plastic_strain: u.plastic_strain,
-            case: u.case,
-        }
-    }
 }
 
 /// Below this squared singular value (or with det F_E ≤ 0) the update takes the explicit
@@ -511,6 +406,7 @@ fn update_degenerate(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::material::Surface;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 

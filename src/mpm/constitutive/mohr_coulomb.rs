@@ -8,8 +8,7 @@
 //! apex `p = −c cos φ / sin φ`. With constant moduli the system's matrices are constants of
 //! the material, worked out once ([`LinearMc`]) for the eight-lane kernel.
 
-use super::Angles;
-use super::return_map::{dot, stiff};
+use super::principal::{Angles, dot, stiff};
 use crate::material::mohr_coulomb_planes;
 
 /// Δγ of the main plane: the trial yield value `f_tr` over `n_f · D n_g` (`grad` = n_f,

@@ -8,8 +8,7 @@
 //! that leaves the bracket is replaced by bisection. The edges (Newton on the two active
 //! functions) and the apex (isotropic tension T) are the family's.
 
-use super::Angles;
-use super::return_map::{axpy, dot, yield_13};
+use super::principal::{Angles, axpy, dot, yield_13};
 use crate::material::Surface;
 
 /// Δγ of the main plane for the sorted trial stresses `s_tr` (mean `p_tr`) with shear modulus

@@ -23,20 +23,12 @@
 //! The plastic dissipation of the step, per unit volume, is `s_new · (e_tr − e_new)` in
 //! principal values (backward Euler of τ : ∇v_P, supplement D).
 
-use super::{Angles, Material};
+use super::material::Material;
+use super::principal::{Angles, axpy, dot, stiff, value, yield_13};
 use crate::material::mohr_coulomb_planes;
 use crate::material::{Principal, Surface};
 
-/// Which branch of the return was taken.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum Case {
-    #[default]
-    Elastic,
-    Plane,
-    EdgeCompression,
-    EdgeExtension,
-    Apex,
-}
+pub use super::principal::{Case, apex_pressure};
 
 /// The returned state, in the principal frame of the trial strain (unsorted, as given).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,78 +40,6 @@ pub struct Returned {
     pub dissipation_jm3: f64,
     pub plastic_strain: f64,
     pub case: Case,
-}
-
-pub(super) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-/// `D v` for D = λ 1⊗1 + 2μ I.
-pub(super) fn stiff(lambda: f64, mu: f64, v: [f64; 3]) -> [f64; 3] {
-    let t = lambda * (v[0] + v[1] + v[2]);
-    v.map(|x| t + 2.0 * mu * x)
-}
-
-pub(super) fn axpy(s: [f64; 3], a: f64, v: [f64; 3]) -> [f64; 3] {
-    [s[0] + a * v[0], s[1] + a * v[1], s[2] + a * v[2]]
-}
-
-pub(super) fn yield_13(
-    surface: &Surface,
-    a: &Angles,
-    s: [f64; 3],
-    i: usize,
-    k: usize,
-) -> (f64, [f64; 3]) {
-    // The function of the pair (s_i major, s_k minor), its gradient placed at i and k.
-    let (f, g) = value_and_gradient(
-        surface,
-        a,
-        Principal {
-            s1: s[i],
-            s2: 0.5 * (s[i] + s[k]),
-            s3: s[k],
-        },
-    );
-    let mut out = [0.0; 3];
-    out[i] = g[0];
-    out[k] = g[2];
-    (f, out)
-}
-
-/// [`Surface::value_and_gradient`], Mohr–Coulomb's with the material's sin φ and cos φ.
-fn value_and_gradient(surface: &Surface, a: &Angles, s: Principal) -> (f64, [f64; 3]) {
-    match *surface {
-        Surface::MohrCoulomb { cohesion_pa, .. } => {
-            crate::material::mohr_coulomb(s, cohesion_pa, a.mohr_coulomb)
-        }
-        _ => surface.value_and_gradient(s),
-    }
-}
-
-/// [`Surface::value`], Mohr–Coulomb's with the material's sin φ and cos φ.
-fn value(surface: &Surface, a: &Angles, s: Principal) -> f64 {
-    match *surface {
-        Surface::MohrCoulomb { .. } => value_and_gradient(surface, a, s).0,
-        _ => surface.value(s),
-    }
-}
-
-/// The hydrostatic stress of the surface's apex (Pa, compression positive), if it has one.
-pub fn apex_pressure(surface: &Surface) -> Option<f64> {
-    match *surface {
-        Surface::MohrCoulomb {
-            friction_angle_deg,
-            cohesion_pa,
-        } => {
-            let (s, c) = friction_angle_deg.to_radians().sin_cos();
-            (s > 1e-12).then(|| -cohesion_pa * c / s)
-        }
-        Surface::DruckerPrager { slope, cohesion_pa } => {
-            (slope > 1e-12).then(|| -cohesion_pa / slope)
-        }
-        Surface::NonlinearMc { tension_pa, .. } => Some(-tension_pa),
-    }
 }
 
 /// Return in sorted principal stresses (module doc); `(s_new, case)`.
@@ -246,13 +166,13 @@ fn surface_zero(surface: &Surface, angles: &Angles, s: [f64; 3], p_tr: f64) -> b
 /// The full return from principal Hencky strains (tension positive, any order).
 pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
     let e_tr = eps.map(|x| -x);
-    let s_tr = m.elastic.stress(e_tr);
+    let s_tr = m.elastic().stress(e_tr);
     // Descending, ties in index order: the ascending order of the negated values.
     let order = crate::math::ascending(s_tr.map(|x| -x));
     let sorted = order.map(|i| s_tr[i]);
     let f = value(
-        &m.surface,
-        &m.angles,
+        m.surface(),
+        m.angles(),
         Principal {
             s1: sorted[0],
             s2: sorted[1],
@@ -268,13 +188,13 @@ pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
             case: Case::Elastic,
         };
     }
-    let (b, mu) = m.elastic.moduli(e_tr);
-    let (s_sorted, case) = return_sorted_with(&m.surface, &m.angles, b, mu, sorted);
+    let (b, mu) = m.elastic().moduli(e_tr);
+    let (s_sorted, case) = return_sorted_with(m.surface(), m.angles(), b, mu, sorted);
     let mut s_new = [0.0; 3];
     for (k, &i) in order.iter().enumerate() {
         s_new[i] = s_sorted[k];
     }
-    let e_new = m.elastic.strain(s_new);
+    let e_new = m.elastic().strain(s_new);
     let de = [e_tr[0] - e_new[0], e_tr[1] - e_new[1], e_tr[2] - e_new[2]];
     Returned {
         strain: e_new.map(|x| -x),

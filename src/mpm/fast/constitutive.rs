@@ -72,8 +72,9 @@ use super::lanes::{
     sandwich, scale, store_lanes_avx, store_lanes_f32, transpose,
 };
 use crate::material::Surface;
+use crate::mpm::constitutive::hencky::Elastic;
 use crate::mpm::constitutive::mohr_coulomb::LinearMc;
-use crate::mpm::constitutive::{Booked, Case, Elastic, Material};
+use crate::mpm::constitutive::principal::{Angles, Booked, Case};
 
 /// Drucker–Prager's surface `q − slope p − cohesion`; `m_psi` the potential's slope
 /// 6 sin ψ / (3 − sin ψ); `apex` the apex's mean stress (compression positive) if there is
@@ -109,27 +110,27 @@ enum Yield {
 
 impl Kernel {
     /// The kernel of `m`, if it applies.
-    pub(crate) fn of(m: &Material) -> Option<Self> {
-        let Elastic::Constant { bulk_pa, shear_pa } = *m.elastic() else {
+    pub(crate) fn of(elastic: &Elastic, surface: &Surface, angles: &Angles) -> Option<Self> {
+        let Elastic::Constant { bulk_pa, shear_pa } = *elastic else {
             return None;
         };
-        let surface = match *m.surface() {
+        let surface = match *surface {
             Surface::DruckerPrager { slope, cohesion_pa } => {
-                let sp = m.angles().sin_psi;
+                let sp = angles.sin_psi;
                 Yield::DruckerPrager(DruckerPrager {
                     slope,
                     cohesion_pa,
                     m_psi: 6.0 * sp / (3.0 - sp),
-                    apex: m.angles().apex_pa,
+                    apex: angles.apex_pa,
                 })
             }
             Surface::MohrCoulomb { cohesion_pa, .. } => {
-                let (sin, cos) = m.angles().mohr_coulomb;
+                let (sin, cos) = angles.mohr_coulomb;
                 Yield::MohrCoulomb {
                     two_c_cos: 2.0 * cohesion_pa * cos,
                     sin,
-                    returns: LinearMc::of(bulk_pa, shear_pa, m.angles()),
-                    apex: m.angles().apex_pa,
+                    returns: LinearMc::of(bulk_pa, shear_pa, angles),
+                    apex: angles.apex_pa,
                 }
             }
             Surface::NonlinearMc { .. } => return None,
@@ -1257,7 +1258,7 @@ mod tests {
 
     /// Sand's materials for the kernel's tests: both surfaces, with and without cohesion
     /// and dilatancy.
-    fn materials() -> [Material; 4] {
+    fn materials() -> [crate::mpm::Material; 4] {
         [
             material(Surface::matched_drucker_prager(30.0, 0.0), 0.0),
             material(Surface::matched_drucker_prager(35.0, 2e4), 10.0),
@@ -1314,7 +1315,8 @@ mod tests {
         let (mut lanes, mut other_case) = (0usize, 0usize);
         let mut worst = [0.0f64; 5];
         for m in materials() {
-            let k = Kernel::of(&m).expect("constant moduli, DP or MC");
+            let k = Kernel::of(m.elastic(), m.surface(), m.angles())
+                .expect("constant moduli, DP or MC");
             for _ in 0..1500 {
                 // One group in eight of sand's elastic strains, and three in eight of its
                 // strains up to yield and past it (where Drucker–Prager takes the series).
@@ -1480,7 +1482,7 @@ mod tests {
         }));
         let mut rng = ChaCha8Rng::seed_from_u64(6);
         for m in materials() {
-            let k = Kernel::of(&m).unwrap();
+            let k = Kernel::of(m.elastic(), m.surface(), m.angles()).unwrap();
             for _ in 0..1000 {
                 let fe: [DMat3; L] = std::array::from_fn(|_| trial(&mut rng));
                 let start: [DMat3; L] = std::array::from_fn(|_| start(&mut rng));
@@ -1593,7 +1595,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut mixed = 0;
         for m in materials() {
-            let k = Kernel::of(&m).unwrap();
+            let k = Kernel::of(m.elastic(), m.surface(), m.angles()).unwrap();
             for _ in 0..500 {
                 // Each half small strains (the series) or any (`trial`, some degenerate).
                 let small = [rng.random_bool(0.5), rng.random_bool(0.5)];
@@ -1654,7 +1656,7 @@ mod tests {
     /// Materials the kernel does not cover run the scalar update.
     #[test]
     fn curves_and_nonlinear_surfaces_have_no_kernel() {
-        let m = Material::new(
+        let m = crate::mpm::Material::new(
             1600.0,
             Elastic::Constant {
                 bulk_pa: 2e7,
@@ -1667,6 +1669,6 @@ mod tests {
             },
             0.0,
         );
-        assert!(Kernel::of(&m).is_none());
+        assert!(Kernel::of(m.elastic(), m.surface(), m.angles()).is_none());
     }
 }
