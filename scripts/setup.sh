@@ -14,7 +14,10 @@ echo "setup: $(cargo --version)"
 
 RERUN_VERSION=0.36.3
 VENV="${SANDHOM_RERUN_VENV:-$HOME/.cache/sandhom/rerun-venv}"
-if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "$RERUN_VERSION"; then
+# The CLI's whole output is read before it is searched: a pipe closed early (grep -q,
+# head) makes the rerun binary panic on the broken pipe.
+rerun_version() { "$VENV/bin/rerun" --version 2>/dev/null || true; }
+if [[ "$(rerun_version)" != *"$RERUN_VERSION"* ]]; then
   echo "setup: installing rerun-sdk==$RERUN_VERSION into $VENV (about 740 MB, a few minutes)"
   rm -rf "$VENV"
   mkdir -p "$(dirname "$VENV")"
@@ -22,4 +25,5 @@ if ! "$VENV/bin/rerun" --version 2>/dev/null | grep -q "$RERUN_VERSION"; then
   "$VENV/bin/pip" install --quiet --disable-pip-version-check "rerun-sdk==$RERUN_VERSION"
 fi
 "$VENV/bin/rerun" analytics disable >/dev/null 2>&1 || true
-echo "setup: $("$VENV/bin/rerun" --version | head -n 1)"
+version="$(rerun_version)"
+echo "setup: ${version%%$'\n'*}"

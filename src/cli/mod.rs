@@ -26,6 +26,8 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<SceneError>()
             || e.is::<PackingError>()
             || e.is::<CardError>()
+            || e.is::<sandhom::rve::sweep::SweepError>()
+
             || matches!(
                 e.downcast_ref::<sandhom::mpm::MpmError>(),
                 Some(sandhom::mpm::MpmError::Invalid(_))

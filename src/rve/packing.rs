@@ -27,12 +27,14 @@ pub const PACKING_VERSION: u32 = 1;
 /// text of the settings that shape it), as 16 hex digits. One key for every cache: a sweep's
 /// `packings/` folder and the viewer's.
 pub fn packing_key(provenance: &serde_json::Value) -> String {
-    let hash = provenance
-        .to_string()
-        .bytes()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-        });
+    fnv1a(provenance.to_string().as_bytes())
+}
+
+/// The 64-bit FNV-1a hash of `bytes`, as 16 hex digits.
+pub fn fnv1a(bytes: &[u8]) -> String {
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
     format!("{hash:016x}")
 }
 

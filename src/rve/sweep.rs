@@ -16,7 +16,18 @@
 //! Every test starts from its packing file, so a resumed sweep gives the same results as an
 //! uninterrupted one. What a grid point's test is (its [`TestSetup`]) is the scene's to say,
 //! through [`Recipe`].
+//!
+//! **A resume never mixes settings.** Before a test runs, its folder gets `identity.json`:
+//! every setting that shapes its result ([`Recipe::identity`]: the scene after its overrides
+//! and the grid point's values, and sandhom's version). A rerun into the same folder skips a
+//! finished test only if its identity is the one asked for now; a finished test made with
+//! other settings (or without an identity, by an older sandhom) stops the sweep before
+//! anything runs, with [`SweepError::Mixed`] naming the settings that differ. A list that
+//! names a value twice runs it once. One sweep at a time writes a folder: `sweep.lock` holds
+//! the process id of the one that does ([`SweepError::Locked`]); a lock whose process is gone
+//! is taken over.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Instant;
@@ -74,7 +85,7 @@ impl Grid {
     /// The grid's tests in order: by shape, friction, pressure, then the isotropic test and the
     /// shear paths.
     pub fn points(&self) -> Vec<GridPoint> {
-        let mut points = Vec::new();
+        let mut points: Vec<GridPoint> = Vec::new();
         for shape in &self.shapes {
             let name = shape_name(shape);
             for &friction in &self.frictions {
@@ -102,6 +113,9 @@ impl Grid {
                 }
             }
         }
+        // A value named twice in a list gives the same test twice: run it once.
+        let mut seen = HashSet::new();
+        points.retain(|p| seen.insert(p.id.clone()));
         points
     }
 }
@@ -120,6 +134,128 @@ pub fn packing_path(out: &Path, point: &GridPoint, key: &str) -> PathBuf {
 pub trait Recipe: Sync {
     /// The test's setup (its grain is built now: a mesh is read here).
     fn setup(&self) -> anyhow::Result<TestSetup>;
+    /// Every setting that shapes the test's result, as JSON (module doc): a finished test is
+    /// reused only under the same identity.
+    fn identity(&self) -> serde_json::Value;
+}
+
+/// Why a sweep cannot run in its folder (input errors: the user's to resolve).
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error(
+        "{out}: {count} finished test(s) of this folder were made with other settings than this          sweep asks for, so resuming would mix them; first {id}: {differs}. Give another --out,          or delete {out}/points to run them again"
+    )]
+    Mixed {
+        out: PathBuf,
+        count: usize,
+        id: String,
+        differs: String,
+    },
+    #[error(
+        "{path}: another sweep (process {pid}) is writing this folder; wait for it, or give          another --out (delete the lock if that process is not a sandhom sweep)"
+    )]
+    Locked { path: PathBuf, pid: u32 },
+}
+
+/// Where two JSON values differ, as `key.path: A here, B asked` (at most `limit` of them).
+pub fn differences(
+    had: &serde_json::Value,
+    asked: &serde_json::Value,
+    limit: usize,
+) -> Vec<String> {
+    fn walk(
+        at: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        out: &mut Vec<String>,
+        limit: usize,
+    ) {
+        use serde_json::Value::Object;
+        if out.len() >= limit || a == b {
+            return;
+        }
+        if let (Object(x), Object(y)) = (a, b) {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let null = serde_json::Value::Null;
+                let key = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                walk(
+                    &key,
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                    out,
+                    limit,
+                );
+            }
+            return;
+        }
+        out.push(format!("{at}: {a} in the folder, {b} asked"));
+    }
+    let mut out = Vec::new();
+    walk("", had, asked, &mut out, limit);
+    out
+}
+
+/// The folder's lock, held while a sweep writes it (module doc); removed when dropped.
+struct Lock(PathBuf);
+
+impl Lock {
+    fn take(out: &Path) -> anyhow::Result<Self> {
+        use std::io::Write;
+        let path = out.join("sweep.lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    write!(f, "{}", std::process::id())
+                        .with_context(|| format!("writing {}", path.display()))?;
+                    return Ok(Self(path));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    match pid {
+                        // Linux: a live process has its folder under /proc.
+                        Some(pid) if Path::new(&format!("/proc/{pid}")).exists() => {
+                            return Err(SweepError::Locked { path, pid }.into());
+                        }
+                        // The process that held it is gone: take the lock over.
+                        _ => {
+                            let _ = std::fs::remove_file(&path);
+                        }
+                    }
+                }
+                Err(e) => {
+                    return Err(
+                        anyhow::Error::from(e).context(format!("creating {}", path.display()))
+                    );
+                }
+            }
+        }
+        anyhow::bail!("{}: cannot take the sweep's lock", path.display())
+    }
+}
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// A test's state in the folder.
+enum Found {
+    Todo,
+    Done,
+    /// Finished with other settings: what differs.
+    Other(String),
 }
 
 /// A grid point with its packing file and its recipe.
@@ -204,6 +340,34 @@ impl<R: Recipe> Sweep<R> {
         TestSummary::load(&self.summary_path(p))
     }
 
+    fn identity_path(&self, p: &SweepPoint<R>) -> PathBuf {
+        self.out
+            .join("points")
+            .join(&p.grid.id)
+            .join("identity.json")
+    }
+
+    /// Whether `p` is to run, done with its settings, or done with others.
+    fn found(&self, p: &SweepPoint<R>) -> Found {
+        if self.done(p).is_none() {
+            return Found::Todo;
+        }
+        let had = std::fs::read_to_string(self.identity_path(p))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+        match had {
+            None => Found::Other("it has no identity.json (an older sandhom made it)".into()),
+            Some(had) => {
+                let d = differences(&had, &p.recipe.identity(), 3);
+                if d.is_empty() {
+                    Found::Done
+                } else {
+                    Found::Other(d.join("; "))
+                }
+            }
+        }
+    }
+
     /// Rewrite yield_points.csv and elastic.csv from every finished test, in grid order; the
     /// rows written of each.
     pub fn aggregate(&self) -> anyhow::Result<(usize, usize)> {
@@ -249,13 +413,27 @@ impl<R: Recipe> Sweep<R> {
     pub fn run(&self, observer: &dyn SweepObserver) -> anyhow::Result<SweepOutcome> {
         std::fs::create_dir_all(self.out.join("packings"))
             .with_context(|| format!("creating {}", self.out.display()))?;
+        let _lock = Lock::take(&self.out)?;
         let started = Instant::now();
+        let mut todo: Vec<&SweepPoint<R>> = Vec::new();
+        let mut mixed: Vec<(&str, String)> = Vec::new();
+        for p in &self.points {
+            match self.found(p) {
+                Found::Todo => todo.push(p),
+                Found::Done => {}
+                Found::Other(why) => mixed.push((&p.grid.id, why)),
+            }
+        }
+        if let Some((id, why)) = mixed.first() {
+            return Err(SweepError::Mixed {
+                out: self.out.clone(),
+                count: mixed.len(),
+                id: id.to_string(),
+                differs: why.clone(),
+            }
+            .into());
+        }
         self.write_log(None)?;
-        let todo: Vec<&SweepPoint<R>> = self
-            .points
-            .iter()
-            .filter(|p| self.done(p).is_none())
-            .collect();
         let skipped = self.points.len() - todo.len();
         let mut packings: Vec<&SweepPoint<R>> = Vec::new();
         for p in &todo {
@@ -296,9 +474,10 @@ impl<R: Recipe> Sweep<R> {
                 }
                 observer.started(&p.grid.id);
                 let dir = self.out.join("points").join(&p.grid.id);
-                let ran = p
-                    .recipe
-                    .setup()
+                let identity = self.identity_path(p);
+                let ran = write_json(&identity, &p.recipe.identity())
+                    .with_context(|| format!("writing {}", identity.display()))
+                    .and_then(|()| p.recipe.setup())
                     .and_then(|s| run_test(&s, &p.packing, &dir, &mut Unobserved));
                 match ran {
                     Ok(report) => {
@@ -361,6 +540,36 @@ mod tests {
                 "meshes_rock_obj_mu0_3_p25000_triaxial_compression",
             ]
         );
+    }
+
+    #[test]
+    fn a_value_named_twice_runs_once() {
+        let g = Grid {
+            frictions: vec![0.3, 0.5, 0.3],
+            lode_deg: vec![0.0, 0.0],
+            ..grid()
+        };
+        let ids: Vec<String> = g.points().into_iter().map(|p| p.id).collect();
+        // 2 shapes × 2 frictions × 2 pressures × (isotropic + one Lode angle).
+        assert_eq!(ids.len(), 16, "{ids:?}");
+        let unique: HashSet<&String> = ids.iter().collect();
+        assert_eq!(unique.len(), ids.len());
+    }
+
+    #[test]
+    fn differences_name_the_key_path_and_both_values() {
+        let had = serde_json::json!({"test": {"max_strain": 0.03, "protocol": "x"}, "v": "1"});
+        let asked =
+            serde_json::json!({"test": {"max_strain": 0.02, "protocol": "x"}, "v": "1", "w": 2});
+        assert_eq!(
+            differences(&had, &asked, 5),
+            [
+                "test.max_strain: 0.03 in the folder, 0.02 asked",
+                "w: null in the folder, 2 asked"
+            ]
+        );
+        assert!(differences(&had, &had, 5).is_empty());
+        assert_eq!(differences(&had, &asked, 1).len(), 1);
     }
 
     #[test]

@@ -31,7 +31,15 @@ fn default_density() -> f64 {
     grain::DEFAULT_DENSITY_KGM3
 }
 
+/// The built-in shapes; any other `grain.shape` is a mesh path.
+pub const BUILTIN_SHAPES: [&str; 4] = ["sphere", "hexapod", "dolos", "dodecafang"];
+
 impl GrainSpec {
+    /// The mesh file this grain is read from (relative to the scene), if it is not built in.
+    pub fn mesh_path(&self) -> Option<&str> {
+        (!BUILTIN_SHAPES.contains(&self.shape.as_str())).then_some(self.shape.as_str())
+    }
+
     /// Build the grain (mesh paths are relative to `base`).
     pub fn build(&self, base: &Path) -> Result<Grain, grain::GrainError> {
         let rho = self.density_kgm3;

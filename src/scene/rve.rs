@@ -346,4 +346,22 @@ impl Recipe for SceneTest {
     fn setup(&self) -> anyhow::Result<TestSetup> {
         self.scene.setup(&self.path, &self.sets)
     }
+
+    /// The scene with the grid point's values (its description aside: it shapes nothing),
+    /// the hash of a mesh grain's file, and sandhom's version.
+    fn identity(&self) -> serde_json::Value {
+        let mut scene = self.scene.clone();
+        scene.description.clear();
+        let mesh = scene.grain.mesh_path().map(|mesh| {
+            let base = self.path.parent().unwrap_or(Path::new("."));
+            std::fs::read(base.join(mesh))
+                .map(|bytes| crate::rve::packing::fnv1a(&bytes))
+                .unwrap_or_else(|e| format!("unreadable: {e}"))
+        });
+        serde_json::json!({
+            "scene": scene,
+            "mesh_fnv1a": mesh,
+            "sandhom": env!("CARGO_PKG_VERSION"),
+        })
+    }
 }

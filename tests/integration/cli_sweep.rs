@@ -252,6 +252,45 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
         "{e}"
     );
 
+    // A rerun into the folder with other settings stops before running anything, naming
+    // the setting; the finished tests and the aggregates stay as they were.
+    let before = std::fs::read(whole.join("yield_points.csv")).unwrap();
+    let o = sweep(&scene, &whole)
+        .args(["--set", "test.max_strain=0.02"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("test.max_strain: 0.03 in the folder, 0.02 asked")
+            && err.contains("6 finished"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(whole.join("yield_points.csv")).unwrap(),
+        before
+    );
+    assert!(!whole.join("sweep.lock").exists(), "the lock is let go");
+    // The same settings again: every test skipped.
+    let o = sweep(&scene, &whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(whole.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(report["skipped"], 6, "{report}");
+    // A folder another live sweep holds is refused; a lock its process left behind is not.
+    std::fs::write(whole.join("sweep.lock"), std::process::id().to_string()).unwrap();
+    let o = sweep(&scene, &whole).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("sweep.lock") && err.contains("another sweep"),
+        "{err}"
+    );
+    std::fs::write(whole.join("sweep.lock"), u32::MAX.to_string()).unwrap();
+    let o = sweep(&scene, &whole).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!whole.join("sweep.lock").exists());
+
     for d in [base, whole, resumed] {
         std::fs::remove_dir_all(d).unwrap();
     }
