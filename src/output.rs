@@ -1,7 +1,9 @@
 //! Output files: written atomically (a temporary name in the same folder, then a rename), so a
-//! crash never leaves a half-written file under the final name (docs/DESIGN.md, conventions).
+//! crash never leaves a half-written file under the final name (docs/DESIGN.md, conventions);
+//! and what a run may write, checked before it starts: never one of its inputs
+//! ([`refuse_inputs`]), and one run a folder ([`claim_run_folder`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Write `bytes` to `path` atomically, creating the parent folders.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -79,4 +81,86 @@ mod tests {
         assert_eq!(leftovers, 1);
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+/// Why a run may not write where it was told to (input errors: exit 2).
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error(
+        "{output} is an input of this run ({what}): writing it would destroy the input; give another path"
+    )]
+    IsInput { output: PathBuf, what: &'static str },
+    #[error(
+        "{dir} holds an earlier run ({file}); give --overwrite to replace that run, or another --out"
+    )]
+    Occupied { dir: PathBuf, file: String },
+    #[error("{dir}: cannot clear the earlier run's {file}: {cause}")]
+    Clear {
+        dir: PathBuf,
+        file: String,
+        cause: std::io::Error,
+    },
+}
+
+/// Whether `a` and `b` name the same existing file (or folder).
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Refuse to write any of `outputs` that is one of `inputs` (each with what it is: "the
+/// scene", "the material card"), as the same file by any path.
+pub fn refuse_inputs(
+    outputs: &[&Path],
+    inputs: &[(&Path, &'static str)],
+) -> Result<(), OutputError> {
+    for out in outputs {
+        for (input, what) in inputs {
+            if same_file(out, input) {
+                return Err(OutputError::IsInput {
+                    output: out.to_path_buf(),
+                    what,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Make `dir` the folder of one run that writes `files` (names in it; a folder name counts
+/// too): a `dir` holding any of them from an earlier run is refused, unless `overwrite`, in
+/// which case they are removed first (`summary.json` before the rest, so no summary of the
+/// old run is ever beside a new series). Other files in `dir` are left alone.
+pub fn claim_run_folder(dir: &Path, files: &[&str], overwrite: bool) -> Result<(), OutputError> {
+    let mut held: Vec<&str> = files
+        .iter()
+        .copied()
+        .filter(|f| dir.join(f).exists())
+        .collect();
+    if held.is_empty() {
+        return Ok(());
+    }
+    if !overwrite {
+        return Err(OutputError::Occupied {
+            dir: dir.to_owned(),
+            file: held[0].to_owned(),
+        });
+    }
+    held.sort_by_key(|f| *f != "summary.json");
+    for f in held {
+        let path = dir.join(f);
+        let removed = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        removed.map_err(|cause| OutputError::Clear {
+            dir: dir.to_owned(),
+            file: f.to_owned(),
+            cause,
+        })?;
+    }
+    Ok(())
 }

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use sandhom::dem::{Measurement, World};
-use sandhom::output::{CsvWriter, write_json};
+use sandhom::output::{CsvWriter, claim_run_folder, refuse_inputs, write_json};
 use sandhom::rve::records::StateRecord;
 use sandhom::scene::dem::DemScene;
 use sandhom::viz::Recorder;
@@ -34,12 +34,35 @@ pub struct RunArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Replace an earlier run in the output folder (its series.csv, summary.json); without it
+    /// such a folder is refused.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
+/// The files a DEM or RVE run writes in its folder (an RVE run's packing.json, unless it is
+/// given with --packing).
+pub const RUN_FILES: [&str; 2] = ["summary.json", "series.csv"];
+
 impl RunArgs {
+    /// Check where the run writes (never over the scene, one run a folder; `extra` are the
+    /// run's other inputs) and clear an earlier run with `--overwrite`. Called after the scene
+    /// has been read, before anything is written.
+    pub fn claim_outputs(&self, files: &[&str], extra: &[(&Path, &'static str)]) -> Result<()> {
+        let (series, summary) = (self.out.join("series.csv"), self.out.join("summary.json"));
+        let mut outputs = vec![series.as_path(), summary.as_path()];
+        outputs.extend(self.rrd.as_deref());
+        let mut inputs = vec![(self.scene.as_path(), "the scene")];
+        inputs.extend_from_slice(extra);
+        refuse_inputs(&outputs, &inputs)?;
+        claim_run_folder(&self.out, files, self.overwrite)?;
+        Ok(())
+    }
+
     /// Create the output folder, `series.csv` with its header, and the recording if asked.
     /// (Called after the scene has been read, so a bad scene leaves nothing behind.)
     pub fn open_outputs(&self) -> Result<(CsvWriter, Option<Recorder>)> {
+        self.claim_outputs(&RUN_FILES, &[])?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("creating {}", self.out.display()))?;
         let series_path = self.out.join("series.csv");

@@ -13,7 +13,7 @@ use sandhom::material::{
     DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
     NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
 };
-use sandhom::output::write_atomic;
+use sandhom::output::{refuse_inputs, write_atomic};
 use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
 use sandhom::viz::Recorder;
 
@@ -133,8 +133,29 @@ pub fn run(a: FitArgs) -> Result<()> {
         ))
         .into());
     }
-    let data = read_yield_points(&a.dir.join("yield_points.csv"), &a.kind)?;
-    let elastic = read_elastic(&a.dir.join("elastic.csv"))?;
+    // The card, its plots and the recording: none of them over the sweep's files.
+    let stem = a.out.with_extension("");
+    let png = |what: &str| PathBuf::from(format!("{}_{what}.png", stem.display()));
+    let plot_paths = ["meridian", "pi_plane", "mohr", "elasticity"].map(png);
+    let mut outputs: Vec<&Path> = vec![a.out.as_path()];
+    outputs.extend(plot_paths.iter().map(PathBuf::as_path));
+    outputs.extend(a.rrd.as_deref());
+    let (yp, el, sw) = (
+        a.dir.join("yield_points.csv"),
+        a.dir.join("elastic.csv"),
+        a.dir.join("sweep.json"),
+    );
+    refuse_inputs(
+        &outputs,
+        &[
+            (yp.as_path(), "the sweep's yield points"),
+            (el.as_path(), "the sweep's elastic moduli"),
+            (sw.as_path(), "the sweep's record"),
+            (a.dir.as_path(), "the sweep's folder"),
+        ],
+    )?;
+    let data = read_yield_points(&yp, &a.kind)?;
+    let elastic = read_elastic(&el)?;
     let models = [Model::MohrCoulomb, Model::NonlinearMc, Model::DruckerPrager];
     let mut fits = Vec::new();
     for m in models {
@@ -288,8 +309,6 @@ pub fn run(a: FitArgs) -> Result<()> {
         .with_context(|| format!("writing {}", a.out.display()))?;
 
     // Plots beside the card.
-    let stem = a.out.with_extension("");
-    let png = |what: &str| PathBuf::from(format!("{}_{what}.png", stem.display()));
     let surfaces = [
         surface_of(Model::MohrCoulomb),
         surface_of(Model::DruckerPrager),

@@ -14,6 +14,7 @@ pub mod view;
 use sandhom::dem::DemError;
 use sandhom::grain::GrainError;
 use sandhom::material::CardError;
+use sandhom::output::OutputError;
 use sandhom::rve::packing::PackingError;
 use sandhom::scene::SceneError;
 
@@ -27,7 +28,10 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<PackingError>()
             || e.is::<CardError>()
             || e.is::<sandhom::rve::sweep::SweepError>()
-
+            || matches!(
+                e.downcast_ref::<sandhom::output::OutputError>(),
+                Some(OutputError::IsInput { .. } | OutputError::Occupied { .. })
+            )
             || matches!(
                 e.downcast_ref::<sandhom::mpm::MpmError>(),
                 Some(sandhom::mpm::MpmError::Invalid(_))

@@ -10,7 +10,7 @@ use sandhom::analysis::slope::slope_angle_deg;
 use sandhom::export::npy::write_frame;
 use sandhom::material::MaterialCard;
 use sandhom::mpm::{Material, Particles, Solver};
-use sandhom::output::{CsvWriter, write_json};
+use sandhom::output::{CsvWriter, claim_run_folder, refuse_inputs, write_json};
 use sandhom::scene::mpm::{Measure, MpmScene};
 use sandhom::viz::Recorder;
 use serde_json::json;
@@ -38,6 +38,10 @@ pub struct MpmArgs {
     pub(crate) frames: Option<usize>,
     #[arg(long)]
     pub(crate) threads: Option<usize>,
+    /// Replace an earlier run in the output folder (its series.csv, summary.json, frames/);
+    /// without it such a folder is refused.
+    #[arg(long)]
+    pub(crate) overwrite: bool,
 }
 
 fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
@@ -55,6 +59,21 @@ pub fn run(a: MpmArgs) -> Result<()> {
 fn run_in_pool(a: MpmArgs) -> Result<()> {
     let scene = MpmScene::load(&a.scene, &a.sets)?;
     let card = MaterialCard::load(&a.material)?;
+    let (series, summary) = (a.out.join("series.csv"), a.out.join("summary.json"));
+    let mut outputs = vec![series.as_path(), summary.as_path()];
+    outputs.extend(a.rrd.as_deref());
+    refuse_inputs(
+        &outputs,
+        &[
+            (a.scene.as_path(), "the scene"),
+            (a.material.as_path(), "the material card"),
+        ],
+    )?;
+    claim_run_folder(
+        &a.out,
+        &["summary.json", "series.csv", "frames"],
+        a.overwrite,
+    )?;
     let material = Material::from_card(&card);
     let setup = scene.setup();
     let particles = Particles::at_rest(

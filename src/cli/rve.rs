@@ -13,7 +13,7 @@ use sandhom::rve::yield_point::YieldPoint;
 use sandhom::scene::rve::RveScene;
 use sandhom::viz::{LabelledPoint, Recorder};
 
-use super::dem::{RunArgs, in_pool, progress};
+use super::dem::{RUN_FILES, RunArgs, in_pool, progress};
 
 #[derive(Args)]
 pub struct RveArgs {
@@ -83,23 +83,24 @@ fn run_in_pool(a: RveArgs) -> Result<()> {
     let packing = a.packing;
     let a = a.run;
     let scene = RveScene::load(&a.scene, &a.sets)?;
+    match &packing {
+        // A packing given is read if it is there: an input, not one of the run's files.
+        Some(p) => a.claim_outputs(&RUN_FILES, &[(p.as_path(), "the packing")])?,
+        None => {
+            let mut files = RUN_FILES.to_vec();
+            files.push("packing.json");
+            a.claim_outputs(&files, &[])?
+        }
+    }
+    // Without --packing the packing is made anew each run (claim_outputs cleared it).
+    let packing_file = packing.unwrap_or_else(|| a.out.join("packing.json"));
     let mut recorder = match &a.rrd {
         Some(path) => {
             Some(Recorder::to_file(path).with_context(|| format!("recording {}", path.display()))?)
         }
         None => None,
     };
-    let packing_file = match packing {
-        Some(p) => p,
-        None => {
-            let p = a.out.join("packing.json");
-            // Without --packing the packing is made anew each run.
-            if p.exists() {
-                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
-            }
-            p
-        }
-    };
+
     let setup = scene.setup(&a.scene, &a.sets)?;
     let mut watch = Watch {
         compaction: progress(0, "compaction"),

@@ -7,6 +7,7 @@ use std::sync::{Mutex, OnceLock};
 
 use anyhow::{Context, Result};
 use clap::Args;
+use sandhom::output::refuse_inputs;
 use sandhom::rve::lab::TestReport;
 use sandhom::rve::sweep::{Sweep, SweepObserver};
 use sandhom::scene::rve::RveScene;
@@ -89,6 +90,9 @@ impl SweepObserver for Watch {
 
 pub fn run(a: SweepArgs) -> Result<()> {
     let scene = RveScene::load(&a.scene, &a.sets)?;
+    if let Some(rrd) = &a.rrd {
+        refuse_inputs(&[rrd.as_path()], &[(a.scene.as_path(), "the scene")])?;
+    }
     let jobs = match a.jobs {
         Some(0) => return Err(InputError("--jobs must be at least 1".into()).into()),
         Some(n) => n,

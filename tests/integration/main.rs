@@ -5,6 +5,7 @@
 mod common;
 
 mod assets;
+mod bad_inputs;
 mod cli_dem;
 mod cli_mass;
 mod cli_mpm;
