@@ -110,7 +110,9 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         None => None,
     };
     let frames_dir = a.out.join("frames");
-    if a.frames.is_some() {
+    // --frames 0 asks for no frames.
+    let frames = a.frames.filter(|&f| f > 0);
+    if frames.is_some() {
         std::fs::create_dir_all(&frames_dir)?;
     }
     let n = &scene.numerics;
@@ -120,7 +122,7 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
     let bar = progress(1000, "mpm");
     let mut next_sample = 0.0;
     let mut next_frame = 0.0;
-    let frame_every = a.frames.map(|f| n.end_time_s / f.max(1) as f64);
+    let frame_every = frames.map(|f| n.end_time_s / f as f64);
     let mut frame_index = 0usize;
     let mut slopes: Vec<(f64, f64, f64)> = Vec::new(); // (t, slope, container)
     let mut failure_angle: Option<(f64, f64, f64)> = None;

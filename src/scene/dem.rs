@@ -333,7 +333,7 @@ impl DemScene {
     /// Read `path` with `--set` overrides and check the values.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, SceneError> {
         let (table, text) = read_table(path, sets)?;
-        let scene: Self = deserialize(path, table, &text)?;
+        let scene: Self = deserialize(path, table, &text, sets)?;
         scene.check().map_err(|message| SceneError::Invalid {
             path: path.to_owned(),
             message,

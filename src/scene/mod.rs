@@ -87,6 +87,12 @@ pub fn apply_set(table: &mut toml::Table, assignment: &str) -> Result<(), SceneE
         .find(|(alias, _)| *alias == key)
         .map_or(key, |(_, full)| full);
     let value = value.trim();
+    if value.contains(['\n', '\r']) {
+        return Err(SceneError::BadSet {
+            assignment: assignment.escape_debug().to_string(),
+            message: "a value may not hold a line break".into(),
+        });
+    }
     let parsed: toml::Value = format!("v = {value}")
         .parse::<toml::Table>()
         .ok()
@@ -106,23 +112,50 @@ pub fn apply_set(table: &mut toml::Table, assignment: &str) -> Result<(), SceneE
     Ok(())
 }
 
-/// Deserialize a table into `T`, naming the file on error. Line numbers come from re-parsing
-/// the original text when the fault is in the file rather than in a `--set`.
+/// Deserialize a table (the file's `text` with the overrides `sets` applied) into `T`. A fault
+/// of the file names the file, and the line and column (from re-parsing the text: the span is
+/// lost once overrides are applied); a fault that only an override brings names that `--set`
+/// (the first that does, applied in order), and what an alias stands for.
 pub fn deserialize<T: serde::de::DeserializeOwned>(
     path: &Path,
     table: toml::Table,
     text: &str,
+    sets: &[String],
 ) -> Result<T, SceneError> {
     let invalid = |message: String| SceneError::Invalid {
         path: path.to_owned(),
         message,
     };
-    match T::deserialize(table) {
-        Ok(v) => Ok(v),
-        Err(e) => {
-            // The file alone may locate the fault (the span is lost once overrides applied).
-            let located = toml::from_str::<T>(text).err().map(|e| e.to_string());
-            Err(invalid(located.unwrap_or_else(|| e.to_string())))
+    let e = match T::deserialize(table) {
+        Ok(v) => return Ok(v),
+        Err(e) => e,
+    };
+    if let Err(located) = toml::from_str::<T>(text) {
+        return Err(invalid(located.to_string()));
+    }
+    // The file alone is fine: an override breaks it.
+    let mut t: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| invalid(e.to_string()))?;
+    for assignment in sets {
+        apply_set(&mut t, assignment)?;
+        if let Err(e) = T::deserialize(t.clone()) {
+            let key = assignment.split_once('=').map_or("", |(k, _)| k.trim());
+            let unknown = e.to_string().contains("unknown field");
+            let alias = ALIASES
+                .iter()
+                .find(|(a, _)| unknown && *a == key)
+                .map(|(a, full)| {
+                    format!(
+                        " (`{a}` is short for `{full}`, which this kind of scene does not have)"
+                    )
+                })
+                .unwrap_or_default();
+            return Err(SceneError::BadSet {
+                assignment: assignment.clone(),
+                message: format!("in {}: {e}{alias}", path.display()),
+            });
         }
     }
+    Err(invalid(e.to_string()))
 }

@@ -174,7 +174,7 @@ fn lattice(lo: DVec3, hi: DVec3, spacing: f64, keep: impl Fn(DVec3) -> bool) -> 
 impl MpmScene {
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, SceneError> {
         let (table, text) = read_table(path, sets)?;
-        let scene: Self = deserialize(path, table, &text)?;
+        let scene: Self = deserialize(path, table, &text, sets)?;
         scene.check().map_err(|message| SceneError::Invalid {
             path: path.to_owned(),
             message,

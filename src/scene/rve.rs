@@ -126,17 +126,22 @@ fn default_true() -> bool {
 impl RveScene {
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, SceneError> {
         let (table, text) = read_table(path, sets)?;
-        Self::from_table(path, table, text)
+        Self::from_table(path, table, text, sets)
     }
 
     /// A scene from its text (`path` names it in errors; built-in scenes).
     pub fn parse(path: &Path, text: &str, sets: &[String]) -> Result<Self, SceneError> {
         let (table, text) = super::parse_table(path, text.to_owned(), sets)?;
-        Self::from_table(path, table, text)
+        Self::from_table(path, table, text, sets)
     }
 
-    fn from_table(path: &Path, table: toml::Table, text: String) -> Result<Self, SceneError> {
-        let scene: Self = deserialize(path, table, &text)?;
+    fn from_table(
+        path: &Path,
+        table: toml::Table,
+        text: String,
+        sets: &[String],
+    ) -> Result<Self, SceneError> {
+        let scene: Self = deserialize(path, table, &text, sets)?;
         let invalid = |message: String| SceneError::Invalid {
             path: path.to_owned(),
             message,

@@ -206,3 +206,90 @@ fn an_mpm_run_neither_overwrites_its_card_nor_an_earlier_run() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Faults an override brings name that `--set`, not the scene file; each exit 2.
+#[test]
+fn an_override_at_fault_is_named() {
+    let dir = scratch("sets");
+    let out = dir.join("out");
+    let cases: [(&str, &str, &[&str]); 4] = [
+        (
+            "scenes/rve_shear_spheres.toml",
+            "friction=abc",
+            &["--set friction=abc", "contact", "friction"],
+        ),
+        (
+            "scenes/triaxial_spheres.toml",
+            "strain=0.1",
+            &["--set strain=0.1", "short for `loading.strain`"],
+        ),
+        (
+            "scenes/rve_shear_spheres.toml",
+            "grains=-5",
+            &["--set grains=-5"],
+        ),
+        (
+            "scenes/rve_shear_spheres.toml",
+            "friction=0.3\n[x]",
+            &["line break"],
+        ),
+    ];
+    for (scene, set, names) in cases {
+        let command = if scene.contains("triaxial") {
+            "rve"
+        } else {
+            "dem"
+        };
+        let o = sandhom(&[
+            command,
+            "--scene",
+            scene,
+            "--set",
+            set,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set:?}: {err}");
+        for n in names {
+            assert!(
+                err.contains(n),
+                "{set:?}: the message does not name {n:?}: {err}"
+            );
+        }
+        assert!(
+            !out.exists(),
+            "{set:?}: a refused scene wrote {}",
+            out.display()
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn zero_frames_are_no_frames() {
+    let dir = scratch("frames");
+    let out = dir.join("out");
+    let o = sandhom(&[
+        "mpm",
+        "--scene",
+        "scenes/column_collapse.toml",
+        "--material",
+        "assets/materials/sand_mc30.toml",
+        "--set",
+        "end_time_s=0.002",
+        "--frames",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !out.join("frames").exists(),
+        "--frames 0 wrote a frames folder"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["frames_written"], 0, "{summary}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
