@@ -105,6 +105,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
     let n = b.grid;
     let dx = 1.0 / n as f64;
     let spacing = dx / ppa as f64;
+
     let (e, nu, rho) = (3.537e5, 0.3, 2200.0);
     let wall = 3.0 * dx;
     let (w0, h0, depth) = (0.2, 0.4, 1.0 - 2.0 * wall);
@@ -113,6 +114,12 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
         (h0 / spacing).round() as usize,
         (depth / spacing).round() as usize,
     );
+    sandhom::mpm::size::check_memory(
+        [n as f64; 3],
+        nx as f64 * ny as f64 * nz as f64,
+        "--grid or --particles-per-cell",
+    )
+    .map_err(super::InputError)?;
     let mut pos = Vec::with_capacity(nx * ny * nz);
     for k in 0..nz {
         for j in 0..ny {

@@ -131,6 +131,9 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
     let a = a.run;
     let scene = DemScene::load(&a.scene, &a.sets)?;
     let base = a.scene.parent().unwrap_or(Path::new("."));
+    // The plan (the grain built, the contacts checked against the pressure) before any
+    // output: a scene that cannot work leaves nothing behind.
+    let plan = scene.packing_plan(base)?;
     let (mut series, mut recorder) = a.open_outputs()?;
     let started = Instant::now();
     let interval = scene.loading.output_interval_steps;
@@ -140,7 +143,7 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
     let bar = progress(0, "compaction");
     let mut failure: Option<anyhow::Error> = None;
     let mut count = 0u64;
-    let world = scene.packing_plan(base)?.prepare(None, |w: &World| {
+    let world = plan.prepare(None, |w: &World| {
         count += 1;
         bar.tick();
         if count.is_multiple_of(interval) {

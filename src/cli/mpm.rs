@@ -11,6 +11,7 @@ use sandhom::export::npy::write_frame;
 use sandhom::material::MaterialCard;
 use sandhom::mpm::{Material, Particles, Solver};
 use sandhom::output::{CsvWriter, claim_run_folder, refuse_inputs, write_json};
+use sandhom::scene::SceneError;
 use sandhom::scene::mpm::{Measure, MpmScene};
 use sandhom::viz::Recorder;
 use serde_json::json;
@@ -75,7 +76,18 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         a.overwrite,
     )?;
     let material = Material::from_card(&card);
-    let setup = scene.setup();
+    let invalid = |message: String| SceneError::Invalid {
+        path: a.scene.clone(),
+        message,
+    };
+    let setup = scene.setup().map_err(invalid)?;
+    let dt_at_rest = sandhom::mpm::timestep::time_step_for(&setup.params, &material, 0.0);
+    sandhom::mpm::size::check_steps(
+        scene.numerics.end_time_s,
+        dt_at_rest,
+        "numerics.end_time_s or numerics.dx_m (or the card's moduli and density, which set the time step)",
+    )
+    .map_err(invalid)?;
     let particles = Particles::at_rest(
         setup.positions,
         setup.particle_volume_m3,

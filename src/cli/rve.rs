@@ -83,6 +83,8 @@ fn run_in_pool(a: RveArgs) -> Result<()> {
     let packing = a.packing;
     let a = a.run;
     let scene = RveScene::load(&a.scene, &a.sets)?;
+    // The test (its packing plan checked) before the output folder is touched.
+    let setup = scene.setup(&a.scene, &a.sets)?;
     match &packing {
         // A packing given is read if it is there: an input, not one of the run's files.
         Some(p) => a.claim_outputs(&RUN_FILES, &[(p.as_path(), "the packing")])?,
@@ -101,7 +103,6 @@ fn run_in_pool(a: RveArgs) -> Result<()> {
         None => None,
     };
 
-    let setup = scene.setup(&a.scene, &a.sets)?;
     let mut watch = Watch {
         compaction: progress(0, "compaction"),
         loading: None,

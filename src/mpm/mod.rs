@@ -40,6 +40,7 @@ pub mod constitutive;
 pub mod fast;
 pub mod grid_update;
 pub mod reference;
+pub mod size;
 pub mod timestep;
 
 use std::time::Instant;

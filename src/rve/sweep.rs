@@ -411,6 +411,15 @@ impl<R: Recipe> Sweep<R> {
     /// Run the tests not done yet: their packings first, then the tests, `jobs` at once. A
     /// failed test is listed in the outcome (and sweep.json), the others go on.
     pub fn run(&self, observer: &dyn SweepObserver) -> anyhow::Result<SweepOutcome> {
+        // Every packing's plan (its grain built, its contacts checked against its pressure)
+        // before anything is written: a grid that cannot work stops here, whole.
+        let mut checked: Vec<&Path> = Vec::new();
+        for p in &self.points {
+            if !checked.contains(&p.packing.as_path()) {
+                p.recipe.setup()?;
+                checked.push(&p.packing);
+            }
+        }
         std::fs::create_dir_all(self.out.join("packings"))
             .with_context(|| format!("creating {}", self.out.display()))?;
         let _lock = Lock::take(&self.out)?;

@@ -6,7 +6,7 @@ use glam::DMat3;
 use serde::{Deserialize, Serialize};
 
 use super::{SceneError, deserialize, read_table};
-use crate::dem::{ContactModel, GrainKind, Integrator, Law};
+use crate::dem::{ContactModel, DemError, GrainKind, Integrator, Law};
 use crate::grain::{self, Grain, RodShape};
 use crate::rve::packing::PackingPlan;
 use crate::rve::prepare::{Compaction, QuasiStatic};
@@ -263,15 +263,61 @@ impl LoadingSpec {
     }
 }
 
+/// The most grains a packing may have (each with its contacts takes about a kilobyte).
+pub const MAX_GRAINS: usize = 10_000_000;
+
+/// Grain sizes (`radius_m`, `size_m`) a scene may give, m: from a fine silt to a breakwater's
+/// armour unit and beyond.
+pub const GRAIN_SIZE_RANGE_M: (f64, f64) = (1e-7, 1e3);
+
+/// The least dimensionless contact stiffness κ a packing may be compacted at (see
+/// [`stiffness_number`]): below it the grains overlap by more than about a tenth of their
+/// size, and the contact law no longer describes touching grains.
+pub const MIN_STIFFNESS_NUMBER: f64 = 10.0;
+
+/// The dimensionless contact stiffness κ of grains of equivalent radius `r_eq` at pressure
+/// `p` (Agnolin & Roux 2007): linear `κ = k_n / (2 r_eq p)`, Hertz
+/// `κ = (E / ((1 − ν²) p))^(2/3)`. The overlaps are about `d / κ` (d = 2 r_eq).
+pub fn stiffness_number(law: Law, r_eq: f64, p: f64) -> f64 {
+    match law {
+        Law::Linear { kn_npm, .. } => kn_npm / (2.0 * r_eq * p),
+        Law::Hertz { youngs_pa, poisson } => {
+            (youngs_pa / ((1.0 - poisson * poisson) * p)).powf(2.0 / 3.0)
+        }
+    }
+}
+
 /// Checks shared by every scene that makes a packing.
 pub fn check_setup(
+    g: &GrainSpec,
     p: &PackingSpec,
     contact: &ContactSpec,
     i: &IntegratorSpec,
 ) -> Result<(), String> {
-    if p.grains < 2 {
+    let (lo, hi) = GRAIN_SIZE_RANGE_M;
+    for (key, v) in [("radius_m", g.radius_m), ("size_m", g.size_m)] {
+        if let Some(v) = v
+            && !(v >= lo && v <= hi)
+        {
+            return Err(format!(
+                "grain.{key} must be in [{lo:e}, {hi:e}] m, got {v:e}"
+            ));
+        }
+    }
+    if let Some(a) = g.aspect
+        && !(a > 0.0 && a <= 10.0)
+    {
+        return Err(format!("grain.aspect must be in (0, 10], got {a:e}"));
+    }
+    if !(g.density_kgm3 >= 1.0 && g.density_kgm3 <= 1e5) {
         return Err(format!(
-            "packing.grains must be at least 2, got {}",
+            "grain.density_kgm3 must be in [1, 1e5] kg/m3, got {:e}",
+            g.density_kgm3
+        ));
+    }
+    if p.grains < 2 || p.grains > MAX_GRAINS {
+        return Err(format!(
+            "packing.grains must be 2 to {MAX_GRAINS}, got {}",
             p.grains
         ));
     }
@@ -342,7 +388,7 @@ impl DemScene {
     }
 
     fn check(&self) -> Result<(), String> {
-        check_setup(&self.packing, &self.contact, &self.integrator)?;
+        check_setup(&self.grain, &self.packing, &self.contact, &self.integrator)?;
         let l = &self.loading;
         if !(l.strain > 0.0 && l.strain.is_finite()) {
             return Err(format!("loading.strain must be positive, got {}", l.strain));
@@ -423,6 +469,21 @@ pub fn packing_plan(
         .model(kind.equivalent_radius_m)
         .map_err(anyhow::Error::msg)?;
     let p = packing;
+    let kappa = stiffness_number(model.law(), kind.equivalent_radius_m, p.pressure_pa);
+    if kappa.is_nan() || kappa < MIN_STIFFNESS_NUMBER {
+        return Err(DemError::Invalid(format!(
+            "packing.pressure_pa {:e} Pa is too high for the contact stiffness (contact.{}): the \
+             stiffness number κ is {kappa:.3e}, under {MIN_STIFFNESS_NUMBER}, so the grains \
+             would overlap by about 1/κ of their size; lower the pressure or stiffen the contacts",
+            p.pressure_pa,
+            if matches!(model.law(), Law::Hertz { .. }) {
+                "youngs_pa"
+            } else {
+                "kn_npm or youngs_pa"
+            },
+        ))
+        .into());
+    }
     Ok(PackingPlan {
         kind,
         model,

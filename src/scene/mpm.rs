@@ -232,8 +232,9 @@ impl MpmScene {
         Ok(())
     }
 
-    /// Build the grid, particles and colliders (module doc).
-    pub fn setup(&self) -> Setup {
+    /// Build the grid, particles and colliders (module doc); refused, before anything is
+    /// allocated, if the machine cannot hold them (`mpm::size`), with the keys that size them.
+    pub fn setup(&self) -> Result<Setup, String> {
         let n = &self.numerics;
         let params = |dx_m: f64, cells: [usize; 3]| Params {
             origin_m: DVec3::ZERO,
@@ -253,11 +254,15 @@ impl MpmScene {
             let (x0, y0, z0) = (pad * dx, pad * dx, pad * dx);
             let depth = c.depth_cells as f64 * dx;
             let length = w0 * (1.5 + 2.5 * c.aspect.max(0.5).powf(0.9));
-            let cells = [
-                ((length + 2.0 * pad * dx) / dx).ceil() as usize,
-                ((1.15 * h0 + 2.0 * pad * dx) / dx).ceil() as usize,
-                c.depth_cells + 2 * pad as usize,
-            ];
+            let cells = fits(
+                [
+                    ((length + 2.0 * pad * dx) / dx).ceil(),
+                    ((1.15 * h0 + 2.0 * pad * dx) / dx).ceil(),
+                    (c.depth_cells + 2 * pad as usize) as f64,
+                ],
+                w0 * h0 * depth / spacing.powi(3),
+                "column.aspect, column.width_m, column.depth_cells or numerics.dx_m",
+            )?;
             let lo = DVec3::new(x0, y0, z0);
             let positions = lattice(lo, lo + DVec3::new(w0, h0, depth), spacing, |_| true);
             let floor = Collider {
@@ -268,7 +273,7 @@ impl MpmScene {
                 motion: Motion::Static,
                 friction: c.floor_friction,
             };
-            return Setup {
+            return Ok(Setup {
                 params: params(dx, cells),
                 positions,
                 particle_volume_m3: spacing.powi(3),
@@ -278,7 +283,7 @@ impl MpmScene {
                     y0_m: y0,
                     l0_m: w0,
                 },
-            };
+            });
         }
         if let Some(s) = &self.slope {
             let dx = n.dx_m.unwrap_or(s.height_m / 6.0);
@@ -289,11 +294,15 @@ impl MpmScene {
             let margin = pad * dx + 0.5 * dx;
             let x_pivot = margin + reach;
             let y_pivot = margin;
-            let cells = [
-                ((x_pivot + s.length_m + margin + dx) / dx).ceil() as usize,
-                ((y_pivot + reach + margin) / dx).ceil() as usize,
-                ((s.depth_m + 2.0 * margin) / dx).ceil() as usize,
-            ];
+            let cells = fits(
+                [
+                    ((x_pivot + s.length_m + margin + dx) / dx).ceil(),
+                    ((y_pivot + reach + margin) / dx).ceil(),
+                    ((s.depth_m + 2.0 * margin) / dx).ceil(),
+                ],
+                s.length_m * s.fill_height_m * s.depth_m / spacing.powi(3),
+                "the [slope] sizes or numerics.dx_m",
+            )?;
             // Box from x_pivot − L to x_pivot, tilted by raising its left end about the pivot
             // (rotation about +z by −angle lowers the right... so rotate about −z).
             let z0 = margin;
@@ -324,13 +333,13 @@ impl MpmScene {
                 spacing,
                 |_| true,
             );
-            return Setup {
+            return Ok(Setup {
                 params: params(dx, cells),
                 positions,
                 particle_volume_m3: spacing.powi(3),
                 colliders: vec![container],
                 measure: Measure::Slope { motion_index: 0 },
-            };
+            });
         }
         let d = self.drum.as_ref().expect("checked: one kind");
         let dx = n.dx_m.unwrap_or(d.radius_m / 10.0);
@@ -341,11 +350,16 @@ impl MpmScene {
             margin + d.radius_m,
             margin + 0.5 * d.depth_m,
         );
-        let cells = [
-            ((2.0 * (margin + d.radius_m)) / dx).ceil() as usize,
-            ((2.0 * (margin + d.radius_m)) / dx).ceil() as usize,
-            ((d.depth_m + 2.0 * margin) / dx).ceil() as usize,
-        ];
+        let cells = fits(
+            [
+                ((2.0 * (margin + d.radius_m)) / dx).ceil(),
+                ((2.0 * (margin + d.radius_m)) / dx).ceil(),
+                ((d.depth_m + 2.0 * margin) / dx).ceil(),
+            ],
+            std::f64::consts::PI * d.radius_m.powi(2) * d.fill_fraction * d.depth_m
+                / spacing.powi(3),
+            "drum.radius_m, drum.depth_m or numerics.dx_m",
+        )?;
         // Fill level h (from the bottom) with the segment area fraction = fill_fraction.
         let r = d.radius_m;
         let seg = |h: f64| {
@@ -384,7 +398,7 @@ impl MpmScene {
             },
             friction: d.wall_friction,
         };
-        Setup {
+        Ok(Setup {
             params: params(dx, cells),
             positions,
             particle_volume_m3: spacing.powi(3),
@@ -392,6 +406,13 @@ impl MpmScene {
             measure: Measure::Drum {
                 measure_after_s: d.measure_after_s,
             },
-        }
+        })
     }
+}
+
+/// The grid's cells as counts, once [`crate::mpm::size::check_memory`] has found the grid
+/// and about `particles` particles within the machine's memory.
+fn fits(cells: [f64; 3], particles: f64, sized_by: &str) -> Result<[usize; 3], String> {
+    crate::mpm::size::check_memory(cells, particles, sized_by)?;
+    Ok(cells.map(|c| c as usize))
 }

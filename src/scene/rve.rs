@@ -146,7 +146,13 @@ impl RveScene {
             path: path.to_owned(),
             message,
         };
-        check_setup(&scene.packing, &scene.contact, &scene.integrator).map_err(invalid)?;
+        check_setup(
+            &scene.grain,
+            &scene.packing,
+            &scene.contact,
+            &scene.integrator,
+        )
+        .map_err(invalid)?;
         let t = &scene.test;
         if t.path().is_none() {
             return Err(invalid(format!(

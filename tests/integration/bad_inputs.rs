@@ -293,3 +293,98 @@ fn zero_frames_are_no_frames() {
     assert_eq!(summary["frames_written"], 0, "{summary}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Sizes and counts past what a run can hold, or a pressure the contacts cannot carry: refused
+/// before anything is allocated or stepped (exit 2, the key named, at once), where they
+/// panicked, aborted on an allocation or ran for ever.
+#[test]
+fn runs_too_large_or_too_long_are_refused_before_they_start() {
+    let dir = scratch("limits");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let dem = |set: &'static str| -> Vec<String> {
+        [
+            "dem",
+            "--scene",
+            "scenes/rve_shear_spheres.toml",
+            "--set",
+            set,
+            "--out",
+            o,
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let mpm = |set: &'static str| -> Vec<String> {
+        [
+            "mpm",
+            "--scene",
+            "scenes/column_collapse.toml",
+            "--material",
+            "assets/materials/sand_mc30.toml",
+            "--set",
+            set,
+            "--out",
+            o,
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let cases: Vec<(Vec<String>, &[&str])> = vec![
+        (dem("grain.radius_m=1e150"), &["grain.radius_m"]),
+        (dem("grain.radius_m=1e-200"), &["grain.radius_m"]),
+        (dem("grains=1000000000000000000"), &["packing.grains"]),
+        (dem("grain.density_kgm3=1e-300"), &["grain.density_kgm3"]),
+        (dem("pressure_pa=1e12"), &["packing.pressure_pa", "κ"]),
+        (dem("pressure_pa=1e8"), &["packing.pressure_pa", "κ"]),
+        (mpm("aspect=1e6"), &["column.aspect", "bytes free"]),
+        (mpm("dx_m=1e-6"), &["numerics.dx_m", "bytes free"]),
+        (mpm("end_time_s=inf"), &["numerics.end_time_s"]),
+        (
+            mpm("column.width_m=1e-6"),
+            &["numerics.end_time_s", "time steps"],
+        ),
+        (
+            ["bench", "mpm", "--grid", "100000"]
+                .map(String::from)
+                .to_vec(),
+            &["--grid"],
+        ),
+        (
+            [
+                "sweep",
+                "--scene",
+                "scenes/demo_sweep.toml",
+                "--set",
+                "sweep.pressures_pa=[1e5, 1e12]",
+                "--out",
+                o,
+            ]
+            .map(String::from)
+            .to_vec(),
+            &["packing.pressure_pa", "κ"],
+        ),
+    ];
+    for (args, names) in cases {
+        let started = std::time::Instant::now();
+        let run = Command::new(env!("CARGO_BIN_EXE_sandhom"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: {err}");
+        for n in names {
+            assert!(
+                err.contains(n),
+                "{args:?}: the message does not name {n:?}: {err}"
+            );
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(20),
+            "{args:?} took {:?} to be refused",
+            started.elapsed()
+        );
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

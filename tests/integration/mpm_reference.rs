@@ -41,7 +41,7 @@ const POSITION_TOL: f64 = 1e-4;
 fn apart(material: Material) -> ([f64; 3], f64) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scene = MpmScene::load(&root.join("scenes/column_collapse.toml"), &[]).unwrap();
-    let setup = scene.setup();
+    let setup = scene.setup().unwrap();
     let particles = Particles::at_rest(
         setup.positions,
         setup.particle_volume_m3,
