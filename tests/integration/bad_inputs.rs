@@ -3,21 +3,12 @@
 //! changed and that no stale result was kept. One case a row, the command and what it must
 //! say; the sweep's resume with other settings is in `cli_sweep`.
 
+use crate::common::{self, exit_2_naming, sandhom};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn sandhom(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sandhom"))
-        .args(args)
-        .output()
-        .expect("run sandhom")
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sandhom-bad-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("bad", name)
 }
 
 /// Every file under `dir` with its bytes, to show that a refused command changed nothing.
@@ -63,14 +54,7 @@ fn dem(scene: &Path, out: &Path, extra: &[&str]) -> Output {
 
 /// Exit 2, the message naming each of `names`, and nothing under `dir` changed.
 fn refused(o: &Output, names: &[&str], dir: &Path, before: &[(PathBuf, Vec<u8>)], case: &str) {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{case}: {err}");
-    for n in names {
-        assert!(
-            err.contains(n),
-            "{case}: the message does not name {n:?}: {err}"
-        );
-    }
+    exit_2_naming(o, names, case);
     assert!(snapshot(dir) == before, "{case}: files changed");
 }
 
@@ -249,19 +233,18 @@ fn an_override_at_fault_is_named() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{set:?}: {err}");
-        for n in names {
-            assert!(
-                err.contains(n),
-                "{set:?}: the message does not name {n:?}: {err}"
-            );
-        }
+        let err = exit_2_naming(&o, names, set);
         assert!(
             !out.exists(),
             "{set:?}: a refused scene wrote {}",
             out.display()
         );
+        if set == "friction=abc" {
+            assert!(
+                !err.contains("short for"),
+                "a wrong value is not a missing table: {err}"
+            );
+        }
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -371,14 +354,7 @@ fn runs_too_large_or_too_long_are_refused_before_they_start() {
             .args(&args)
             .output()
             .unwrap();
-        let err = String::from_utf8_lossy(&run.stderr);
-        assert_eq!(run.status.code(), Some(2), "{args:?}: {err}");
-        for n in names {
-            assert!(
-                err.contains(n),
-                "{args:?}: the message does not name {n:?}: {err}"
-            );
-        }
+        exit_2_naming(&run, names, &format!("{args:?}"));
         assert!(
             started.elapsed() < std::time::Duration::from_secs(20),
             "{args:?} took {:?} to be refused",

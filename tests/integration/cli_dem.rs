@@ -1,22 +1,11 @@
 //! `sandhom dem` as a user runs it: outputs, the ledger, a Rerun recording checked by the
 //! real Rerun CLI, and clear errors for bad scenes.
 
-use crate::common;
+use crate::common::{self, sandhom};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn sandhom(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sandhom"))
-        .args(args)
-        .output()
-        .expect("run sandhom")
-}
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sandhom-dem-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("dem", name)
 }
 
 #[test]

@@ -1,15 +1,8 @@
 //! `sandhom mass` and `sandhom demo` as a user runs them: JSON keys, values, and a clear
 //! message with exit code 2 for every kind of bad input.
 
+use crate::common::sandhom;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn sandhom(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sandhom"))
-        .args(args)
-        .output()
-        .expect("run sandhom")
-}
 
 fn json(args: &[&str]) -> serde_json::Value {
     let out = sandhom(args);

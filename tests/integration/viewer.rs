@@ -16,10 +16,7 @@ use sandhom::scene::rve::RveScene;
 use sandhom::viewer::{Command, Phase, ViewerApp, Worker, WorkerOptions};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sandhom-view-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    crate::common::scratch("view", name)
 }
 
 /// The viewer's scene, small: 150 spheres, a sample every 50 steps.

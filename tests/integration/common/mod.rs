@@ -1,6 +1,38 @@
 //! Helpers shared by the integration tests.
 
 use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// Run the sandhom binary with `args`.
+pub fn sandhom(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sandhom"))
+        .args(args)
+        .output()
+        .expect("run sandhom")
+}
+
+/// A fresh, empty folder for test `name` of `group`, under the temporary folder and named by
+/// the test process (so parallel test runs do not meet).
+pub fn scratch(group: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sandhom-{group}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Assert that `o` is exit 2 with a message naming each of `names`; the message. `case`
+/// names the case in a failure.
+pub fn exit_2_naming(o: &Output, names: &[&str], case: &str) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{case}: {err}");
+    for n in names {
+        assert!(
+            err.contains(n),
+            "{case}: the message does not name {n:?}: {err}"
+        );
+    }
+    err
+}
 
 /// The Rerun CLI installed by scripts/setup.sh (`SANDHOM_RERUN_VENV` overrides the venv).
 pub fn rerun() -> PathBuf {
