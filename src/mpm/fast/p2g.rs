@@ -20,8 +20,8 @@
 //! before it (`scatter_avx512`, two particles a 512-bit register), and the node is read and
 //! written once for the four; elsewhere each share is added to the node in turn. Both orders
 //! are fixed, but they round differently: the MC column's runout (`scenes/column_collapse.toml`,
-//! `sand_mc30`) is 2.4577803209 with AVX-512 and 2.4577803242 without, the same at any
-//! thread count on either. (In AVX2's sixteen registers the fours measured slower than one
+//! `sand_mc30`) is 2.4577803242 with AVX-512 and 2.4577803267 with AVX2
+//! (`SANDHOM_SIMD=avx2` on the same processor), the same at any thread count on either. (In AVX2's sixteen registers the fours measured slower than one
 //! particle at a time, so AVX2 keeps the one-at-a-time order.)
 //!
 //! The blocks come from the last G2P, which keys each particle by the position it moves it
