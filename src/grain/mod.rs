@@ -81,6 +81,46 @@ pub struct Grain {
     pub mass: MassProperties,
 }
 
+/// Sizes a grain may have (a sphere's radius, a rod grain's or a mesh's overall size), m: from
+/// a fine silt to a breakwater's armour unit and beyond.
+pub const SIZE_RANGE_M: (f64, f64) = (1e-7, 1e3);
+/// Densities a grain may have, kg/m3.
+pub const DENSITY_RANGE_KGM3: (f64, f64) = (1.0, 1e5);
+/// Grid cells along a rod grain's bounding box for its mass mesh: fewer leave the mass off by
+/// more than a percent, more take minutes.
+pub const CELLS_RANGE: (usize, usize) = (16, 1024);
+
+/// `value` if it lies in `range` (both ends included), else the error naming it.
+fn within(
+    name: &'static str,
+    value: f64,
+    range: (f64, f64),
+    requirement: &'static str,
+) -> Result<f64, GrainError> {
+    if value >= range.0 && value <= range.1 {
+        Ok(value)
+    } else {
+        Err(GrainError::InvalidParameter {
+            name,
+            value,
+            requirement,
+        })
+    }
+}
+
+fn size(name: &'static str, value: f64) -> Result<f64, GrainError> {
+    within(name, value, SIZE_RANGE_M, "in [1e-7, 1e3] m")
+}
+
+fn density(value: f64) -> Result<f64, GrainError> {
+    within(
+        "density (kg/m3)",
+        value,
+        DENSITY_RANGE_KGM3,
+        "in [1, 1e5] kg/m3",
+    )
+}
+
 fn positive(name: &'static str, value: f64) -> Result<f64, GrainError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
@@ -96,8 +136,8 @@ fn positive(name: &'static str, value: f64) -> Result<f64, GrainError> {
 impl Grain {
     /// A solid sphere (exact mass properties).
     pub fn sphere(radius_m: f64, density_kgm3: f64) -> Result<Self, GrainError> {
-        let r = positive("radius (m)", radius_m)?;
-        let rho = positive("density (kg/m3)", density_kgm3)?;
+        let r = size("radius (m)", radius_m)?;
+        let rho = density(density_kgm3)?;
         Ok(Self {
             shape: Shape::Sphere { radius_m: r },
             mass: MassProperties::sphere(r, rho),
@@ -113,9 +153,15 @@ impl Grain {
         density_kgm3: f64,
         cells: usize,
     ) -> Result<Self, GrainError> {
-        let size = positive("size (m)", size_m)?;
+        let size = size("size (m)", size_m)?;
         let aspect = positive("aspect (rod radius / arm length)", aspect)?;
-        let rho = positive("density (kg/m3)", density_kgm3)?;
+        let rho = density(density_kgm3)?;
+        within(
+            "cells",
+            cells as f64,
+            (CELLS_RANGE.0 as f64, CELLS_RANGE.1 as f64),
+            "16 to 1024",
+        )?;
         if aspect > 1.0 {
             return Err(GrainError::InvalidParameter {
                 name: "aspect (rod radius / arm length)",
@@ -165,9 +211,9 @@ impl Grain {
         density_kgm3: f64,
         size_m: Option<f64>,
     ) -> Result<Self, GrainError> {
-        positive("density (kg/m3)", density_kgm3)?;
+        density(density_kgm3)?;
         if let Some(s) = size_m {
-            positive("size (m)", s)?;
+            size("size (m)", s)?;
         }
         let mesh = obj::read_obj(path)?;
         Self::from_mesh(mesh, density_kgm3, size_m, Some(path.to_owned()))

@@ -266,10 +266,6 @@ impl LoadingSpec {
 /// The most grains a packing may have (each with its contacts takes about a kilobyte).
 pub const MAX_GRAINS: usize = 10_000_000;
 
-/// Grain sizes (`radius_m`, `size_m`) a scene may give, m: from a fine silt to a breakwater's
-/// armour unit and beyond.
-pub const GRAIN_SIZE_RANGE_M: (f64, f64) = (1e-7, 1e3);
-
 /// The least dimensionless contact stiffness κ a packing may be compacted at (see
 /// [`stiffness_number`]): below it the grains overlap by more than about a tenth of their
 /// size, and the contact law no longer describes touching grains.
@@ -294,7 +290,7 @@ pub fn check_setup(
     contact: &ContactSpec,
     i: &IntegratorSpec,
 ) -> Result<(), String> {
-    let (lo, hi) = GRAIN_SIZE_RANGE_M;
+    let (lo, hi) = grain::SIZE_RANGE_M;
     for (key, v) in [("radius_m", g.radius_m), ("size_m", g.size_m)] {
         if let Some(v) = v
             && !(v >= lo && v <= hi)
@@ -305,13 +301,14 @@ pub fn check_setup(
         }
     }
     if let Some(a) = g.aspect
-        && !(a > 0.0 && a <= 10.0)
+        && !(a > 0.0 && a <= 1.0)
     {
-        return Err(format!("grain.aspect must be in (0, 10], got {a:e}"));
+        return Err(format!("grain.aspect must be in (0, 1], got {a:e}"));
     }
-    if !(g.density_kgm3 >= 1.0 && g.density_kgm3 <= 1e5) {
+    let (lo, hi) = grain::DENSITY_RANGE_KGM3;
+    if !(g.density_kgm3 >= lo && g.density_kgm3 <= hi) {
         return Err(format!(
-            "grain.density_kgm3 must be in [1, 1e5] kg/m3, got {:e}",
+            "grain.density_kgm3 must be in [{lo:e}, {hi:e}] kg/m3, got {:e}",
             g.density_kgm3
         ));
     }

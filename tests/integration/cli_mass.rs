@@ -207,6 +207,24 @@ fn bad_numbers_are_exit_2() {
         (vec!["mass", "hexapod", "--radius", "1"], "--radius"),
         (vec!["mass", "cube"], "unknown shape"),
         (vec!["mass", "sphere", "--radius", "abc"], "abc"),
+        // Out of range, where they printed NaN or 0 with exit 0 (or clamped the cells).
+        (
+            vec!["mass", "hexapod", "--size", "1e300"],
+            "size (m) must be in [1e-7, 1e3] m",
+        ),
+        (
+            vec!["mass", "sphere", "--radius", "1e-200"],
+            "radius (m) must be in [1e-7, 1e3] m",
+        ),
+        (vec!["mass", "sphere", "--density", "1e-300"], "density"),
+        (
+            vec!["mass", "hexapod", "--cells", "4"],
+            "cells must be 16 to 1024",
+        ),
+        (
+            vec!["mass", "hexapod", "--cells", "100000"],
+            "cells must be 16 to 1024",
+        ),
     ] {
         let out = sandhom(&args);
         let err = String::from_utf8_lossy(&out.stderr);
