@@ -55,10 +55,6 @@ impl Observer for Watch<'_> {
     }
 
     fn yield_points(&mut self, points: &[YieldPoint]) -> Result<()> {
-        self.compaction.finish_and_clear();
-        if let Some(bar) = &self.loading {
-            bar.finish_and_clear();
-        }
         let Some(r) = self.recorder.as_deref_mut() else {
             return Ok(());
         };

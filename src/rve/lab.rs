@@ -109,11 +109,6 @@ pub struct TestReport {
 pub const UNITS: &str = "SI; yield points as compression-positive principal stresses s1 >= s2 >= s3 (Pa); series.csv stress tension positive";
 
 impl TestReport {
-    /// The yield point of this kind, if the test found one.
-    pub fn point(&self, kind: &str) -> Option<&YieldPoint> {
-        self.yield_points.iter().find(|p| p.kind == kind)
-    }
-
     /// Write summary.json at `path` (atomically).
     pub fn write(&self, path: &Path) -> anyhow::Result<()> {
         let value = serde_json::to_value(self).context("serializing the test's summary")?;
@@ -220,7 +215,10 @@ pub fn run_test(
     observer.yield_points(&points)?;
     let elastic = moduli(test, samples, &record.probes);
     let last = &samples.last().expect("a test has samples").m;
-    let mut report = TestReport {
+    let find = |kind: &str| points.iter().find(|p| p.kind == kind).copied();
+    let angle = |p: YieldPoint| friction_angle_deg(p.s1_pa, p.s3_pa);
+    let critical = find("critical");
+    let report = TestReport {
         scene: setup.scene.clone(),
         sets: setup.sets.clone(),
         protocol: test.path.name(),
@@ -242,10 +240,10 @@ pub fn run_test(
         preparation,
         compaction_steps,
         test_steps: world.step - compaction_steps,
-        peak_friction_angle_deg: None,
-        critical_friction_angle_deg: None,
-        critical_solid_fraction: None,
-        critical_coordination: None,
+        peak_friction_angle_deg: find("peak").map(angle),
+        critical_friction_angle_deg: critical.map(angle),
+        critical_solid_fraction: critical.map(|p| p.solid_fraction),
+        critical_coordination: critical.map(|p| p.coordination),
         critical_window: window,
         initial_solid_fraction: initial.solid_fraction,
         yield_points: points,
@@ -255,17 +253,10 @@ pub fn run_test(
         last: StateRecord::from(last),
         ledger_imbalance_relative_to_work: last.imbalance_j / last.ledger.work_j.abs().max(1e-300),
         preparation_wall_s,
-        wall_s: 0.0,
+        wall_s: started.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
         units: UNITS,
     };
-    let angle = |p: &YieldPoint| friction_angle_deg(p.s1_pa, p.s3_pa);
-    report.peak_friction_angle_deg = report.point("peak").map(angle);
-    let critical = report.point("critical").copied();
-    report.critical_friction_angle_deg = critical.as_ref().map(angle);
-    report.critical_solid_fraction = critical.map(|p| p.solid_fraction);
-    report.critical_coordination = critical.map(|p| p.coordination);
-    report.wall_s = started.elapsed().as_secs_f64();
     report.write(&out.join("summary.json"))?;
     Ok(report)
 }

@@ -37,6 +37,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::lab::{TestReport, TestSetup, Unobserved, run_test};
+use super::packing::PackingPlan;
 use super::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
 use crate::output::write_json;
 
@@ -347,8 +348,8 @@ impl<R: Recipe> Sweep<R> {
             .join("identity.json")
     }
 
-    /// Whether `p` is to run, done with its settings, or done with others.
-    fn found(&self, p: &SweepPoint<R>) -> Found {
+    /// Whether `p` is to run, done with its settings (`identity`), or done with others.
+    fn found(&self, p: &SweepPoint<R>, identity: &serde_json::Value) -> Found {
         if self.done(p).is_none() {
             return Found::Todo;
         }
@@ -358,7 +359,7 @@ impl<R: Recipe> Sweep<R> {
         match had {
             None => Found::Other("it has no identity.json (an older sandhom made it)".into()),
             Some(had) => {
-                let d = differences(&had, &p.recipe.identity(), 3);
+                let d = differences(&had, identity, 3);
                 if d.is_empty() {
                     Found::Done
                 } else {
@@ -412,23 +413,26 @@ impl<R: Recipe> Sweep<R> {
     /// failed test is listed in the outcome (and sweep.json), the others go on.
     pub fn run(&self, observer: &dyn SweepObserver) -> anyhow::Result<SweepOutcome> {
         // Every packing's plan (its grain built, its contacts checked against its pressure)
-        // before anything is written: a grid that cannot work stops here, whole.
-        let mut checked: Vec<&Path> = Vec::new();
+        // before anything is written: a grid that cannot work stops here, whole. The plans
+        // are kept for the packings that are prepared below (a packing file does not depend
+        // on the test friction, the one setting its points' plans differ in).
+        let mut plans: Vec<(&Path, PackingPlan)> = Vec::new();
         for p in &self.points {
-            if !checked.contains(&p.packing.as_path()) {
-                p.recipe.setup()?;
-                checked.push(&p.packing);
+            if !plans.iter().any(|(path, _)| *path == p.packing) {
+                plans.push((&p.packing, p.recipe.setup()?.plan));
             }
         }
+        let identities: Vec<serde_json::Value> =
+            self.points.iter().map(|p| p.recipe.identity()).collect();
         std::fs::create_dir_all(self.out.join("packings"))
             .with_context(|| format!("creating {}", self.out.display()))?;
         let _lock = Lock::take(&self.out)?;
         let started = Instant::now();
-        let mut todo: Vec<&SweepPoint<R>> = Vec::new();
+        let mut todo: Vec<(&SweepPoint<R>, &serde_json::Value)> = Vec::new();
         let mut mixed: Vec<(&str, String)> = Vec::new();
-        for p in &self.points {
-            match self.found(p) {
-                Found::Todo => todo.push(p),
+        for (p, identity) in self.points.iter().zip(&identities) {
+            match self.found(p, identity) {
+                Found::Todo => todo.push((p, identity)),
                 Found::Done => {}
                 Found::Other(why) => mixed.push((&p.grid.id, why)),
             }
@@ -444,10 +448,10 @@ impl<R: Recipe> Sweep<R> {
         }
         self.write_log(None)?;
         let skipped = self.points.len() - todo.len();
-        let mut packings: Vec<&SweepPoint<R>> = Vec::new();
-        for p in &todo {
-            if !p.packing.exists() && !packings.iter().any(|q| q.packing == p.packing) {
-                packings.push(p);
+        let mut packings: Vec<&(&Path, PackingPlan)> = Vec::new();
+        for (p, _) in &todo {
+            if !p.packing.exists() && !packings.iter().any(|(q, _)| *q == p.packing) {
+                packings.extend(plans.iter().find(|(q, _)| *q == p.packing));
             }
         }
         observer.planned(self.points.len(), skipped, packings.len());
@@ -463,29 +467,28 @@ impl<R: Recipe> Sweep<R> {
             })
         };
         pool.install(|| {
-            packings.par_iter().with_max_len(1).for_each(|p| {
-                let r = p
-                    .recipe
-                    .setup()
-                    .and_then(|s| s.plan.prepare(Some(&p.packing), |_| {}));
-                if let Err(e) = r {
-                    fail(p.packing.display().to_string(), e);
-                }
-                observer.step_done();
-            });
+            packings
+                .par_iter()
+                .with_max_len(1)
+                .for_each(|(path, plan)| {
+                    if let Err(e) = plan.prepare(Some(path), |_| {}) {
+                        fail(path.display().to_string(), e);
+                    }
+                    observer.step_done();
+                });
         });
         let csv_lock = Mutex::new(());
         pool.install(|| {
-            todo.par_iter().with_max_len(1).for_each(|p| {
+            todo.par_iter().with_max_len(1).for_each(|&(p, identity)| {
                 if !p.packing.exists() {
                     observer.step_done();
                     return; // its packing failed, listed above
                 }
                 observer.started(&p.grid.id);
                 let dir = self.out.join("points").join(&p.grid.id);
-                let identity = self.identity_path(p);
-                let ran = write_json(&identity, &p.recipe.identity())
-                    .with_context(|| format!("writing {}", identity.display()))
+                let identity_path = self.identity_path(p);
+                let ran = write_json(&identity_path, identity)
+                    .with_context(|| format!("writing {}", identity_path.display()))
                     .and_then(|()| p.recipe.setup())
                     .and_then(|s| run_test(&s, &p.packing, &dir, &mut Unobserved));
                 match ran {
