@@ -7,6 +7,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use sandhom::dem::sanity::{MAX_STEPS, MAX_STRAIN_PER_STEP, max_rate};
 use sandhom::dem::{Measurement, World};
 use sandhom::output::{CsvWriter, claim_run_folder, refuse_inputs, write_json};
 use sandhom::rve::records::StateRecord;
@@ -57,6 +58,20 @@ impl RunArgs {
         refuse_inputs(&outputs, &inputs)?;
         claim_run_folder(&self.out, files, self.overwrite)?;
         Ok(())
+    }
+
+    /// Write the summary.json of a run that failed before it had a result: the scene, its
+    /// sets and the error (a folder is never left with an earlier run's summary or none).
+    pub fn record_failure(&self, error: &anyhow::Error) {
+        let summary = json!({
+            "scene": self.scene,
+            "sets": self.sets,
+            "error": format!("{error:#}"),
+        });
+        if self.out.is_dir() {
+            // The error being reported matters more than one about writing it down.
+            let _ = write_json(&self.out.join("summary.json"), &summary);
+        }
     }
 
     /// Create the output folder, `series.csv` with its header, and the recording if asked.
@@ -164,7 +179,13 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e.context("writing the compaction series"));
     }
-    let prepared_packing = world?;
+    let prepared_packing = match world {
+        Ok(w) => w,
+        Err(e) => {
+            a.record_failure(&e);
+            return Err(e);
+        }
+    };
     let preparation = prepared_packing.report;
     let mut world = prepared_packing.world;
     let compaction_steps = world.step;
@@ -173,10 +194,35 @@ fn run_in_pool(a: DemArgs) -> Result<()> {
 
     // Loading.
     let l = scene.loading.velocity_gradient();
+    let lmax = max_rate(l);
+    if lmax * world.dt > MAX_STRAIN_PER_STEP {
+        let e = anyhow::Error::from(super::InputError(format!(
+            "loading.velocity_gradient_per_s in {}: its largest rate {lmax:.3e} /s strains the \
+             cell by {:.3e} per time step ({:.3e} s), above {MAX_STRAIN_PER_STEP:e}: the grains \
+             cannot follow; keep it below {:.3e} /s",
+            a.scene.display(),
+            lmax * world.dt,
+            world.dt,
+            MAX_STRAIN_PER_STEP / world.dt
+        )));
+        a.record_failure(&e);
+        return Err(e);
+    }
+    let steps = (scene.loading.strain / lmax / world.dt).ceil();
+    if steps.is_nan() || steps > MAX_STEPS {
+        let e = anyhow::Error::from(super::InputError(format!(
+            "loading.strain and loading.velocity_gradient_per_s in {}: {:e} of strain at \
+             {lmax:.3e} /s takes {steps:.3e} time steps of {:.3e} s, more than the {MAX_STEPS:e} \
+             allowed; raise the rate or lower the strain",
+            a.scene.display(),
+            scene.loading.strain,
+            world.dt
+        )));
+        a.record_failure(&e);
+        return Err(e);
+    }
+    let steps = steps as u64;
     world.set_velocity_gradient(l);
-    let lmax = l.to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let duration = scene.loading.strain / lmax;
-    let steps = (duration / world.dt).ceil() as u64;
     let bar = progress(steps, "loading");
     let load_started = Instant::now();
     let mut outcome = Ok(());

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use sandhom::fit::elasticity::{monotone_table, power_law};
 use sandhom::fit::plots::{self, ElasticPanel};
-use sandhom::fit::yield_surface::{self, Model};
+use sandhom::fit::yield_surface::{self, MIN_RESAMPLES, Model};
 use sandhom::material::{
     DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
     NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
@@ -130,6 +130,23 @@ pub fn run(a: FitArgs) -> Result<()> {
         return Err(InputError(format!(
             "--kind must be peak, critical or dissipation, got {:?}",
             a.kind
+        ))
+        .into());
+    }
+    if a.resamples < MIN_RESAMPLES {
+        return Err(InputError(format!(
+            "--resamples must be at least {MIN_RESAMPLES} (the bootstrap's 95% intervals are \
+             drawn from them), got {}",
+            a.resamples
+        ))
+        .into());
+    }
+    let (lo, hi) = sandhom::grain::DENSITY_RANGE_KGM3;
+    if let Some(rho) = a.grain_density
+        && !(rho >= lo && rho <= hi)
+    {
+        return Err(InputError(format!(
+            "--grain-density must be in [{lo:e}, {hi:e}] kg/m3, got {rho:e}"
         ))
         .into());
     }

@@ -29,6 +29,10 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             || e.is::<CardError>()
             || e.is::<sandhom::rve::sweep::SweepError>()
             || matches!(
+                e.downcast_ref::<sandhom::rve::lab::TestError>(),
+                Some(sandhom::rve::lab::TestError::TooShort { .. })
+            )
+            || matches!(
                 e.downcast_ref::<sandhom::output::OutputError>(),
                 Some(OutputError::IsInput { .. } | OutputError::Occupied { .. })
             )

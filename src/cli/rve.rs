@@ -110,7 +110,13 @@ fn run_in_pool(a: RveArgs) -> Result<()> {
     if let Some(bar) = &watch.loading {
         bar.finish_and_clear();
     }
-    let s = ran?;
+    let s = match ran {
+        Ok(s) => s,
+        Err(e) => {
+            a.record_failure(&e);
+            return Err(e);
+        }
+    };
     if let Some(r) = &recorder {
         r.finish()?;
     }

@@ -15,6 +15,7 @@
 //! | integration | `integrate`, [`body`] | SLLOD velocity Verlet, exact free rotation (DLM) |
 //! | measurement | [`stress`] | homogenized stress, coordination, solid fraction, energies |
 //! | energy ledger | [`ledger`] | work on the cell against stored and dissipated energy |
+//! | sanity | [`sanity`] | the bounds a state must keep to be physics (solid fraction, overlaps, ledger) |
 //!
 //! [`world`] holds the grains and runs the step through these stages.
 
@@ -27,6 +28,7 @@ mod integrate;
 pub mod ledger;
 pub mod pack;
 pub mod pairs;
+pub mod sanity;
 pub mod stress;
 pub mod world;
 

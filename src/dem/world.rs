@@ -68,6 +68,14 @@ pub enum DemError {
         what: String,
         dt_fraction: f64,
     },
+    /// A state that is no longer the physics of touching grains ([`super::sanity`]).
+    #[error("the run stopped at step {step} (t = {time_s:e} s): {what}; hint: {hint}")]
+    Unphysical {
+        step: u64,
+        time_s: f64,
+        what: String,
+        hint: String,
+    },
 }
 
 /// Wall-clock time per stage, seconds, cumulated.
@@ -141,6 +149,8 @@ pub struct World {
     motion_stale: bool,
     /// Per grain kind: 1/m and 1/I, so the per-body loops multiply.
     inverses: Vec<Inverse>,
+    /// The cell's largest strain since the last state check ([`super::sanity`]).
+    pub(super) strain_since_check: f64,
 }
 
 impl World {
@@ -202,6 +212,7 @@ impl World {
             motion_stale: true,
             contact_points: 0,
             inverses: Vec::new(),
+            strain_since_check: 0.0,
         };
         w.kind_pairs = KindPair::table(&w.kinds);
         w.inverses = w
@@ -251,7 +262,7 @@ impl World {
         Ok(w)
     }
 
-    fn check_cell(&self) -> Result<(), DemError> {
+    pub(super) fn check_cell(&self) -> Result<(), DemError> {
         let extent = self
             .kinds
             .iter()
@@ -543,6 +554,7 @@ impl World {
     /// kinetic sum then goes in fixed chunks (`integrate::kinetic_chunk`), so it does not depend on the
     /// thread count.
     pub fn step(&mut self) -> Result<(), DemError> {
+        self.check_rate()?;
         let dt = self.dt;
         let power_before = self.stress_power;
         let t0 = Instant::now();
@@ -600,10 +612,25 @@ impl World {
         self.ledger.work_j += 0.5 * (power_before + self.stress_power) * dt;
         self.time_s += dt;
         self.step += 1;
-        match blown {
-            Some(body) => Err(self.blow_up_error(body)),
-            None => Ok(()),
+        if let Some(body) = blown {
+            return Err(self.blow_up_error(body));
         }
+        self.check_step()?;
+        self.strain_since_check += super::sanity::max_rate(l) * dt;
+        if self
+            .step
+            .is_multiple_of(super::sanity::CHECK_INTERVAL_STEPS)
+            || self.strain_since_check > super::sanity::CHECK_STRAIN
+        {
+            self.strain_since_check = 0.0;
+            self.check_state()?;
+        }
+        Ok(())
+    }
+
+    /// |Ω| σ : L at the end of the last step, W.
+    pub(super) fn stress_power(&self) -> f64 {
+        self.stress_power
     }
 
     /// Run `steps` steps.

@@ -38,7 +38,31 @@ pub enum FitError {
         s2: f64,
         s3: f64,
     },
+    #[error(
+        "yield point {index} has mean pressure {p_pa:e} Pa, not a compression: yield points are \
+         compression-positive principal stresses (s1 s2 s3 = {s1:e} {s2:e} {s3:e})"
+    )]
+    WrongSign {
+        index: usize,
+        p_pa: f64,
+        s1: f64,
+        s2: f64,
+        s3: f64,
+    },
+    #[error(
+        "the yield points span one pressure ({p_min_pa:e} to {p_max_pa:e} Pa, within \
+         {MIN_PRESSURE_SPAN} of each other): a surface's friction and cohesion cannot be told \
+         apart from them; test at two confining pressures or more"
+    )]
+    OnePressure { p_min_pa: f64, p_max_pa: f64 },
 }
+
+/// The fewest bootstrap resamples a card's 95% intervals are drawn from (`sandhom fit
+/// --resamples`; [`fit`] itself takes 0 for the estimates alone).
+pub const MIN_RESAMPLES: usize = 20;
+
+/// The smallest relative span of the points' pressures, (p_max − p_min) / p_max, a fit takes.
+pub const MIN_PRESSURE_SPAN: f64 = 0.01;
 
 /// Which model to fit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -330,6 +354,18 @@ pub fn fit(
             });
         }
     }
+    for (i, p) in points.iter().enumerate() {
+        let p_pa = (p.s1 + p.s2 + p.s3) / 3.0;
+        if p_pa <= 0.0 {
+            return Err(FitError::WrongSign {
+                index: i,
+                p_pa,
+                s1: p.s1,
+                s2: p.s2,
+                s3: p.s3,
+            });
+        }
+    }
     if points.len() < model.min_points() {
         return Err(FitError::TooFew {
             model: model.name(),
@@ -337,6 +373,14 @@ pub fn fit(
             got: points.len(),
         });
     }
+    let pressures = points.iter().map(|p| (p.s1 + p.s2 + p.s3) / 3.0);
+    let (p_min_pa, p_max_pa) = pressures.fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
+        (lo.min(p), hi.max(p))
+    });
+    if p_max_pa - p_min_pa < MIN_PRESSURE_SPAN * p_max_pa {
+        return Err(FitError::OnePressure { p_min_pa, p_max_pa });
+    }
+
     let surface = fit_point(model, points);
     let best = reported(&surface);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -12,6 +12,10 @@ use std::collections::HashMap;
 use glam::DVec3;
 
 /// A fault that makes a mesh unusable as a grain. Indices are 0-based.
+/// The range of a mesh's extent ([`TriMesh::size`]) in its own units: its cube (a volume) and
+/// a millionth of its square (the degenerate-triangle threshold) stay well inside f64.
+pub const EXTENT_RANGE: (f64, f64) = (1e-30, 1e30);
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MeshError {
     #[error("the mesh has no triangles")]
@@ -24,6 +28,13 @@ pub enum MeshError {
     },
     #[error("vertex {vertex} has a non-finite coordinate {position:?}")]
     NonFinite { vertex: usize, position: [f64; 3] },
+    #[error(
+        "the mesh's extent is {extent:e} in its own units, outside [{:e}, {:e}]: its areas and \
+         volume would not be representable; rescale the mesh (the grain's size is set by --size or grain.size_m)",
+        EXTENT_RANGE.0,
+        EXTENT_RANGE.1
+    )]
+    OutOfRange { extent: f64 },
     #[error(
         "triangle {triangle} is degenerate (area {area:e} m2, below {threshold:e} m2): \
          {count} degenerate triangle(s) in all; remove them or re-export the mesh"
@@ -174,6 +185,10 @@ impl TriMesh {
                 vertex,
                 position: v.to_array(),
             });
+        }
+        let extent = self.size();
+        if !(extent >= EXTENT_RANGE.0 && extent <= EXTENT_RANGE.1) {
+            return Err(MeshError::OutOfRange { extent });
         }
         self.check_degenerate()?;
         self.check_edges()?;

@@ -48,6 +48,9 @@ use super::surface::Surface;
 /// The card format's version.
 pub const SCHEMA_VERSION: u32 = 1;
 
+/// The range of an elastic modulus, Pa: from a jelly to ten times diamond's bulk modulus.
+pub const MODULUS_RANGE_PA: (f64, f64) = (1.0, 1e13);
+
 /// Why a card cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum CardError {
@@ -303,7 +306,8 @@ impl MaterialCard {
         toml::to_string(self).expect("a card serializes")
     }
 
-    /// Check every value (the messages name the key).
+    /// Check the card's values (the messages name the key): each in its stated range ([`MODULUS_RANGE_PA`],
+    /// [`crate::grain::DENSITY_RANGE_KGM3`], the surfaces' own), finite, the tables consistent.
     pub fn check(&self) -> Result<(), String> {
         if self.schema_version != SCHEMA_VERSION {
             return Err(format!(
@@ -311,14 +315,22 @@ impl MaterialCard {
                 self.schema_version
             ));
         }
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        let within = |name: &str, v: f64, (lo, hi): (f64, f64), unit: &str| {
+            if v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(format!("{name} must be positive, got {v}"))
+                Err(format!(
+                    "{name} must be in [{lo:e}, {hi:e}] {unit}, got {v:e}"
+                ))
             }
         };
-        pos("density_kgm3", self.density_kgm3)?;
+        let pos = |name: &str, v: f64| within(name, v, MODULUS_RANGE_PA, "Pa");
+        within(
+            "density_kgm3",
+            self.density_kgm3,
+            crate::grain::DENSITY_RANGE_KGM3,
+            "kg/m3",
+        )?;
         let e = &self.elasticity;
         match (
             e.bulk_modulus_pa,
@@ -367,7 +379,10 @@ impl MaterialCard {
             }
         }
         if let Some(d) = y.drucker_prager
-            && !(d.slope >= 0.0 && d.slope < 3.0 && d.cohesion_pa >= 0.0)
+            && !(d.slope >= 0.0
+                && d.slope < 3.0
+                && d.cohesion_pa >= 0.0
+                && d.cohesion_pa.is_finite())
         {
             return Err(format!(
                 "yield.drucker_prager needs 0 <= slope < 3 and cohesion_pa >= 0, got {} and {}",
@@ -375,7 +390,11 @@ impl MaterialCard {
             ));
         }
         if let Some(n) = y.nonlinear_mc
-            && !(n.a > 0.0 && n.tension_pa >= 0.0 && (0.5..=1.0).contains(&n.exponent))
+            && !(n.a > 0.0
+                && n.a.is_finite()
+                && n.tension_pa >= 0.0
+                && n.tension_pa.is_finite()
+                && (0.5..=1.0).contains(&n.exponent))
         {
             return Err(format!(
                 "yield.nonlinear_mc needs a > 0, tension_pa >= 0 and exponent in [0.5, 1], got {}, {}, {}",

@@ -103,6 +103,22 @@ impl MixedControl {
     }
 }
 
+impl MixedControl {
+    /// The largest error of a servo-controlled component, |σ_target − σ| (Pa), 0 if none is
+    /// servo-controlled.
+    pub fn stress_error_pa(&self, world: &World) -> f64 {
+        let sigma = crate::math::sym(world.stress());
+        COMPONENTS
+            .iter()
+            .zip(&self.drives)
+            .filter_map(|(&(a, b), d)| match *d {
+                Drive::Stress { target_pa } => Some((target_pa - sigma.col(b)[a]).abs()),
+                Drive::Strain { .. } => None,
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
 /// `K_k = (1/|Ω|) Σ k_n (n_a l_b)²` per component (module doc), Pa.
 pub fn affine_stiffness(world: &World) -> [f64; 6] {
     let mut k = [0.0; 6];

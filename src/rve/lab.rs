@@ -19,7 +19,9 @@ use super::packing::{PackingPlan, Prepared};
 use super::prepare::PrepReport;
 use super::protocol::{LoadPath, ProbeResult, Sample, Test, bulk_curve};
 use super::records::{Modulus, StateRecord};
-use super::yield_point::{CriticalWindow, YieldPoint, friction_angle_deg, yield_points};
+use super::yield_point::{
+    CriticalWindow, MIN_SAMPLES, YieldPoint, friction_angle_deg, yield_points,
+};
 use crate::dem::{Measurement, World};
 use crate::output::{CsvWriter, write_json};
 
@@ -51,6 +53,34 @@ pub trait Observer {
     fn yield_points(&mut self, _points: &[YieldPoint]) -> anyhow::Result<()> {
         Ok(())
     }
+}
+
+/// A test that ran but whose result is not a material's: too short to have yield points, or
+/// yield points no packing of grains has.
+#[derive(Debug, thiserror::Error)]
+pub enum TestError {
+    #[error(
+        "the test ended after {steps} steps and {samples} samples, fewer than the {MIN_SAMPLES} \
+         its yield points are found from (test.max_strain {max_strain:e}, test.sample_steps \
+         {sample_steps}); raise test.max_strain, lower test.inertial_number or lower \
+         test.sample_steps"
+    )]
+    TooShort {
+        steps: u64,
+        samples: usize,
+        max_strain: f64,
+        sample_steps: u64,
+    },
+    #[error(
+        "the {kind} yield point is not a packing's: principal stresses (compression positive) \
+         {s1:e}, {s3:e} Pa; a cohesionless packing carries only compression, so the test lost \
+         its confinement; hint: lower test.inertial_number"
+    )]
+    Unphysical {
+        kind: &'static str,
+        s1: f64,
+        s3: f64,
+    },
 }
 
 /// An observer that watches nothing.
@@ -208,10 +238,30 @@ pub fn run_test(
     let record = record?;
     let samples = &record.samples;
     let (points, window) = if test.path.shears() {
+        if samples.len() < MIN_SAMPLES {
+            return Err(TestError::TooShort {
+                steps: world.step - compaction_steps,
+                samples: samples.len(),
+                max_strain: test.max_strain,
+                sample_steps: test.sample_steps,
+            }
+            .into());
+        }
         yield_points(samples, setup.dissipation_threshold)
     } else {
         (Vec::new(), None)
     };
+    if let Some(p) = points
+        .iter()
+        .find(|p| !(p.s1_pa.is_finite() && p.s3_pa > 0.0 && p.s1_pa >= p.s3_pa))
+    {
+        return Err(TestError::Unphysical {
+            kind: p.kind,
+            s1: p.s1_pa,
+            s3: p.s3_pa,
+        }
+        .into());
+    }
     observer.yield_points(&points)?;
     let elastic = moduli(test, samples, &record.probes);
     let last = &samples.last().expect("a test has samples").m;

@@ -47,7 +47,9 @@ impl Default for QuasiStatic {
 pub struct Compaction {
     /// Target pressure p0, Pa (compression positive).
     pub pressure_pa: f64,
-    /// Largest strain rate of the servo, 1/s.
+    /// Largest strain rate of the servo, 1/s; capped further at half the strain per step the
+    /// grains can follow ([`crate::dem::sanity::MAX_STRAIN_PER_STEP`]), which for large grains
+    /// (long time steps) is the lower.
     pub max_rate_per_s: f64,
     /// Servo response time, in time steps.
     pub response_steps: f64,
@@ -118,6 +120,13 @@ pub fn compact(
     }
 }
 
+/// The servo's largest rate: the compaction's, or half of what the grains can follow at the
+/// world's time step, whichever is lower.
+fn max_rate(c: &Compaction, world: &World) -> f64 {
+    c.max_rate_per_s
+        .min(0.5 * crate::dem::sanity::MAX_STRAIN_PER_STEP / world.dt)
+}
+
 /// The compaction of [`compact`] one step at a time, for callers that interleave it with
 /// other work (the live viewer).
 #[derive(Debug, Clone)]
@@ -130,8 +139,11 @@ pub struct Compactor {
 
 impl Compactor {
     pub fn new(c: Compaction, world: &World) -> Self {
-        let servo =
-            MixedControl::isotropic(c.pressure_pa, c.max_rate_per_s, c.response_steps * world.dt);
+        let servo = MixedControl::isotropic(
+            c.pressure_pa,
+            max_rate(&c, world),
+            c.response_steps * world.dt,
+        );
         Self {
             compaction: c,
             servo,
@@ -148,6 +160,7 @@ impl Compactor {
         if steps.is_multiple_of(c.criteria.check_every_steps.max(1)) {
             world.refresh_time_step();
             self.servo.response_s = c.response_steps * world.dt;
+            self.servo.max_rate_per_s = max_rate(c, world);
             if steps > 0 {
                 let report = quasi_static_state(world, steps, c.criteria);
                 if report.settled(c.pressure_pa) {

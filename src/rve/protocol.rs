@@ -26,6 +26,11 @@
 //! `‖s − s₀‖ / (2 ‖e‖)` (deviatoric stress change over deviatoric strain from the start). The
 //! stress left after removing the probe, over the probe's stress change, measures how
 //! reversible (elastic) it was.
+//!
+//! **The servo's check**: at every sample the stresses the servo holds must be within
+//! [`MAX_SERVO_ERROR`] of the confining pressure of their targets; further off, the packing is
+//! not following the path (it flows, or the rate is too high for the servo's response) and the
+//! test stops with an error, not a yield point of a path it did not follow.
 
 use glam::DMat3;
 use serde::Serialize;
@@ -33,6 +38,10 @@ use serde::Serialize;
 use crate::dem::{DemError, Measurement, World};
 
 use super::control::{Drive, MixedControl};
+
+/// The largest error of a servo-controlled stress, over the confining pressure, that a test
+/// carries on with (module doc).
+pub const MAX_SERVO_ERROR: f64 = 0.5;
 
 /// A loading path (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -205,6 +214,19 @@ impl Test {
         mut on_sample: impl FnMut(&World, &Sample),
     ) -> Result<TestRecord, DemError> {
         let mut loading = Loading::new(self, world);
+        let steps = self.max_strain / (loading.rate * world.dt);
+        if steps.is_nan() || steps > crate::dem::sanity::MAX_STEPS {
+            return Err(DemError::Invalid(format!(
+                "test.max_strain {:e} at the strain rate {:.3e} /s of test.inertial_number {:e} \
+                 takes {steps:.3e} time steps of {:.3e} s, more than the {:e} allowed; raise \
+                 test.inertial_number or lower test.max_strain",
+                self.max_strain,
+                loading.rate,
+                self.inertial_number,
+                world.dt,
+                crate::dem::sanity::MAX_STEPS
+            )));
+        }
         let e0 = loading.e0;
         let s0 = crate::math::sym(world.stress());
         let mut record = TestRecord {
@@ -229,6 +251,7 @@ impl Test {
             }
             step += 1;
             if step.is_multiple_of(self.sample_steps) {
+                loading.check_servo(world)?;
                 let s = self.path.sample(world, e0);
                 on_sample(world, &s);
                 record.samples.push(s);
@@ -393,6 +416,27 @@ impl Loading {
     /// The path's loading strain of the current state (module doc table).
     pub fn loading_strain(&self, world: &World) -> f64 {
         self.path.loading_strain(world.cell.strain, self.e0)
+    }
+
+    /// Stop the test if the servo has lost the stresses it holds: an error above
+    /// [`MAX_SERVO_ERROR`] of the confining pressure (module doc).
+    pub fn check_servo(&self, world: &World) -> Result<(), DemError> {
+        let error = self.servo.stress_error_pa(world) / self.pressure_pa;
+        if error > MAX_SERVO_ERROR {
+            return Err(DemError::Unphysical {
+                step: world.step,
+                time_s: world.time_s,
+                what: format!(
+                    "the servo holds its stresses {error:.3} of the confining pressure \
+                     {:.3e} Pa off target, above {MAX_SERVO_ERROR}",
+                    self.pressure_pa
+                ),
+                hint: "the packing cannot carry the path at this rate: lower the inertial \
+                       number (test.inertial_number), or use more grains (packing.grains)"
+                    .into(),
+            });
+        }
+        Ok(())
     }
 
     /// The current state as a sample of this path.

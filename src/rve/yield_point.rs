@@ -71,13 +71,17 @@ pub struct CriticalWindow {
     pub steady: bool,
 }
 
-/// Peak, critical and dissipation yield points of a test.
+/// The fewest samples a test's yield points are found from.
+pub const MIN_SAMPLES: usize = 5;
+
+/// Peak, critical and dissipation yield points of a test (none from fewer than
+/// [`MIN_SAMPLES`] samples).
 pub fn yield_points(
     samples: &[Sample],
     dissipation_threshold: f64,
 ) -> (Vec<YieldPoint>, Option<CriticalWindow>) {
     let mut out = Vec::new();
-    if samples.len() < 5 {
+    if samples.len() < MIN_SAMPLES {
         return (out, None);
     }
     let peak = samples

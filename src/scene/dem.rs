@@ -6,6 +6,7 @@ use glam::DMat3;
 use serde::{Deserialize, Serialize};
 
 use super::{SceneError, deserialize, read_table};
+use crate::dem::contact::law::stiffness_number;
 use crate::dem::{ContactModel, DemError, GrainKind, Integrator, Law};
 use crate::grain::{self, Grain, RodShape};
 use crate::rve::packing::PackingPlan;
@@ -271,18 +272,6 @@ pub const MAX_GRAINS: usize = 10_000_000;
 /// size, and the contact law no longer describes touching grains.
 pub const MIN_STIFFNESS_NUMBER: f64 = 10.0;
 
-/// The dimensionless contact stiffness κ of grains of equivalent radius `r_eq` at pressure
-/// `p` (Agnolin & Roux 2007): linear `κ = k_n / (2 r_eq p)`, Hertz
-/// `κ = (E / ((1 − ν²) p))^(2/3)`. The overlaps are about `d / κ` (d = 2 r_eq).
-pub fn stiffness_number(law: Law, r_eq: f64, p: f64) -> f64 {
-    match law {
-        Law::Linear { kn_npm, .. } => kn_npm / (2.0 * r_eq * p),
-        Law::Hertz { youngs_pa, poisson } => {
-            (youngs_pa / ((1.0 - poisson * poisson) * p)).powf(2.0 / 3.0)
-        }
-    }
-}
-
 /// Checks shared by every scene that makes a packing.
 pub fn check_setup(
     g: &GrainSpec,
@@ -324,9 +313,11 @@ pub fn check_setup(
             p.pressure_pa
         ));
     }
-    if !(p.initial_solid_fraction > 0.0 && p.initial_solid_fraction < 0.5) {
+    if !(p.initial_solid_fraction >= 1e-3 && p.initial_solid_fraction < 0.5) {
+        // Below a thousandth the cell is ten times a dense one's size and more: a gas that
+        // takes for ever to compact, and at 1e-300 a cell no grid can cover.
         return Err(format!(
-            "packing.initial_solid_fraction must be in (0, 0.5), got {}",
+            "packing.initial_solid_fraction must be in [1e-3, 0.5), got {}",
             p.initial_solid_fraction
         ));
     }

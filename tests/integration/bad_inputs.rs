@@ -364,3 +364,239 @@ fn runs_too_large_or_too_long_are_refused_before_they_start() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// The summary.json a failed run leaves: its error, naming `names`.
+fn summary_error(out: &Path, names: &[&str], case: &str) {
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let error = summary["error"].as_str().unwrap_or_else(|| {
+        panic!("{case}: summary.json records no error: {summary}");
+    });
+    for n in names {
+        assert!(
+            error.contains(n),
+            "{case}: summary.json's error misses {n:?}: {error}"
+        );
+    }
+}
+
+/// Loadings no packing can follow and tests too short to have yield points are refused with
+/// exit 2 and the key; a state that leaves physics during a run stops it with exit 1, the
+/// step and the quantity; either way summary.json records the error (issue 36, item 3).
+#[test]
+fn impossible_physics_is_an_error_not_a_result() {
+    let dir = scratch("physics");
+    let out = dir.join("out");
+    let cases: [(&str, &str, i32, &[&str]); 4] = [
+        (
+            "dem",
+            "loading.velocity_gradient_per_s=[[-1e6,0,0],[0,-1e6,0],[0,0,-1e6]]",
+            2,
+            &["loading.velocity_gradient_per_s", "per time step"],
+        ),
+        (
+            "dem",
+            "loading.velocity_gradient_per_s=[[0,1e9,0],[0,0,0],[0,0,0]]",
+            2,
+            &["loading.velocity_gradient_per_s", "per time step"],
+        ),
+        // Below the per-step limit, but the cell is squeezed until the contacts, too soft for
+        // the stress it reaches, overlap by a third of the grain.
+        (
+            "dem",
+            "loading.velocity_gradient_per_s=[[-300,0,0],[0,-300,0],[0,0,-300]]",
+            1,
+            &["step", "overlap", "κ", "hint"],
+        ),
+        (
+            "rve",
+            "max_strain=1e-12",
+            2,
+            &["test.max_strain", "samples"],
+        ),
+    ];
+    for (command, set, code, names) in cases {
+        let scene = if command == "dem" {
+            "scenes/rve_shear_spheres.toml"
+        } else {
+            "scenes/triaxial_spheres.toml"
+        };
+        let mut args = vec![
+            command,
+            "--scene",
+            scene,
+            "--set",
+            "grains=40",
+            "--set",
+            set,
+        ];
+        if command == "dem" {
+            args.extend(["--set", "strain=0.3"]);
+        }
+        args.extend(["--out", out.to_str().unwrap(), "--overwrite"]);
+        let o = sandhom(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{set}: {err}");
+        for n in names {
+            assert!(err.contains(n), "{set}: the message misses {n:?}: {err}");
+        }
+        summary_error(&out, names, set);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A yield point: the test's confining pressure and s1, s2, s3.
+type Row = (f64, [f64; 3]);
+
+/// A yield_points.csv of `rows`, and an elastic.csv with a row of each kind, in `dir`.
+fn sweep_files(dir: &Path, rows: &[Row]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut y = sandhom::rve::records::YIELD_COLUMNS.join(",") + "\n";
+    for (p, [s1, s2, s3]) in rows {
+        // shape, friction, contact_law, pressure_pa, lode_target_deg, kind, s1, s2, s3, then
+        // p, q, Lode angle, solid fraction.
+        y += &format!(
+            "sphere,0.5,linear,{p},-30,critical,{s1},{s2},{s3},{},1,0,0.6\n",
+            (s1 + s2 + s3) / 3.0
+        );
+    }
+    std::fs::write(dir.join("yield_points.csv"), y).unwrap();
+    let mut e = sandhom::rve::records::ELASTIC_COLUMNS.join(",") + "\n";
+    for kind in ["bulk", "shear_tangent"] {
+        for (i, p) in [5e4, 1e5].iter().enumerate() {
+            e += &format!(
+                "sphere,0.5,linear,{kind},{},{p},1e7,{p}\n",
+                1e-3 * (i + 1) as f64
+            );
+        }
+    }
+    std::fs::write(dir.join("elastic.csv"), e).unwrap();
+}
+
+/// `fit` on data no surface can be fitted to, or with settings that give no intervals: exit 2
+/// naming the file or flag, no card written (where it gave R² = 1 or NaN).
+#[test]
+fn a_fit_on_degenerate_data_is_refused() {
+    let dir = scratch("fit");
+    let card = dir.join("card.toml");
+    let same = [(1e5, [2e5, 1e5, 1e5]); 8];
+    let wrong_sign: Vec<_> = [5e4, 1e5, 2e5, 5e4, 1e5, 2e5]
+        .iter()
+        .map(|&p| (p, [-p, -p, -2.0 * p]))
+        .collect();
+    let good: Vec<_> = [5e4, 1e5, 2e5, 5e4, 1e5, 2e5]
+        .iter()
+        .map(|&p| (p, [2.0 * p, p, p]))
+        .collect();
+    // (name, the points, extra flags, what the message names)
+    type Case<'a> = (&'a str, &'a [Row], &'a [&'a str], &'a [&'a str]);
+    let cases: [Case; 5] = [
+        ("same", &same, &[], &["yield_points.csv", "one pressure"]),
+        (
+            "sign",
+            &wrong_sign,
+            &[],
+            &["yield_points.csv", "not a compression"],
+        ),
+        ("resamples", &good, &["--resamples", "0"], &["--resamples"]),
+        (
+            "density",
+            &good,
+            &["--grain-density=-5"],
+            &["--grain-density"],
+        ),
+        (
+            "density-inf",
+            &good,
+            &["--grain-density=inf"],
+            &["--grain-density"],
+        ),
+    ];
+    for (name, rows, extra, names) in cases {
+        let sweep = dir.join(name);
+        sweep_files(&sweep, rows);
+        let mut args = vec![
+            "fit",
+            sweep.to_str().unwrap(),
+            "--out",
+            card.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        exit_2_naming(&sandhom(&args), names, name);
+        assert!(!card.exists(), "{name}: a card was written");
+    }
+    // The same files with good points fit (the cases fail for their fault, not the files').
+    let sweep = dir.join("good");
+    sweep_files(&sweep, &good);
+    let o = sandhom(&[
+        "fit",
+        sweep.to_str().unwrap(),
+        "--out",
+        card.to_str().unwrap(),
+        "--resamples",
+        "20",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Values in a card or a mesh outside what their quantities can be: exit 2 naming the key, at
+/// once (a stiff or light card ran until the MPM's step limit; a mesh at 1e300 was called
+/// degenerate with an area of inf).
+#[test]
+fn cards_and_meshes_out_of_range_are_named() {
+    let dir = scratch("ranges");
+    let text = std::fs::read_to_string("assets/materials/sand_mc30.toml").unwrap();
+    let out = dir.join("out");
+    for (key, from, to) in [
+        (
+            "elasticity.bulk_modulus_pa",
+            "bulk_modulus_pa = 1.667e7",
+            "bulk_modulus_pa = 1.667e17",
+        ),
+        (
+            "density_kgm3",
+            "density_kgm3 = 1600.0",
+            "density_kgm3 = 1e-300",
+        ),
+        (
+            "density_kgm3",
+            "density_kgm3 = 1600.0",
+            "density_kgm3 = nan",
+        ),
+    ] {
+        assert!(text.contains(from), "the card changed: {from}");
+        let card = dir.join("card.toml");
+        std::fs::write(&card, text.replace(from, to)).unwrap();
+        let o = sandhom(&[
+            "mpm",
+            "--scene",
+            "scenes/column_collapse.toml",
+            "--material",
+            card.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        exit_2_naming(&o, &[key, "card.toml"], to);
+        assert!(!out.exists(), "{to}: wrote {}", out.display());
+    }
+    let mut obj = String::new();
+    for line in std::fs::read_to_string("assets/dolos.obj").unwrap().lines() {
+        match line.strip_prefix("v ") {
+            Some(v) => {
+                let x: Vec<f64> = v
+                    .split_whitespace()
+                    .map(|c| c.parse::<f64>().unwrap() * 1e300)
+                    .collect();
+                obj += &format!("v {:e} {:e} {:e}\n", x[0], x[1], x[2]);
+            }
+            None => obj += &format!("{line}\n"),
+        }
+    }
+    let mesh = dir.join("huge.obj");
+    std::fs::write(&mesh, obj).unwrap();
+    let o = sandhom(&["mass", mesh.to_str().unwrap()]);
+    let err = exit_2_naming(&o, &["huge.obj", "extent", "rescale"], "mesh at 1e300");
+    assert!(!err.contains("inf"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

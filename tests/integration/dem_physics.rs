@@ -912,3 +912,38 @@ fn the_sphere_loop_is_the_general_contact_path() {
     assert!(dx < 1e-12 * R, "a grain moved {:e} R apart", dx / R);
     assert!(dk < 1e-12, "kinetic energy differs by {dk:e} of itself");
 }
+
+#[test]
+fn a_state_that_leaves_physics_stops_the_run() {
+    use sandhom::dem::DemError;
+    use sandhom::dem::sanity::MAX_STRAIN_PER_STEP;
+    // A rate above the per-step bound is refused before the step: the state is unchanged.
+    let mut w = dense_spheres(64, 0.5, 3);
+    let before = (w.step, w.cell.h(), w.bodies[0].position_m);
+    w.set_velocity_gradient(simple_shear(2.0 * MAX_STRAIN_PER_STEP / w.dt));
+    let e = w.step().unwrap_err();
+    assert!(matches!(e, DemError::Unphysical { .. }), "{e}");
+    assert!(e.to_string().contains("per step"), "{e}");
+    assert_eq!(before, (w.step, w.cell.h(), w.bodies[0].position_m));
+    // Just below it, an isotropic squeeze goes on until the contacts, too soft for the stress,
+    // overlap by a fifth of their size: then the run stops, naming the overlap and κ, before
+    // the solid fraction passes 1.
+    let mut w = dense_spheres(64, 0.5, 3);
+    w.set_velocity_gradient(DMat3::IDENTITY * (-0.5 * MAX_STRAIN_PER_STEP / w.dt));
+    let e = loop {
+        if let Err(e) = w.step() {
+            break e;
+        }
+        assert!(w.step < 1_000_000, "never stopped");
+    };
+    let m = w.measure();
+    assert!(
+        e.to_string().contains("overlap") && e.to_string().contains("κ"),
+        "{e}"
+    );
+    assert!(
+        m.solid_fraction < 1.0,
+        "{e}: solid fraction {}",
+        m.solid_fraction
+    );
+}

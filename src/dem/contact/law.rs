@@ -559,6 +559,18 @@ fn lane_loop(
     }
 }
 
+/// The dimensionless contact stiffness κ of grains of equivalent radius `r_eq` at pressure
+/// `p` (Agnolin & Roux 2007): linear `κ = k_n / (2 r_eq p)`, Hertz
+/// `κ = (E / ((1 − ν²) p))^(2/3)`. The overlaps are about `d / κ` (d = 2 r_eq).
+pub fn stiffness_number(law: Law, r_eq: f64, p: f64) -> f64 {
+    match law {
+        Law::Linear { kn_npm, .. } => kn_npm / (2.0 * r_eq * p),
+        Law::Hertz { youngs_pa, poisson } => {
+            (youngs_pa / ((1.0 - poisson * poisson) * p)).powf(2.0 / 3.0)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
