@@ -12,6 +12,7 @@ mod cli_mpm;
 mod cli_sweep;
 mod dem_physics;
 mod fit;
+mod fuzz_inputs;
 mod grains;
 mod mpm_constitutive;
 mod mpm_physics;
