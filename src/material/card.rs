@@ -291,10 +291,18 @@ impl MaterialCard {
     }
 
     pub fn parse(path: &Path, text: &str) -> Result<Self, CardError> {
-        let card: Self = toml::from_str(text).map_err(|e| CardError::Parse {
+        let parse_error = |e: toml::de::Error| CardError::Parse {
             path: path.to_owned(),
             message: e.to_string(),
-        })?;
+        };
+        let value: toml::Value = toml::from_str(text).map_err(parse_error)?;
+        if let Some((key, v)) = crate::input::non_finite(&value, "", &[]) {
+            return Err(CardError::Invalid {
+                path: path.to_owned(),
+                message: crate::input::not_finite_message(&key, v),
+            });
+        }
+        let card: Self = toml::from_str(text).map_err(parse_error)?;
         card.check().map_err(|message| CardError::Invalid {
             path: path.to_owned(),
             message,

@@ -66,11 +66,23 @@ pub fn parse_table(
                 path: path.to_owned(),
                 message: e.to_string(),
             })?;
+    let whole = toml::Value::Table(table.clone());
+    if let Some((key, v)) = non_finite(&whole, "", &INFINITE_OK) {
+        return Err(SceneError::Invalid {
+            path: path.to_owned(),
+            message: not_finite_message(&key, v),
+        });
+    }
     for assignment in sets {
         apply_set(&mut table, assignment)?;
     }
     Ok((table, text))
 }
+
+use crate::input::{non_finite, not_finite_message};
+
+/// Keys whose documented values include `inf` (scenes/README.md: a sticky floor).
+const INFINITE_OK: [&str; 1] = ["column.floor_friction"];
 
 /// Apply one `key=value` (dotted key path; the value parsed as a TOML value, else a string).
 pub fn apply_set(table: &mut toml::Table, assignment: &str) -> Result<(), SceneError> {
@@ -107,6 +119,9 @@ pub fn apply_set(table: &mut toml::Table, assignment: &str) -> Result<(), SceneE
             .or_insert_with(|| toml::Value::Table(toml::Table::new()))
             .as_table_mut()
             .ok_or_else(|| bad(format!("{p} is not a table")))?;
+    }
+    if let Some((k, v)) = non_finite(&parsed, key, &INFINITE_OK) {
+        return Err(bad(not_finite_message(&k, v)));
     }
     at.insert(last.to_string(), parsed);
     Ok(())

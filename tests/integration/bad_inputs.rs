@@ -196,7 +196,7 @@ fn an_mpm_run_neither_overwrites_its_card_nor_an_earlier_run() {
 fn an_override_at_fault_is_named() {
     let dir = scratch("sets");
     let out = dir.join("out");
-    let cases: [(&str, &str, &[&str]); 4] = [
+    let cases: [(&str, &str, &[&str]); 6] = [
         (
             "scenes/rve_shear_spheres.toml",
             "friction=abc",
@@ -217,10 +217,22 @@ fn an_override_at_fault_is_named() {
             "friction=0.3\n[x]",
             &["line break"],
         ),
+        (
+            "scenes/rve_shear_spheres.toml",
+            "friction=inf",
+            &["--set friction=inf", "contact.friction is inf", "finite"],
+        ),
+        (
+            "scenes/demo_sweep.toml",
+            "sweep.pressures_pa=[1e5, nan]",
+            &["sweep.pressures_pa[1] is NaN", "finite"],
+        ),
     ];
     for (scene, set, names) in cases {
         let command = if scene.contains("triaxial") {
             "rve"
+        } else if scene.contains("sweep") {
+            "sweep"
         } else {
             "dem"
         };
@@ -246,6 +258,23 @@ fn an_override_at_fault_is_named() {
             );
         }
     }
+    // A number that is not finite in the file itself names the file and the key.
+    let scene = dir.join("nan.toml");
+    let text = std::fs::read_to_string("scenes/rve_shear_spheres.toml").unwrap();
+    assert!(text.contains("friction = 0.5"));
+    std::fs::write(&scene, text.replace("friction = 0.5", "friction = nan")).unwrap();
+    let o = sandhom(&[
+        "dem",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    exit_2_naming(
+        &o,
+        &["nan.toml", "contact.friction is NaN"],
+        "nan in the file",
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

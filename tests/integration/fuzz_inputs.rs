@@ -102,7 +102,8 @@ const RVE_KEYS: [(&str, Draw); 8] = [
 ];
 
 /// The MPM column's keys.
-const MPM_KEYS: [(&str, Draw); 8] = [
+const MPM_KEYS: [(&str, Draw); 9] = [
+    ("numerics.min_time_s", Draw::Uniform(0.0, 0.004)),
     ("numerics.end_time_s", Draw::Uniform(0.0, 0.004)),
     ("numerics.cfl", Draw::Uniform(0.0, 1.5)),
     ("numerics.particles_per_cell_axis", Draw::Count(0, 3)),
@@ -204,6 +205,15 @@ fn check(args: &[String], out: &Path, case: usize) -> i32 {
         s["error"].is_null(),
         "case {case}: {args:?} exit 0 with an error: {s}"
     );
+    // A key the run writes as null is a number that was not finite.
+    for key in ["runout_m", "final_height_m", "dissipated_j", "time_s"] {
+        assert!(
+            s.get(key)
+                .is_none_or(|v| v.as_f64().is_some_and(f64::is_finite)),
+            "case {case}: {args:?} exit 0 with {key} = {}",
+            s[key]
+        );
+    }
     if let Some(phi) = s["final"]["solid_fraction"].as_f64() {
         assert!(
             phi > 0.0 && phi < 1.0,
@@ -312,9 +322,7 @@ fn no_scene_card_or_flag_value_panics_aborts_or_hangs() {
                     "--frames",
                     "0",
                     "--set",
-                    "end_time_s=0.002",
-                    "--set",
-                    "numerics.min_time_s=0",
+                    "end_time_s=0.003",
                 ]);
                 let v = if rng.random_bool(0.6) {
                     sets(&mut rng, &MPM_KEYS)
