@@ -73,8 +73,21 @@ impl World {
         Ok(())
     }
 
+    /// The checks after a step taken under the velocity gradient `l` (module doc): the
+    /// cheap ones, and the state's when they are due.
+    pub(super) fn check_after_step(&mut self, l: DMat3) -> Result<(), DemError> {
+        self.check_step()?;
+        self.strain_since_check += max_rate(l) * self.dt;
+        if self.step.is_multiple_of(CHECK_INTERVAL_STEPS) || self.strain_since_check > CHECK_STRAIN
+        {
+            self.strain_since_check = 0.0;
+            self.check_state()?;
+        }
+        Ok(())
+    }
+
     /// The checks after every step (module doc): the cell and the stress power.
-    pub(super) fn check_step(&self) -> Result<(), DemError> {
+    fn check_step(&self) -> Result<(), DemError> {
         let volume = self.cell.volume_m3();
         if !(volume.is_finite() && volume > 0.0) {
             return Err(self.unphysical(
@@ -92,7 +105,7 @@ impl World {
     }
 
     /// The checks of every [`CHECK_INTERVAL_STEPS`] steps (module doc).
-    pub(super) fn check_state(&self) -> Result<(), DemError> {
+    fn check_state(&self) -> Result<(), DemError> {
         if let Err(DemError::CellTooSmall { height_m, needed_m }) = self.check_cell() {
             return Err(self.unphysical(
                 format!(

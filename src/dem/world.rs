@@ -615,17 +615,7 @@ impl World {
         if let Some(body) = blown {
             return Err(self.blow_up_error(body));
         }
-        self.check_step()?;
-        self.strain_since_check += super::sanity::max_rate(l) * dt;
-        if self
-            .step
-            .is_multiple_of(super::sanity::CHECK_INTERVAL_STEPS)
-            || self.strain_since_check > super::sanity::CHECK_STRAIN
-        {
-            self.strain_since_check = 0.0;
-            self.check_state()?;
-        }
-        Ok(())
+        self.check_after_step(l)
     }
 
     /// |Ω| σ : L at the end of the last step, W.

@@ -148,23 +148,9 @@ fn an_mpm_run_neither_overwrites_its_card_nor_an_earlier_run() {
     std::fs::write(out.join("summary.json"), "{}").unwrap();
     let before = snapshot(&dir);
     let args = |rrd: &Path, extra: &[&'static str]| {
-        let mut v: Vec<String> = [
-            "mpm",
-            "--scene",
-            "scenes/column_collapse.toml",
-            "--material",
-            card.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--rrd",
-            rrd.to_str().unwrap(),
-            "--set",
-            "end_time_s=0.001",
-        ]
-        .map(String::from)
-        .to_vec();
-        v.extend(extra.iter().map(|s| s.to_string()));
-        v
+        let mut v = vec!["--rrd", rrd.to_str().unwrap(), "--set", "end_time_s=0.001"];
+        v.extend_from_slice(extra);
+        common::column(card.to_str().unwrap(), out.to_str().unwrap(), &v)
     };
     let run = |v: Vec<String>| {
         Command::new(env!("CARGO_BIN_EXE_sandhom"))
@@ -597,15 +583,8 @@ fn cards_and_meshes_out_of_range_are_named() {
         assert!(text.contains(from), "the card changed: {from}");
         let card = dir.join("card.toml");
         std::fs::write(&card, text.replace(from, to)).unwrap();
-        let o = sandhom(&[
-            "mpm",
-            "--scene",
-            "scenes/column_collapse.toml",
-            "--material",
-            card.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let args = common::column(card.to_str().unwrap(), out.to_str().unwrap(), &[]);
+        let o = sandhom(&args.iter().map(String::as_str).collect::<Vec<_>>());
         exit_2_naming(&o, &[key, "card.toml"], to);
         assert!(!out.exists(), "{to}: wrote {}", out.display());
     }

@@ -251,24 +251,28 @@ fn no_scene_card_or_flag_value_panics_aborts_or_hangs() {
     let mut rng = ChaCha8Rng::seed_from_u64(env("SANDHOM_FUZZ_SEED", 36));
     let o = out.to_str().unwrap().to_string();
     let s = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<String>>();
+    // A DEM or RVE run of 40 grains, its loading cut short by `short`.
+    let small = |command: &str, scene: &str, short: &str| {
+        s(&[
+            command,
+            "--scene",
+            scene,
+            "--out",
+            &o,
+            "--overwrite",
+            "--set",
+            "grains=40",
+            "--set",
+            short,
+        ])
+    };
     let mut counts = [0usize; 4];
     let mut codes = [0usize; 3];
     let cases = env("SANDHOM_FUZZ_CASES", 240) as usize;
     for case in 0..cases {
         let args = match case % 4 {
             0 => {
-                let base = s(&[
-                    "dem",
-                    "--scene",
-                    "scenes/rve_shear_spheres.toml",
-                    "--out",
-                    &o,
-                    "--overwrite",
-                    "--set",
-                    "grains=40",
-                    "--set",
-                    "strain=0.01",
-                ]);
+                let base = small("dem", "scenes/rve_shear_spheres.toml", "strain=0.01");
                 let mut v = sets(&mut rng, &DEM_KEYS);
                 if rng.random_bool(0.3) {
                     // A velocity gradient entry: rates of at least 1 /s keep the run short.
@@ -284,18 +288,7 @@ fn no_scene_card_or_flag_value_panics_aborts_or_hangs() {
                 with_sets(base, &v)
             }
             1 => {
-                let base = s(&[
-                    "rve",
-                    "--scene",
-                    "scenes/triaxial_spheres.toml",
-                    "--out",
-                    &o,
-                    "--overwrite",
-                    "--set",
-                    "grains=40",
-                    "--set",
-                    "max_strain=0.02",
-                ]);
+                let base = small("rve", "scenes/triaxial_spheres.toml", "max_strain=0.02");
                 let mut keys = RVE_KEYS.to_vec();
                 keys.extend_from_slice(&DEM_KEYS[..13]);
                 with_sets(base, &sets(&mut rng, &keys))
@@ -310,20 +303,11 @@ fn no_scene_card_or_flag_value_panics_aborts_or_hangs() {
                     .to_string();
                 text = text.replace(&line, &format!("{key} = {}", draw(&mut rng, how)));
                 std::fs::write(&card, text).unwrap();
-                let base = s(&[
-                    "mpm",
-                    "--scene",
-                    "scenes/column_collapse.toml",
-                    "--material",
+                let base = crate::common::column(
                     card.to_str().unwrap(),
-                    "--out",
                     &o,
-                    "--overwrite",
-                    "--frames",
-                    "0",
-                    "--set",
-                    "end_time_s=0.003",
-                ]);
+                    &["--overwrite", "--frames", "0", "--set", "end_time_s=0.003"],
+                );
                 let v = if rng.random_bool(0.6) {
                     sets(&mut rng, &MPM_KEYS)
                 } else {

@@ -11,6 +11,23 @@ pub fn sandhom(args: &[&str]) -> Output {
         .expect("run sandhom")
 }
 
+/// `sandhom mpm` on the shipped column collapse with the card `card` into `out`, then `extra`.
+pub fn column(card: &str, out: &str, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "mpm",
+        "--scene",
+        "scenes/column_collapse.toml",
+        "--material",
+        card,
+        "--out",
+        out,
+    ]
+    .map(String::from)
+    .to_vec();
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
 /// A fresh, empty folder for test `name` of `group`, under the temporary folder and named by
 /// the test process (so parallel test runs do not meet).
 pub fn scratch(group: &str, name: &str) -> PathBuf {
