@@ -27,9 +27,9 @@
 //! stress left after removing the probe, over the probe's stress change, measures how
 //! reversible (elastic) it was.
 //!
-//! **The servo's check**: at every sample the stresses the servo holds must be within
-//! [`MAX_SERVO_ERROR`] of the confining pressure of their targets; further off, the packing is
-//! not following the path (it flows, or the rate is too high for the servo's response) and the
+//! **The servo's check**: the stresses the servo holds must be within [`MAX_SERVO_ERROR`] of
+//! the confining pressure of their targets at one sample at least in every
+//! [`SERVO_PATIENCE_SAMPLES`]; further off for longer, the packing is not following the path (it flows, or the rate is too high for the servo's response) and the
 //! test stops with an error, not a yield point of a path it did not follow.
 
 use glam::DMat3;
@@ -42,6 +42,11 @@ use super::control::{Drive, MixedControl};
 /// The largest error of a servo-controlled stress, over the confining pressure, that a test
 /// carries on with (module doc).
 pub const MAX_SERVO_ERROR: f64 = 0.5;
+
+/// How many samples in a row the servo's error may exceed [`MAX_SERVO_ERROR`] before the test
+/// stops: the start of a path is a transient (2 kPa, true triaxial at b = ½: 0.64 at the first
+/// sample, 0.35 at the second, 0.03 from the fourth on).
+pub const SERVO_PATIENCE_SAMPLES: u32 = 3;
 
 /// A loading path (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -340,6 +345,8 @@ pub struct Loading {
     b: f64,
     unloading: bool,
     done: bool,
+    /// Samples in a row with the servo's error above [`MAX_SERVO_ERROR`].
+    servo_misses: u32,
 }
 
 impl Loading {
@@ -365,6 +372,7 @@ impl Loading {
             },
             unloading: false,
             done: false,
+            servo_misses: 0,
         };
         loading.configure(world);
         loading
@@ -419,16 +427,23 @@ impl Loading {
     }
 
     /// Stop the test if the servo has lost the stresses it holds: an error above
-    /// [`MAX_SERVO_ERROR`] of the confining pressure (module doc).
-    pub fn check_servo(&self, world: &World) -> Result<(), DemError> {
+    /// [`MAX_SERVO_ERROR`] of the confining pressure in [`SERVO_PATIENCE_SAMPLES`] samples in a
+    /// row (module doc).
+    pub fn check_servo(&mut self, world: &World) -> Result<(), DemError> {
         let error = self.servo.stress_error_pa(world) / self.pressure_pa;
-        if error > MAX_SERVO_ERROR {
+        self.servo_misses = if error > MAX_SERVO_ERROR {
+            self.servo_misses + 1
+        } else {
+            0
+        };
+        if self.servo_misses >= SERVO_PATIENCE_SAMPLES {
             return Err(DemError::Unphysical {
                 step: world.step,
                 time_s: world.time_s,
                 what: format!(
-                    "the servo holds its stresses {error:.3} of the confining pressure \
-                     {:.3e} Pa off target, above {MAX_SERVO_ERROR}",
+                    "the servo has held its stresses more than {MAX_SERVO_ERROR} of the \
+                     confining pressure {:.3e} Pa off target for {SERVO_PATIENCE_SAMPLES} samples \
+                     (now {error:.3})",
                     self.pressure_pa
                 ),
                 hint: "the packing cannot carry the path at this rate: lower the inertial \
