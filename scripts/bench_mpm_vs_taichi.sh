@@ -9,7 +9,10 @@
 # Taichi's best repetition: the same statistic on both sides), ratio_first_rep (the mean
 # of each run's first 300-step repetition, the short window earlier versions used) and
 # sandhom_round_trip_ns (each window's median thread-to-thread round trip, which moves the
-# 2-thread figures on a host that moves its vCPUs). Not in CI.
+# 2-thread figures on a host that moves its vCPUs). With the demo's fitted card at CARD
+# (default out/demo/sand_demo.toml, made by `sandhom demo`; skipped if absent), sandhom runs
+# the same column once more with that card and the line also holds ratio_card: what
+# sandhom's own output runs at against Taichi's best. Not in CI.
 #   scripts/bench_mpm_vs_taichi.sh [GRID] [THREADS]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,10 +29,13 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import taichi" 2>/dev
   "$VENV/bin/pip" install -q taichi numpy
 fi
 cargo build --release --quiet
-# One window of sandhom runs, its JSON line to $1.
+CARD="${CARD:-out/demo/sand_demo.toml}"
+# One window of sandhom runs, its JSON line to $1 (further arguments go to the bench).
 sandhom_window() {
+  local out="$1"
+  shift
   ./target/release/sandhom bench mpm --grid "$N" --particles-per-cell 8 --threads "$T" \
-    --min-seconds "$WINDOW_S" | tee "$1"
+    --min-seconds "$WINDOW_S" "$@" | tee "$out"
 }
 echo "== sandhom, grid $N^3, $T thread(s)"
 sandhom_window "$OUT/sandhom.json"
@@ -38,10 +44,18 @@ echo "== taichi, grid $N^3, $T thread(s)"
 # sandhom again after Taichi: the machine's speed drifts within minutes; the ratio uses the mean.
 echo "== sandhom again, after taichi"
 sandhom_window "$OUT/sandhom_after.json"
-python3 - "$OUT/sandhom.json" "$OUT/taichi.log" "$OUT/sandhom_after.json" <<'PY'
-import json, re, statistics, sys
+rm -f "$OUT/sandhom_card.json"
+if [ -f "$CARD" ]; then
+  echo "== sandhom with the fitted card $CARD"
+  sandhom_window "$OUT/sandhom_card.json" --material "$CARD"
+else
+  echo "== no card at $CARD (run sandhom demo): ratio_card left out" >&2
+fi
+python3 - "$OUT/sandhom.json" "$OUT/taichi.log" "$OUT/sandhom_after.json" "$OUT/sandhom_card.json" <<'PY'
+import json, os, re, statistics, sys
 s = json.load(open(sys.argv[1]))
 after = json.load(open(sys.argv[3]))
+card = json.load(open(sys.argv[4])) if os.path.exists(sys.argv[4]) else None
 both = [s["particle_steps_per_s"], after["particle_steps_per_s"]]
 first = [s["rep_particle_steps_per_s"][0], after["rep_particle_steps_per_s"][0]]
 s["particle_steps_per_s"] = 0.5 * sum(both)
@@ -68,6 +82,10 @@ print(json.dumps({"grid": s["grid"], "threads": s["threads"], "cpu": cpu,
                   # Each code's better window, as Taichi's figure is.
                   "ratio_best": max(both) / t,
                   "ratio_first_rep": 0.5 * sum(first) / t,
+                  # sandhom with the demo's fitted card (elasticity curves) against the same.
+                  "card": card and card["material"],
+                  "sandhom_card_particle_steps_per_s": card and card["particle_steps_per_s"],
+                  "ratio_card": card and card["particle_steps_per_s"] / t,
                   # The median round trip between sandhom's threads in each window
                   # (`core_round_trip_ns`; none at 1 thread): the host's placement of them.
                   "sandhom_round_trip_ns": [statistics.median(w["core_round_trip_ns"])

@@ -45,6 +45,10 @@ struct MpmBench {
     /// as long as the peer's repetitions, so both codes see the host's drift alike.
     #[arg(long, default_value_t = 0.0)]
     min_seconds: f64,
+    /// Run the column with this material card (default: the peer's Drucker–Prager with
+    /// constant moduli, below).
+    #[arg(long)]
+    material: Option<std::path::PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -84,7 +88,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
 /// `scripts/bench_mpm_vs_taichi.sh`): the unit cube on an n³ grid,
 /// a column 0.2 m wide and 0.4 m high spanning the depth (z), against the back wall, Hencky
 /// elasticity E = 3.537e5 Pa, ν = 0.3, ρ = 2200 kg/m3, Drucker–Prager φ = 30° without
-/// cohesion, CFL 0.3, gravity, sticky floor (the peer's default).
+/// cohesion (or the card of `--material`), CFL 0.3, gravity, sticky floor (the peer's default).
 fn mpm(b: MpmBench) -> Result<()> {
     super::dem::in_pool(b.threads, || mpm_in_pool(b))
 }
@@ -106,7 +110,20 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
     let dx = 1.0 / n as f64;
     let spacing = dx / ppa as f64;
 
-    let (e, nu, rho) = (3.537e5, 0.3, 2200.0);
+    let (e, nu) = (3.537e5, 0.3);
+    let material = match &b.material {
+        Some(path) => Material::from_card(&sandhom::material::MaterialCard::load(path)?),
+        None => Material::new(
+            2200.0,
+            Elastic::Constant {
+                bulk_pa: e / (3.0 * (1.0 - 2.0 * nu)),
+                shear_pa: e / (2.0 * (1.0 + nu)),
+            },
+            Surface::matched_drucker_prager(30.0, 0.0),
+            0.0,
+        ),
+    };
+    let rho = material.density_kgm3();
     let wall = 3.0 * dx;
     let (w0, h0, depth) = (0.2, 0.4, 1.0 - 2.0 * wall);
     let (nx, ny, nz) = (
@@ -131,15 +148,6 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
             }
         }
     }
-    let material = Material::new(
-        rho,
-        Elastic::Constant {
-            bulk_pa: e / (3.0 * (1.0 - 2.0 * nu)),
-            shear_pa: e / (2.0 * (1.0 + nu)),
-        },
-        Surface::matched_drucker_prager(30.0, 0.0),
-        0.0,
-    );
     let particles = Particles::at_rest(pos, spacing.powi(3), rho);
     let floor = Collider {
         shape: Shape::Plane {
@@ -194,6 +202,7 @@ fn mpm_in_pool(b: MpmBench) -> Result<()> {
         "{}",
         json!({
             "bench": "mpm",
+            "material": b.material.as_ref().map(|p| p.display().to_string()),
             "particles": count,
             "grid": n,
             "particles_per_cell": b.particles_per_cell,

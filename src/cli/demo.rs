@@ -3,7 +3,8 @@
 //! 1. The four built-in grains at the sizes the scenes use: mass properties printed and
 //!    written to `out/demo/grains.json`, render meshes as OBJ beside it.
 //! 2. A small sphere sweep (`scenes/demo_sweep.toml`, built in: 300 spheres, nine
-//!    true-triaxial tests and three isotropic ones, about 45 s on 2 cores) into
+//!    true-triaxial tests and three isotropic ones at 2, 6 and 20 kPa, the pressures of the
+//!    column the README runs the card in; about 75 s on 2 cores) into
 //!    `out/demo/sweep/`, fitted into the material card `out/demo/sand_demo.toml` with its
 //!    plots (`out/demo/sand_demo_*.png`).
 

@@ -11,7 +11,7 @@ use sandhom::fit::plots::{self, ElasticPanel};
 use sandhom::fit::yield_surface::{self, MIN_RESAMPLES, Model};
 use sandhom::material::{
     DruckerPragerCard, Elasticity, FitReport, MaterialCard, ModelFit, MohrCoulombCard,
-    NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
+    NestedChoice, NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
 };
 use sandhom::output::{refuse_inputs, write_atomic};
 use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
@@ -174,17 +174,42 @@ pub fn run(a: FitArgs) -> Result<()> {
     let data = read_yield_points(&yp, &a.kind)?;
     let elastic = read_elastic(&el)?;
     let models = [Model::MohrCoulomb, Model::NonlinearMc, Model::DruckerPrager];
+    // Each model with its intercept free and at zero; the card keeps zero unless the data
+    // reject it (fit::yield_surface, module doc).
     let mut fits = Vec::new();
+    let mut nested = Vec::new();
     for m in models {
-        let f = yield_surface::fit(m, &data.points, a.resamples, 1).map_err(|e| {
-            InputError(format!(
-                "{}: {e} of kind {:?}",
-                a.dir.join("yield_points.csv").display(),
-                a.kind
-            ))
-        })?;
-        fits.push((m, f));
+        let fit = |zero: bool| {
+            yield_surface::fit_with(m, &data.points, a.resamples, 1, zero).map_err(|e| {
+                InputError(format!(
+                    "{}: {e} of kind {:?}",
+                    a.dir.join("yield_points.csv").display(),
+                    a.kind
+                ))
+            })
+        };
+        let (free, zero) = (fit(false)?, fit(true)?);
+        let test = yield_surface::nested(&free, &zero);
+        nested.push(NestedChoice {
+            model: m.name().into(),
+            parameter: if m == Model::NonlinearMc {
+                "tension_pa"
+            } else {
+                "cohesion_pa"
+            }
+            .into(),
+            free_value_pa: test.free_value_pa,
+            statistic: test.statistic,
+            critical: test.critical,
+            kept: if test.free_kept { "free" } else { "zero" }.into(),
+        });
+        fits.push((m, if test.free_kept { free } else { zero }));
     }
+    let pressures: Vec<f64> = data.points.iter().map(|p| p.p()).collect();
+    let pressure_range_pa = [
+        pressures.iter().copied().fold(f64::INFINITY, f64::min),
+        pressures.iter().copied().fold(0.0, f64::max),
+    ];
     let best = fits
         .iter()
         .min_by(|x, y| x.1.quality.aic.total_cmp(&y.1.quality.aic))
@@ -287,6 +312,8 @@ pub fn run(a: FitArgs) -> Result<()> {
             kind: a.kind.clone(),
             best_by_aic: best.into(),
             bootstrap_resamples: a.resamples,
+            pressure_range_pa: Some(pressure_range_pa),
+            nested: nested.clone(),
             models: fits
                 .iter()
                 .map(|(m, f)| ModelFit {
@@ -395,6 +422,25 @@ pub fn run(a: FitArgs) -> Result<()> {
             params.join("; ")
         );
     }
+    for n in &nested {
+        println!(
+            "{}: {} free {:.4} kPa, likelihood ratio {:.2} against {:.2}: {}",
+            n.model,
+            n.parameter,
+            n.free_value_pa / 1e3,
+            n.statistic,
+            n.critical,
+            if n.kept == "free" {
+                "the data reject zero; kept"
+            } else {
+                "not shown by the data; held at 0"
+            }
+        );
+    }
+    println!(
+        "points at p {:.4e} to {:.4e} Pa (a scene outside that range extrapolates)",
+        pressure_range_pa[0], pressure_range_pa[1]
+    );
     println!(
         "best by AIC: {best}; the card uses {chosen}; density {:.1} kg/m3 (grain {grain_density} x critical solid fraction {phi_c:.4}); wrote {} and {}_*.png",
         card.density_kgm3,

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use rayon::prelude::*;
 use sandhom::analysis::slope::slope_angle_deg;
 use sandhom::export::npy::write_frame;
 use sandhom::material::MaterialCard;
@@ -140,6 +141,11 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
     let mut failure_angle: Option<(f64, f64, f64)> = None;
     let mut at_rest = false;
     let mut blow_up: Option<anyhow::Error> = None;
+    let mut pressure_range = card
+        .fit
+        .as_ref()
+        .and_then(|f| f.pressure_range_pa)
+        .map(PressureRange::new);
     loop {
         let t = solver.time_s;
         if t >= next_sample {
@@ -204,6 +210,11 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         if t >= n.end_time_s || at_rest {
             break;
         }
+        if let Some(range) = &mut pressure_range
+            && solver.step.is_multiple_of(PRESSURE_SAMPLE_STEPS)
+        {
+            range.sample(solver.particles());
+        }
         if let Err(e) = solver.step() {
             blow_up = Some(e.into());
             break;
@@ -266,6 +277,12 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
             summary["dynamic_angle_samples"] = json!(v.len());
         }
     }
+    if let Some(range) = &pressure_range {
+        summary["card_pressure_range"] = range.summary();
+        if let Some(warning) = range.warning() {
+            eprintln!("warning: {warning}");
+        }
+    }
     if let Some(e) = &blow_up {
         summary["error"] = json!(format!("{e:#}"));
     }
@@ -293,4 +310,71 @@ fn run_in_pool(a: MpmArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// Steps between the samples of the particles' pressures against the card's range.
+const PRESSURE_SAMPLE_STEPS: u64 = 10;
+
+/// How much of a run lay outside the pressures its card was fitted at (the card's
+/// `fit.pressure_range_pa`): particle-steps sampled every [`PRESSURE_SAMPLE_STEPS`] steps.
+struct PressureRange {
+    range_pa: [f64; 2],
+    below: u64,
+    above: u64,
+    sampled: u64,
+}
+
+impl PressureRange {
+    fn new(range_pa: [f64; 2]) -> Self {
+        Self {
+            range_pa,
+            below: 0,
+            above: 0,
+            sampled: 0,
+        }
+    }
+
+    fn sample(&mut self, parts: &Particles) {
+        let [lo, hi] = self.range_pa;
+        let (below, above) = (0..parts.len())
+            .into_par_iter()
+            .map(|i| {
+                let p = parts.pressure(i);
+                (u64::from(p < lo), u64::from(p > hi))
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        self.below += below;
+        self.above += above;
+        self.sampled += parts.len() as u64;
+    }
+
+    fn share(&self, n: u64) -> f64 {
+        n as f64 / self.sampled.max(1) as f64
+    }
+
+    fn summary(&self) -> serde_json::Value {
+        json!({
+            "range_pa": self.range_pa,
+            "particle_steps_sampled": self.sampled,
+            "sample_every_steps": PRESSURE_SAMPLE_STEPS,
+            "share_below": self.share(self.below),
+            "share_above": self.share(self.above),
+        })
+    }
+
+    /// A line for stderr when a tenth or more of the run extrapolated.
+    fn warning(&self) -> Option<String> {
+        let outside = self.share(self.below + self.above);
+        (outside >= 0.1).then(|| {
+            format!(
+                "{:.0}% of the particle-steps had a pressure outside the {:.3e} to {:.3e} Pa the \
+                 card was fitted at ({:.0}% below, {:.0}% above): the scene extrapolates the card",
+                100.0 * outside,
+                self.range_pa[0],
+                self.range_pa[1],
+                100.0 * self.share(self.below),
+                100.0 * self.share(self.above)
+            )
+        })
+    }
 }

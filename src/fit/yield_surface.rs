@@ -7,6 +7,15 @@
 //! bootstrap over the yield points (one point per test, so resampling points resamples
 //! tests). Fit quality uses the same residual for every model: RMS (Pa and relative to the
 //! mean p), R² against the constant-q model, and AIC = n ln(RSS/n) + 2k.
+//!
+//! **Cohesion only where the data show it.** The cohesion of Mohr–Coulomb (and Drucker–Prager)
+//! and the tension of F are held at or above zero (below, they are not yield surfaces), and
+//! each model is fitted twice: with that intercept free and with it at zero. The card takes
+//! the one with the intercept at zero unless a likelihood-ratio test rejects it at 5%:
+//! `n ln(RSS₀ / RSS₁) > 2.7055` ([`NESTED_CRITICAL`]; the parameter sits on the edge of its
+//! range, so the reference law is ½χ²₀ + ½χ²₁, Self & Liang 1987). Spheres have no cohesion;
+//! a fit that invents one from noise at 50–200 kPa would hold up a column living below
+//! 10 kPa.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -93,18 +102,38 @@ impl Model {
     }
 }
 
-/// Parameters of a model as a vector, for the optimiser.
-fn surface_of(model: Model, x: &[f64]) -> Surface {
+/// The full parameter vector of a fit whose intercept (cohesion or tension, the second
+/// parameter) is held at zero when `zero`: the optimiser's vector has it left out.
+fn full(x: &[f64], zero: bool) -> Vec<f64> {
+    let mut v = x.to_vec();
+    if zero {
+        v.insert(1, 0.0);
+    }
+    v
+}
+
+/// The optimiser's vector of a full parameter vector (the inverse of [`full`]).
+fn reduced<T>(mut v: Vec<T>, zero: bool) -> Vec<T> {
+    if zero {
+        v.remove(1);
+    }
+    v
+}
+
+/// Parameters of a model as a vector, for the optimiser (the intercept left out when `zero`).
+fn surface_of(model: Model, x: &[f64], zero: bool) -> Surface {
+    let x = &full(x, zero)[..];
     match model {
         Model::MohrCoulomb | Model::DruckerPrager => {
+            // A negative cohesion is not a yield surface: held at or above zero.
             let mc = Surface::MohrCoulomb {
                 friction_angle_deg: x[0].clamp(0.0, 89.9),
-                cohesion_pa: x[1],
+                cohesion_pa: x[1].max(0.0),
             };
             if model == Model::MohrCoulomb {
                 mc
             } else {
-                Surface::matched_drucker_prager(x[0].clamp(0.0, 89.9), x[1])
+                Surface::matched_drucker_prager(x[0].clamp(0.0, 89.9), x[1].max(0.0))
             }
         }
         Model::NonlinearMc => Surface::NonlinearMc {
@@ -115,16 +144,21 @@ fn surface_of(model: Model, x: &[f64]) -> Surface {
     }
 }
 
-fn names(model: Model) -> Vec<&'static str> {
-    match model {
+fn names(model: Model, zero: bool) -> Vec<&'static str> {
+    let all = match model {
         Model::MohrCoulomb => vec!["friction_angle_deg", "cohesion_pa"],
         Model::DruckerPrager => vec!["slope", "cohesion_pa"],
         Model::NonlinearMc => vec!["a", "tension_pa", "exponent"],
-    }
+    };
+    reduced(all, zero)
 }
 
-/// The reported parameters of a surface.
-fn reported(s: &Surface) -> Vec<f64> {
+/// The reported parameters of a surface (the intercept left out when `zero`).
+fn reported(s: &Surface, zero: bool) -> Vec<f64> {
+    reduced(reported_all(s), zero)
+}
+
+fn reported_all(s: &Surface) -> Vec<f64> {
     match *s {
         Surface::MohrCoulomb {
             friction_angle_deg,
@@ -159,9 +193,9 @@ fn mc_linear(points: &[Principal]) -> Vec<f64> {
 }
 
 /// Huber-weighted Levenberg–Marquardt on the normalised residuals, numerical Jacobian.
-fn minimise(model: Model, points: &[Principal], x0: Vec<f64>) -> Vec<f64> {
+fn minimise(model: Model, points: &[Principal], x0: Vec<f64>, zero: bool) -> Vec<f64> {
     let residuals = |x: &[f64]| -> Vec<f64> {
-        let s = surface_of(model, x);
+        let s = surface_of(model, x, zero);
         points.iter().map(|p| s.distance(*p)).collect()
     };
     let k = x0.len();
@@ -228,7 +262,7 @@ fn minimise(model: Model, points: &[Principal], x0: Vec<f64>) -> Vec<f64> {
             };
             let trial: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
             // Keep parameters in their domain (the clamps of surface_of).
-            let trial = params_of_clamped(model, &trial);
+            let trial = reduced(params_of_clamped(model, &full(&trial, zero)), zero);
             if loss(&residuals(&trial), c) < current {
                 let step: f64 = dx
                     .iter()
@@ -251,7 +285,7 @@ fn minimise(model: Model, points: &[Principal], x0: Vec<f64>) -> Vec<f64> {
 
 fn params_of_clamped(model: Model, x: &[f64]) -> Vec<f64> {
     match model {
-        Model::MohrCoulomb | Model::DruckerPrager => vec![x[0].clamp(0.0, 89.9), x[1]],
+        Model::MohrCoulomb | Model::DruckerPrager => vec![x[0].clamp(0.0, 89.9), x[1].max(0.0)],
         Model::NonlinearMc => vec![x[0].abs().max(1e-300), x[1].max(0.0), x[2].clamp(0.5, 1.0)],
     }
 }
@@ -283,11 +317,16 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-/// Fit without intervals: the best surface of `model`.
-pub fn fit_point(model: Model, points: &[Principal]) -> Surface {
-    let mc = minimise(Model::MohrCoulomb, points, mc_linear(points));
+/// Fit without intervals: the best surface of `model` (its intercept held at zero when
+/// `zero`).
+pub fn fit_point(model: Model, points: &[Principal], zero: bool) -> Surface {
+    let start = mc_linear(points);
+    let mc = full(
+        &minimise(Model::MohrCoulomb, points, reduced(start, zero), zero),
+        zero,
+    );
     match model {
-        Model::MohrCoulomb | Model::DruckerPrager => surface_of(model, &mc),
+        Model::MohrCoulomb | Model::DruckerPrager => surface_of(model, &mc, false),
         Model::NonlinearMc => {
             // Start from the Mohr–Coulomb fit as an F surface with b = 1 (module doc):
             // tan φ' = A with sin φ = A / sqrt(1 + A²), T = c / A; and from a curved start.
@@ -300,17 +339,18 @@ pub fn fit_point(model: Model, points: &[Principal]) -> Surface {
             ];
             let mut best: Option<(f64, Vec<f64>)> = None;
             for s in starts {
-                let s = match minimise(Model::NonlinearMc, points, s.clone()) {
+                let s = reduced(s, zero);
+                let s = match minimise(Model::NonlinearMc, points, s.clone(), zero) {
                     x if x.iter().all(|v| v.is_finite()) => x,
                     _ => s,
                 };
-                let surf = surface_of(model, &s);
+                let surf = surface_of(model, &s, zero);
                 let rss: f64 = points.iter().map(|p| surf.distance(*p).powi(2)).sum();
                 if best.as_ref().is_none_or(|(b, _)| rss < *b) {
                     best = Some((rss, s));
                 }
             }
-            surface_of(model, &best.expect("starts").1)
+            surface_of(model, &best.expect("starts").1, zero)
         }
     }
 }
@@ -343,6 +383,17 @@ pub fn fit(
     points: &[Principal],
     resamples: usize,
     seed: u64,
+) -> Result<Fit, FitError> {
+    fit_with(model, points, resamples, seed, false)
+}
+
+/// [`fit`], the intercept (cohesion, tension) held at zero when `zero`.
+pub fn fit_with(
+    model: Model,
+    points: &[Principal],
+    resamples: usize,
+    seed: u64,
+    zero: bool,
 ) -> Result<Fit, FitError> {
     for (i, p) in points.iter().enumerate() {
         if !(p.s1.is_finite() && p.s2.is_finite() && p.s3.is_finite()) {
@@ -381,8 +432,8 @@ pub fn fit(
         return Err(FitError::OnePressure { p_min_pa, p_max_pa });
     }
 
-    let surface = fit_point(model, points);
-    let best = reported(&surface);
+    let surface = fit_point(model, points, zero);
+    let best = reported(&surface, zero);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut draws: Vec<Vec<f64>> = vec![Vec::with_capacity(resamples); best.len()];
     let mut sample = Vec::with_capacity(points.len());
@@ -391,12 +442,12 @@ pub fn fit(
         for _ in 0..points.len() {
             sample.push(points[rng.random_range(0..points.len())]);
         }
-        let s = fit_point(model, &sample);
-        for (d, v) in draws.iter_mut().zip(reported(&s)) {
+        let s = fit_point(model, &sample, zero);
+        for (d, v) in draws.iter_mut().zip(reported(&s, zero)) {
             d.push(v);
         }
     }
-    let parameters = names(model)
+    let parameters = names(model, zero)
         .into_iter()
         .zip(best.iter())
         .zip(draws.iter_mut())
@@ -419,6 +470,39 @@ pub fn fit(
     Ok(Fit {
         surface,
         parameters,
-        quality: quality(&surface, points, model.parameters()),
+        quality: quality(&surface, points, model.parameters() - usize::from(zero)),
     })
+}
+
+/// The 5% critical value of the likelihood ratio for a parameter tested at the edge of its
+/// range (cohesion or tension = 0, which may not go below): the mixture ½χ²₀ + ½χ²₁ of Self
+/// & Liang (1987), whose upper 5% point is χ²₁'s upper 10%.
+pub const NESTED_CRITICAL: f64 = 2.7055;
+
+/// A comparison of a model with its intercept free against the same model with it held at
+/// zero (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Nested {
+    /// The free intercept's value, Pa.
+    pub free_value_pa: f64,
+    /// The likelihood ratio `n ln(RSS₀ / RSS₁)` of the residuals (Gaussian), ≥ 0.
+    pub statistic: f64,
+    pub critical: f64,
+    /// Whether the data reject the zero intercept (the free model is kept).
+    pub free_kept: bool,
+}
+
+/// Compare `free` with `zero` (the same model fitted with its intercept at zero, on the same
+/// `n` points): keep the simpler unless the likelihood ratio passes [`NESTED_CRITICAL`].
+pub fn nested(free: &Fit, zero: &Fit) -> Nested {
+    let n = free.quality.points as f64;
+    let rss = |f: &Fit| n * f.quality.rms_pa.powi(2);
+    let statistic = (n * (rss(zero).max(1e-300) / rss(free).max(1e-300)).ln()).max(0.0);
+    let free_value_pa = reported_all(&free.surface)[1];
+    Nested {
+        free_value_pa,
+        statistic,
+        critical: NESTED_CRITICAL,
+        free_kept: free_value_pa > 0.0 && statistic > NESTED_CRITICAL,
+    }
 }

@@ -224,6 +224,23 @@ pub struct ModelFit {
     pub quality: Quality,
 }
 
+/// One model's intercept (cohesion or tension) tested against zero (`fit::yield_surface`'s
+/// module doc): which the card kept.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NestedChoice {
+    pub model: String,
+    /// cohesion_pa | tension_pa
+    pub parameter: String,
+    /// The intercept fitted free, Pa.
+    pub free_value_pa: f64,
+    /// The likelihood ratio of free against zero, and its 5% critical value.
+    pub statistic: f64,
+    pub critical: f64,
+    /// "zero" (the simpler model) or "free" (the data reject zero).
+    pub kept: String,
+}
+
 /// `[fit]`: how the card was fitted.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -232,6 +249,13 @@ pub struct FitReport {
     pub kind: String,
     pub best_by_aic: String,
     pub bootstrap_resamples: usize,
+    /// The range of the fitted points' mean pressures p, Pa: outside it a scene extrapolates
+    /// (`sandhom mpm` reports how much).
+    #[serde(default)]
+    pub pressure_range_pa: Option<[f64; 2]>,
+    /// Each model's intercept against zero; `models` holds the variant kept.
+    #[serde(default)]
+    pub nested: Vec<NestedChoice>,
     pub models: Vec<ModelFit>,
 }
 

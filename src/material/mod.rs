@@ -9,7 +9,8 @@ pub mod surface;
 
 pub use card::{
     CardError, DruckerPragerCard, Elasticity, Estimate, FitReport, MaterialCard, ModelFit,
-    MohrCoulombCard, NonlinearMcCard, Provenance, Quality, SCHEMA_VERSION, YieldTable,
+    MohrCoulombCard, NestedChoice, NonlinearMcCard, Provenance, Quality, SCHEMA_VERSION,
+    YieldTable,
 };
 pub use elasticity::{Curve, PowerLaw};
 pub use surface::{Principal, Surface, mohr_coulomb, mohr_coulomb_planes};

@@ -460,34 +460,6 @@ fn impossible_physics_is_an_error_not_a_result() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// A yield point: the test's confining pressure and s1, s2, s3.
-type Row = (f64, [f64; 3]);
-
-/// A yield_points.csv of `rows`, and an elastic.csv with a row of each kind, in `dir`.
-fn sweep_files(dir: &Path, rows: &[Row]) {
-    std::fs::create_dir_all(dir).unwrap();
-    let mut y = sandhom::rve::records::YIELD_COLUMNS.join(",") + "\n";
-    for (p, [s1, s2, s3]) in rows {
-        // shape, friction, contact_law, pressure_pa, lode_target_deg, kind, s1, s2, s3, then
-        // p, q, Lode angle, solid fraction.
-        y += &format!(
-            "sphere,0.5,linear,{p},-30,critical,{s1},{s2},{s3},{},1,0,0.6\n",
-            (s1 + s2 + s3) / 3.0
-        );
-    }
-    std::fs::write(dir.join("yield_points.csv"), y).unwrap();
-    let mut e = sandhom::rve::records::ELASTIC_COLUMNS.join(",") + "\n";
-    for kind in ["bulk", "shear_tangent"] {
-        for (i, p) in [5e4, 1e5].iter().enumerate() {
-            e += &format!(
-                "sphere,0.5,linear,{kind},{},{p},1e7,{p}\n",
-                1e-3 * (i + 1) as f64
-            );
-        }
-    }
-    std::fs::write(dir.join("elastic.csv"), e).unwrap();
-}
-
 /// `fit` on data no surface can be fitted to, or with settings that give no intervals: exit 2
 /// naming the file or flag, no card written (where it gave R² = 1 or NaN).
 #[test]
@@ -504,7 +476,7 @@ fn a_fit_on_degenerate_data_is_refused() {
         .map(|&p| (p, [2.0 * p, p, p]))
         .collect();
     // (name, the points, extra flags, what the message names)
-    type Case<'a> = (&'a str, &'a [Row], &'a [&'a str], &'a [&'a str]);
+    type Case<'a> = (&'a str, &'a [common::Row], &'a [&'a str], &'a [&'a str]);
     let cases: [Case; 5] = [
         ("same", &same, &[], &["yield_points.csv", "one pressure"]),
         (
@@ -529,7 +501,7 @@ fn a_fit_on_degenerate_data_is_refused() {
     ];
     for (name, rows, extra, names) in cases {
         let sweep = dir.join(name);
-        sweep_files(&sweep, rows);
+        common::sweep_files(&sweep, rows);
         let mut args = vec![
             "fit",
             sweep.to_str().unwrap(),
@@ -542,7 +514,7 @@ fn a_fit_on_degenerate_data_is_refused() {
     }
     // The same files with good points fit (the cases fail for their fault, not the files').
     let sweep = dir.join("good");
-    sweep_files(&sweep, &good);
+    common::sweep_files(&sweep, &good);
     let o = sandhom(&[
         "fit",
         sweep.to_str().unwrap(),

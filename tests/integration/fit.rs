@@ -285,3 +285,132 @@ fn a_card_round_trips_and_bad_cards_are_named() {
     let e = bad(&SAND.replace("model = \"mohr_coulomb\"", "model = \"nonlinear_mc\""));
     assert!(e.contains("[yield.nonlinear_mc]"), "{e}");
 }
+
+#[test]
+fn cohesion_and_tension_are_kept_only_where_the_data_show_them() {
+    use sandhom::fit::yield_surface::{fit_with, nested};
+    let choice = |truth: &Surface, model: Model, seed: u64| {
+        // F's three parameters need more points to be told apart (as in the test above).
+        let (repeats, noise) = match model {
+            Model::NonlinearMc => (4, 1e3),
+            _ => (2, 2e3),
+        };
+        let points = synthetic(truth, repeats, noise, seed);
+        let free = fit_with(model, &points, 100, 1, false).unwrap();
+        let zero = fit_with(model, &points, 100, 1, true).unwrap();
+        let n = nested(&free, &zero);
+        println!("{model:?} on {truth:?}: {n:?}");
+        (n, free, zero)
+    };
+    // Cohesionless sand: the zero intercept is kept, and its fit has no such parameter.
+    let sand = Surface::MohrCoulomb {
+        friction_angle_deg: 30.0,
+        cohesion_pa: 0.0,
+    };
+    for seed in [11, 12, 13] {
+        let (n, _, zero) = choice(&sand, Model::MohrCoulomb, seed);
+        assert!(!n.free_kept, "seed {seed}: {n:?}");
+        assert!(zero.parameters.iter().all(|p| p.name != "cohesion_pa"));
+        assert_eq!(zero.quality.parameters, 1);
+        within(&zero, "friction_angle_deg", 30.0);
+    }
+    // A real cohesion of 20 kPa (points at 50-200 kPa, 2 kPa noise) is kept, inside its
+    // interval.
+    let cohesive = Surface::MohrCoulomb {
+        friction_angle_deg: 30.0,
+        cohesion_pa: 2e4,
+    };
+    let (n, free, _) = choice(&cohesive, Model::MohrCoulomb, 14);
+    assert!(n.free_kept && n.statistic > 10.0 * n.critical, "{n:?}");
+    within(&free, "cohesion_pa", 2e4);
+    // F: a tension of 20 kPa is kept, none is not invented.
+    let f = |t: f64| Surface::NonlinearMc {
+        a: 19.4,
+        tension_pa: t,
+        exponent: 0.7,
+    };
+    let (n, free, _) = choice(&f(2e4), Model::NonlinearMc, 15);
+    assert!(n.free_kept, "{n:?}");
+    within(&free, "tension_pa", 2e4);
+    let (n, _, _) = choice(&f(0.0), Model::NonlinearMc, 16);
+    assert!(!n.free_kept, "{n:?}");
+    // A negative cohesion is not a surface: the free fit stops at zero.
+    let (_, free, _) = choice(&sand, Model::MohrCoulomb, 17);
+    let c = free
+        .parameters
+        .iter()
+        .find(|p| p.name == "cohesion_pa")
+        .unwrap();
+    assert!(c.value >= 0.0 && c.ci95[0] >= 0.0, "{c:?}");
+}
+
+/// `sandhom fit` on cohesionless and on cohesive synthetic points: the card's cohesion, the
+/// nested choice and the points' pressure range recorded in the card.
+#[test]
+fn the_card_holds_the_nested_choice_and_the_pressure_range() {
+    let dir = crate::common::scratch("fit", "nested");
+    for (c, kept) in [(0.0, "zero"), (2e4, "free")] {
+        let truth = Surface::MohrCoulomb {
+            friction_angle_deg: 30.0,
+            cohesion_pa: c,
+        };
+        let points = synthetic(&truth, 2, 2e3, 21);
+        let rows: Vec<_> = points.iter().map(|p| (p.p(), [p.s1, p.s2, p.s3])).collect();
+        let sweep = dir.join(format!("c{c}"));
+        crate::common::sweep_files(&sweep, &rows);
+        let card_path = sweep.join("card.toml");
+        let o = crate::common::sandhom(&[
+            "fit",
+            sweep.to_str().unwrap(),
+            "--out",
+            card_path.to_str().unwrap(),
+            "--model",
+            "mohr_coulomb",
+            "--resamples",
+            "50",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let card = MaterialCard::load(&card_path).unwrap();
+        let mc = card.yield_surface.mohr_coulomb.unwrap();
+        let fit = card.fit.unwrap();
+        let choice = fit
+            .nested
+            .iter()
+            .find(|n| n.model == "mohr_coulomb")
+            .unwrap();
+        assert_eq!(choice.kept, kept, "c = {c}: {choice:?}");
+        if c == 0.0 {
+            assert_eq!(mc.cohesion_pa, 0.0);
+        } else {
+            assert!((mc.cohesion_pa / c - 1.0).abs() < 0.3, "{}", mc.cohesion_pa);
+        }
+        let ps: Vec<f64> = points.iter().map(|p| p.p()).collect();
+        let range = fit.pressure_range_pa.unwrap();
+        assert_eq!(range[0], ps.iter().copied().fold(f64::INFINITY, f64::min));
+        assert_eq!(range[1], ps.iter().copied().fold(0.0, f64::max));
+        if c > 0.0 {
+            continue;
+        }
+        // The column lives below 10 kPa, the card was fitted at 50-200 kPa: the run says so.
+        let out = sweep.join("column");
+        let args = crate::common::column(
+            card_path.to_str().unwrap(),
+            out.to_str().unwrap(),
+            &["--set", "end_time_s=0.02", "--frames", "0"],
+        );
+        let o = crate::common::sandhom(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(
+            err.contains("warning:") && err.contains("extrapolates"),
+            "{err}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+        let r = &summary["card_pressure_range"];
+        assert!(r["share_below"].as_f64().unwrap() > 0.99, "{r}");
+        assert_eq!(r["share_above"].as_f64().unwrap(), 0.0, "{r}");
+        assert!(r["particle_steps_sampled"].as_u64().unwrap() > 0, "{r}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

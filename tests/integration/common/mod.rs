@@ -1,6 +1,6 @@
 //! Helpers shared by the integration tests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Run the sandhom binary with `args`.
@@ -26,6 +26,34 @@ pub fn column(card: &str, out: &str, extra: &[&str]) -> Vec<String> {
     .to_vec();
     v.extend(extra.iter().map(|s| s.to_string()));
     v
+}
+
+/// A yield point: the test's confining pressure and s1, s2, s3.
+pub type Row = (f64, [f64; 3]);
+
+/// A yield_points.csv of `rows`, and an elastic.csv with a row of each kind, in `dir`.
+pub fn sweep_files(dir: &Path, rows: &[Row]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut y = sandhom::rve::records::YIELD_COLUMNS.join(",") + "\n";
+    for (p, [s1, s2, s3]) in rows {
+        // shape, friction, contact_law, pressure_pa, lode_target_deg, kind, s1, s2, s3, then
+        // p, q, Lode angle, solid fraction.
+        y += &format!(
+            "sphere,0.5,linear,{p},-30,critical,{s1},{s2},{s3},{},1,0,0.6\n",
+            (s1 + s2 + s3) / 3.0
+        );
+    }
+    std::fs::write(dir.join("yield_points.csv"), y).unwrap();
+    let mut e = sandhom::rve::records::ELASTIC_COLUMNS.join(",") + "\n";
+    for kind in ["bulk", "shear_tangent"] {
+        for (i, p) in [5e4, 1e5].iter().enumerate() {
+            e += &format!(
+                "sphere,0.5,linear,{kind},{},{p},1e7,{p}\n",
+                1e-3 * (i + 1) as f64
+            );
+        }
+    }
+    std::fs::write(dir.join("elastic.csv"), e).unwrap();
 }
 
 /// A fresh, empty folder for test `name` of `group`, under the temporary folder and named by

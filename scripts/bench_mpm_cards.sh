@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The MPM's speed with each kind of card, side by side in one run (issue: the fitted card is
+# the product): the hand-written constants card (assets/materials/sand_mc30.toml) and the
+# demo's fitted cards — Mohr–Coulomb, F (nonlinear_mc) and Drucker–Prager, each with the
+# fitted elasticity curves — on the bench's column, at 1 and 2 threads. Prints a Markdown
+# table of particle-steps per second and each card's ratio to the constants card.
+#
+#   scripts/bench_mpm_cards.sh [DEMO_DIR] [GRID] [ROUNDS]
+#
+# DEMO_DIR (default out/demo) holds a `sandhom demo` run; it is made if its sweep is missing.
+# The cards are fitted from its sweep into DEMO_DIR/cards/. Each round runs every card and
+# thread count once, in turn, so the host's drift falls on all alike; the figure is the
+# median over the rounds.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+demo=${1:-out/demo}
+grid=${2:-32}
+rounds=${3:-3}
+bin=target/release/sandhom
+cargo build --release --quiet
+if [ ! -f "$demo/sweep/yield_points.csv" ]; then
+    "$bin" demo --out "$demo"
+fi
+mkdir -p "$demo/cards"
+cards=(assets/materials/sand_mc30.toml)
+for model in mohr_coulomb nonlinear_mc drucker_prager; do
+    "$bin" fit "$demo/sweep" --out "$demo/cards/$model.toml" --model "$model" >/dev/null
+    cards+=("$demo/cards/$model.toml")
+done
+results=$(mktemp)
+for round in $(seq "$rounds"); do
+    for threads in 1 2; do
+        for card in "${cards[@]}"; do
+            rate=$("$bin" bench mpm --grid "$grid" --threads "$threads" --material "$card" |
+                python3 -c 'import json,sys; print(json.loads(sys.stdin.read())["particle_steps_per_s"])')
+            echo "$card $threads $rate" >>"$results"
+            echo "round $round, $threads thread(s), $card: $rate particle-steps/s" >&2
+        done
+    done
+done
+python3 - "$results" "$grid" <<'EOF'
+import statistics, sys
+rows = [l.split() for l in open(sys.argv[1])]
+med = {}
+for card, threads, rate in rows:
+    med.setdefault((card, threads), []).append(float(rate))
+med = {k: statistics.median(v) for k, v in med.items()}
+cards = list(dict.fromkeys(r[0] for r in rows))
+print(f"grid {sys.argv[2]}, median of {len(rows) // (2 * len(cards))} rounds")
+print("| card | 1 thread | ratio | 2 threads | ratio |")
+print("|---|---|---|---|---|")
+for c in cards:
+    cells = []
+    for t in ("1", "2"):
+        r = med[(c, t)]
+        cells += [f"{r:.3e}", f"{r / med[(cards[0], t)]:.3f}"]
+    print(f"| {c} | " + " | ".join(cells) + " |")
+EOF
+rm -f "$results"
