@@ -47,6 +47,35 @@ impl Curve {
         self.integral_from_first_knot(strain) - self.integral_from_first_knot(0.0)
     }
 
+    /// The strain at which [`Self::integral`] is `value`: the inverse of the integral, in
+    /// closed form (on each piece the integral is a quadratic; outside the knots, linear).
+    /// The moduli must be positive, as a card's are, so the integral increases.
+    pub fn integral_inverse(&self, value: f64) -> f64 {
+        let (k, m) = (&self.strain, &self.modulus_pa);
+        let n = k.len();
+        if n == 0 {
+            return f64::NAN;
+        }
+        // In the coordinates of integral_from_first_knot.
+        let target = value + self.integral_from_first_knot(0.0);
+        if target <= 0.0 {
+            return k[0] + target / m[0];
+        }
+        let mut total = 0.0;
+        for i in 1..n {
+            let piece = 0.5 * (m[i - 1] + m[i]) * (k[i] - k[i - 1]);
+            if target <= total + piece {
+                // m t + ½ s t² = Δ, the root near 0 in the form that does not cancel.
+                let delta = target - total;
+                let slope = (m[i] - m[i - 1]) / (k[i] - k[i - 1]);
+                let root = (m[i - 1] * m[i - 1] + 2.0 * slope * delta).max(0.0).sqrt();
+                return k[i - 1] + 2.0 * delta / (m[i - 1] + root);
+            }
+            total += piece;
+        }
+        k[n - 1] + (target - total) / m[n - 1]
+    }
+
     /// ∫ from the first knot to x (signed).
     fn integral_from_first_knot(&self, x: f64) -> f64 {
         let (k, m) = (&self.strain, &self.modulus_pa);
@@ -79,4 +108,28 @@ pub struct PowerLaw {
     /// R² of the log–log fit (absent with one pressure: the exponent is then 0, untold).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub r_squared: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Curve;
+
+    /// The closed-form inverse undoes the integral on every piece and beyond both ends.
+    #[test]
+    fn the_integral_inverse_undoes_the_integral() {
+        let c = Curve {
+            strain: vec![-0.002, 0.0, 0.01, 0.03, 0.031],
+            modulus_pa: vec![3e6, 5e6, 2e7, 3e7, 1e7],
+        };
+        for i in 0..=400 {
+            let x = -0.01 + 0.05 * i as f64 / 400.0;
+            let back = c.integral_inverse(c.integral(x));
+            assert!(
+                (back - x).abs() <= 1e-12,
+                "{x} -> {} -> {back}",
+                c.integral(x)
+            );
+        }
+        assert_eq!(c.integral_inverse(0.0), 0.0);
+    }
 }

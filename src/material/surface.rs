@@ -268,6 +268,13 @@ impl Envelope {
             // b = ½: the envelope is vertical at −T; circles there touch it at (−T, 0).
             return (r - (m + self.t), -1.0, 1.0);
         }
+        if self.b == 1.0 {
+            // The straight envelope (Mohr–Coulomb, where a fit's exponent often stops):
+            // m(u) = u (1 + A²) − T is solved at once.
+            let u = (m + self.t) / (1.0 + self.a * self.a);
+            let (_, renv, dm, dr) = self.circle(u);
+            return (r - renv, -(dr / dm), 1.0);
+        }
         // Solve m(u) = m: m(u) is increasing for b ≥ ½; bracket, then Newton with bisection.
         let mut lo = 0.0f64;
         let mut hi = (m + self.t).max(1e-300);
@@ -283,12 +290,12 @@ impl Envelope {
                 hi = u;
             }
             let next = u - (mu - m) / dm;
-            u = if next > lo && next < hi && dm > 0.0 {
-                next
-            } else {
-                0.5 * (lo + hi)
-            };
-            if (hi - lo) <= 1e-14 * hi {
+            let newton = next > lo && next < hi && dm > 0.0;
+            let step = (next - u).abs();
+            u = if newton { next } else { 0.5 * (lo + hi) };
+            // Converged when the bracket closes or Newton's step does: Newton may land on the
+            // root from one side for ever (b = 1: m(u) is linear), leaving the bracket open.
+            if (hi - lo) <= 1e-14 * hi || (newton && step <= 1e-15 * u) {
                 break;
             }
         }
@@ -302,6 +309,36 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The straight F envelope's closed form (b = 1) is the iterative solution's limit: at
+    /// b = 1 − 1e-9 the value and gradient agree to 1e-6 of the stress.
+    #[test]
+    fn the_straight_f_envelope_in_closed_form_is_the_iterations_limit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let f = |b: f64| Surface::NonlinearMc {
+            a: 0.6,
+            tension_pa: 800.0,
+            exponent: b,
+        };
+        for _ in 0..1000 {
+            let mut v: [f64; 3] = [0.0; 3].map(|_| rng.random_range(-5e2..1e5));
+            v.sort_by(|a, b| b.total_cmp(a));
+            let s = Principal {
+                s1: v[0],
+                s2: v[1],
+                s3: v[2],
+            };
+            let (exact, ge) = f(1.0).value_and_gradient(s);
+            let (near, gn) = f(1.0 - 1e-9).value_and_gradient(s);
+            assert!(
+                (exact - near).abs() <= 1e-6 * v[0].abs().max(1e3),
+                "{s:?}: {exact} {near}"
+            );
+            for k in 0..3 {
+                assert!((ge[k] - gn[k]).abs() <= 1e-6, "{s:?}: {ge:?} {gn:?}");
+            }
+        }
+    }
 
     /// `value` is `value_and_gradient`'s value, bit for bit, on every surface.
     #[test]

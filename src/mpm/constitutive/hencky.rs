@@ -10,7 +10,8 @@
 //!
 //! (constant moduli: `s = B e_v + 2μ d`, the usual Hencky law). The energy density is
 //! `∫P de_v + ∫S d‖d‖`, so the law is hyperelastic; `P` and `S` increase, so it inverts
-//! ([`Elastic::strain`]) by bisection on the tables. Tables are held at their end values outside
+//! ([`Elastic::strain`]): on each piece of a table the integral is a quadratic, solved in
+//! closed form. Tables are held at their end values outside
 //! their range (`material::elasticity`), so a stretched (e_v < 0) packing has the smallest bulk
 //! modulus measured.
 
@@ -22,30 +23,6 @@ use crate::material::Elasticity;
 pub enum Elastic {
     Constant { bulk_pa: f64, shear_pa: f64 },
     Curves { bulk: Curve, shear: Curve },
-}
-
-fn invert(f: impl Fn(f64) -> f64, target: f64) -> f64 {
-    // f increasing: bracket, then bisect.
-    let mut lo = -1.0f64;
-    let mut hi = 1.0f64;
-    while f(lo) > target {
-        lo *= 2.0;
-    }
-    while f(hi) < target {
-        hi *= 2.0;
-    }
-    for _ in 0..100 {
-        let mid = 0.5 * (lo + hi);
-        if f(mid) < target {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-        if hi - lo < 1e-15 {
-            break;
-        }
-    }
-    0.5 * (lo + hi)
 }
 
 impl Elastic {
@@ -128,10 +105,11 @@ impl Elastic {
         let ns = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         let (ev, nd) = match self {
             Self::Constant { bulk_pa, shear_pa } => (p / bulk_pa, ns / (2.0 * shear_pa)),
-            Self::Curves { .. } => (
-                invert(|x| self.pressure(x), p),
+            // P = ∫B and S = 2∫μ inverted in closed form ([`Curve::integral_inverse`]).
+            Self::Curves { bulk, shear } => (
+                bulk.integral_inverse(p),
                 if ns > 0.0 {
-                    invert(|x| self.deviatoric(x), ns).max(0.0)
+                    shear.integral_inverse(0.5 * ns).max(0.0)
                 } else {
                     0.0
                 },
