@@ -205,11 +205,7 @@ pub fn run(a: FitArgs) -> Result<()> {
         });
         fits.push((m, if test.free_kept { free } else { zero }));
     }
-    let pressures: Vec<f64> = data.points.iter().map(|p| p.p()).collect();
-    let pressure_range_pa = [
-        pressures.iter().copied().fold(f64::INFINITY, f64::min),
-        pressures.iter().copied().fold(0.0, f64::max),
-    ];
+    let pressure_range_pa = yield_surface::pressure_range(&data.points);
     let best = fits
         .iter()
         .min_by(|x, y| x.1.quality.aic.total_cmp(&y.1.quality.aic))

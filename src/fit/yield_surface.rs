@@ -377,6 +377,15 @@ pub fn quality(s: &Surface, points: &[Principal], k: usize) -> Quality {
     }
 }
 
+/// The smallest and largest mean pressure p of `points`, Pa (the card's
+/// `fit.pressure_range_pa`).
+pub fn pressure_range(points: &[Principal]) -> [f64; 2] {
+    points
+        .iter()
+        .map(|p| p.p())
+        .fold([f64::INFINITY, 0.0], |[lo, hi], p| [lo.min(p), hi.max(p)])
+}
+
 /// Fit `model` with bootstrap intervals from `resamples` resamples (seeded).
 pub fn fit(
     model: Model,
@@ -406,7 +415,7 @@ pub fn fit_with(
         }
     }
     for (i, p) in points.iter().enumerate() {
-        let p_pa = (p.s1 + p.s2 + p.s3) / 3.0;
+        let p_pa = p.p();
         if p_pa <= 0.0 {
             return Err(FitError::WrongSign {
                 index: i,
@@ -424,10 +433,7 @@ pub fn fit_with(
             got: points.len(),
         });
     }
-    let pressures = points.iter().map(|p| (p.s1 + p.s2 + p.s3) / 3.0);
-    let (p_min_pa, p_max_pa) = pressures.fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
-        (lo.min(p), hi.max(p))
-    });
+    let [p_min_pa, p_max_pa] = pressure_range(points);
     if p_max_pa - p_min_pa < MIN_PRESSURE_SPAN * p_max_pa {
         return Err(FitError::OnePressure { p_min_pa, p_max_pa });
     }

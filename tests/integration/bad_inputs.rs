@@ -268,19 +268,12 @@ fn an_override_at_fault_is_named() {
 fn zero_frames_are_no_frames() {
     let dir = scratch("frames");
     let out = dir.join("out");
-    let o = sandhom(&[
-        "mpm",
-        "--scene",
-        "scenes/column_collapse.toml",
-        "--material",
+    let args = common::column(
         "assets/materials/sand_mc30.toml",
-        "--set",
-        "end_time_s=0.002",
-        "--frames",
-        "0",
-        "--out",
         out.to_str().unwrap(),
-    ]);
+        &["--set", "end_time_s=0.002", "--frames", "0"],
+    );
+    let o = sandhom(&args.iter().map(String::as_str).collect::<Vec<_>>());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         !out.join("frames").exists(),
