@@ -249,6 +249,47 @@ fn nonlinear_f_returns_reach_the_surface_on_every_branch() {
     }
 }
 
+/// A trial state barely outside the surface at an edge (s2 = s3 or s1 = s2, as a column at
+/// rest has them by symmetry) returns to the edge, next to where it was, for Mohr–Coulomb
+/// and F. The edge's Newton once judged convergence by its step relative to Δγ: at
+/// Δγ ~ 1e-9 the steps round-off leaves stayed above it, and the state went to the apex,
+/// losing all its stress (a particle of the fitted-card column at step 8).
+#[test]
+fn a_trial_barely_outside_at_an_edge_stays_at_the_edge() {
+    let surfaces = [
+        Surface::MohrCoulomb {
+            friction_angle_deg: 25.0,
+            cohesion_pa: 0.0,
+        },
+        // The same surface: τ = tan φ σ_n.
+        Surface::NonlinearMc {
+            a: 25f64.to_radians().tan(),
+            tension_pa: 0.0,
+            exponent: 1.0,
+        },
+    ];
+    for surface in surfaces {
+        let sin = 25f64.to_radians().sin();
+        for excess in [1e-9, 1e-7, 1e-5] {
+            for p in [1e2, 1e4, 1e6] {
+                // Compression: s2 = s3 on the surface s3 = s1 (1 − sin φ)/(1 + sin φ), then s3
+                // lowered by `excess` of itself; extension: s1 = s2.
+                let ratio = (1.0 - sin) / (1.0 + sin) * (1.0 - excess);
+                let (s1, s3) = (p, p * ratio);
+                for (s_tr, case) in [
+                    ([s1, s3, s3], Case::EdgeCompression),
+                    ([s1, s1, s3], Case::EdgeExtension),
+                ] {
+                    let (s, got) = return_sorted(&surface, 0.0, B, MU, s_tr);
+                    let moved = (0..3).fold(0f64, |a, i| a.max((s[i] - s_tr[i]).abs()));
+                    assert_eq!(got, case, "{surface:?} {s_tr:?}: {s:?}");
+                    assert!(moved <= 2.0 * excess * p, "{s_tr:?} -> {s:?} ({got:?})");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn cohesionless_sand_in_tension_keeps_no_stress() {
     let m = material(

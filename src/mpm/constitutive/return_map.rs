@@ -114,10 +114,19 @@ fn return_sorted_with(
     let mut ga = 0.5 * dg;
     let mut gb = 0.5 * dg;
     let mut ok = false;
+    // The yield values' round-off: f is a difference of stresses of the trial's size.
+    let round_off = 1e-13 * s_tr.iter().fold(1e3f64, |a, x| a.max(x.abs()));
     for _ in 0..60 {
         let st = at(ga, gb);
         let (fa, na) = yield_13(surface, angles, st, 0, 2);
         let (fb, nb) = yield_13(surface, angles, st, pair_b.0, pair_b.1);
+        // Both planes met to round-off. (A step test alone, relative to Δγ, failed for a
+        // trial barely outside, Δγ ~ 1e-9: the steps that round-off leaves, 1e-20, stay
+        // above 1e-13 Δγ, and the state went to the apex, dropping its stress.)
+        if fa.abs() + fb.abs() <= round_off {
+            ok = true;
+            break;
+        }
         let (j11, j12) = (dot(na, dn_a), dot(na, dn_b));
         let (j21, j22) = (dot(nb, dn_a), dot(nb, dn_b));
         let det = j11 * j22 - j12 * j21;
