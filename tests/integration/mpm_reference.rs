@@ -1,7 +1,10 @@
 //! The fast MPM step against the reference step (`sandhom::mpm::reference`): the shipped
 //! column collapse (`scenes/column_collapse.toml`) run by both from the same particles, with
 //! the shipped Mohr–Coulomb card and with Drucker–Prager matched to it (which the fast
-//! constitutive kernel takes by its own series path at sand's strains).
+//! constitutive kernel takes by its own series path at sand's strains), and with every kind
+//! of fitted card: the elasticity curves `sandhom demo` fits, under Mohr–Coulomb, F at b = 1
+//! (which the kernel takes as Mohr–Coulomb), F at b < 1 (the scalar update) and
+//! Drucker–Prager.
 //!
 //! The two solve the same equations and differ in round-off only: the fast path keeps the
 //! affine field C and the stress τ in f32 (relative round-off 6e-8 each step), takes the
@@ -23,7 +26,8 @@
 use std::path::Path;
 
 use glam::{DMat3, DVec3};
-use sandhom::material::{MaterialCard, Surface};
+use sandhom::material::{Curve, MaterialCard, Surface};
+use sandhom::mpm::constitutive::Elastic;
 use sandhom::mpm::reference::Reference;
 use sandhom::mpm::{Material, Particles, Solver};
 use sandhom::scene::mpm::MpmScene;
@@ -143,4 +147,60 @@ fn the_fast_step_is_the_reference_step_with_drucker_prager() {
         m.dilatancy_angle_deg(),
     );
     check("Drucker-Prager", m);
+}
+
+/// The demo's fitted card (`sandhom demo`, 300 spheres: its elasticity curves, density and
+/// φ = 24.9°) with `surface`.
+fn fitted(surface: Surface) -> Material {
+    let curves = Elastic::Curves {
+        bulk: Curve {
+            strain: vec![3.072e-4, 1.0592e-3, 1.4460e-3, 2.8189e-3, 4.1918e-3],
+            modulus_pa: vec![1.4709e7, 1.5942e7, 1.5942e7, 1.7814e7, 1.8102e7],
+        },
+        shear: Curve {
+            strain: vec![
+                0.0, 5.441e-4, 2.4061e-3, 3.1536e-3, 7.3189e-3, 1.353e-2, 1.9281e-2,
+            ],
+            modulus_pa: vec![
+                7.964e6, 7.964e6, 5.318e6, 2.209e6, 2.209e6, 1.239e6, 1.239e6,
+            ],
+        },
+    };
+    Material::new(1593.7, curves, surface, 0.0)
+}
+
+#[test]
+fn the_fast_step_is_the_reference_step_with_fitted_mohr_coulomb() {
+    check(
+        "fitted Mohr-Coulomb",
+        fitted(Surface::MohrCoulomb {
+            friction_angle_deg: 24.95,
+            cohesion_pa: 0.0,
+        }),
+    );
+}
+
+#[test]
+fn the_fast_step_is_the_reference_step_with_fitted_f() {
+    for exponent in [1.0, 0.8] {
+        check(
+            &format!("fitted F, b = {exponent}"),
+            fitted(Surface::NonlinearMc {
+                a: 0.465,
+                tension_pa: 0.0,
+                exponent,
+            }),
+        );
+    }
+}
+
+#[test]
+fn the_fast_step_is_the_reference_step_with_fitted_drucker_prager() {
+    check(
+        "fitted Drucker-Prager",
+        fitted(Surface::DruckerPrager {
+            slope: 0.98,
+            cohesion_pa: 0.0,
+        }),
+    );
 }

@@ -9,11 +9,12 @@
 //! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
 //! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
-//! For constant moduli with a Drucker–Prager or Mohr–Coulomb surface, the whole update runs
-//! eight particles side by side (`mpm::fast::constitutive`), its middle in f32 on the strains relative
-//! to the identity, to f32's digits the same (Drucker–Prager at sand's strains without the
+//! For Drucker–Prager, Mohr–Coulomb and F at b = 1 (which is Mohr–Coulomb), with constant
+//! moduli or a card's curves, the whole update runs eight particles side by side
+//! (`mpm::fast::constitutive`), its middle in f32 on the strains relative to the identity, to
+//! f32's digits the same (Drucker–Prager at constant moduli and sand's strains without the
 //! eigen-solve: the left Hencky strain by the logarithm's series in `F_E F_Eᵀ − I`); other
-//! materials take the scalar update after eigen-solves four side by side.
+//! materials (F at b < 1) take the scalar update after eigen-solves four side by side.
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -132,8 +133,8 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// read it back) and gets the returned F_E, `tau` gets the stress (in f32, as the particles
 /// keep it: `Particles::tau`), `basis` the renewed start basis (left as it was where the
 /// lane kernel's Drucker–Prager series ran, which needs none).
-/// For the materials the lane kernel covers (module `lanes`: constant moduli,
-/// Drucker–Prager or Mohr–Coulomb) the eight go through it side by side, and the lanes it
+/// For the materials the lane kernel covers (module `lanes`: Drucker–Prager, Mohr–Coulomb
+/// or F at b = 1, constant moduli or curves) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
 /// eigen-solves of `F_Eᵀ F_E` go four side by side ([`crate::mpm::fast::eigen::sym_eigen_f4`]) and the
 /// rest is the scalar update.

@@ -1,5 +1,6 @@
 //! The constitutive update of eight particles side by side, for the materials scenes use
-//! most: constant moduli with a Drucker–Prager or a Mohr–Coulomb surface.
+//! and fits write: a Drucker–Prager or Mohr–Coulomb surface (or F at b = 1, which is
+//! Mohr–Coulomb: `material::surface`), with constant moduli or a card's elasticity curves.
 //!
 //! The same update as [`crate::mpm::constitutive::update_given`] (the module doc of [`crate::mpm::constitutive`]: Hencky strains
 //! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
@@ -18,20 +19,23 @@
 //!   rotation Q that turns B into V = B Q; the strains `e = −½ ln(1 + λ)` ([`F8::ln_1p`],
 //!   which does not round 1 + λ for sand's strains, or its series where all eight are
 //!   under 0.8%, [`strains`]), the trial stress `s = B e_v 1 + 2μ d`
-//!   (compression positive), the yield test and the return: Drucker–Prager's radial return
+//!   (compression positive; with curves `s = P(e_v) 1 + S(‖d‖) d/‖d‖` and the returns'
+//!   constants at each lane's tangent moduli, [`super::curves`], as the scalar return takes
+//!   them), the yield test and the return: Drucker–Prager's radial return
 //!   and its apex;
 //!   Mohr–Coulomb's with the major, middle and minor stress picked by masks (the scalar
 //!   return's order, ties included), the main plane, then the edge it crossed, whose two
 //!   active planes are one 2×2 linear solve for linear Mohr–Coulomb (constant Jacobian,
-//!   [`LinearMc`]), then the apex; τ = `A diag(τ_i / σ_i²) Aᵀ` with `A = F_E V = G Q`;
+//!   [`LinearMc`]), then the apex; the plastic increment `Δe = e − C⁻¹(s_new)` (with
+//!   curves by their inverses); τ = `A diag(τ_i / σ_i²) Aᵀ` with `A = F_E V = G Q`;
 //! - f64 again for what is written to the particle's state: τ converted; the renewed basis
 //!   V = B Q orthonormalised; a returned F_E as `F_E + A diag(e^{Δe_i} − 1) Vᵀ`
 //!   ([`F8::exp_m1`]; it is `A diag(e^{Δe_i}) Vᵀ`, with `Δe = e_tr − e_new` the plastic
 //!   strain increment and `A Vᵀ = F_E`), so the f32 correction carries the digits of Δe,
 //!   not of F_E. An elastic lane keeps its trial F_E as it is.
 //!
-//! **Drucker–Prager without the eigen-solve.** For Drucker–Prager each eight lanes whose
-//! trial `F_E F_Eᵀ − I` and plastic increment are small (Frobenius norm under
+//! **Drucker–Prager without the eigen-solve.** For Drucker–Prager at constant moduli, each
+//! eight lanes whose trial `F_E F_Eᵀ − I` and plastic increment are small (Frobenius norm under
 //! [`SERIES_BELOW`], 1/16: sand's elastic strains, 1e-4 to a few 1e-2, are) take the same
 //! update in world axes instead (`dp_series` in the kernel): an isotropic law keeps
 //! everything coaxial with the left stretch `b = F_E F_Eᵀ = U Σ² Uᵀ`, so the left Hencky
@@ -66,6 +70,7 @@
 
 use glam::{DMat3, Mat3};
 
+use super::curves::Pieces;
 use super::eigen::sym_eigen_near_diagonal;
 use super::lanes::{
     D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, lanes_of_avx_f32, mul,
@@ -90,12 +95,25 @@ struct DruckerPrager {
 /// What the kernel needs of a material it applies to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Kernel {
-    bulk: f64,
-    shear: f64,
+    elastic: Moduli,
     surface: Yield,
 }
 
+/// The elastic law in the kernel's terms.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// Read in place through the material's kernel; boxed, the curves were a pointer away.
+#[allow(clippy::large_enum_variant)]
+enum Moduli {
+    /// `s = B e_v + 2μ d`.
+    Constant { bulk: f64, shear: f64 },
+    /// The card's curves B(e_v) and μ(‖d‖) laid out for the lanes ([`Pieces`]):
+    /// `s = P(e_v) + S(‖d‖) d/‖d‖`, the return through the tangent moduli at the trial
+    /// strain, the returned strain by the curves' inverses (`hencky::Elastic`'s law).
+    Curves { bulk: Pieces, shear: Pieces },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[allow(clippy::large_enum_variant)] // as `Moduli`
 enum Yield {
     DruckerPrager(DruckerPrager),
     /// `(s1 − s3) − 2 c cos φ − (s1 + s3) sin φ`, and the constants of its returns
@@ -103,7 +121,12 @@ enum Yield {
     MohrCoulomb {
         two_c_cos: f64,
         sin: f64,
+        /// At constant moduli.
         returns: LinearMc,
+        /// At unit bulk modulus and zero shear modulus, and the other way round: every
+        /// constant of the returns is linear in the two moduli, so at each lane's tangent
+        /// moduli (curves) they are these two combined.
+        unit: [LinearMc; 2],
         apex: Option<f64>,
     },
 }
@@ -111,8 +134,35 @@ enum Yield {
 impl Kernel {
     /// The kernel of `m`, if it applies.
     pub(crate) fn of(elastic: &Elastic, surface: &Surface, angles: &Angles) -> Option<Self> {
-        let Elastic::Constant { bulk_pa, shear_pa } = *elastic else {
-            return None;
+        let (elastic, (bulk_pa, shear_pa)) = match elastic {
+            Elastic::Constant { bulk_pa, shear_pa } => (
+                Moduli::Constant {
+                    bulk: *bulk_pa,
+                    shear: *shear_pa,
+                },
+                (*bulk_pa, *shear_pa),
+            ),
+            Elastic::Curves { bulk, shear } => (
+                Moduli::Curves {
+                    bulk: Pieces::of(bulk)?,
+                    shear: Pieces::of(shear)?,
+                },
+                // The returns' constants at constant moduli are not used with curves.
+                (1.0, 1.0),
+            ),
+        };
+        let mohr_coulomb = |cohesion_pa: f64, angles: &Angles| {
+            let (sin, cos) = angles.mohr_coulomb;
+            Yield::MohrCoulomb {
+                two_c_cos: 2.0 * cohesion_pa * cos,
+                sin,
+                returns: LinearMc::of(bulk_pa, shear_pa, angles),
+                unit: [
+                    LinearMc::of(1.0, 0.0, angles),
+                    LinearMc::of(0.0, 1.0, angles),
+                ],
+                apex: angles.apex_pa,
+            }
         };
         let surface = match *surface {
             Surface::DruckerPrager { slope, cohesion_pa } => {
@@ -124,22 +174,24 @@ impl Kernel {
                     apex: angles.apex_pa,
                 })
             }
-            Surface::MohrCoulomb { cohesion_pa, .. } => {
-                let (sin, cos) = angles.mohr_coulomb;
-                Yield::MohrCoulomb {
-                    two_c_cos: 2.0 * cohesion_pa * cos,
-                    sin,
-                    returns: LinearMc::of(bulk_pa, shear_pa, angles),
-                    apex: angles.apex_pa,
-                }
+            Surface::MohrCoulomb { cohesion_pa, .. } => mohr_coulomb(cohesion_pa, angles),
+            // F with b = 1 is Mohr–Coulomb: the circle touching τ = A (σ_n + T), sin φ =
+            // A / √(1 + A²), c = A T, its apex at the tension T (`material::surface`).
+            Surface::NonlinearMc {
+                a,
+                tension_pa,
+                exponent: 1.0,
+            } => {
+                let h = (1.0 + a * a).sqrt();
+                let angles = Angles {
+                    mohr_coulomb: (a / h, 1.0 / h),
+                    ..*angles
+                };
+                mohr_coulomb(a * tension_pa, &angles)
             }
             Surface::NonlinearMc { .. } => return None,
         };
-        Some(Self {
-            bulk: bulk_pa,
-            shear: shear_pa,
-            surface,
-        })
+        Some(Self { elastic, surface })
     }
 }
 
@@ -395,16 +447,19 @@ macro_rules! kernel {
             ];
             let positive = $M::join(positive_det(&f[0]), positive_det(&f[1]));
 
-            // Drucker–Prager by the logarithm's series where each eight lanes' strains allow
-            // ([`dp_series`]); else (or Mohr–Coulomb) by the eigen-solve below.
-            if let Yield::DruckerPrager(dp) = k.surface {
+            // Drucker–Prager at constant moduli by the logarithm's series where each eight
+            // lanes' strains allow ([`dp_series`]); else (or Mohr–Coulomb, or curves) by the
+            // eigen-solve below.
+            if let (Yield::DruckerPrager(dp), Moduli::Constant { bulk, shear }) =
+                (k.surface, k.elastic)
+            {
                 let m = sym_of(&$join(
                     &shifted(&transpose(&f[0])),
                     &shifted(&transpose(&f[1])),
                 ));
                 let small = series_holds(sym_norm2(&m));
                 if small.by_halves().any() {
-                    let r = dp_series(k, dp, m);
+                    let r = dp_series(bulk, shear, dp, m);
                     let ok = small.and(r.small).by_halves();
                     if ok.all() {
                         let mut fe_out = f;
@@ -477,21 +532,45 @@ macro_rules! kernel {
                 .and(tiny.lt(w[2]));
 
             // Trial state, compression positive: e = −½ ln(1 + λ) (`ln_1p`, which does not round
-            // 1 + λ for the strains of sand), s = B e_v + 2μ d.
+            // 1 + λ for the strains of sand), s = B e_v + 2μ d, or with curves
+            // s = P(e_v) + S(‖d‖) d/‖d‖ and the tangent moduli there (the returns').
             let e = strains(lambda);
             let ev = e[0] + e[1] + e[2];
             let third = ev * (1.0 / 3.0);
             let mut s: V3<$F> = e;
-            for x in &mut s {
-                *x = ev * k.bulk + (*x - third) * (2.0 * k.shear);
-            }
+            let tangent = match &k.elastic {
+                Moduli::Constant { bulk, shear } => {
+                    for x in &mut s {
+                        *x = ev * *bulk + (*x - third) * (2.0 * *shear);
+                    }
+                    None
+                }
+                Moduli::Curves { bulk, shear } => {
+                    let d = [e[0] - third, e[1] - third, e[2] - third];
+                    let nd = dot(d, d).sqrt();
+                    let (p, bulk_t) = bulk.integral_and_modulus(ev);
+                    let (half_s, shear_t) = shear.integral_and_modulus(nd);
+                    let ratio = $F::select(zero.lt(nd), half_s * 2.0 / nd, zero);
+                    for (x, d) in s.iter_mut().zip(d) {
+                        *x = p + ratio * d;
+                    }
+                    Some((bulk_t, shear_t))
+                }
+            };
 
             let kinds = match k.surface {
                 Yield::DruckerPrager(dp) => {
                     let p = (s[0] + s[1] + s[2]) * (1.0 / 3.0);
                     let (a, b, c) = (s[0] - s[1], s[1] - s[2], s[2] - s[0]);
                     let q = (0.5 * (a * a + b * b + c * c)).sqrt();
-                    let back = dp_return(k, dp, p, q);
+                    let moduli = match (tangent, k.elastic) {
+                        (Some((bulk, shear)), _) => DpModuli::tangent(bulk, shear, &dp),
+                        (None, Moduli::Constant { bulk, shear }) => {
+                            DpModuli::constant(bulk, shear, &dp)
+                        }
+                        (None, Moduli::Curves { .. }) => unreachable!("curves have tangents"),
+                    };
+                    let back = dp_return(&moduli, dp, p, q);
                     let mut s_new: V3<$F> = s;
                     for x in &mut s_new {
                         let on = back.p_new + back.ratio * (*x - p);
@@ -509,9 +588,14 @@ macro_rules! kernel {
                 Yield::MohrCoulomb {
                     two_c_cos,
                     sin,
-                    returns: r,
+                    returns,
+                    unit,
                     apex,
                 } => {
+                    let r: McLanes<$F> = match tangent {
+                        None => McLanes::constant(&returns),
+                        Some((bulk, shear)) => McLanes::tangent(&unit, bulk, shear),
+                    };
                     // Below this mean stress (compression positive) a state is past the apex.
                     let (has_apex, apex_past) = match apex {
                         Some(x) => (
@@ -559,9 +643,7 @@ macro_rules! kernel {
                     // active: J (Δγ_a, Δγ_b) = (f_a, f_b) at the trial state.
                     let extension = p1.lt(p2);
                     let [ec, ee] = r.edges;
-                    let e_of = |c: f64, e: f64| {
-                        $F::select(extension, <$F as Lane>::splat(e), <$F as Lane>::splat(c))
-                    };
+                    let e_of = |c: $F, e: $F| $F::select(extension, e, c);
                     let (j12, j21, j22) = (
                         e_of(ec.j12, ee.j12),
                         e_of(ec.j21, ee.j21),
@@ -608,11 +690,29 @@ macro_rules! kernel {
             let (s_new, plastic) = (kinds.s_new, kinds.plastic);
             // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
             let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
-            let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / (2.0 * k.shear));
             let mut de: V3<$F> = e;
-            for (de, s) in de.iter_mut().zip(s_new) {
-                let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
-                *de = $F::select(plastic, x, $F::splat(0.0));
+            match &k.elastic {
+                Moduli::Constant { bulk, shear } => {
+                    let (inv_3b, inv_2mu) = (1.0 / (3.0 * bulk), 1.0 / (2.0 * shear));
+                    for (de, s) in de.iter_mut().zip(s_new) {
+                        let x = *de - (pn * inv_3b + (s - pn) * inv_2mu);
+                        *de = $F::select(plastic, x, $F::splat(0.0));
+                    }
+                }
+                // The strains of s_new by the curves' inverses: e_v = P⁻¹(p), and ‖d‖ =
+                // S⁻¹(‖dev s‖) along dev s (`hencky::Elastic::strain`).
+                Moduli::Curves { bulk, shear } if plastic.any() => {
+                    let dn = [s_new[0] - pn, s_new[1] - pn, s_new[2] - pn];
+                    let ns = dot(dn, dn).sqrt();
+                    let ev_third = bulk.integral_inverse(pn) * (1.0 / 3.0);
+                    let nd = shear.integral_inverse(ns * 0.5).max(zero);
+                    let ratio = $F::select(zero.lt(ns), nd / ns, zero);
+                    for (de, d) in de.iter_mut().zip(dn) {
+                        let x = *de - (ev_third + ratio * d);
+                        *de = $F::select(plastic, x, zero);
+                    }
+                }
+                Moduli::Curves { .. } => de = [zero; 3],
             }
             let (dissipation, plastic_strain) =
                 ($eight(dot(s_new, de)), $eight(dot(de, de).sqrt()));
@@ -679,7 +779,7 @@ macro_rules! kernel {
         /// `F_E = exp(ΔE) F_E = F_E + (e^{ΔE} − I) F_E` ([`exp_m1_sym`]). `small`: the lanes
         /// whose ΔE is under [`SERIES_BELOW`] too, where its series holds.
         #[inline(always)]
-        fn dp_series(k: &Kernel, dp: DruckerPrager, m: Sym<$F>) -> Series<$F> {
+        fn dp_series(bulk: f64, shear: f64, dp: DruckerPrager, m: Sym<$F>) -> Series<$F> {
             let l = ln_1p_sym(m);
             let e: Sym<$F> = [
                 l[0] * -0.5,
@@ -691,10 +791,10 @@ macro_rules! kernel {
             ];
             let ev = e[0] + e[1] + e[2];
             let third = ev * (1.0 / 3.0);
-            let two_mu = 2.0 * k.shear;
+            let two_mu = 2.0 * shear;
             let mut s = e;
             for i in 0..3 {
-                s[i] = ev * k.bulk + (e[i] - third) * two_mu;
+                s[i] = ev * bulk + (e[i] - third) * two_mu;
             }
             for i in 3..6 {
                 s[i] = e[i] * two_mu;
@@ -711,7 +811,7 @@ macro_rules! kernel {
                 p_new,
                 p_apex,
                 ratio,
-            } = dp_return(k, dp, p, q);
+            } = dp_return(&DpModuli::constant(bulk, shear, &dp), dp, p, q);
             let zero = <$F as Lane>::splat(0.0);
             let mut s_new = s;
             for i in 0..6 {
@@ -724,7 +824,7 @@ macro_rules! kernel {
                 s_new[i] = $F::select(plastic, $F::select(to_apex, at_apex, on), s[i]);
             }
             let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
-            let (inv_3b, inv_2mu) = (1.0 / (3.0 * k.bulk), 1.0 / two_mu);
+            let (inv_3b, inv_2mu) = (1.0 / (3.0 * bulk), 1.0 / two_mu);
             let mut de = e;
             for i in 0..6 {
                 let elastic = if i < 3 {
@@ -756,18 +856,18 @@ macro_rules! kernel {
         /// the factor) or, where that passes the tip or the apex, to the apex's `p_apex I`.
         /// The eigen path's principal stresses and the series' matrix take it alike.
         #[inline(always)]
-        fn dp_return(k: &Kernel, dp: DruckerPrager, p: $F, q: $F) -> DpReturn<$F> {
+        fn dp_return(moduli: &DpModuli<$F>, dp: DruckerPrager, p: $F, q: $F) -> DpReturn<$F> {
             let DruckerPrager {
                 slope,
                 cohesion_pa,
-                m_psi,
                 apex,
+                ..
             } = dp;
             let yield_value = q - slope * p - cohesion_pa;
             let plastic = <$F as Lane>::splat(0.0).lt(yield_value);
-            let dg = yield_value / (3.0 * k.shear + k.bulk * slope * m_psi);
-            let q_new = q - 3.0 * k.shear * dg;
-            let p_new = p + k.bulk * m_psi * dg;
+            let dg = yield_value / moduli.denominator;
+            let q_new = q - moduli.three_mu * dg;
+            let p_new = p + moduli.bulk_m_psi * dg;
             let past = match apex {
                 Some(a) => p_new.lt(<$F as Lane>::splat(a)),
                 None => $M::default(),
@@ -1048,6 +1148,94 @@ struct DpReturn<F: Lane> {
     ratio: F,
 }
 
+/// The moduli Drucker–Prager's return takes (`dp_return`): `Δγ = f / (3μ + B M M_ψ)`,
+/// `q_new = q − 3μ Δγ`, `p_new = p + B M_ψ Δγ` (`constitutive::drucker_prager`), as lanes.
+struct DpModuli<F> {
+    denominator: F,
+    three_mu: F,
+    bulk_m_psi: F,
+}
+
+impl<F: Lane> DpModuli<F> {
+    /// At constant moduli, worked out in f64 and rounded once.
+    #[inline(always)]
+    fn constant(bulk: f64, shear: f64, dp: &DruckerPrager) -> Self {
+        Self {
+            denominator: F::splat(3.0 * shear + bulk * dp.slope * dp.m_psi),
+            three_mu: F::splat(3.0 * shear),
+            bulk_m_psi: F::splat(bulk * dp.m_psi),
+        }
+    }
+
+    /// At each lane's tangent moduli.
+    #[inline(always)]
+    fn tangent(bulk: F, shear: F, dp: &DruckerPrager) -> Self {
+        let three_mu = shear * 3.0;
+        Self {
+            denominator: three_mu + bulk * (dp.slope * dp.m_psi),
+            three_mu,
+            bulk_m_psi: bulk * dp.m_psi,
+        }
+    }
+}
+
+/// The constants of linear Mohr–Coulomb's returns ([`LinearMc`]) as lanes: the same for
+/// every lane at constant moduli, each lane's own at its tangent moduli (curves).
+struct McLanes<F> {
+    dn_a: [F; 3],
+    j11: F,
+    edges: [McEdge<F>; 2],
+}
+
+/// [`crate::mpm::constitutive::mohr_coulomb::Edge`] as lanes.
+#[derive(Clone, Copy)]
+struct McEdge<F> {
+    dn_b: [F; 3],
+    j12: F,
+    j21: F,
+    j22: F,
+}
+
+impl<F: Lane> McLanes<F> {
+    #[inline(always)]
+    fn constant(r: &LinearMc) -> Self {
+        let s = F::splat;
+        let edge = |e: &crate::mpm::constitutive::mohr_coulomb::Edge| McEdge {
+            dn_b: e.dn_b.map(s),
+            j12: s(e.j12),
+            j21: s(e.j21),
+            j22: s(e.j22),
+        };
+        Self {
+            dn_a: r.dn_a.map(s),
+            j11: s(r.j11),
+            edges: [edge(&r.edges[0]), edge(&r.edges[1])],
+        }
+    }
+
+    /// `bulk × unit[0] + shear × unit[1]`: every constant is linear in the two moduli.
+    #[inline(always)]
+    fn tangent(unit: &[LinearMc; 2], bulk: F, shear: F) -> Self {
+        let [b, m] = unit;
+        let mix = |x: f64, y: f64| bulk * x + shear * y;
+        let mix3 = |x: [f64; 3], y: [f64; 3]| [mix(x[0], y[0]), mix(x[1], y[1]), mix(x[2], y[2])];
+        let edge = |k: usize| {
+            let (x, y) = (&b.edges[k], &m.edges[k]);
+            McEdge {
+                dn_b: mix3(x.dn_b, y.dn_b),
+                j12: mix(x.j12, y.j12),
+                j21: mix(x.j21, y.j21),
+                j22: mix(x.j22, y.j22),
+            }
+        };
+        Self {
+            dn_a: mix3(b.dn_a, m.dn_a),
+            j11: mix(b.j11, m.j11),
+            edges: [edge(0), edge(1)],
+        }
+    }
+}
+
 /// The lanes where a symmetric matrix of Frobenius norm² `norm2` is under [`SERIES_BELOW`].
 #[inline(always)]
 fn series_holds<T: Lane>(norm2: T) -> T::Mask {
@@ -1257,9 +1445,23 @@ mod tests {
     }
 
     /// Sand's materials for the kernel's tests: both surfaces, with and without cohesion
-    /// and dilatancy.
-    fn materials() -> [crate::mpm::Material; 4] {
-        [
+    /// and dilatancy, at constant moduli and with a fitted card's curves; and F with b = 1
+    /// (Mohr–Coulomb, which the kernel takes as such).
+    fn materials() -> Vec<crate::mpm::Material> {
+        let curves = |m: crate::mpm::Material| {
+            crate::mpm::Material::new(
+                m.density_kgm3(),
+                fitted_curves(),
+                *m.surface(),
+                m.dilatancy_angle_deg(),
+            )
+        };
+        let f = |a: f64, tension_pa: f64| Surface::NonlinearMc {
+            a,
+            tension_pa,
+            exponent: 1.0,
+        };
+        vec![
             material(Surface::matched_drucker_prager(30.0, 0.0), 0.0),
             material(Surface::matched_drucker_prager(35.0, 2e4), 10.0),
             material(
@@ -1276,7 +1478,64 @@ mod tests {
                 },
                 20.0,
             ),
+            material(f(0.47, 0.0), 0.0),
+            material(f(0.8, 2e4), 10.0),
+            curves(material(Surface::matched_drucker_prager(25.0, 0.0), 0.0)),
+            curves(material(Surface::matched_drucker_prager(35.0, 2e4), 10.0)),
+            curves(material(
+                Surface::MohrCoulomb {
+                    friction_angle_deg: 25.0,
+                    cohesion_pa: 0.0,
+                },
+                0.0,
+            )),
+            curves(material(
+                Surface::MohrCoulomb {
+                    friction_angle_deg: 40.0,
+                    cohesion_pa: 5e4,
+                },
+                20.0,
+            )),
+            curves(material(f(0.47, 0.0), 0.0)),
         ]
+    }
+
+    /// How much the inverse of the elastic law multiplies relative round-off in the stress:
+    /// the largest ratio of secant to tangent modulus over the curves (1 at constant moduli;
+    /// the demo's curves: 2.8, where the shear curve softens from 8.0 to 1.2 MPa).
+    fn conditioning(elastic: &Elastic) -> f64 {
+        let Elastic::Curves { bulk, shear } = elastic else {
+            return 1.0;
+        };
+        let worst = |c: &crate::material::Curve| {
+            let last = c.strain.iter().fold(0f64, |a, x| a.max(x.abs()));
+            (1..=1000)
+                .map(|i| {
+                    let x = 2.0 * last * i as f64 / 1000.0;
+                    c.integral(x) / (x * c.at(x))
+                })
+                .fold(1f64, f64::max)
+        };
+        worst(bulk).max(worst(shear))
+    }
+
+    /// The elasticity curves `sandhom demo` fitted to 300 spheres (its card's).
+    fn fitted_curves() -> Elastic {
+        use crate::material::Curve;
+        Elastic::Curves {
+            bulk: Curve {
+                strain: vec![3.072e-4, 1.0592e-3, 1.4460e-3, 2.8189e-3, 4.1918e-3],
+                modulus_pa: vec![1.4709e7, 1.5942e7, 1.5942e7, 1.7814e7, 1.8102e7],
+            },
+            shear: Curve {
+                strain: vec![
+                    0.0, 5.441e-4, 2.4061e-3, 3.1536e-3, 7.3189e-3, 1.353e-2, 1.9281e-2,
+                ],
+                modulus_pa: vec![
+                    7.964e6, 7.964e6, 5.318e6, 2.209e6, 2.209e6, 1.239e6, 1.239e6,
+                ],
+            },
+        }
     }
 
     /// A start basis near the identity (a rotation of up to about 0.17 rad).
@@ -1316,7 +1575,8 @@ mod tests {
         let mut worst = [0.0f64; 5];
         for m in materials() {
             let k = Kernel::of(m.elastic(), m.surface(), m.angles())
-                .expect("constant moduli, DP or MC");
+                .expect("constant moduli or curves, DP, MC or F at b = 1");
+            let conditioning = conditioning(m.elastic());
             for _ in 0..1500 {
                 // One group in eight of sand's elastic strains, and three in eight of its
                 // strains up to yield and past it (where Drucker–Prager takes the series).
@@ -1381,10 +1641,8 @@ mod tests {
                     // The trial stress's size: f32 carries the trial strain's digits.
                     let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                     let e = w.map(|w| 0.5 * w.ln());
-                    let ev = e[0] + e[1] + e[2];
-                    let scale = e.iter().fold(1e3f64, |a, &e| {
-                        a.max((k.bulk * ev + 2.0 * k.shear * (e - ev / 3.0)).abs())
-                    });
+                    let scale = (m.elastic().stress(e.map(|e| -e)).iter())
+                        .fold(1e3f64, |a, s| a.max(s.abs()));
                     worst[1] = worst[1].max(differ(u.tau, scalar.tau) / (1e-5 * scale));
                     assert!(
                         differ(u.tau, scalar.tau) <= 1e-5 * scale,
@@ -1397,8 +1655,10 @@ mod tests {
                         start[l].to_cols_array()
                     );
                     // F_E moves by the plastic strain increment, an f32 difference of
-                    // strains of the trial's size.
-                    let e_max = e.iter().fold(0f64, |a, e| a.max(e.abs()));
+                    // strains of the trial's size, the returned one from a stress by the
+                    // inverse of the elastic law, which multiplies the relative round-off
+                    // by the law's conditioning (secant over tangent modulus).
+                    let e_max = e.iter().fold(0f64, |a, e| a.max(e.abs())) * conditioning;
                     let step = differ(scalar.fe, fe[l]) + e_max;
                     worst[2] = worst[2].max(differ(u.fe, scalar.fe) / (1e-9 + 2e-6 * step));
                     assert!(
@@ -1416,7 +1676,15 @@ mod tests {
                     let p = scalar.plastic_strain + e_max * 0.1;
                     worst[4] =
                         worst[4].max((u.plastic_strain - scalar.plastic_strain).abs() / (2e-5 * p));
-                    assert!((u.plastic_strain - scalar.plastic_strain).abs() <= 2e-5 * p);
+                    assert!(
+                        (u.plastic_strain - scalar.plastic_strain).abs() <= 2e-5 * p,
+                        "{:?}: plastic strain {} vs {} ({:?}, {:?}), trial strain {e_max}",
+                        m.surface(),
+                        u.plastic_strain,
+                        scalar.plastic_strain,
+                        u.case,
+                        scalar.case
+                    );
                     if u.case != scalar.case {
                         other_case += 1;
                         *cases
@@ -1653,9 +1921,9 @@ mod tests {
         assert!(mixed > 500, "{mixed} groups with one half on the series");
     }
 
-    /// Materials the kernel does not cover run the scalar update.
+    /// Materials the kernel does not cover run the scalar update: F with b < 1.
     #[test]
-    fn curves_and_nonlinear_surfaces_have_no_kernel() {
+    fn nonlinear_surfaces_have_no_kernel() {
         let m = crate::mpm::Material::new(
             1600.0,
             Elastic::Constant {
