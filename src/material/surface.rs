@@ -229,14 +229,18 @@ impl Envelope {
     /// Centre and radius of the circle tangent at u = σ* + T, with their u-derivatives.
     fn circle(&self, u: f64) -> (f64, f64, f64, f64) {
         let Envelope { a, t, b } = *self;
-        let m = u - t + a * a * b * u.powf(2.0 * b - 1.0);
-        let dm = 1.0 + a * a * b * (2.0 * b - 1.0) * u.powf(2.0 * b - 2.0);
-        let tau = a * u.powf(b);
-        let slope = a * b * u.powf(b - 1.0);
+        // One power, u^b; the others are it over powers of u (each `powf` was about a
+        // tenth of a Mohr–Coulomb return's time).
+        let ub = u.powf(b);
+        let ub1 = ub / u;
+        let m = u - t + a * a * b * ub * ub1;
+        let dm = 1.0 + a * a * b * (2.0 * b - 1.0) * ub1 * ub1;
+        let tau = a * ub;
+        let slope = a * b * ub1;
         let s = (1.0 + slope * slope).sqrt();
         let r = tau * s;
         // dR/du = τ' s + τ (slope slope') / s, slope' = a b (b−1) u^(b−2)
-        let dslope = a * b * (b - 1.0) * u.powf(b - 2.0);
+        let dslope = a * b * (b - 1.0) * ub1 / u;
         let dr = slope * s + tau * slope * dslope / s;
         (m, r, dm, dr)
     }
@@ -276,21 +280,39 @@ impl Envelope {
             return (r - renv, -(dr / dm), 1.0);
         }
         // Solve m(u) = m: m(u) is increasing for b ≥ ½; bracket, then Newton with bisection.
+        // m(u) is the sum of u − T and A² b u^(2b−1) (both increasing), so the root is at
+        // most where either term alone reaches m: u = m + T (the first, large u) and
+        // u = ((m + T)/(A² b))^(1/(2b−1)) (the second, small u). Newton starts from the
+        // smaller: m(u) is concave (b ≤ 1), so the first step lands left of the root and the
+        // rest climb to it. (From half the first bound, low pressures' steps left the
+        // bracket and bisected: 8 circles a solve, at A = 2.55, b = 0.8.)
         let mut lo = 0.0f64;
-        let mut hi = (m + self.t).max(1e-300);
-        while self.circle(hi).0 < m {
+        let w = m + self.t;
+        let e = 2.0 * self.b - 1.0;
+        let small_u = if e > 1e-12 {
+            (w / (self.a * self.a * self.b)).powf(1.0 / e)
+        } else {
+            f64::INFINITY
+        };
+        let mut hi = w.min(small_u).max(1e-300);
+        let mut at = self.circle(hi);
+        while at.0 < m {
+            lo = hi;
             hi *= 2.0;
+            at = self.circle(hi);
         }
-        let mut u = 0.5 * hi;
+        let mut u = hi;
         for _ in 0..200 {
-            let (mu, _, dm, _) = self.circle(u);
+            let (mu, _, dm, _) = at;
             if mu < m {
                 lo = u;
             } else {
                 hi = u;
             }
             let next = u - (mu - m) / dm;
-            let newton = next > lo && next < hi && dm > 0.0;
+            // Inclusive: a root hit exactly (next = u = hi) is Newton's and ends the loop;
+            // excluded, it bisected away from it and back, ~18 more circles.
+            let newton = next >= lo && next <= hi && dm > 0.0;
             let step = (next - u).abs();
             u = if newton { next } else { 0.5 * (lo + hi) };
             // Converged when the bracket closes or Newton's step does: Newton may land on the
@@ -298,6 +320,7 @@ impl Envelope {
             if (hi - lo) <= 1e-14 * hi || (newton && step <= 1e-15 * u) {
                 break;
             }
+            at = self.circle(u);
         }
         let (_, renv, dm, dr) = self.circle(u);
         (r - renv, -(dr / dm), 1.0)

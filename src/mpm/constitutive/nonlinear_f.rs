@@ -27,7 +27,18 @@ pub(super) fn plane_multiplier(
     let (f_tr, grad) = trial;
     let path = |g: f64| yield_13(surface, angles, axpy(s_tr, -g, dn_a), 0, 2);
     let g_max = 0.5 * (s_tr[0] - s_tr[2]) / (2.0 * mu);
-    if path(g_max).0 > 0.0 {
+    // Without dilatancy the path keeps the circle's centre m and shrinks its radius to 0 at
+    // g_max, where f is −R_env(m) ≤ 0 unless m is below the tensile point −T (f is then
+    // the distance to it): that test, not a yield value (an inner solve).
+    let unreached = if angles.sin_psi == 0.0 {
+        let Surface::NonlinearMc { tension_pa, .. } = *surface else {
+            unreachable!("F's return")
+        };
+        0.5 * (s_tr[0] + s_tr[2]) < -tension_pa
+    } else {
+        path(g_max).0 > 0.0
+    };
+    if unreached {
         return None;
     }
     let (mut lo, mut hi) = (0.0, g_max);

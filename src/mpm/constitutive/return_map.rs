@@ -50,16 +50,19 @@ pub fn return_sorted(
     mu: f64,
     s_tr: [f64; 3],
 ) -> ([f64; 3], Case) {
-    return_sorted_with(surface, &Angles::of(surface, psi_deg), bulk, mu, s_tr)
+    return_sorted_with(surface, &Angles::of(surface, psi_deg), bulk, mu, s_tr, None)
 }
 
-/// [`return_sorted`] with the material's [`Angles`].
+/// [`return_sorted`] with the material's [`Angles`], and for the Mohr–Coulomb family the
+/// trial's yield value and gradient of its major and minor stresses if the caller has them
+/// (`trial`: an F value is an inner solve).
 fn return_sorted_with(
     surface: &Surface,
     angles: &Angles,
     bulk: f64,
     mu: f64,
     s_tr: [f64; 3],
+    trial: Option<(f64, [f64; 3])>,
 ) -> ([f64; 3], Case) {
     let lambda = bulk - 2.0 * mu / 3.0;
     let p_tr = (s_tr[0] + s_tr[1] + s_tr[2]) / 3.0;
@@ -73,9 +76,16 @@ fn return_sorted_with(
     let past_apex = |s: [f64; 3]| {
         apex.is_some_and(|a| (s[0] + s[1] + s[2]) / 3.0 < a - 1e-9 * a.abs().max(1.0))
     };
+    // Without dilatancy every branch keeps the mean stress (the flows have no trace), so a
+    // trial past the apex ends there: the plane and the edge would be tried and refused as
+    // past it (for F, after up to 60 Newton steps of two inner solves each, which were most
+    // of an F column's time).
+    if angles.sin_psi == 0.0 && past_apex(s_tr) {
+        return at_apex(apex.unwrap_or(p_tr));
+    }
 
     // 1. Main plane.
-    let (f_tr, grad) = yield_13(surface, angles, s_tr, 0, 2);
+    let (f_tr, grad) = trial.unwrap_or_else(|| yield_13(surface, angles, s_tr, 0, 2));
     let dg = match surface {
         Surface::MohrCoulomb { .. } => {
             Some(super::mohr_coulomb::plane_multiplier(f_tr, grad, dn_a))
@@ -179,14 +189,25 @@ pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
     // Descending, ties in index order: the ascending order of the negated values.
     let order = crate::math::ascending(s_tr.map(|x| -x));
     let sorted = order.map(|i| s_tr[i]);
-    let f = value(
-        m.surface(),
-        m.angles(),
-        Principal {
-            s1: sorted[0],
-            s2: sorted[1],
-            s3: sorted[2],
+    // The Mohr–Coulomb family's value of the major and minor stresses is the return's first
+    // step too: worked out once.
+    let trial = match m.surface() {
+        Surface::DruckerPrager { .. } => None,
+        _ => Some(yield_13(m.surface(), m.angles(), sorted, 0, 2)),
+    };
+    let f = trial.map_or_else(
+        || {
+            value(
+                m.surface(),
+                m.angles(),
+                Principal {
+                    s1: sorted[0],
+                    s2: sorted[1],
+                    s3: sorted[2],
+                },
+            )
         },
+        |(f, _)| f,
     );
     if f <= 0.0 {
         return Returned {
@@ -198,7 +219,7 @@ pub fn return_map(m: &Material, eps: [f64; 3]) -> Returned {
         };
     }
     let (b, mu) = m.elastic().moduli(e_tr);
-    let (s_sorted, case) = return_sorted_with(m.surface(), m.angles(), b, mu, sorted);
+    let (s_sorted, case) = return_sorted_with(m.surface(), m.angles(), b, mu, sorted, trial);
     let mut s_new = [0.0; 3];
     for (k, &i) in order.iter().enumerate() {
         s_new[i] = s_sorted[k];
