@@ -3,8 +3,8 @@
 //! the shipped Mohr–Coulomb card and with Drucker–Prager matched to it (which the fast
 //! constitutive kernel takes by its own series path at sand's strains), and with every kind
 //! of fitted card: the elasticity curves `sandhom demo` fits, under Mohr–Coulomb, F at b = 1
-//! (which the kernel takes as Mohr–Coulomb), F at b < 1 (the scalar update) and
-//! Drucker–Prager.
+//! (which the kernel takes as Mohr–Coulomb), F at b < 1 (its envelope tabulated, the edges
+//! solved in the lanes) and Drucker–Prager.
 //!
 //! The two solve the same equations and differ in round-off only: the fast path keeps the
 //! affine field C and the stress τ in f32 (relative round-off 6e-8 each step), takes the

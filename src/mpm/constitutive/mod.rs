@@ -9,12 +9,14 @@
 //! the Kirchhoff stress `τ = U diag(τ_i) Uᵀ` the next particle-to-grid transfer uses.
 //! The solver's path takes Σ² and V from the eigen-decomposition of `F_Eᵀ F_E` and never
 //! forms U: with `A = F_E V = U Σ` both products are written in A (see `update_given`).
-//! For Drucker–Prager, Mohr–Coulomb and F at b = 1 (which is Mohr–Coulomb), with constant
-//! moduli or a card's curves, the whole update runs eight particles side by side
+//! For Drucker–Prager, Mohr–Coulomb and F (at b = 1, which is Mohr–Coulomb; at ½ < b < 1
+//! without dilatancy, its envelope tabulated), with constant moduli or a card's curves, the
+//! whole update runs eight particles side by side
 //! (`mpm::fast::constitutive`), its middle in f32 on the strains relative to the identity, to
 //! f32's digits the same (Drucker–Prager at constant moduli and sand's strains without the
 //! eigen-solve: the left Hencky strain by the logarithm's series in `F_E F_Eᵀ − I`); other
-//! materials (F at b < 1) take the scalar update after eigen-solves four side by side.
+//! materials (F with dilatancy, or at b = ½) take the scalar update after eigen-solves four
+//! side by side.
 //! The yield surface is applied to the Kirchhoff stress (τ = J σ; the elastic J of sand
 //! stays within 1e-3 of 1 at scene pressures, so the Cauchy surface of the card is met to
 //! that accuracy).
@@ -134,7 +136,7 @@ pub const UPDATE_LANES: usize = lanes::KERNEL_LANES;
 /// keep it: `Particles::tau`), `basis` the renewed start basis (left as it was where the
 /// lane kernel's Drucker–Prager series ran, which needs none).
 /// For the materials the lane kernel covers (module `lanes`: Drucker–Prager, Mohr–Coulomb
-/// or F at b = 1, constant moduli or curves) the eight go through it side by side, and the lanes it
+/// or F (b = 1, or ½ < b < 1 without dilatancy), constant moduli or curves) the eight go through it side by side, and the lanes it
 /// hands back take the scalar update; for other materials (and on x86-64 without AVX2) the
 /// eigen-solves of `F_Eᵀ F_E` go four side by side ([`crate::mpm::fast::eigen::sym_eigen_f4`]) and the
 /// rest is the scalar update.
@@ -571,11 +573,15 @@ pub(crate) mod tests {
     /// stretches.
     #[test]
     fn the_loose_eigen_tolerance_moves_the_update_by_under_its_bound() {
-        let m = sand(Surface::NonlinearMc {
-            a: 0.6,
-            tension_pa: 1e3,
-            exponent: 0.8,
-        });
+        // F with dilatancy: the lane kernel takes F only without.
+        let m = sand_psi(
+            Surface::NonlinearMc {
+                a: 0.6,
+                tension_pa: 1e3,
+                exponent: 0.8,
+            },
+            10.0,
+        );
         assert!(m.kernel.is_none());
         near_isotropic_within(&m, 1e-10, 1e-10);
     }
@@ -603,11 +609,15 @@ pub(crate) mod tests {
             friction_angle_deg: 30.0,
             cohesion_pa: 0.0,
         });
-        let no_kernel = sand(Surface::NonlinearMc {
-            a: 0.6,
-            tension_pa: 1e3,
-            exponent: 0.8,
-        });
+        let no_kernel = sand_psi(
+            Surface::NonlinearMc {
+                a: 0.6,
+                tension_pa: 1e3,
+                exponent: 0.8,
+            },
+            10.0,
+        );
+        assert!(no_kernel.kernel.is_none());
         let mut rng = ChaCha8Rng::seed_from_u64(12);
         let bits = |m: &[DMat3; UPDATE_LANES]| m.map(|m| m.to_cols_array().map(f64::to_bits));
         for m in [&kernel, &no_kernel] {

@@ -1,6 +1,8 @@
 //! The constitutive update of eight particles side by side, for the materials scenes use
-//! and fits write: a Drucker–Prager or Mohr–Coulomb surface (or F at b = 1, which is
-//! Mohr–Coulomb: `material::surface`), with constant moduli or a card's elasticity curves.
+//! and fits write: a Drucker–Prager or Mohr–Coulomb surface, or F (at b = 1, which is
+//! Mohr–Coulomb: `material::surface`; at ½ < b < 1 without dilatancy, its envelope
+//! tabulated, [`super::envelope`], with the returns of `Yield::Envelope`), with constant
+//! moduli or a card's elasticity curves.
 //!
 //! The same update as [`crate::mpm::constitutive::update_given`] (the module doc of [`crate::mpm::constitutive`]: Hencky strains
 //! `ε = ½ ln σ²` from the eigen-decomposition of `F_Eᵀ F_E`, trial stress, return, and τ and
@@ -72,6 +74,7 @@ use glam::{DMat3, Mat3};
 
 use super::curves::Pieces;
 use super::eigen::sym_eigen_near_diagonal;
+use super::envelope::{EnvelopeTable, HIGHEST_PA, INTERVALS, LOWEST_PA};
 use super::lanes::{
     D4, F8, Lane, M3, M8, V3, cross, dot, halves, join, lanes_of_avx, lanes_of_avx_f32, mul,
     sandwich, scale, store_lanes_avx, store_lanes_f32, transpose,
@@ -128,6 +131,16 @@ enum Yield {
         /// moduli (curves) they are these two combined.
         unit: [LinearMc; 2],
         apex: Option<f64>,
+    },
+    /// F at ½ < b < 1 without dilatancy: `f = r − R_env(m)`, the envelope tabulated
+    /// ([`EnvelopeTable`]). The flow `(1, 0, −1)` keeps the circle's centre and takes `2μΔγ`
+    /// off its radius, so the main plane's return is `r_new = R_env(m)`; every flow keeps
+    /// p, so an edge is a root in one unknown and a trial past the apex goes there. The
+    /// lanes take all of these, and hand the lanes whose centre is outside the table (or an
+    /// edge that does not converge) to the scalar update.
+    Envelope {
+        table: EnvelopeTable,
+        tension_pa: f64,
     },
 }
 
@@ -189,6 +202,10 @@ impl Kernel {
                 };
                 mohr_coulomb(a * tension_pa, &angles)
             }
+            Surface::NonlinearMc { tension_pa, .. } if angles.sin_psi == 0.0 => Yield::Envelope {
+                table: EnvelopeTable::of(surface)?,
+                tension_pa,
+            },
             Surface::NonlinearMc { .. } => return None,
         };
         Some(Self { elastic, surface })
@@ -238,6 +255,9 @@ const TINY_STRETCH2_F32: f32 = 1e-4;
 const ON_PLANE: f64 = 1e-5;
 const PAST_APEX: f64 = 1e-6;
 const EDGE_SLACK: f64 = 1e-5;
+/// Newton steps of F's edge return in the lanes, after its linearised start (f32's digits
+/// from there: the test's).
+const EDGE_NEWTON: usize = 3;
 
 /// What [`update`] books of eight particles besides their state, which it writes itself:
 /// which lanes it finished and which return each took, as bits (lane l in bit l), and the
@@ -408,6 +428,8 @@ solve_in!(
 /// The returned stresses of the lanes and which return each took.
 struct Kinds<F: Lane> {
     s_new: V3<F>,
+    /// Lanes the kernel leaves to the scalar update (F's edges).
+    handed: F::Mask,
     plastic: F::Mask,
     apex: F::Mask,
     compression: F::Mask,
@@ -578,6 +600,7 @@ macro_rules! kernel {
                         *x = $F::select(back.plastic, r, *x);
                     }
                     Kinds {
+                        handed: $M::default(),
                         plastic: back.plastic,
                         apex: back.plastic.and(back.to_apex),
                         compression: $M::default(),
@@ -604,17 +627,7 @@ macro_rules! kernel {
                         ),
                         None => ($M::default(), $F::splat(0.0)),
                     };
-                    // Each lane's major, middle and minor stress as masks on the three components:
-                    // the descending order with ties in index order (the scalar return's).
-                    let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
-                    let (f0, f1) = (m01.and(m02), (!m01).and(m12));
-                    let first = [f0, f1, !f0.or(f1)];
-                    let (l1, l2) = ((!m12).and(m01), m02.and(m12));
-                    let last = [!l1.or(l2), l1, l2];
-                    let mid_of = |k: usize| !first[k].or(last[k]);
-                    let mid = [mid_of(0), mid_of(1), mid_of(2)];
-                    let pick = |m: [$M; 3]| $F::select(m[0], s[0], $F::select(m[1], s[1], s[2]));
-                    let (t1, t2, t3) = (pick(first), pick(mid), pick(last));
+                    let ([first, _, last], [t1, t2, t3]) = ordered(&s);
                     let yield_of = |a: $F, c: $F| (a - c) - two_c_cos - (a + c) * sin;
                     let fa = yield_of(t1, t3);
                     let outside = <$F as Lane>::splat(0.0).lt(fa);
@@ -678,6 +691,7 @@ macro_rules! kernel {
                     }
                     let corner = outside.and(!plane);
                     Kinds {
+                        handed: $M::default(),
                         plastic: outside,
                         apex: corner.and(!edge),
                         compression: corner.and(edge).and(!extension),
@@ -685,9 +699,89 @@ macro_rules! kernel {
                         s_new,
                     }
                 }
+                Yield::Envelope { table, tension_pa } => {
+                    let ([first, _, last], [t1, t2, t3]) = ordered(&s);
+                    let (centre, radius) = ((t1 + t3) * 0.5, (t1 - t3) * 0.5);
+                    let x = centre + tension_pa;
+                    let (r_env, _, in_table) = envelope(&table, x);
+                    // Beyond the tensile point (centre at or below −T) f is the distance to it.
+                    let beyond = x.le(zero);
+                    let distance = (x * x + radius * radius).sqrt();
+                    let fa = $F::select(beyond, distance, radius - r_env);
+                    let outside = zero.lt(fa);
+                    let apex = -tension_pa;
+                    let p_tr = (t1 + t2 + t3) * (1.0 / 3.0);
+                    let past = p_tr.lt($F::splat((apex - PAST_APEX * apex.abs().max(1.0)) as f32));
+                    // The main plane: the same centre, the radius R_env(m), if the order survives.
+                    let (p1, p3) = (t1 - fa, t3 + fa);
+                    let plane = t2.le(p1).and(p3.le(t2)).and(!past).and(!beyond);
+                    // 2. The edge it crossed: s2 = s3 (compression, p3 above t2) or s1 = s2
+                    // (extension, p1 below t2). Both flows keep p, so the edge state lies at a
+                    // distance d from p: (p + d, p − d/2, p − d/2) or (p + d/2, p + d/2, p − d),
+                    // its circle centred at p ± d/4 with radius 3d/4, and 3d/4 = R_env(p ± d/4)
+                    // (slope 3/4 ∓ R′/4 > 0: one root), by Newton from its linearisation at p.
+                    let extension = p1.lt(t2);
+                    let q = $F::select(extension, $F::splat(-0.25), $F::splat(0.25));
+                    let at_p = p_tr + tension_pa;
+                    let (r0, dr0, mut reached) = envelope(&table, at_p);
+                    let mut d = r0 / (0.75 - q * dr0);
+                    for _ in 0..EDGE_NEWTON {
+                        let (r, dr, inside) = envelope(&table, at_p + q * d);
+                        d = d - (d * 0.75 - r) / (0.75 - q * dr);
+                        reached = reached.and(inside);
+                    }
+                    let (r, _, inside) = envelope(&table, at_p + q * d);
+                    let scale = t1.abs().max(t3.abs()).max($F::splat(1e3));
+                    let met = (d * 0.75 - r).abs().le(scale * ON_PLANE);
+                    let (high, low) = (
+                        $F::select(extension, p_tr + d * 0.5, p_tr + d),
+                        $F::select(extension, p_tr - d, p_tr - d * 0.5),
+                    );
+                    // Both multipliers ≥ 0: the lowered stresses not above their trial values.
+                    let slack = fa.abs() * EDGE_SLACK;
+                    let order = $M::select(
+                        extension,
+                        high.le(t2 + slack).and(high.le(t1 + slack)),
+                        (t2 - slack).le(low),
+                    );
+                    let edge = reached
+                        .and(inside)
+                        .and(met)
+                        .and(order)
+                        .and(zero.le(d))
+                        .and(!past)
+                        .and(!beyond);
+                    let known = beyond.or(in_table);
+                    let handed = (!known).or(outside.and(!past).and(!plane).and(!edge));
+                    let a = $F::splat(apex as f32);
+                    let sorted = |plane_v: $F, edge_v: $F| {
+                        $F::select(past, a, $F::select(plane, plane_v, edge_v))
+                    };
+                    let (n1, n2, n3) = (
+                        sorted(p1, high),
+                        sorted(t2, $F::select(extension, high, low)),
+                        sorted(p3, low),
+                    );
+                    let mut s_new: V3<$F> = s;
+                    for k in 0..3 {
+                        let v = $F::select(first[k], n1, $F::select(last[k], n3, n2));
+                        s_new[k] = $F::select(outside, v, s[k]);
+                    }
+                    let plastic = outside.and(!handed);
+                    let corner = plastic.and(!past).and(!plane);
+                    Kinds {
+                        handed,
+                        plastic,
+                        apex: plastic.and(past),
+                        compression: corner.and(!extension),
+                        extension: corner.and(extension),
+                        s_new,
+                    }
+                }
             };
 
             let (s_new, plastic) = (kinds.s_new, kinds.plastic);
+            let regular = regular.and(!kinds.handed);
             // Plastic strain increment Δe = e_tr − C⁻¹ s_new (zero on elastic lanes).
             let pn = (s_new[0] + s_new[1] + s_new[2]) * (1.0 / 3.0);
             let mut de: V3<$F> = e;
@@ -766,6 +860,45 @@ macro_rules! kernel {
                     kinds.extension.bits(),
                 ],
             )
+        }
+
+        /// Each lane's major, middle and minor stress as masks on the three components (the
+        /// descending order with ties in index order, the scalar return's), and the three
+        /// stresses in that order.
+        #[inline(always)]
+        fn ordered(s: &V3<$F>) -> ([[$M; 3]; 3], [$F; 3]) {
+            let (m01, m02, m12) = (s[1].le(s[0]), s[2].le(s[0]), s[2].le(s[1]));
+            let (f0, f1) = (m01.and(m02), (!m01).and(m12));
+            let first = [f0, f1, !f0.or(f1)];
+            let (l1, l2) = ((!m12).and(m01), m02.and(m12));
+            let last = [!l1.or(l2), l1, l2];
+            let mid_of = |k: usize| !first[k].or(last[k]);
+            let mid = [mid_of(0), mid_of(1), mid_of(2)];
+            let pick = |m: [$M; 3]| $F::select(m[0], s[0], $F::select(m[1], s[1], s[2]));
+            ([first, mid, last], [pick(first), pick(mid), pick(last)])
+        }
+
+        /// F's envelope radius at `x = m + T` by its table ([`EnvelopeTable`]): `z = ln x`
+        /// by the lanes' logarithm, each lane's interval's cubic fetched by index; its slope
+        /// dR/dm; and the lanes inside the table.
+        #[inline(always)]
+        fn envelope(table: &EnvelopeTable, x: $F) -> ($F, $F, $M) {
+            let inside = $F::splat(LOWEST_PA as f32)
+                .le(x)
+                .and(x.lt($F::splat(HIGHEST_PA as f32)));
+            let x = $F::select(inside, x, $F::splat(1.0));
+            let at = (((x - 1.0).ln_1p() - table.z0) * table.inv_h).to_array();
+            let (mut t, mut c) = ([0f32; $L], [[0f32; $L]; 4]);
+            for l in 0..$L {
+                let k = (at[l].max(0.0) as usize).min(INTERVALS - 1);
+                t[l] = at[l] - k as f32;
+                for j in 0..4 {
+                    c[j][l] = table.coefficients[k][j];
+                }
+            }
+            let (t, [a0, a1, a2, a3]) = ($F::from_array(t), c.map($F::from_array));
+            let slope = (a1 + t * (a2 * 2.0 + t * (a3 * 3.0))) * table.inv_h / x;
+            (a0 + t * (a1 + t * (a2 + t * a3)), slope, inside)
         }
 
         /// Drucker–Prager's update without the eigen-solve, from `m = F_E F_Eᵀ − I` (the
@@ -1461,6 +1594,11 @@ mod tests {
             tension_pa,
             exponent: 1.0,
         };
+        let f_curved = |a: f64, tension_pa: f64| Surface::NonlinearMc {
+            a,
+            tension_pa,
+            exponent: 0.8,
+        };
         vec![
             material(Surface::matched_drucker_prager(30.0, 0.0), 0.0),
             material(Surface::matched_drucker_prager(35.0, 2e4), 10.0),
@@ -1497,6 +1635,9 @@ mod tests {
                 20.0,
             )),
             curves(material(f(0.47, 0.0), 0.0)),
+            // F at b < 1 (its envelope tabulated), without dilatancy.
+            material(f_curved(2.55, 0.0), 0.0),
+            curves(material(f_curved(20.0, 1e4), 0.0)),
         ]
     }
 
@@ -1608,8 +1749,28 @@ mod tests {
                         let (w, _) = crate::math::sym_eigen(fe[l].transpose() * fe[l]);
                         let degenerate = w.iter().any(|&w| w <= 1.1 * TINY_STRETCH2_F32 as f64)
                             || fe[l].determinant() <= 0.0;
-                        assert!(degenerate, "handed back: {:?}, σ² {w:?}", scalar.case);
-                        *cases.entry("handed back".into()).or_default() += 1;
+                        if degenerate {
+                            *cases.entry("handed back".into()).or_default() += 1;
+                            continue;
+                        }
+                        // F's edges, and centres at or past the tensile point or outside
+                        // its table (with a margin for f32's rounding of the centre).
+                        let Yield::Envelope { tension_pa, .. } = k.surface else {
+                            panic!("handed back: {:?}, σ² {w:?}", scalar.case);
+                        };
+                        let s = m.elastic().stress(w.map(|w| -0.5 * w.ln()));
+                        let s = crate::material::Principal::sorted(s);
+                        let x = 0.5 * (s.s1 + s.s3) + tension_pa;
+                        let edge =
+                            matches!(scalar.case, Case::EdgeCompression | Case::EdgeExtension);
+                        let off_table =
+                            !(1.01 * super::LOWEST_PA..=0.99 * super::HIGHEST_PA).contains(&x);
+                        assert!(
+                            edge || off_table,
+                            "F handed back: {:?} at m + T = {x}",
+                            scalar.case
+                        );
+                        *cases.entry("F handed back".into()).or_default() += 1;
                         continue;
                     };
                     lanes += 1;
@@ -1921,22 +2082,22 @@ mod tests {
         assert!(mixed > 500, "{mixed} groups with one half on the series");
     }
 
-    /// Materials the kernel does not cover run the scalar update: F with b < 1.
+    /// Materials the kernel does not cover run the scalar update: F with dilatancy, or with
+    /// b = ½ (its vertical envelope at −T); F at ½ < b < 1 without dilatancy has a kernel.
     #[test]
-    fn nonlinear_surfaces_have_no_kernel() {
-        let m = crate::mpm::Material::new(
-            1600.0,
-            Elastic::Constant {
-                bulk_pa: 2e7,
-                shear_pa: 1e7,
-            },
-            Surface::NonlinearMc {
+    fn f_with_dilatancy_or_b_one_half_has_no_kernel() {
+        let f = |b: f64, psi: f64| {
+            let surface = Surface::NonlinearMc {
                 a: 1.0,
                 tension_pa: 1e3,
-                exponent: 0.8,
-            },
-            0.0,
-        );
-        assert!(Kernel::of(m.elastic(), m.surface(), m.angles()).is_none());
+                exponent: b,
+            };
+            let m = material(surface, psi);
+            Kernel::of(m.elastic(), m.surface(), m.angles()).is_some()
+        };
+        assert!(f(0.8, 0.0));
+        assert!(!f(0.8, 10.0));
+        assert!(!f(0.5, 0.0));
+        assert!(f(1.0, 10.0), "b = 1 is Mohr-Coulomb, dilatancy or not");
     }
 }

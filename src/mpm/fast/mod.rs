@@ -10,6 +10,7 @@
 //! | [`g2p`] | four particles a stencil base side by side (AVX2), block keys for the next sort, prefetch of the next block's nodes | one pass over the grid rows, no second pass to key particles |
 //! | `constitutive` | the constitutive update of eight (AVX2) or sixteen (AVX-512) particles side by side, f32 in its middle; Drucker–Prager by series without the eigen-solve | the update was the step's largest stage |
 //! | `curves` | a card's elasticity curves as pieces the lanes select without branches: modulus, integral, inverse | fitted cards at the constants card's speed |
+//! | `envelope` | F's envelope R_env(m) as a cubic Hermite table in ln(m + T) | F's yield value without an inner Newton of powers |
 //! | [`eigen`] | cyclic Jacobi of four symmetric matrices at once, and on lanes of either precision | the eigen-solve of `F_Eᵀ F_E` for the materials the kernel does not take |
 //! | [`lanes`] | f64 and f32 lanes (portable arrays and AVX2/AVX-512 registers), 3-vectors and 3×3 matrices of lanes, `ln`/`exp` | the arithmetic the kernels are written in |
 //!
@@ -20,6 +21,7 @@
 pub(crate) mod constitutive;
 pub(crate) mod curves;
 pub mod eigen;
+pub(crate) mod envelope;
 pub mod g2p;
 pub mod lanes;
 pub mod p2g;
