@@ -26,7 +26,7 @@
 use std::path::Path;
 
 use glam::{DMat3, DVec3};
-use sandhom::material::{Curve, MaterialCard, Surface};
+use sandhom::material::{MaterialCard, Surface};
 use sandhom::mpm::constitutive::Elastic;
 use sandhom::mpm::reference::Reference;
 use sandhom::mpm::{Material, Particles, Solver};
@@ -149,24 +149,17 @@ fn the_fast_step_is_the_reference_step_with_drucker_prager() {
     check("Drucker-Prager", m);
 }
 
-/// The demo's fitted card (`sandhom demo`, 300 spheres: its elasticity curves, density and
-/// φ = 24.9°) with `surface`.
+/// The demo's fitted card (`sandhom demo`, 300 spheres: its elasticity curves and density;
+/// `tests/fixtures/demo_fitted_card.toml`) with `surface`.
 fn fitted(surface: Surface) -> Material {
-    let curves = Elastic::Curves {
-        bulk: Curve {
-            strain: vec![3.072e-4, 1.0592e-3, 1.4460e-3, 2.8189e-3, 4.1918e-3],
-            modulus_pa: vec![1.4709e7, 1.5942e7, 1.5942e7, 1.7814e7, 1.8102e7],
-        },
-        shear: Curve {
-            strain: vec![
-                0.0, 5.441e-4, 2.4061e-3, 3.1536e-3, 7.3189e-3, 1.353e-2, 1.9281e-2,
-            ],
-            modulus_pa: vec![
-                7.964e6, 7.964e6, 5.318e6, 2.209e6, 2.209e6, 1.239e6, 1.239e6,
-            ],
-        },
-    };
-    Material::new(1593.7, curves, surface, 0.0)
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let card = MaterialCard::load(&root.join("tests/fixtures/demo_fitted_card.toml")).unwrap();
+    Material::new(
+        card.density_kgm3,
+        Elastic::from_card(&card.elasticity),
+        surface,
+        0.0,
+    )
 }
 
 #[test]

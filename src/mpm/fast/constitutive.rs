@@ -721,36 +721,14 @@ macro_rules! kernel {
                     // its circle centred at p ± d/4 with radius 3d/4, and 3d/4 = R_env(p ± d/4)
                     // (slope 3/4 ∓ R′/4 > 0: one root), by Newton from its linearisation at p.
                     let extension = p1.lt(t2);
-                    let q = $F::select(extension, $F::splat(-0.25), $F::splat(0.25));
-                    let at_p = p_tr + tension_pa;
-                    let (r0, dr0, mut reached) = envelope(&table, at_p);
-                    let mut d = r0 / (0.75 - q * dr0);
-                    for _ in 0..EDGE_NEWTON {
-                        let (r, dr, inside) = envelope(&table, at_p + q * d);
-                        d = d - (d * 0.75 - r) / (0.75 - q * dr);
-                        reached = reached.and(inside);
-                    }
-                    let (r, _, inside) = envelope(&table, at_p + q * d);
-                    let scale = t1.abs().max(t3.abs()).max($F::splat(1e3));
-                    let met = (d * 0.75 - r).abs().le(scale * ON_PLANE);
-                    let (high, low) = (
-                        $F::select(extension, p_tr + d * 0.5, p_tr + d),
-                        $F::select(extension, p_tr - d, p_tr - d * 0.5),
-                    );
-                    // Both multipliers ≥ 0: the lowered stresses not above their trial values.
-                    let slack = fa.abs() * EDGE_SLACK;
-                    let order = $M::select(
-                        extension,
-                        high.le(t2 + slack).and(high.le(t1 + slack)),
-                        (t2 - slack).le(low),
-                    );
-                    let edge = reached
-                        .and(inside)
-                        .and(met)
-                        .and(order)
-                        .and(zero.le(d))
-                        .and(!past)
-                        .and(!beyond);
+                    // Its Newton only where a lane needs it (most groups have none).
+                    let corner_lanes = outside.and(!past).and(!plane).and(!beyond);
+                    let (edge, high, low) = if corner_lanes.any() {
+                        edge_of(&table, tension_pa, extension, [t1, t2, t3], p_tr, fa)
+                    } else {
+                        ($M::default(), zero, zero)
+                    };
+                    let edge = edge.and(!past).and(!beyond);
                     let known = beyond.or(in_table);
                     let handed = (!known).or(outside.and(!past).and(!plane).and(!edge));
                     let a = $F::splat(apex as f32);
@@ -762,12 +740,15 @@ macro_rules! kernel {
                         sorted(t2, $F::select(extension, high, low)),
                         sorted(p3, low),
                     );
+                    // Handed-back lanes keep the trial (their edge values may not have been
+                    // worked out, and sixteen lanes must give the bits of two eights).
+                    let returned = outside.and(!handed);
                     let mut s_new: V3<$F> = s;
                     for k in 0..3 {
                         let v = $F::select(first[k], n1, $F::select(last[k], n3, n2));
-                        s_new[k] = $F::select(outside, v, s[k]);
+                        s_new[k] = $F::select(returned, v, s[k]);
                     }
-                    let plastic = outside.and(!handed);
+                    let plastic = returned;
                     let corner = plastic.and(!past).and(!plane);
                     Kinds {
                         handed,
@@ -860,6 +841,46 @@ macro_rules! kernel {
                     kinds.extension.bits(),
                 ],
             )
+        }
+
+        /// F's edge return (the `Yield::Envelope` arm's step 2): the stresses of the edge
+        /// state, the higher and the lower, and the lanes where it is valid (converged, on
+        /// the table, both multipliers ≥ 0).
+        #[inline(always)]
+        fn edge_of(
+            table: &EnvelopeTable,
+            tension_pa: f64,
+            extension: $M,
+            [t1, t2, t3]: [$F; 3],
+            p_tr: $F,
+            fa: $F,
+        ) -> ($M, $F, $F) {
+            let zero = $F::splat(0.0);
+            let q = $F::select(extension, $F::splat(-0.25), $F::splat(0.25));
+            let at_p = p_tr + tension_pa;
+            let (r0, dr0, mut reached) = envelope(table, at_p);
+            let mut d = r0 / (0.75 - q * dr0);
+            for _ in 0..EDGE_NEWTON {
+                let (r, dr, inside) = envelope(table, at_p + q * d);
+                d = d - (d * 0.75 - r) / (0.75 - q * dr);
+                reached = reached.and(inside);
+            }
+            let (r, _, inside) = envelope(table, at_p + q * d);
+            let scale = t1.abs().max(t3.abs()).max($F::splat(1e3));
+            let met = (d * 0.75 - r).abs().le(scale * ON_PLANE);
+            let (high, low) = (
+                $F::select(extension, p_tr + d * 0.5, p_tr + d),
+                $F::select(extension, p_tr - d, p_tr - d * 0.5),
+            );
+            // Both multipliers ≥ 0: the lowered stresses not above their trial values.
+            let slack = fa.abs() * EDGE_SLACK;
+            let order = $M::select(
+                extension,
+                high.le(t2 + slack).and(high.le(t1 + slack)),
+                (t2 - slack).le(low),
+            );
+            let edge = reached.and(inside).and(met).and(order).and(zero.le(d));
+            (edge, high, low)
         }
 
         /// Each lane's major, middle and minor stress as masks on the three components (the
@@ -1660,23 +1681,12 @@ mod tests {
         worst(bulk).max(worst(shear))
     }
 
-    /// The elasticity curves `sandhom demo` fitted to 300 spheres (its card's).
+    /// The elasticity curves `sandhom demo` fitted to 300 spheres (the tests' fitted card).
     fn fitted_curves() -> Elastic {
-        use crate::material::Curve;
-        Elastic::Curves {
-            bulk: Curve {
-                strain: vec![3.072e-4, 1.0592e-3, 1.4460e-3, 2.8189e-3, 4.1918e-3],
-                modulus_pa: vec![1.4709e7, 1.5942e7, 1.5942e7, 1.7814e7, 1.8102e7],
-            },
-            shear: Curve {
-                strain: vec![
-                    0.0, 5.441e-4, 2.4061e-3, 3.1536e-3, 7.3189e-3, 1.353e-2, 1.9281e-2,
-                ],
-                modulus_pa: vec![
-                    7.964e6, 7.964e6, 5.318e6, 2.209e6, 2.209e6, 1.239e6, 1.239e6,
-                ],
-            },
-        }
+        let path = std::path::Path::new("tests/fixtures/demo_fitted_card.toml");
+        let text = include_str!("../../../tests/fixtures/demo_fitted_card.toml");
+        let card = crate::material::MaterialCard::parse(path, text).expect("the fixture card");
+        Elastic::from_card(&card.elasticity)
     }
 
     /// A start basis near the identity (a rotation of up to about 0.17 rad).
