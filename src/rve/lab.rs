@@ -118,6 +118,10 @@ pub struct TestReport {
     pub critical_friction_angle_deg: Option<f64>,
     pub critical_solid_fraction: Option<f64>,
     pub critical_coordination: Option<f64>,
+    /// The standard errors of the critical friction angle (degrees: sin φ's over cos φ) and
+    /// solid fraction, by batch means over the window (`critical_window`).
+    pub critical_friction_angle_standard_error_deg: Option<f64>,
+    pub critical_solid_fraction_standard_error: Option<f64>,
     pub critical_window: Option<CriticalWindow>,
     pub initial_solid_fraction: f64,
     pub yield_points: Vec<YieldPoint>,
@@ -294,6 +298,12 @@ pub fn run_test(
         critical_friction_angle_deg: critical.map(angle),
         critical_solid_fraction: critical.map(|p| p.solid_fraction),
         critical_coordination: critical.map(|p| p.coordination),
+        critical_friction_angle_standard_error_deg: window.and_then(|w| {
+            let b = w.sin_phi?;
+            Some((b.standard_error / (1.0 - b.mean * b.mean).sqrt()).to_degrees())
+        }),
+        critical_solid_fraction_standard_error: window
+            .and_then(|w| w.solid_fraction.map(|b| b.standard_error)),
         critical_window: window,
         initial_solid_fraction: initial.solid_fraction,
         yield_points: points,

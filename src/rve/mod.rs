@@ -14,6 +14,7 @@ pub mod packing;
 pub mod prepare;
 pub mod protocol;
 pub mod records;
+pub mod stationarity;
 pub mod sweep;
 pub mod yield_point;
 

@@ -5,7 +5,11 @@
 //!   compression-positive principal stresses;
 //! - **critical**: the mean state over the steady window at the end of the test — the longest
 //!   tail (at least the last 20% of the samples) whose stress ratio shows no trend larger than
-//!   its own spread; reported with that spread and the window;
+//!   its own spread; reported with that spread and the window, and with the batch-means
+//!   statistics of sin φ and of the solid fraction over it ([`super::stationarity`]: each
+//!   mean's standard error, its trend's t statistic). The window is `steady` when neither
+//!   trend is significant at 5% (windows too short for batch means, under 6 samples: when the
+//!   trend of sin φ is within its spread);
 //! - **dissipation** (supplement D): the first state where the dissipated share of the
 //!   external power, ΔD / ΔW between samples, exceeds a threshold (default 0.5): below it the
 //!   work done is mostly stored, above it mostly dissipated.
@@ -13,6 +17,7 @@
 use serde::Serialize;
 
 use super::protocol::Sample;
+use super::stationarity::{BatchMeans, batch_means};
 use crate::dem::Measurement;
 
 /// One yield point, compression-positive principal stresses s1 >= s2 >= s3.
@@ -67,7 +72,11 @@ pub struct CriticalWindow {
     pub sin_phi_spread: f64,
     /// Trend of sin φ over the window (slope × window length).
     pub sin_phi_trend: f64,
-    /// Whether the trend stays within the spread (a true steady state).
+    /// sin φ's batch means over the window: mean, standard error, trend test.
+    pub sin_phi: Option<BatchMeans>,
+    /// The solid fraction's.
+    pub solid_fraction: Option<BatchMeans>,
+    /// No significant trend of either (module doc).
     pub steady: bool,
 }
 
@@ -130,12 +139,25 @@ pub fn yield_points(
     crit.solid_fraction = mean(&|m| m.solid_fraction);
     crit.coordination = mean(&|m| m.coordination);
     out.push(crit);
+    let sin_phi_stats = batch_means(&window.iter().map(sin_phi).collect::<Vec<_>>());
+    let phi_stats = batch_means(
+        &window
+            .iter()
+            .map(|s| s.m.solid_fraction)
+            .collect::<Vec<_>>(),
+    );
+    let steady = match (sin_phi_stats, phi_stats) {
+        (Some(a), Some(b)) => a.steady && b.steady,
+        _ => trend.abs() <= sd.max(1e-12),
+    };
     let critical = CriticalWindow {
         first_sample: start,
         samples: window.len(),
         sin_phi_spread: sd,
         sin_phi_trend: trend,
-        steady: trend.abs() <= sd.max(1e-12),
+        sin_phi: sin_phi_stats,
+        solid_fraction: phi_stats,
+        steady,
     };
 
     // Dissipation: first sample interval where ΔD / ΔW exceeds the threshold.

@@ -372,6 +372,26 @@ fn rve_command_reports_the_summary_keys_and_yield_points() {
     }
     let peak = s["peak_friction_angle_deg"].as_f64().unwrap();
     assert!(peak > 10.0 && peak < 45.0, "peak friction angle {peak}");
+    // The critical state's uncertainty: batch means over the window, their standard errors
+    // positive and small against the values, the steady flag the two trend tests'.
+    let w = &s["critical_window"];
+    for key in ["sin_phi", "solid_fraction"] {
+        let b = &w[key];
+        assert!(b["standard_error"].as_f64().unwrap() > 0.0, "{key}: {b}");
+        assert!(b["batches"].as_u64().unwrap() >= 3, "{key}: {b}");
+        assert!(b["trend_t"].as_f64().unwrap().is_finite(), "{key}: {b}");
+    }
+    let both = w["sin_phi"]["steady"].as_bool().unwrap()
+        && w["solid_fraction"]["steady"].as_bool().unwrap();
+    assert_eq!(w["steady"].as_bool().unwrap(), both, "{w}");
+    let se = s["critical_friction_angle_standard_error_deg"]
+        .as_f64()
+        .unwrap();
+    assert!(se > 0.0 && se < 5.0, "standard error {se} deg");
+    let se = s["critical_solid_fraction_standard_error"]
+        .as_f64()
+        .unwrap();
+    assert!(se > 0.0 && se < 0.05, "standard error {se}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 
