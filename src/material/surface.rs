@@ -344,17 +344,11 @@ mod tests {
             exponent: b,
         };
         for _ in 0..1000 {
-            let mut v: [f64; 3] = [0.0; 3].map(|_| rng.random_range(-5e2..1e5));
-            v.sort_by(|a, b| b.total_cmp(a));
-            let s = Principal {
-                s1: v[0],
-                s2: v[1],
-                s3: v[2],
-            };
+            let s = Principal::sorted([0.0; 3].map(|_| rng.random_range(-5e2..1e5)));
             let (exact, ge) = f(1.0).value_and_gradient(s);
             let (near, gn) = f(1.0 - 1e-9).value_and_gradient(s);
             assert!(
-                (exact - near).abs() <= 1e-6 * v[0].abs().max(1e3),
+                (exact - near).abs() <= 1e-6 * s.s1.abs().max(1e3),
                 "{s:?}: {exact} {near}"
             );
             for k in 0..3 {
@@ -380,13 +374,7 @@ mod tests {
             },
         ] {
             for _ in 0..1000 {
-                let mut v: [f64; 3] = [0.0; 3].map(|_| rng.random_range(-1e4..1e5));
-                v.sort_by(|a, b| b.total_cmp(a));
-                let s = Principal {
-                    s1: v[0],
-                    s2: v[1],
-                    s3: v[2],
-                };
+                let s = Principal::sorted([0.0; 3].map(|_| rng.random_range(-1e4..1e5)));
                 let (f, _) = surface.value_and_gradient(s);
                 assert_eq!(surface.value(s).to_bits(), f.to_bits(), "{surface:?} {s:?}");
             }

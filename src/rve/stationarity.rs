@@ -73,19 +73,40 @@ fn means_of(series: &[f64], b: usize) -> Vec<f64> {
         .collect()
 }
 
+/// The least-squares line of a series against its index: mean, slope, `Σ (i − ī)²`, and
+/// the residuals about it.
+struct Line {
+    mean: f64,
+    slope: f64,
+    sxx: f64,
+    residuals: Vec<f64>,
+}
+
+impl Line {
+    fn of(x: &[f64]) -> Self {
+        let k = x.len() as f64;
+        let (mean, xm) = (x.iter().sum::<f64>() / k, (k - 1.0) / 2.0);
+        let sxx: f64 = (0..x.len()).map(|i| (i as f64 - xm).powi(2)).sum();
+        let slope = (x.iter().enumerate())
+            .map(|(i, v)| (i as f64 - xm) * (v - mean))
+            .sum::<f64>()
+            / sxx;
+        let residuals = (x.iter().enumerate())
+            .map(|(i, v)| v - mean - slope * (i as f64 - xm))
+            .collect();
+        Self {
+            mean,
+            slope,
+            sxx,
+            residuals,
+        }
+    }
+}
+
 /// Lag-1 autocorrelation of `x` about its least-squares line (a trend alone would make
 /// the means look correlated, and the count would drop where the trend test needs it).
 fn lag1(x: &[f64]) -> f64 {
-    let k = x.len() as f64;
-    let (m, xm) = (x.iter().sum::<f64>() / k, (k - 1.0) / 2.0);
-    let sxx: f64 = (0..x.len()).map(|i| (i as f64 - xm).powi(2)).sum();
-    let slope = (x.iter().enumerate())
-        .map(|(i, v)| (i as f64 - xm) * (v - m))
-        .sum::<f64>()
-        / sxx;
-    let r: Vec<f64> = (x.iter().enumerate())
-        .map(|(i, v)| v - m - slope * (i as f64 - xm))
-        .collect();
+    let r = Line::of(x).residuals;
     let var: f64 = r.iter().map(|v| v * v).sum();
     if var == 0.0 {
         return 0.0;
@@ -97,18 +118,14 @@ fn lag1(x: &[f64]) -> f64 {
 fn with(series: &[f64], batches: usize, correlated: bool) -> BatchMeans {
     let means = means_of(series, batches);
     let k = batches as f64;
-    let mean = means.iter().sum::<f64>() / k;
+    let Line {
+        mean,
+        slope,
+        sxx,
+        residuals,
+    } = Line::of(&means);
     let var = means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (k - 1.0);
-    let xm = (k - 1.0) / 2.0;
-    let sxx: f64 = (0..batches).map(|i| (i as f64 - xm).powi(2)).sum();
-    let sxy: f64 = (means.iter().enumerate())
-        .map(|(i, m)| (i as f64 - xm) * (m - mean))
-        .sum();
-    let slope = sxy / sxx;
-    let residual: f64 = (means.iter().enumerate())
-        .map(|(i, m)| (m - mean - slope * (i as f64 - xm)).powi(2))
-        .sum::<f64>()
-        / (k - 2.0);
+    let residual = residuals.iter().map(|r| r * r).sum::<f64>() / (k - 2.0);
     let se_slope = (residual / sxx).sqrt();
     let trend_t = if se_slope > 0.0 {
         slope / se_slope
