@@ -14,7 +14,7 @@ use sandhom::material::{
     NestedChoice, NonlinearMcCard, Principal, Provenance, SCHEMA_VERSION, Surface, YieldTable,
 };
 use sandhom::output::{refuse_inputs, write_atomic};
-use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_COLUMNS};
+use sandhom::rve::records::{self, ELASTIC_COLUMNS, TestSummary, YIELD_REQUIRED};
 use sandhom::viz::Recorder;
 
 use super::InputError;
@@ -46,6 +46,8 @@ pub struct FitArgs {
 /// What the yield-point file says about its tests.
 struct YieldData {
     points: Vec<Principal>,
+    /// The standard error of each point's sin φ, where the sweep measured one.
+    sin_phi_se: Vec<Option<f64>>,
     solid_fraction: Vec<f64>,
     pressures: Vec<f64>,
     shapes: BTreeSet<String>,
@@ -54,10 +56,11 @@ struct YieldData {
 }
 
 fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
-    let rows = records::read(path, &YIELD_COLUMNS, records::yield_row_finite)
+    let rows = records::read(path, &YIELD_REQUIRED, records::yield_row_finite)
         .map_err(|e| InputError(e.to_string()))?;
     let mut d = YieldData {
         points: vec![],
+        sin_phi_se: vec![],
         solid_fraction: vec![],
         pressures: vec![],
         shapes: BTreeSet::new(),
@@ -67,6 +70,7 @@ fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
     for (_, r) in rows.into_iter().filter(|(_, r)| r.kind == kind) {
         d.points
             .push(Principal::sorted([r.s1_pa, r.s2_pa, r.s3_pa]));
+        d.sin_phi_se.push(r.sin_phi_standard_error);
         d.solid_fraction.push(r.solid_fraction);
         let p = r.pressure_pa;
         if !d.pressures.iter().any(|q| (q / p - 1.0).abs() < 1e-9) {
@@ -180,13 +184,14 @@ pub fn run(a: FitArgs) -> Result<()> {
     let mut nested = Vec::new();
     for m in models {
         let fit = |zero: bool| {
-            yield_surface::fit_with(m, &data.points, a.resamples, 1, zero).map_err(|e| {
-                InputError(format!(
-                    "{}: {e} of kind {:?}",
-                    a.dir.join("yield_points.csv").display(),
-                    a.kind
-                ))
-            })
+            yield_surface::fit_uncertain(m, &data.points, &data.sin_phi_se, a.resamples, 1, zero)
+                .map_err(|e| {
+                    InputError(format!(
+                        "{}: {e} of kind {:?}",
+                        a.dir.join("yield_points.csv").display(),
+                        a.kind
+                    ))
+                })
         };
         let (free, zero) = (fit(false)?, fit(true)?);
         let test = yield_surface::nested(&free, &zero);
@@ -308,6 +313,7 @@ pub fn run(a: FitArgs) -> Result<()> {
             kind: a.kind.clone(),
             best_by_aic: best.into(),
             bootstrap_resamples: a.resamples,
+            weighted_points: data.sin_phi_se.iter().flatten().count(),
             pressure_range_pa: Some(pressure_range_pa),
             nested: nested.clone(),
             models: fits

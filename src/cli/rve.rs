@@ -9,6 +9,7 @@ use clap::Args;
 use sandhom::dem::World;
 use sandhom::rve::Sample;
 use sandhom::rve::lab::{Observer, run_test};
+use sandhom::rve::protocol::Ending;
 use sandhom::rve::yield_point::YieldPoint;
 use sandhom::scene::rve::RveScene;
 use sandhom::viz::{LabelledPoint, Recorder};
@@ -121,14 +122,27 @@ fn run_in_pool(a: RveArgs) -> Result<()> {
         r.finish()?;
     }
     let angle = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    let ended = match s.ended_by {
+        Ending::MaxStrain => format!("ended at strain {:.3}", s.end_strain),
+        Ending::Steady => format!("steady at strain {:.3}", s.end_strain),
+        Ending::Cap => format!(
+            "not steady by its cap, strain {:.3} (raise test.max_strain, or shear without end: \
+             simple_shear_constant_p)",
+            s.end_strain
+        ),
+    };
     eprintln!(
-        "rve: {} {} grains, mu {}: peak {:.2} deg, critical {:.2} deg, critical solid fraction {:.4}; {:.0} s; wrote {}",
+        "rve: {} {} grains, mu {}: peak {:.2} ± {:.2} deg, critical {:.2} ± {:.2} deg, critical \
+         solid fraction {:.4} ± {:.4}; {ended}; {:.0} s; wrote {}",
         s.protocol,
         s.grains,
         s.friction,
         angle(s.peak_friction_angle_deg),
+        angle(s.peak_friction_angle_standard_error_deg),
         angle(s.critical_friction_angle_deg),
+        angle(s.critical_friction_angle_standard_error_deg),
         angle(s.critical_solid_fraction),
+        angle(s.critical_solid_fraction_standard_error),
         s.wall_s,
         a.out.display()
     );

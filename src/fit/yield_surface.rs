@@ -8,6 +8,19 @@
 //! tests). Fit quality uses the same residual for every model: RMS (Pa and relative to the
 //! mean p), R² against the constant-q model, and AIC = n ln(RSS/n) + 2k.
 //!
+//! **Points weighted by their uncertainty** ([`fit_uncertain`]). A yield point measured with
+//! a standard error `se` of its sin φ = (s1 − s3)/(s1 + s3) is uncertain by
+//! `σ = se (s1 + s3)/2` Pa in its shear stress `(s1 − s3)/2` at its mean stress, along the
+//! residual's direction for the Mohr–Coulomb family. Each residual is divided by its point's
+//! σ, relative to the median σ (so the loss keeps its unit): a point known twice as well
+//! counts four times in the squares. σ is floored at a quarter of the median (no point
+//! outweighs a median one more than 16 times: a standard error is itself an estimate from
+//! ten batches), and a point without one takes the median. The bootstrap carries the errors
+//! into the intervals: each resampled point's deviator is also scaled by `1 + z se / sin φ`
+//! at its p, z standard normal, so an interval holds both the scatter between tests and the
+//! uncertainty of each. The quality figures (RMS, R², AIC) and the nested test stay
+//! unweighted: they compare models on the same residuals.
+//!
 //! **Cohesion only where the data show it.** The cohesion of Mohr–Coulomb (and Drucker–Prager)
 //! and the tension of F are held at or above zero (below, they are not yield surfaces), and
 //! each model is fitted twice: with that intercept free and with it at zero. The card takes
@@ -193,10 +206,19 @@ fn mc_linear(points: &[Principal]) -> Vec<f64> {
 }
 
 /// Huber-weighted Levenberg–Marquardt on the normalised residuals, numerical Jacobian.
-fn minimise(model: Model, points: &[Principal], x0: Vec<f64>, zero: bool) -> Vec<f64> {
+/// `scale`: each point's residual factor (module doc; empty: all 1).
+fn minimise(
+    model: Model,
+    points: &[Principal],
+    scale: &[f64],
+    x0: Vec<f64>,
+    zero: bool,
+) -> Vec<f64> {
     let residuals = |x: &[f64]| -> Vec<f64> {
         let s = surface_of(model, x, zero);
-        points.iter().map(|p| s.distance(*p)).collect()
+        (points.iter().enumerate())
+            .map(|(i, p)| s.distance(*p) * scale.get(i).copied().unwrap_or(1.0))
+            .collect()
     };
     let k = x0.len();
     let mut x = x0;
@@ -320,9 +342,20 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
 /// Fit without intervals: the best surface of `model` (its intercept held at zero when
 /// `zero`).
 pub fn fit_point(model: Model, points: &[Principal], zero: bool) -> Surface {
+    fit_point_scaled(model, points, &[], zero)
+}
+
+/// [`fit_point`] with each residual multiplied by `scale` (module doc; empty: unweighted).
+fn fit_point_scaled(model: Model, points: &[Principal], scale: &[f64], zero: bool) -> Surface {
     let start = mc_linear(points);
     let mc = full(
-        &minimise(Model::MohrCoulomb, points, reduced(start, zero), zero),
+        &minimise(
+            Model::MohrCoulomb,
+            points,
+            scale,
+            reduced(start, zero),
+            zero,
+        ),
         zero,
     );
     match model {
@@ -340,12 +373,16 @@ pub fn fit_point(model: Model, points: &[Principal], zero: bool) -> Surface {
             let mut best: Option<(f64, Vec<f64>)> = None;
             for s in starts {
                 let s = reduced(s, zero);
-                let s = match minimise(Model::NonlinearMc, points, s.clone(), zero) {
+                let s = match minimise(Model::NonlinearMc, points, scale, s.clone(), zero) {
                     x if x.iter().all(|v| v.is_finite()) => x,
                     _ => s,
                 };
                 let surf = surface_of(model, &s, zero);
-                let rss: f64 = points.iter().map(|p| surf.distance(*p).powi(2)).sum();
+                let rss: f64 = (points.iter().enumerate())
+                    .map(|(i, p)| {
+                        (surf.distance(*p) * scale.get(i).copied().unwrap_or(1.0)).powi(2)
+                    })
+                    .sum();
                 if best.as_ref().is_none_or(|(b, _)| rss < *b) {
                     best = Some((rss, s));
                 }
@@ -404,6 +441,42 @@ pub fn fit_with(
     seed: u64,
     zero: bool,
 ) -> Result<Fit, FitError> {
+    fit_uncertain(model, points, &[], resamples, seed, zero)
+}
+
+/// Each point's residual factor from the standard errors of its sin φ (module doc): the
+/// median σ over the point's σ, σ floored at a quarter of the median; all 1 when no point
+/// has one.
+pub fn residual_scale(points: &[Principal], sin_phi_se: &[Option<f64>]) -> Vec<f64> {
+    let sigma: Vec<Option<f64>> = (points.iter().enumerate())
+        .map(|(i, p)| {
+            let se = sin_phi_se.get(i).copied().flatten()?;
+            let s = se * (p.s1 + p.s3) / 2.0;
+            (s.is_finite() && s > 0.0).then_some(s)
+        })
+        .collect();
+    let mut known: Vec<f64> = sigma.iter().flatten().copied().collect();
+    if known.is_empty() {
+        return vec![1.0; points.len()];
+    }
+    known.sort_by(f64::total_cmp);
+    let median = known[known.len() / 2];
+    sigma
+        .iter()
+        .map(|s| median / s.unwrap_or(median).max(median / 4.0))
+        .collect()
+}
+
+/// [`fit_with`] with each point weighted by the standard error of its sin φ (`sin_phi_se`,
+/// one per point or empty), which the bootstrap also draws from (module doc).
+pub fn fit_uncertain(
+    model: Model,
+    points: &[Principal],
+    sin_phi_se: &[Option<f64>],
+    resamples: usize,
+    seed: u64,
+    zero: bool,
+) -> Result<Fit, FitError> {
     for (i, p) in points.iter().enumerate() {
         if !(p.s1.is_finite() && p.s2.is_finite() && p.s3.is_finite()) {
             return Err(FitError::NotFinite {
@@ -438,17 +511,35 @@ pub fn fit_with(
         return Err(FitError::OnePressure { p_min_pa, p_max_pa });
     }
 
-    let surface = fit_point(model, points, zero);
+    let scale = residual_scale(points, sin_phi_se);
+    let surface = fit_point_scaled(model, points, &scale, zero);
     let best = reported(&surface, zero);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut draws: Vec<Vec<f64>> = vec![Vec::with_capacity(resamples); best.len()];
     let mut sample = Vec::with_capacity(points.len());
+    let mut sample_scale = Vec::with_capacity(points.len());
     for _ in 0..resamples {
         sample.clear();
+        sample_scale.clear();
         for _ in 0..points.len() {
-            sample.push(points[rng.random_range(0..points.len())]);
+            let i = rng.random_range(0..points.len());
+            let mut p = points[i];
+            if let Some(se) = sin_phi_se.get(i).copied().flatten()
+                && se.is_finite()
+                && se > 0.0
+            {
+                let sin = (p.s1 - p.s3) / (p.s1 + p.s3);
+                // Box–Muller: a standard normal from two uniforms.
+                let (u, v): (f64, f64) = (rng.random(), rng.random());
+                let z = (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * v).cos();
+                let f = (1.0 + z * se / sin.max(1e-12)).max(0.0);
+                let m = p.p();
+                p = Principal::sorted([m + (p.s1 - m) * f, m + (p.s2 - m) * f, m + (p.s3 - m) * f]);
+            }
+            sample.push(p);
+            sample_scale.push(scale[i]);
         }
-        let s = fit_point(model, &sample, zero);
+        let s = fit_point_scaled(model, &sample, &sample_scale, zero);
         for (d, v) in draws.iter_mut().zip(reported(&s, zero)) {
             d.push(v);
         }

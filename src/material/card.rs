@@ -249,6 +249,10 @@ pub struct FitReport {
     pub kind: String,
     pub best_by_aic: String,
     pub bootstrap_resamples: usize,
+    /// The points that came with a standard error, by which the fit weighted them and the
+    /// bootstrap drew them (fit::yield_surface, module doc); the others took the median.
+    #[serde(default)]
+    pub weighted_points: usize,
     /// The range of the fitted points' mean pressures p, Pa: outside it a scene extrapolates
     /// (`sandhom mpm` reports how much).
     #[serde(default)]

@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use super::packing::{PackingPlan, Prepared};
 use super::prepare::PrepReport;
-use super::protocol::{LoadPath, ProbeResult, Sample, Test, bulk_curve};
+use super::protocol::{Ending, LoadPath, ProbeResult, Sample, Test, bulk_curve};
 use super::records::{Modulus, StateRecord};
 use super::yield_point::{
     CriticalWindow, MIN_SAMPLES, YieldPoint, friction_angle_deg, yield_points,
@@ -109,6 +109,14 @@ pub struct TestReport {
     pub inertial_number: f64,
     pub strain_rate_per_s: f64,
     pub dt_s: f64,
+    /// The steady window (loading strain) a test run until steady stopped on; None: run to
+    /// `max_strain`.
+    pub steady_window: Option<f64>,
+    pub max_strain: f64,
+    /// max_strain | steady | cap (rve::protocol::Ending).
+    pub ended_by: Ending,
+    /// The loading strain it ended at.
+    pub end_strain: f64,
     pub packing_file: PathBuf,
     pub packing_loaded: bool,
     pub preparation: PrepReport,
@@ -122,6 +130,9 @@ pub struct TestReport {
     /// solid fraction, by batch means over the window (`critical_window`).
     pub critical_friction_angle_standard_error_deg: Option<f64>,
     pub critical_solid_fraction_standard_error: Option<f64>,
+    /// The peak's, from the noise of one sample there (rve::yield_point, module doc).
+    pub peak_friction_angle_standard_error_deg: Option<f64>,
+    pub peak_solid_fraction_standard_error: Option<f64>,
     pub critical_window: Option<CriticalWindow>,
     pub initial_solid_fraction: f64,
     pub yield_points: Vec<YieldPoint>,
@@ -251,7 +262,7 @@ pub fn run_test(
             }
             .into());
         }
-        yield_points(samples, setup.dissipation_threshold)
+        yield_points(samples, setup.dissipation_threshold, test.steady_window)
     } else {
         (Vec::new(), None)
     };
@@ -268,10 +279,17 @@ pub fn run_test(
     }
     observer.yield_points(&points)?;
     let elastic = moduli(test, samples, &record.probes);
-    let last = &samples.last().expect("a test has samples").m;
+    let last_sample = samples.last().expect("a test has samples");
+    let (last, last_strain) = (&last_sample.m, last_sample.strain);
     let find = |kind: &str| points.iter().find(|p| p.kind == kind).copied();
     let angle = |p: YieldPoint| friction_angle_deg(p.s1_pa, p.s3_pa);
     let critical = find("critical");
+    // dφ = d(sin φ) / cos φ.
+    let angle_error = |p: YieldPoint| {
+        let se = p.sin_phi_standard_error?;
+        let sin = (p.s1_pa - p.s3_pa) / (p.s1_pa + p.s3_pa);
+        Some((se / (1.0 - sin * sin).sqrt()).to_degrees())
+    };
     let report = TestReport {
         scene: setup.scene.clone(),
         sets: setup.sets.clone(),
@@ -289,6 +307,10 @@ pub fn run_test(
         inertial_number: test.inertial_number,
         strain_rate_per_s: record.strain_rate_per_s,
         dt_s: world.dt,
+        steady_window: test.steady_window,
+        max_strain: test.max_strain,
+        ended_by: record.ended_by,
+        end_strain: last_strain,
         packing_file: packing_file.to_owned(),
         packing_loaded: loaded,
         preparation,
@@ -298,12 +320,12 @@ pub fn run_test(
         critical_friction_angle_deg: critical.map(angle),
         critical_solid_fraction: critical.map(|p| p.solid_fraction),
         critical_coordination: critical.map(|p| p.coordination),
-        critical_friction_angle_standard_error_deg: window.and_then(|w| {
-            let b = w.sin_phi?;
-            Some((b.standard_error / (1.0 - b.mean * b.mean).sqrt()).to_degrees())
-        }),
-        critical_solid_fraction_standard_error: window
-            .and_then(|w| w.solid_fraction.map(|b| b.standard_error)),
+        critical_friction_angle_standard_error_deg: critical.and_then(angle_error),
+        critical_solid_fraction_standard_error: critical
+            .and_then(|p| p.solid_fraction_standard_error),
+        peak_friction_angle_standard_error_deg: find("peak").and_then(angle_error),
+        peak_solid_fraction_standard_error: find("peak")
+            .and_then(|p| p.solid_fraction_standard_error),
         critical_window: window,
         initial_solid_fraction: initial.solid_fraction,
         yield_points: points,

@@ -8,6 +8,7 @@
 //! | triaxial compression / extension | ε̇_zz = ∓rate | σ_xx = σ_yy = −p0, shear stresses 0 | \|ε_zz\| |
 //! | true triaxial | ε̇_zz = −rate (b ≤ ½) or +rate (b > ½) | σ_xx, σ_yy so that p = p0 and b = (s2−s3)/(s1−s3) is fixed, shear stresses 0 | \|ε_zz\| |
 //! | simple shear | ∂v_x/∂z = rate, ε̇_xx = ε̇_yy = 0 | σ_zz = −p0 | γ = ∫ ∂v_x/∂z dt |
+//! | simple shear at constant p | ∂v_x/∂z = rate | σ_xx = σ_yy = σ_zz = −p0 | γ |
 //!
 //! The triaxial paths servo the three shear stresses to zero (so z, x, y stay the principal
 //! axes however large σ_zz grows); the other paths hold the unlisted shear rates at zero. The true-triaxial path takes its b from the target Lode
@@ -18,6 +19,27 @@
 //! extended and is the minor one, s3 = −σ_zz, with `d = 3 (p0 − s3) / (1 + b)`, `s1 = s3 + d`,
 //! `s2 = s3 + b d`. Either way the two servoed stresses are equal at the ends (b = 0, b = 1),
 //! so triaxial compression and extension are reached exactly.
+//!
+//! **Simple shear at constant mean stress** is the path without end: the cell's
+//! Lees–Edwards flips ([`crate::dem::cell`]) let γ grow without the cell flattening, where a
+//! triaxial cell's height shrinks as e^(−ε). Its three normal stresses are held at −p0, so
+//! p = p0 exactly and the principal stresses are p0 + τ, p0, p0 − τ: b = ½ (Lode angle 0).
+//! Its critical state is the same as a triaxial test's (Schofield & Wroth, Critical State Soil
+//! Mechanics, 1968, ch. 6; Wood, Soil Behaviour and Critical State Soil Mechanics, §7.3): a
+//! state of flow at constant stress and volume whose solid fraction is a function of p
+//! alone, reached from any path; its stress ratio is the critical surface's at the path's
+//! Lode angle (b = ½ here, −30° in triaxial compression), and the fit takes each point at
+//! its own principal stresses.
+//!
+//! **Running until steady** (`Test::steady_window`): the test stops at the first sample
+//! where its steady part — from MSER's start of it to the end, at least `steady_window` of
+//! loading strain — is settled ([`super::stationarity::steady_from`]: sin φ and the solid
+//! fraction without a significant trend or curvature by batch means, at ten batches, not
+//! correlated), else at `max_strain`, which is then its cap; the record says which
+//! ([`Ending`]). A triaxial cell flattens as it is compressed (its height is e^(−ε) of what
+//! it was): a cap beyond [`FLATTENING_FREE`] must leave every height at least
+//! [`MIN_CELL_GRAINS`] grain sizes, under which the grains feel their own images; longer
+//! tests are simple shear at constant p.
 //!
 //! **Shear probes** (the elastic shear stiffness): when the loading strain first reaches each
 //! listed pre-strain, the loading pauses and a pure shear `ε_xy` of amplitude `a` is applied
@@ -48,22 +70,43 @@ pub const MAX_SERVO_ERROR: f64 = 0.5;
 /// sample, 0.35 at the second, 0.03 from the fourth on).
 pub const SERVO_PATIENCE_SAMPLES: u32 = 3;
 
+/// The fewest grain sizes (the largest bounding diameter) a triaxial cell's heights keep at
+/// a test's cap (module doc).
+pub const MIN_CELL_GRAINS: f64 = 4.0;
+
+/// The loading strain a triaxial test may reach whatever its cell: a cap beyond it must keep
+/// [`MIN_CELL_GRAINS`] (module doc).
+pub const FLATTENING_FREE: f64 = 0.1;
+
+/// The fewest samples the steady window holds (ten batches of two).
+pub const MIN_WINDOW_SAMPLES: usize = 20;
+
 /// A loading path (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LoadPath {
-    Isotropic { max_factor: f64, min_factor: f64 },
-    Triaxial { extension: bool },
-    TrueTriaxial { lode_deg: f64 },
+    Isotropic {
+        max_factor: f64,
+        min_factor: f64,
+    },
+    Triaxial {
+        extension: bool,
+    },
+    TrueTriaxial {
+        lode_deg: f64,
+    },
     SimpleShear,
+    /// Simple shear with the three normal stresses held at −p0 (module doc).
+    ConstantPShear,
 }
 
 /// The protocol names scenes use.
-pub const PROTOCOLS: [&str; 5] = [
+pub const PROTOCOLS: [&str; 6] = [
     "isotropic",
     "triaxial_compression",
     "triaxial_extension",
     "true_triaxial",
     "simple_shear",
+    "simple_shear_constant_p",
 ];
 
 impl LoadPath {
@@ -78,6 +121,7 @@ impl LoadPath {
             "triaxial_extension" => Self::Triaxial { extension: true },
             "true_triaxial" => Self::TrueTriaxial { lode_deg },
             "simple_shear" => Self::SimpleShear,
+            "simple_shear_constant_p" => Self::ConstantPShear,
             _ => return None,
         })
     }
@@ -89,12 +133,18 @@ impl LoadPath {
             Self::Triaxial { extension: true } => "triaxial_extension",
             Self::TrueTriaxial { .. } => "true_triaxial",
             Self::SimpleShear => "simple_shear",
+            Self::ConstantPShear => "simple_shear_constant_p",
         }
     }
 
     /// Whether the path ends in failure (yield points make sense).
     pub fn shears(&self) -> bool {
         !matches!(self, Self::Isotropic { .. })
+    }
+
+    /// Whether the cell flattens along the path (the triaxial family; module doc).
+    pub fn flattens(&self) -> bool {
+        matches!(self, Self::Triaxial { .. } | Self::TrueTriaxial { .. })
     }
 }
 
@@ -137,6 +187,21 @@ pub struct Test {
     /// Steps between samples.
     pub sample_steps: u64,
     pub probes: Probes,
+    /// Run until the last this much loading strain is steady, `max_strain` the cap (module
+    /// doc); None: run to `max_strain`.
+    pub steady_window: Option<f64>,
+}
+
+/// How a test ended (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ending {
+    /// At `max_strain` (a test not run until steady) or the end of the isotropic path.
+    MaxStrain,
+    /// Its steady window was settled.
+    Steady,
+    /// At `max_strain` without a settled window: the cap of a test run until steady.
+    Cap,
 }
 
 /// A sample of a test: the measurement with the path's strains.
@@ -174,6 +239,7 @@ pub struct TestRecord {
     pub probes: Vec<ProbeResult>,
     /// The loading strain rate, 1/s.
     pub strain_rate_per_s: f64,
+    pub ended_by: Ending,
 }
 
 /// The strain rate (1/s) that gives inertial number `i` at pressure `p`.
@@ -196,7 +262,7 @@ impl LoadPath {
         match self {
             Self::Isotropic { .. } => -(e.x_axis.x + e.y_axis.y + e.z_axis.z),
             Self::Triaxial { .. } | Self::TrueTriaxial { .. } => e.z_axis.z.abs(),
-            Self::SimpleShear => 2.0 * e.z_axis.x,
+            Self::SimpleShear | Self::ConstantPShear => 2.0 * e.z_axis.x,
         }
     }
 
@@ -232,12 +298,18 @@ impl Test {
                 crate::dem::sanity::MAX_STEPS
             )));
         }
+        self.check_cap(world)?;
         let e0 = loading.e0;
         let s0 = crate::math::sym(world.stress());
         let mut record = TestRecord {
             samples: vec![self.path.sample(world, e0)],
             probes: Vec::new(),
             strain_rate_per_s: loading.rate,
+            ended_by: if self.steady_window.is_some() {
+                Ending::Cap
+            } else {
+                Ending::MaxStrain
+            },
         };
         on_sample(world, &record.samples[0]);
         let mut next_probe = 0;
@@ -260,12 +332,61 @@ impl Test {
                 let s = self.path.sample(world, e0);
                 on_sample(world, &s);
                 record.samples.push(s);
+                if self
+                    .steady_window
+                    .is_some_and(|w| steady_from(&record.samples, w).is_some())
+                {
+                    record.ended_by = Ending::Steady;
+                    world.set_velocity_gradient(DMat3::ZERO);
+                    return Ok(record);
+                }
             }
         }
         let last = self.path.sample(world, e0);
         on_sample(world, &last);
         record.samples.push(last);
         Ok(record)
+    }
+
+    /// A triaxial cap must leave the cell [`MIN_CELL_GRAINS`] grain sizes high, and a steady
+    /// window must hold [`MIN_WINDOW_SAMPLES`] samples at the path's rate (module doc).
+    fn check_cap(&self, world: &World) -> Result<(), DemError> {
+        let grain = 2.0
+            * world
+                .kinds
+                .iter()
+                .map(|k| k.bounding_radius_m)
+                .fold(0.0, f64::max);
+        if self.path.flattens() && self.max_strain > FLATTENING_FREE {
+            let h = world.cell.heights_m();
+            // Compression shortens z by e^(−ε); extension (volume about kept) x and y by
+            // e^(−ε/2).
+            let at_cap =
+                (h.z * (-self.max_strain).exp()).min(h.x.min(h.y) * (-self.max_strain / 2.0).exp());
+            if at_cap < MIN_CELL_GRAINS * grain {
+                return Err(DemError::Invalid(format!(
+                    "test.max_strain {} flattens the triaxial cell to {at_cap:.3e} m, under \
+                     {MIN_CELL_GRAINS} grain sizes ({:.3e} m): its grains would feel their own \
+                     images; lower test.max_strain, use more grains (packing.grains), or run \
+                     protocol = \"simple_shear_constant_p\", which shears without end",
+                    self.max_strain,
+                    MIN_CELL_GRAINS * grain
+                )));
+            }
+        }
+        if let Some(w) = self.steady_window {
+            let rate = strain_rate_for(world, self.inertial_number, self.pressure_pa);
+            let samples = w / (rate * world.dt * self.sample_steps as f64);
+            if samples < MIN_WINDOW_SAMPLES as f64 || w >= self.max_strain {
+                return Err(DemError::Invalid(format!(
+                    "test.steady_window {w} holds {samples:.0} samples of test.sample_steps \
+                     {} (at least {MIN_WINDOW_SAMPLES} are needed) and must be below \
+                     test.max_strain {}; lower test.sample_steps or widen the window",
+                    self.sample_steps, self.max_strain
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// One shear probe (module doc) at the current state.
@@ -315,6 +436,27 @@ impl Test {
             irreversible_fraction: (d2 / d1).abs(),
             amplitude: a,
         })
+    }
+}
+
+/// Where the steady part of the samples starts, if they are steady over at least `window`
+/// of loading strain ([`super::stationarity::steady_from`]).
+pub fn steady_from(samples: &[Sample], window: f64) -> Option<usize> {
+    let last = samples.last()?;
+    if last.strain < window {
+        return None;
+    }
+    let sin_phi: Vec<f64> = samples.iter().map(Sample::sin_phi).collect();
+    let phi: Vec<f64> = samples.iter().map(|s| s.m.solid_fraction).collect();
+    let strain: Vec<f64> = samples.iter().map(|s| s.strain).collect();
+    super::stationarity::steady_from(&sin_phi, &phi, &strain, window)
+}
+
+impl Sample {
+    /// The mobilized friction, `sin φ = (s1 − s3) / (s1 + s3)` (compression positive).
+    pub fn sin_phi(&self) -> f64 {
+        let s = self.m.invariants.principal_pa;
+        (s[0] - s[2]) / (s[0] + s[2])
     }
 }
 
@@ -398,6 +540,7 @@ impl Loading {
                 [stress, stress, strain(axial), free, free, free]
             }
             LoadPath::SimpleShear => [none, none, stress, none, none, none],
+            LoadPath::ConstantPShear => [stress, stress, stress, none, none, none],
         };
         // Lateral rates may need to exceed the loading one (dilatancy): cap at 20x. The servo
         // answers within 200 steps.
@@ -502,7 +645,7 @@ impl Loading {
                 self.servo.drives[1] = Drive::Stress { target_pa: -sy };
                 self.servo.velocity_gradient(world, world.dt)
             }
-            LoadPath::SimpleShear => {
+            LoadPath::SimpleShear | LoadPath::ConstantPShear => {
                 let mut l = self.servo.velocity_gradient(world, world.dt);
                 l.col_mut(2)[0] += self.rate;
                 l

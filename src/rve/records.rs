@@ -3,7 +3,9 @@
 //! - [`YieldRow`]: one row of a sweep's `yield_points.csv` — the test's shape, friction,
 //!   contact law, confining pressure and target Lode angle, then one yield point in
 //!   compression-positive principal stresses (s1 ≥ s2 ≥ s3, Pa), its p, q, Lode angle and
-//!   solid fraction;
+//!   solid fraction, then the test's packing seed and the standard errors of the point's
+//!   sin φ and solid fraction (empty where none was measured; a file without these three
+//!   columns is read as having none);
 //! - [`ElasticRow`]: one row of `elastic.csv` — a modulus at a strain (`bulk`: against the
 //!   volumetric Hencky strain from the stress-free state; `shear_secant`, `shear_tangent`:
 //!   against the deviatoric strain norm) with the pressure it was measured at;
@@ -24,7 +26,28 @@ use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use crate::dem::Measurement;
 
 /// Columns of yield_points.csv, in order (the fields of [`YieldRow`]).
-pub const YIELD_COLUMNS: [&str; 13] = [
+pub const YIELD_COLUMNS: [&str; 16] = [
+    "shape",
+    "friction",
+    "contact_law",
+    "pressure_pa",
+    "lode_target_deg",
+    "kind",
+    "s1_pa",
+    "s2_pa",
+    "s3_pa",
+    "p_pa",
+    "q_pa",
+    "lode_deg",
+    "solid_fraction",
+    "seed",
+    "sin_phi_standard_error",
+    "solid_fraction_standard_error",
+];
+
+/// The columns a reader of yield_points.csv needs (the last three came later: a file without
+/// them has no seeds and no standard errors).
+pub const YIELD_REQUIRED: [&str; 13] = [
     "shape",
     "friction",
     "contact_law",
@@ -71,6 +94,25 @@ pub struct YieldRow {
     pub q_pa: f64,
     pub lode_deg: f64,
     pub solid_fraction: f64,
+    /// The test's packing seed.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// The standard errors of the point's sin φ = (s1 − s3)/(s1 + s3) and solid fraction
+    /// (rve::yield_point, module doc: batch means for the critical point, the local noise for
+    /// the peak; empty for the dissipation point).
+    #[serde(default)]
+    pub sin_phi_standard_error: Option<f64>,
+    #[serde(default)]
+    pub solid_fraction_standard_error: Option<f64>,
+}
+
+impl YieldRow {
+    /// The friction angle's standard error, degrees: sin φ's over cos φ.
+    pub fn friction_angle_standard_error_deg(&self) -> Option<f64> {
+        let se = self.sin_phi_standard_error?;
+        let sin = (self.s1_pa - self.s3_pa) / (self.s1_pa + self.s3_pa);
+        Some((se / (1.0 - sin * sin).sqrt()).to_degrees())
+    }
 }
 
 /// One row of elastic.csv (module doc).
@@ -167,6 +209,10 @@ pub struct YieldRecord {
     pub lode_deg: f64,
     #[serde(deserialize_with = "null_as_nan")]
     pub solid_fraction: f64,
+    #[serde(default)]
+    pub sin_phi_standard_error: Option<f64>,
+    #[serde(default)]
+    pub solid_fraction_standard_error: Option<f64>,
 }
 
 fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
@@ -227,6 +273,9 @@ impl TestSummary {
             q_pa: q.q_pa,
             lode_deg: q.lode_deg,
             solid_fraction: q.solid_fraction,
+            seed: Some(self.seed),
+            sin_phi_standard_error: q.sin_phi_standard_error,
+            solid_fraction_standard_error: q.solid_fraction_standard_error,
         })
     }
 
@@ -402,6 +451,9 @@ mod tests {
             q_pa: 0.0,
             lode_deg: 0.0,
             solid_fraction: 0.6,
+            seed: Some(1),
+            sin_phi_standard_error: Some(0.01),
+            solid_fraction_standard_error: None,
         };
         assert_eq!(header_of(&y), YIELD_COLUMNS.join(","));
         let e = ElasticRow {
@@ -440,6 +492,9 @@ mod tests {
                     q_pa: x.ln(),
                     lode_deg: -x,
                     solid_fraction: x,
+                    seed: (k % 3 != 0).then_some(k as u64),
+                    sin_phi_standard_error: (k % 2 == 1).then_some(x * 1e-3),
+                    solid_fraction_standard_error: Some(x * 1e-4),
                 }
             })
             .collect();

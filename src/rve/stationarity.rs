@@ -16,9 +16,29 @@
 //! - the **standard error** of the window's mean is `sd(batch means) / √B`;
 //! - the **trend** is the least-squares slope of the batch means against their index, and the
 //!   window is **steady** when that slope is not significant: `|t| = |b| / SE(b)` below the
-//!   two-sided 5% point of Student's t with `B − 2` degrees of freedom. A test on the raw
-//!   samples would take their correlation for a trend and flag almost every window (the
-//!   test below shows both).
+//!   two-sided 5% point of Student's t with `B − 2` degrees of freedom — nor the curvature,
+//!   the quadratic term of a parabola through them, against `B − 3` (a rise and a fall has no
+//!   slope, and at ten batches its means about their line are not correlated enough to show
+//!   it). A test on the raw samples would take their correlation for a trend and flag
+//!   almost every window (the test below shows both).
+//!
+//! **Where the steady part starts** is found by MSER-5, the marginal standard error rule
+//! (White, Simulation 69, 323, 1997; the warm-up method Hoad, Robinson & Davies, J. Oper. Res.
+//! Soc. 61, 2010, found the most reliable): over the means `y` of consecutive batches of
+//! [`MSER_BATCH`] samples, the start `d` minimising `Σ_{i≥d} (y_i − ȳ_d)² / (n − d)²` — the
+//! squared standard error of the mean that is left, whose numerator drops as the transient
+//! is cut and whose denominator grows as data are kept. It is searched over all but the
+//! last [`MSER_KEPT`] batches; a minimum in the second half says the series is still in its
+//! transient (the run is too short).
+//!
+//! **Running until steady** ([`steady_from`]): a test that runs until its critical state is
+//! steady stops at the first sample where, from the later of the two MSER starts (sin φ's
+//! and the solid fraction's), the series is in its first half, spans at least the stated
+//! window of loading strain (`test.steady_window`), and is settled in both sin φ and the
+//! solid fraction ([`settled`]: each steady by batch means at the full ten batches, not
+//! correlated). A fixed window at the end alone is not enough with a thousand grains: their
+//! stress ratio wanders over about 0.1 of strain, and a short window passes a slope down
+//! from the peak as steady, a long one a softening and a recovery.
 
 /// Batches a window is cut into (fewer when it has under two samples a batch).
 pub const BATCHES: usize = 10;
@@ -36,10 +56,79 @@ pub struct BatchMeans {
     pub trend_t: f64,
     /// The critical |t| it is held against.
     pub t_critical: f64,
+    /// The t statistic of the batch means' curvature (a parabola's quadratic term), held
+    /// against Student's t with one degree of freedom fewer.
+    pub curvature_t: f64,
     pub steady: bool,
     /// The batch means are still correlated at the fewest batches (the window is too short
     /// for its correlation time: the standard error is then too small).
     pub correlated: bool,
+}
+
+impl BatchMeans {
+    /// Steady at the full [`BATCHES`], not correlated (module doc).
+    pub fn settled(&self) -> bool {
+        self.steady && !self.correlated && self.batches == BATCHES
+    }
+}
+
+/// Whether a window of sin φ and solid fraction is settled in both (module doc); false for
+/// a window too short for batch means.
+pub fn settled(sin_phi: &[f64], solid_fraction: &[f64]) -> bool {
+    let ok = |x: &[f64]| batch_means(x).is_some_and(|b| b.settled());
+    ok(sin_phi) && ok(solid_fraction)
+}
+
+/// Samples a batch of MSER (MSER-5).
+pub const MSER_BATCH: usize = 5;
+
+/// Batches MSER keeps at the least.
+pub const MSER_KEPT: usize = 10;
+
+/// MSER-5's start of the steady part of `series`, a sample index (module doc), with
+/// whether it lies in the first half; None for a series under [`MSER_KEPT`] batches.
+pub fn mser_start(series: &[f64]) -> Option<(usize, bool)> {
+    let n = series.len() / MSER_BATCH;
+    if n < MSER_KEPT {
+        return None;
+    }
+    let y: Vec<f64> = series
+        .chunks_exact(MSER_BATCH)
+        .map(|c| c.iter().sum::<f64>() / MSER_BATCH as f64)
+        .collect();
+    // Suffix sums of y and y² give each start's statistic in O(1).
+    let (mut s1, mut s2) = (0.0, 0.0);
+    let mut best = (f64::INFINITY, 0);
+    let mut stats = vec![0.0; n];
+    for d in (0..n).rev() {
+        s1 += y[d];
+        s2 += y[d] * y[d];
+        let k = (n - d) as f64;
+        stats[d] = ((s2 - s1 * s1 / k).max(0.0)) / (k * k);
+    }
+    for (d, &v) in stats.iter().enumerate().take(n - MSER_KEPT + 1) {
+        if v < best.0 {
+            best = (v, d);
+        }
+    }
+    Some((best.1 * MSER_BATCH, best.1 <= n / 2))
+}
+
+/// Where the steady part of a test starts, if the test is steady (module doc): sin φ,
+/// solid fraction and loading strain per sample, `window` the least strain it spans.
+pub fn steady_from(
+    sin_phi: &[f64],
+    solid_fraction: &[f64],
+    strain: &[f64],
+    window: f64,
+) -> Option<usize> {
+    let (a, first_a) = mser_start(sin_phi)?;
+    let (b, first_b) = mser_start(solid_fraction)?;
+    let from = a.max(b);
+    let last = *strain.last()?;
+    let long = last - strain[from] >= window;
+    (first_a && first_b && long && settled(&sin_phi[from..], &solid_fraction[from..]))
+        .then_some(from)
 }
 
 /// The batch-means statistics of `series`, None with fewer than 6 samples (three batches of
@@ -135,14 +224,48 @@ fn with(series: &[f64], batches: usize, correlated: bool) -> BatchMeans {
         f64::INFINITY
     };
     let t_critical = T_CRITICAL[batches - 3];
+    let curvature_t = curvature_t(&means);
+    let curvature_ok = batches < 4 || curvature_t.abs() < T_CRITICAL[batches - 4];
     BatchMeans {
         mean,
         standard_error: (var / k).sqrt(),
         batches,
         trend_t,
         t_critical,
-        steady: trend_t.abs() < t_critical,
+        curvature_t,
+        steady: trend_t.abs() < t_critical && curvature_ok,
         correlated,
+    }
+}
+
+/// The t statistic of the quadratic term of a least-squares parabola through `means`
+/// against their index (orthogonal polynomials; `k − 3` degrees of freedom); 0 under four.
+fn curvature_t(means: &[f64]) -> f64 {
+    let k = means.len();
+    if k < 4 {
+        return 0.0;
+    }
+    let xm = (k as f64 - 1.0) / 2.0;
+    let x: Vec<f64> = (0..k).map(|i| i as f64 - xm).collect();
+    let x2m = x.iter().map(|v| v * v).sum::<f64>() / k as f64;
+    let q: Vec<f64> = x.iter().map(|v| v * v - x2m).collect();
+    let mean = means.iter().sum::<f64>() / k as f64;
+    let (sxx, sqq) = (
+        x.iter().map(|v| v * v).sum::<f64>(),
+        q.iter().map(|v| v * v).sum::<f64>(),
+    );
+    let c1 = x.iter().zip(means).map(|(a, y)| a * y).sum::<f64>() / sxx;
+    let c2 = q.iter().zip(means).map(|(a, y)| a * y).sum::<f64>() / sqq;
+    let rss: f64 = (0..k)
+        .map(|i| (means[i] - mean - c1 * x[i] - c2 * q[i]).powi(2))
+        .sum();
+    let se = (rss / (k as f64 - 3.0) / sqq).sqrt();
+    if se > 0.0 {
+        c2 / se
+    } else if c2 == 0.0 {
+        0.0
+    } else {
+        f64::INFINITY
     }
 }
 
@@ -167,20 +290,23 @@ mod tests {
             .collect()
     }
 
-    /// Correlated noise without a trend is steady about as often as the test's level says
-    /// (flagged in at most 10% of 400 series, nominal 5%), where a t-test on the raw samples
-    /// flags most; a drift of two standard deviations over the window is found in at least
-    /// 90% (one is found in about 73%: the power of ten batches); and the standard error is the spread of the means over series to within 25%.
+    /// Correlated noise without a trend is flagged about as often as each test's level says
+    /// (its slope and its curvature each in at most 10% of 400 series, nominal 5%), where a
+    /// t-test on the raw samples flags most; a drift of two standard deviations over the
+    /// window is found in at least 90% (one is found in about 73%: the power of ten batches);
+    /// and the standard error is the spread of the means over series to within 25%.
     #[test]
     fn batch_means_find_a_trend_and_not_correlated_noise() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let (runs, n, a) = (400, 2000, 0.9);
         let (mut flagged, mut naive_flagged, mut found) = (0, 0, 0);
+        let mut curved = 0;
         let (mut means, mut errors) = (Vec::new(), Vec::new());
         for _ in 0..runs {
             let x = series(&mut rng, n, a, 0.0);
             let b = batch_means(&x).unwrap();
-            flagged += usize::from(!b.steady);
+            flagged += usize::from(b.trend_t.abs() >= b.t_critical);
+            curved += usize::from(b.curvature_t.abs() >= T_CRITICAL[b.batches - 4]);
             means.push(b.mean);
             errors.push(b.standard_error);
             // The raw samples as if independent: n batches of one (t critical about 1.96).
@@ -200,8 +326,18 @@ mod tests {
             let drifting = series(&mut rng, n, a, 2.0);
             found += usize::from(!batch_means(&drifting).unwrap().steady);
         }
-        println!("flagged {flagged}, naive {naive_flagged}, drift found {found} of {runs}");
-        assert!(flagged * 10 <= runs, "noise flagged in {flagged} of {runs}");
+        println!(
+            "slope flagged {flagged}, curvature {curved}, naive {naive_flagged}, drift found \
+             {found} of {runs}"
+        );
+        assert!(
+            flagged * 10 <= runs,
+            "noise's slope flagged in {flagged} of {runs}"
+        );
+        assert!(
+            curved * 10 <= runs,
+            "noise's curvature flagged in {curved} of {runs}"
+        );
         assert!(
             naive_flagged * 2 > runs,
             "the naive test flagged only {naive_flagged}"
@@ -212,6 +348,64 @@ mod tests {
         let se = errors.iter().sum::<f64>() / runs as f64;
         println!("spread of the means {spread:.4}, mean standard error {se:.4}");
         assert!((se / spread - 1.0).abs() < 0.25, "{se} against {spread}");
+    }
+
+    /// A decaying transient into correlated noise (a peak softening to the critical state):
+    /// MSER-5 starts the steady part near the transient's end, and the rule finds most such
+    /// series steady once the part is long enough; a series still drifting at the end (one standard
+    /// deviation of its noise every tenth of it) is never steady, and a rise and fall (a
+    /// hump) over the whole window is not either.
+    #[test]
+    fn mser_cuts_the_transient_and_the_rule_waits_for_a_steady_part() {
+        let (n, a) = (2400, 0.6);
+        let strain: Vec<f64> = (0..n).map(|i| i as f64 / 1000.0).collect();
+        let (mut found, mut starts) = (0, Vec::new());
+        let mut drifting_steady = 0;
+        let mut hump_steady = 0;
+        let runs = 100usize;
+        for run in 0..runs {
+            let mut rng = ChaCha8Rng::seed_from_u64(100 + run as u64);
+            let noise = series(&mut rng, n, a, 0.0);
+            // The transient: 20 noise levels decaying over 100 samples.
+            let x: Vec<f64> = (noise.iter().enumerate())
+                .map(|(i, e)| 20.0 * (-(i as f64) / 100.0).exp() + e)
+                .collect();
+            let phi = series(&mut rng, n, a, 0.0);
+            let (start, first_half) = mser_start(&x).unwrap();
+            assert!(first_half);
+            starts.push(start);
+            if steady_from(&x, &phi, &strain, 0.3).is_some() {
+                found += 1;
+            }
+            // Too short yet: the transient is a third of the series.
+            assert!(steady_from(&x[..300], &phi[..300], &strain[..300], 0.1).is_none());
+            let drifting: Vec<f64> = (noise.iter().enumerate())
+                .map(|(i, e)| e + 10.0 * i as f64 / n as f64)
+                .collect();
+            drifting_steady += usize::from(steady_from(&drifting, &phi, &strain, 0.3).is_some());
+            let hump: Vec<f64> = (noise.iter().enumerate())
+                .map(|(i, e)| e + 4.0 * (std::f64::consts::PI * i as f64 / n as f64).sin())
+                .collect();
+            hump_steady += usize::from(steady_from(&hump, &phi, &strain, 0.3).is_some());
+        }
+        starts.sort();
+        let median = starts[starts.len() / 2];
+        println!(
+            "steady {found} of {runs}, MSER start median {median} (range {}..{}), drifting \
+             steady {drifting_steady}, hump steady {hump_steady}",
+            starts[0],
+            starts[starts.len() - 1]
+        );
+        // The transient is below the noise after ln(20) 100 = 300 samples. What is left of
+        // it in the window and four tests at 5% (slope and curvature of two series) keep a
+        // part of the series from passing at this length; a longer run passes more.
+        assert!((200..=450).contains(&median), "median start {median}");
+        assert!(found * 10 >= 6 * runs, "steady in {found} of {runs}");
+        assert!(
+            drifting_steady * 20 <= runs,
+            "drift passed in {drifting_steady}"
+        );
+        assert!(hump_steady * 10 <= runs, "hump passed in {hump_steady}");
     }
 
     /// Too short a series has no statistics; a constant one is steady with no error.

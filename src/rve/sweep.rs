@@ -1,6 +1,6 @@
-//! A sweep: a grid of lab tests (shapes × frictions × pressures × Lode angles, plus an
-//! isotropic compression–unloading per shape, friction and pressure), run in parallel, one
-//! test per job, resumable (docs/DESIGN.md stage 2).
+//! A sweep: a grid of lab tests (shapes × frictions × pressures × Lode angles × seeds, plus
+//! an isotropic compression–unloading per shape, friction, pressure and seed), run in
+//! parallel, one test per job, resumable (docs/DESIGN.md stage 2).
 //!
 //! Layout of the output folder:
 //! - `packings/<shape>_p<pressure>_<key>.json`: one packing per shape and pressure (the key is
@@ -11,6 +11,11 @@
 //!   written last, atomically, so a killed run loses only the tests it was running);
 //! - `yield_points.csv`, `elastic.csv`: every finished test's yield points and elastic moduli
 //!   in grid order ([`super::records`]), rewritten as tests finish;
+//! - `seed_spread.csv`, for a grid with seeds: per test and yield point kind over its seeds,
+//!   the mean and the seed-to-seed standard deviation of the friction angle and the solid
+//!   fraction, beside the mean of the tests' own standard errors ([`SpreadRow`]): when the
+//!   spread is much larger than the errors, the tests' windows are too short for what
+//!   varies between packings;
 //! - `sweep.json`: the grid and, at the end, what ran, what was skipped and what failed.
 //!
 //! Every test starts from its packing file, so a resumed sweep gives the same results as an
@@ -50,6 +55,8 @@ pub struct Grid {
     pub pressures_pa: Vec<f64>,
     /// Lode angles of true-triaxial tests, degrees; empty: the scene's own path.
     pub lode_deg: Vec<f64>,
+    /// Packing seeds; empty: the scene's own (and the tests' names carry none).
+    pub seeds: Vec<u64>,
     /// Also an isotropic compression–unloading per shape, friction and pressure.
     pub bulk: bool,
     /// The scene's path and Lode angle.
@@ -70,6 +77,8 @@ pub struct GridPoint {
     pub lode_deg: f64,
     /// The grid's isotropic compression–unloading (run without shear probes).
     pub bulk: bool,
+    /// The packing seed of a grid with seeds.
+    pub seed: Option<u64>,
 }
 
 /// A number as a file name takes it: `-` as `m`, `.` as `_`.
@@ -89,16 +98,31 @@ impl Grid {
         let mut points: Vec<GridPoint> = Vec::new();
         for shape in &self.shapes {
             let name = shape_name(shape);
+            let seeds: Vec<Option<u64>> = if self.seeds.is_empty() {
+                vec![None]
+            } else {
+                self.seeds.iter().copied().map(Some).collect()
+            };
             for &friction in &self.frictions {
-                for &pressure_pa in &self.pressures_pa {
+                for (&pressure_pa, &seed) in self
+                    .pressures_pa
+                    .iter()
+                    .flat_map(|p| seeds.iter().map(move |s| (p, s)))
+                {
+                    let seeded = seed.map_or(String::new(), |s| format!("_s{s}"));
                     let point = |protocol: &str, lode_deg: f64, what: &str, bulk: bool| GridPoint {
-                        id: format!("{name}_mu{}_p{}_{what}", tag(friction), tag(pressure_pa)),
+                        id: format!(
+                            "{name}_mu{}_p{}_{what}{seeded}",
+                            tag(friction),
+                            tag(pressure_pa)
+                        ),
                         shape: shape.clone(),
                         friction,
                         pressure_pa,
                         protocol: protocol.into(),
                         lode_deg,
                         bulk,
+                        seed,
                     };
                     if self.bulk {
                         points.push(point("isotropic", self.scene_lode_deg, "isotropic", true));
@@ -121,14 +145,120 @@ impl Grid {
     }
 }
 
-/// The packing file of a grid point's shape and pressure under the sweep folder `out`, `key`
-/// being [`super::packing::packing_key`] of its settings.
+/// The packing file of a grid point's shape, pressure (and seed) under the sweep folder
+/// `out`, `key` being [`super::packing::packing_key`] of its settings.
 pub fn packing_path(out: &Path, point: &GridPoint, key: &str) -> PathBuf {
+    let seeded = point.seed.map_or(String::new(), |s| format!("_s{s}"));
     out.join("packings").join(format!(
-        "{}_p{}_{key}.json",
+        "{}_p{}{seeded}_{key}.json",
         shape_name(&point.shape),
         tag(point.pressure_pa)
     ))
+}
+
+/// One row of seed_spread.csv (module doc): a test of the grid without its seed, a yield
+/// point kind, and over the seeds' tests the friction angle's (degrees) and solid
+/// fraction's mean, seed-to-seed standard deviation, and mean standard error.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SpreadRow {
+    pub shape: String,
+    pub friction: f64,
+    pub contact_law: String,
+    pub pressure_pa: f64,
+    pub lode_target_deg: Option<f64>,
+    pub kind: String,
+    pub seeds: usize,
+    pub friction_angle_mean_deg: f64,
+    pub friction_angle_seed_sd_deg: f64,
+    pub friction_angle_standard_error_mean_deg: Option<f64>,
+    pub solid_fraction_mean: f64,
+    pub solid_fraction_seed_sd: f64,
+    pub solid_fraction_standard_error_mean: Option<f64>,
+}
+
+/// Columns of seed_spread.csv, in order (the fields of [`SpreadRow`]).
+pub const SPREAD_COLUMNS: [&str; 13] = [
+    "shape",
+    "friction",
+    "contact_law",
+    "pressure_pa",
+    "lode_target_deg",
+    "kind",
+    "seeds",
+    "friction_angle_mean_deg",
+    "friction_angle_seed_sd_deg",
+    "friction_angle_standard_error_mean_deg",
+    "solid_fraction_mean",
+    "solid_fraction_seed_sd",
+    "solid_fraction_standard_error_mean",
+];
+
+/// The seed spread of `rows` (yield_points.csv's, in grid order): one row per test and kind
+/// in order of first appearance, the sample standard deviation over its seeds (0 for one).
+pub fn seed_spread(rows: &[records::YieldRow]) -> Vec<SpreadRow> {
+    type Key = (String, u64, String, u64, Option<u64>, String);
+    let key = |r: &records::YieldRow| -> Key {
+        (
+            r.shape.clone(),
+            r.friction.to_bits(),
+            r.contact_law.clone(),
+            r.pressure_pa.to_bits(),
+            r.lode_target_deg.map(f64::to_bits),
+            r.kind.clone(),
+        )
+    };
+    let mut groups: Vec<(Key, Vec<&records::YieldRow>)> = Vec::new();
+    for r in rows {
+        let k = key(r);
+        match groups.iter_mut().find(|(g, _)| *g == k) {
+            Some((_, members)) => members.push(r),
+            None => groups.push((k, vec![r])),
+        }
+    }
+    let stats = |x: &[f64]| {
+        let n = x.len() as f64;
+        let mean = x.iter().sum::<f64>() / n;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        (mean, var.sqrt())
+    };
+    let mean_of = |x: Vec<Option<f64>>| {
+        let n = x.len() as f64;
+        x.into_iter().sum::<Option<f64>>().map(|s| s / n)
+    };
+    groups
+        .into_iter()
+        .map(|(_, m)| {
+            let first = m[0];
+            let angles: Vec<f64> = m
+                .iter()
+                .map(|r| super::yield_point::friction_angle_deg(r.s1_pa, r.s3_pa))
+                .collect();
+            let phis: Vec<f64> = m.iter().map(|r| r.solid_fraction).collect();
+            let (angle_mean, angle_sd) = stats(&angles);
+            let (phi_mean, phi_sd) = stats(&phis);
+            SpreadRow {
+                shape: first.shape.clone(),
+                friction: first.friction,
+                contact_law: first.contact_law.clone(),
+                pressure_pa: first.pressure_pa,
+                lode_target_deg: first.lode_target_deg,
+                kind: first.kind.clone(),
+                seeds: m.len(),
+                friction_angle_mean_deg: angle_mean,
+                friction_angle_seed_sd_deg: angle_sd,
+                friction_angle_standard_error_mean_deg: mean_of(
+                    m.iter()
+                        .map(|r| r.friction_angle_standard_error_deg())
+                        .collect(),
+                ),
+                solid_fraction_mean: phi_mean,
+                solid_fraction_seed_sd: phi_sd,
+                solid_fraction_standard_error_mean: mean_of(
+                    m.iter().map(|r| r.solid_fraction_standard_error).collect(),
+                ),
+            }
+        })
+        .collect()
 }
 
 /// What a grid point's test is: the scene's to say.
@@ -369,15 +499,20 @@ impl<R: Recipe> Sweep<R> {
         }
     }
 
-    /// Rewrite yield_points.csv and elastic.csv from every finished test, in grid order; the
-    /// rows written of each.
+    /// Rewrite yield_points.csv and elastic.csv (and a seeded grid's seed_spread.csv) from
+    /// every finished test, in grid order; the rows written of the first two.
     pub fn aggregate(&self) -> anyhow::Result<(usize, usize)> {
         let finished: Vec<TestSummary> = self.points.iter().filter_map(|p| self.done(p)).collect();
-        let ny = records::write(
-            &self.out.join("yield_points.csv"),
-            &YIELD_COLUMNS,
-            finished.iter().flat_map(TestSummary::yield_rows),
-        )?;
+        let rows: Vec<records::YieldRow> =
+            finished.iter().flat_map(TestSummary::yield_rows).collect();
+        let ny = records::write(&self.out.join("yield_points.csv"), &YIELD_COLUMNS, &rows)?;
+        if self.points.iter().any(|p| p.grid.seed.is_some()) {
+            records::write(
+                &self.out.join("seed_spread.csv"),
+                &SPREAD_COLUMNS,
+                seed_spread(&rows),
+            )?;
+        }
         let ne = records::write(
             &self.out.join("elastic.csv"),
             &ELASTIC_COLUMNS,
@@ -530,6 +665,7 @@ mod tests {
             frictions: vec![0.3],
             pressures_pa: vec![1e5, 2.5e4],
             lode_deg: vec![],
+            seeds: vec![],
             bulk: true,
             protocol: "triaxial_compression".into(),
             scene_lode_deg: -30.0,
@@ -566,6 +702,74 @@ mod tests {
         assert_eq!(ids.len(), 16, "{ids:?}");
         let unique: HashSet<&String> = ids.iter().collect();
         assert_eq!(unique.len(), ids.len());
+    }
+
+    /// Seeds repeat every test on each seed's packing, named by the seed; the spread over
+    /// them is one row per test and kind, with the seeds' sample standard deviation.
+    #[test]
+    fn seeds_repeat_the_tests_and_their_spread_is_one_row_a_test() {
+        let g = Grid {
+            seeds: vec![1, 2, 3],
+            bulk: false,
+            shapes: vec!["sphere".into()],
+            pressures_pa: vec![1e5],
+            ..grid()
+        };
+        let points = g.points();
+        let ids: Vec<&str> = points.iter().map(|p| p.id.as_str()).collect();
+        assert_eq!(
+            ids,
+            [
+                "sphere_mu0_3_p100000_triaxial_compression_s1",
+                "sphere_mu0_3_p100000_triaxial_compression_s2",
+                "sphere_mu0_3_p100000_triaxial_compression_s3",
+            ]
+        );
+        assert_eq!(
+            packing_path(Path::new("out"), &points[1], "ab"),
+            Path::new("out/packings/sphere_p100000_s2_ab.json")
+        );
+        let row = |seed: u64, s1: f64, phi: f64, kind: &str| records::YieldRow {
+            shape: "sphere".into(),
+            friction: 0.3,
+            contact_law: "linear".into(),
+            pressure_pa: 1e5,
+            lode_target_deg: Some(-30.0),
+            kind: kind.into(),
+            s1_pa: s1,
+            s2_pa: 1e5,
+            s3_pa: 1e5,
+            p_pa: (s1 + 2e5) / 3.0,
+            q_pa: s1 - 1e5,
+            lode_deg: -30.0,
+            solid_fraction: phi,
+            seed: Some(seed),
+            sin_phi_standard_error: Some(0.01 * seed as f64),
+            solid_fraction_standard_error: None,
+        };
+        let rows = [
+            row(1, 2e5, 0.60, "critical"),
+            row(1, 3e5, 0.62, "peak"),
+            row(2, 2.2e5, 0.61, "critical"),
+            row(3, 2.4e5, 0.62, "critical"),
+        ];
+        let spread = seed_spread(&rows);
+        assert_eq!(spread.len(), 2);
+        let c = &spread[0];
+        assert_eq!((c.kind.as_str(), c.seeds), ("critical", 3));
+        let angles: Vec<f64> = [2e5, 2.2e5, 2.4e5]
+            .iter()
+            .map(|s1| crate::rve::yield_point::friction_angle_deg(*s1, 1e5))
+            .collect();
+        let mean = angles.iter().sum::<f64>() / 3.0;
+        let sd = (angles.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
+        assert!((c.friction_angle_mean_deg - mean).abs() < 1e-12);
+        assert!((c.friction_angle_seed_sd_deg - sd).abs() < 1e-12);
+        assert!((c.solid_fraction_seed_sd - 0.01).abs() < 1e-12);
+        assert!(c.friction_angle_standard_error_mean_deg.unwrap() > 0.0);
+        assert_eq!(c.solid_fraction_standard_error_mean, None);
+        assert_eq!((spread[1].kind.as_str(), spread[1].seeds), ("peak", 1));
+        assert_eq!(spread[1].friction_angle_seed_sd_deg, 0.0);
     }
 
     #[test]

@@ -3,13 +3,22 @@
 //! From the samples of a loading path:
 //! - **peak**: the state of largest mobilized friction, `sin φ = (s1 − s3) / (s1 + s3)` on the
 //!   compression-positive principal stresses;
-//! - **critical**: the mean state over the steady window at the end of the test — the longest
-//!   tail (at least the last 20% of the samples) whose stress ratio shows no trend larger than
-//!   its own spread; reported with that spread and the window, and with the batch-means
-//!   statistics of sin φ and of the solid fraction over it ([`super::stationarity`]: each
-//!   mean's standard error, its trend's t statistic). The window is `steady` when neither
-//!   trend is significant at 5% (windows too short for batch means, under 6 samples: when the
-//!   trend of sin φ is within its spread);
+//! - **critical**: the mean state over the steady window at the end of the test — for a test
+//!   run until steady, its steady part (from MSER's start of it, [`super::stationarity`],
+//!   but at least the last `test.steady_window` of loading strain, so a test that ended by
+//!   its cap is averaged over that); otherwise the longest tail (at least the last 20% of the
+//!   samples) whose stress ratio shows no trend larger than its own spread. Reported with
+//!   that spread and the window, and with the batch-means statistics of sin φ and of the
+//!   solid fraction over it ([`super::stationarity`]: each mean's standard error, which are
+//!   the point's standard errors, its trend's and curvature's t statistics). The window is
+//!   `steady` when neither is significant at 5% for either series (windows too short for
+//!   batch means, under 6 samples: when the trend of sin φ is within its spread). The
+//!   critical friction angle is that of the mean principal stresses;
+//! - the **peak**'s standard errors are the noise of one sample about the curve there: the
+//!   residual standard deviation of a least-squares parabola in the loading strain through
+//!   the [`PEAK_NEIGHBOURS`] samples on each side of it (n − 3 degrees of freedom). The peak
+//!   is one sample, the largest of a noisy series, so it is also biased up by about that
+//!   much; the seed-to-seed spread of a sweep shows both;
 //! - **dissipation** (supplement D): the first state where the dissipated share of the
 //!   external power, ΔD / ΔW between samples, exceeds a threshold (default 0.5): below it the
 //!   work done is mostly stored, above it mostly dissipated.
@@ -34,7 +43,14 @@ pub struct YieldPoint {
     pub coordination: f64,
     /// The path's loading strain at this point (protocol module doc).
     pub strain: f64,
+    /// The standard errors of sin φ and of the solid fraction (module doc); None for the
+    /// dissipation point and where too few samples tell.
+    pub sin_phi_standard_error: Option<f64>,
+    pub solid_fraction_standard_error: Option<f64>,
 }
+
+/// Samples on each side of the peak its noise is measured over (module doc).
+pub const PEAK_NEIGHBOURS: usize = 5;
 
 /// Mobilized friction angle, degrees.
 pub fn friction_angle_deg(s1: f64, s3: f64) -> f64 {
@@ -55,12 +71,74 @@ fn point(kind: &'static str, s: &Sample) -> YieldPoint {
         solid_fraction: m.solid_fraction,
         coordination: m.coordination,
         strain: s.strain,
+        sin_phi_standard_error: None,
+        solid_fraction_standard_error: None,
     }
 }
 
 fn sin_phi(m: &Sample) -> f64 {
-    let s = m.m.invariants.principal_pa;
-    (s[0] - s[2]) / (s[0] + s[2])
+    m.sin_phi()
+}
+
+/// The residual standard deviation of `f` about a least-squares parabola in the loading
+/// strain over the samples within [`PEAK_NEIGHBOURS`] of `i` (module doc); None under six.
+fn local_noise(samples: &[Sample], i: usize, f: impl Fn(&Sample) -> f64) -> Option<f64> {
+    let lo = i.saturating_sub(PEAK_NEIGHBOURS);
+    let hi = (i + PEAK_NEIGHBOURS + 1).min(samples.len());
+    let near = &samples[lo..hi];
+    if near.len() < 6 {
+        return None;
+    }
+    // Centred and scaled strain keeps the normal equations well conditioned.
+    let xm = near.iter().map(|s| s.strain).sum::<f64>() / near.len() as f64;
+    let scale = near
+        .iter()
+        .map(|s| (s.strain - xm).abs())
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let mut a = [[0.0; 3]; 3];
+    let mut b = [0.0; 3];
+    for s in near {
+        let x = (s.strain - xm) / scale;
+        let basis = [1.0, x, x * x];
+        for r in 0..3 {
+            b[r] += basis[r] * f(s);
+            for c in 0..3 {
+                a[r][c] += basis[r] * basis[c];
+            }
+        }
+    }
+    let c = solve3(a, b)?;
+    let rss: f64 = near
+        .iter()
+        .map(|s| {
+            let x = (s.strain - xm) / scale;
+            (f(s) - c[0] - c[1] * x - c[2] * x * x).powi(2)
+        })
+        .sum();
+    Some((rss / (near.len() - 3) as f64).sqrt())
+}
+
+/// Cramer's rule for a 3 × 3 system; None when singular.
+fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(a);
+    if d.abs() < 1e-300 {
+        return None;
+    }
+    let mut x = [0.0; 3];
+    for (k, xk) in x.iter_mut().enumerate() {
+        let mut m = a;
+        for r in 0..3 {
+            m[r][k] = b[r];
+        }
+        *xk = det(m) / d;
+    }
+    Some(x)
 }
 
 /// The critical state's window and spread.
@@ -68,6 +146,9 @@ fn sin_phi(m: &Sample) -> f64 {
 pub struct CriticalWindow {
     pub first_sample: usize,
     pub samples: usize,
+    /// The loading strains the window spans.
+    pub strain_from: f64,
+    pub strain_to: f64,
     /// Standard deviation of sin φ over the window.
     pub sin_phi_spread: f64,
     /// Trend of sin φ over the window (slope × window length).
@@ -84,20 +165,27 @@ pub struct CriticalWindow {
 pub const MIN_SAMPLES: usize = 5;
 
 /// Peak, critical and dissipation yield points of a test (none from fewer than
-/// [`MIN_SAMPLES`] samples).
+/// [`MIN_SAMPLES`] samples); the critical window of a test run until steady (`steady_window`
+/// given) starts at MSER's start, at most `steady_window` before the end, else it is found
+/// (module doc).
 pub fn yield_points(
     samples: &[Sample],
     dissipation_threshold: f64,
+    steady_window: Option<f64>,
 ) -> (Vec<YieldPoint>, Option<CriticalWindow>) {
     let mut out = Vec::new();
     if samples.len() < MIN_SAMPLES {
         return (out, None);
     }
-    let peak = samples
+    let (i_peak, peak) = samples
         .iter()
-        .max_by(|a, b| sin_phi(a).total_cmp(&sin_phi(b)))
+        .enumerate()
+        .max_by(|a, b| sin_phi(a.1).total_cmp(&sin_phi(b.1)))
         .expect("samples");
-    out.push(point("peak", peak));
+    let mut peak_point = point("peak", peak);
+    peak_point.sin_phi_standard_error = local_noise(samples, i_peak, sin_phi);
+    peak_point.solid_fraction_standard_error = local_noise(samples, i_peak, |s| s.m.solid_fraction);
+    out.push(peak_point);
 
     // Critical: grow the tail window while the trend stays within the spread.
     let n = samples.len();
@@ -118,12 +206,21 @@ pub fn yield_points(
     };
     let min_len = (n / 5).max(3);
     let mut start = n - min_len;
-    while start > 0 {
-        let (sd, trend) = stats(&samples[start - 1..]);
-        if trend.abs() > sd.max(1e-12) {
-            break;
+    if let Some(w) = steady_window {
+        let last = samples[n - 1].strain;
+        let tail = samples.partition_point(|s| s.strain < last - w);
+        let ys: Vec<f64> = samples.iter().map(sin_phi).collect();
+        let phis: Vec<f64> = samples.iter().map(|s| s.m.solid_fraction).collect();
+        let mser = |x: &[f64]| super::stationarity::mser_start(x).map_or(0, |m| m.0);
+        start = mser(&ys).max(mser(&phis)).min(tail).min(n - 3);
+    } else {
+        while start > 0 {
+            let (sd, trend) = stats(&samples[start - 1..]);
+            if trend.abs() > sd.max(1e-12) {
+                break;
+            }
+            start -= 1;
         }
-        start -= 1;
     }
     let window = &samples[start..];
     let (sd, trend) = stats(window);
@@ -138,7 +235,6 @@ pub fn yield_points(
     crit.lode_deg = mean(&|m| m.invariants.lode_deg);
     crit.solid_fraction = mean(&|m| m.solid_fraction);
     crit.coordination = mean(&|m| m.coordination);
-    out.push(crit);
     let sin_phi_stats = batch_means(&window.iter().map(sin_phi).collect::<Vec<_>>());
     let phi_stats = batch_means(
         &window
@@ -146,6 +242,9 @@ pub fn yield_points(
             .map(|s| s.m.solid_fraction)
             .collect::<Vec<_>>(),
     );
+    crit.sin_phi_standard_error = sin_phi_stats.map(|b| b.standard_error);
+    crit.solid_fraction_standard_error = phi_stats.map(|b| b.standard_error);
+    out.push(crit);
     let steady = match (sin_phi_stats, phi_stats) {
         (Some(a), Some(b)) => a.steady && b.steady,
         _ => trend.abs() <= sd.max(1e-12),
@@ -153,6 +252,8 @@ pub fn yield_points(
     let critical = CriticalWindow {
         first_sample: start,
         samples: window.len(),
+        strain_from: window[0].strain,
+        strain_to: samples[n - 1].strain,
         sin_phi_spread: sd,
         sin_phi_trend: trend,
         sin_phi: sin_phi_stats,

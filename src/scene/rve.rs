@@ -18,7 +18,8 @@ use crate::rve::sweep::{Grid, Recipe, SweepPoint, packing_path};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TestSpec {
-    /// isotropic | triaxial_compression | triaxial_extension | true_triaxial | simple_shear
+    /// isotropic | triaxial_compression | triaxial_extension | true_triaxial | simple_shear |
+    /// simple_shear_constant_p
     pub protocol: String,
     /// true_triaxial: the Lode angle of the stress path, degrees (−30 compression, 30
     /// extension).
@@ -41,8 +42,12 @@ pub struct TestSpec {
     /// Target inertial number of the loading, I = rate d sqrt(rho / p).
     #[serde(default = "default_inertial")]
     pub inertial_number: f64,
-    /// Axial strain at which the test ends.
+    /// Loading strain at which the test ends (with `steady_window`, its cap).
     pub max_strain: f64,
+    /// Run until the last this much loading strain is steady (rve::protocol, module doc),
+    /// `max_strain` the cap; absent: run to `max_strain`.
+    #[serde(default)]
+    pub steady_window: Option<f64>,
     /// Steps between samples (rows of series.csv).
     #[serde(default = "default_sample_steps")]
     pub sample_steps: u64,
@@ -113,6 +118,10 @@ pub struct SweepSpec {
     /// Lode angles of true-triaxial tests, degrees.
     #[serde(default)]
     pub lode_deg: Vec<f64>,
+    /// Packing seeds: every test repeated on each seed's packing (rve::sweep: the seed
+    /// spread); empty: the scene's `packing.seed`.
+    #[serde(default)]
+    pub seeds: Vec<u64>,
     /// Also run an isotropic compression–unloading per shape, friction and pressure (the
     /// bulk modulus for elastic.csv).
     #[serde(default = "default_true")]
@@ -214,11 +223,32 @@ impl RveScene {
                 t.inertial_number
             )));
         }
-        if !(t.max_strain > 0.0 && t.max_strain < 1.0) {
+        // Shear without end (Lees–Edwards) takes γ to 20; the other paths' strain is a
+        // stretch of the cell.
+        let most = if t.protocol.starts_with("simple_shear") {
+            20.0
+        } else {
+            1.0
+        };
+        if !(t.max_strain > 0.0 && t.max_strain < most) {
             return Err(invalid(format!(
-                "test.max_strain must be in (0, 1), got {}",
+                "test.max_strain must be in (0, {most}) for {}, got {}",
+                t.protocol, t.max_strain
+            )));
+        }
+        if let Some(w) = t.steady_window
+            && !(w > 0.0 && w < t.max_strain)
+        {
+            return Err(invalid(format!(
+                "test.steady_window must be in (0, test.max_strain = {}), got {w}",
                 t.max_strain
             )));
+        }
+        if t.steady_window.is_some() && t.protocol == "isotropic" {
+            return Err(invalid(
+                "test.steady_window is for shearing paths; the isotropic path has no critical state"
+                    .into(),
+            ));
         }
         if t.sample_steps == 0 || t.rerun_interval_steps == 0 {
             return Err(invalid("test intervals must be at least 1 step".into()));
@@ -255,6 +285,7 @@ impl TestSpec {
                 amplitude: self.probe_amplitude,
                 rate_fraction: self.probe_rate_fraction,
             },
+            steady_window: self.steady_window,
         }
     }
 }
@@ -300,6 +331,7 @@ impl RveScene {
             frictions: or(&sw.frictions, self.contact.friction),
             pressures_pa: or(&sw.pressures_pa, self.packing.pressure_pa),
             lode_deg: sw.lode_deg.clone(),
+            seeds: sw.seeds.clone(),
             bulk: sw.bulk,
             protocol: self.test.protocol.clone(),
             scene_lode_deg: self.test.lode_deg,
@@ -326,6 +358,9 @@ impl RveScene {
                     s.packing.pressure_pa = g.pressure_pa;
                     s.test.protocol = g.protocol.clone();
                     s.test.lode_deg = g.lode_deg;
+                    if let Some(seed) = g.seed {
+                        s.packing.seed = seed;
+                    }
                     if g.bulk {
                         s.test.probe_strains.clear();
                     }

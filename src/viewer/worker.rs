@@ -765,7 +765,11 @@ impl Sim {
             self.estimate = None;
             return;
         }
-        let (points, window) = yield_points(&self.samples, self.scene.test.dissipation_threshold);
+        let (points, window) = yield_points(
+            &self.samples,
+            self.scene.test.dissipation_threshold,
+            self.scene.test.steady_window,
+        );
         let find = |k: &str| points.iter().find(|p| p.kind == k);
         self.estimate = match (find("peak"), find("critical"), window) {
             (Some(peak), Some(crit), Some(w)) => Some(Estimate {

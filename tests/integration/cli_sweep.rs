@@ -123,7 +123,7 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     let mut lines = yp.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "shape,friction,contact_law,pressure_pa,lode_target_deg,kind,s1_pa,s2_pa,s3_pa,p_pa,q_pa,lode_deg,solid_fraction"
+        "shape,friction,contact_law,pressure_pa,lode_target_deg,kind,s1_pa,s2_pa,s3_pa,p_pa,q_pa,lode_deg,solid_fraction,seed,sin_phi_standard_error,solid_fraction_standard_error"
     );
     let rows: Vec<Vec<String>> = lines
         .map(|l| l.split(',').map(str::to_owned).collect())
@@ -139,6 +139,17 @@ fn a_killed_and_resumed_sweep_writes_what_an_uninterrupted_one_does() {
     for r in &rows {
         let v: Vec<f64> = r[6..9].iter().map(|x| x.parse().unwrap()).collect();
         assert!(v[0] >= v[1] && v[1] >= v[2] && v[2] > 0.0, "{r:?}");
+        // The seed, and the standard errors of each peak and critical point (the fit's
+        // weights); the dissipation point has none.
+        assert!(r[13].parse::<u64>().is_ok(), "{r:?}");
+        if r[5] == "dissipation" {
+            assert!(r[14].is_empty() && r[15].is_empty(), "{r:?}");
+        } else {
+            for se in &r[14..16] {
+                let se: f64 = se.parse().unwrap();
+                assert!(se > 0.0 && se < 0.1, "{r:?}");
+            }
+        }
     }
     let el = std::fs::read_to_string(whole.join("elastic.csv")).unwrap();
     assert!(

@@ -414,3 +414,110 @@ fn the_card_holds_the_nested_choice_and_the_pressure_range() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Points of triaxial compression on a cohesionless Mohr–Coulomb surface, half measured
+/// precisely and half loosely: each deviator scaled by `1 + z se / sin φ` at its p (the
+/// uncertainty a test's standard error of sin φ states), with the standard errors.
+fn uneven_points(seed: u64) -> (Vec<Principal>, Vec<Option<f64>>) {
+    let truth = Surface::MohrCoulomb {
+        friction_angle_deg: 30.0,
+        cohesion_pa: 0.0,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut points, mut errors) = (Vec::new(), Vec::new());
+    for k in 0..16 {
+        let p = [5e4, 1e5, 1.5e5, 2e5][k % 4];
+        let se = if k % 2 == 0 { 0.002 } else { 0.04 };
+        let rho = truth.deviatoric_radius(p, -30.0).unwrap();
+        let on = Principal::from_pq_lode(p, rho * 1.5f64.sqrt(), -30.0);
+        let f = 1.0 + gauss(&mut rng) * se / 0.5;
+        points.push(Principal::sorted([
+            p + (on.s1 - p) * f,
+            p + (on.s2 - p) * f,
+            p + (on.s3 - p) * f,
+        ]));
+        errors.push(Some(se));
+    }
+    (points, errors)
+}
+
+/// Weighted by their standard errors, the fit follows the precise points: over 20 data sets
+/// its friction angle's mean squared error is under half the unweighted fit's. The weights
+/// are relative, so the same errors four times larger give the same estimate, and the
+/// bootstrap, which draws each point within its error, a wider interval.
+#[test]
+fn points_weighted_by_their_standard_errors_fit_better_and_widen_the_intervals() {
+    use sandhom::fit::yield_surface::{fit_uncertain, fit_with};
+    let angle = |f: &sandhom::fit::Fit| {
+        f.parameters
+            .iter()
+            .find(|p| p.name == "friction_angle_deg")
+            .unwrap()
+            .clone()
+    };
+    let (mut weighted, mut plain) = (0.0, 0.0);
+    for seed in 0..20 {
+        let (points, errors) = uneven_points(seed);
+        let w = fit_uncertain(Model::MohrCoulomb, &points, &errors, 0, 1, true).unwrap();
+        let u = fit_with(Model::MohrCoulomb, &points, 0, 1, true).unwrap();
+        weighted += (angle(&w).value - 30.0).powi(2) / 20.0;
+        plain += (angle(&u).value - 30.0).powi(2) / 20.0;
+    }
+    println!("mean squared error of phi: weighted {weighted:.4}, unweighted {plain:.4} deg^2");
+    assert!(weighted < 0.5 * plain, "{weighted} against {plain}");
+
+    let (points, errors) = uneven_points(99);
+    let larger: Vec<Option<f64>> = errors.iter().map(|e| e.map(|v| 4.0 * v)).collect();
+    let a = angle(&fit_uncertain(Model::MohrCoulomb, &points, &errors, 200, 3, true).unwrap());
+    let b = angle(&fit_uncertain(Model::MohrCoulomb, &points, &larger, 200, 3, true).unwrap());
+    println!(
+        "phi {} in {:?}; errors x4: {} in {:?}",
+        a.value, a.ci95, b.value, b.ci95
+    );
+    assert_eq!(a.value, b.value);
+    assert!(
+        b.ci95[1] - b.ci95[0] > 1.5 * (a.ci95[1] - a.ci95[0]),
+        "{:?} against {:?}",
+        b.ci95,
+        a.ci95
+    );
+}
+
+/// The standard-error columns of yield_points.csv reach `sandhom fit`: the card counts the
+/// points it weighted, and without the columns it weights none.
+#[test]
+fn the_uncertainty_columns_reach_the_card() {
+    let dir = crate::common::scratch("fit", "uncertain");
+    let (points, errors) = uneven_points(5);
+    let rows: Vec<_> = points.iter().map(|p| (p.p(), [p.s1, p.s2, p.s3])).collect();
+    for with_errors in [false, true] {
+        let sweep = dir.join(format!("errors_{with_errors}"));
+        crate::common::sweep_files(&sweep, &rows);
+        if with_errors {
+            // The same rows with the three later columns: seed, the standard errors.
+            let path = sweep.join("yield_points.csv");
+            let text = std::fs::read_to_string(&path).unwrap();
+            let mut lines = text.lines();
+            let mut out = lines.next().unwrap().to_owned()
+                + ",seed,sin_phi_standard_error,solid_fraction_standard_error\n";
+            for (line, e) in lines.zip(&errors) {
+                out += &format!("{line},1,{},0.001\n", e.unwrap());
+            }
+            std::fs::write(&path, out).unwrap();
+        }
+        let card_path = sweep.join("card.toml");
+        let o = crate::common::sandhom(&[
+            "fit",
+            sweep.to_str().unwrap(),
+            "--out",
+            card_path.to_str().unwrap(),
+            "--resamples",
+            "50",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let fit = MaterialCard::load(&card_path).unwrap().fit.unwrap();
+        let expected = if with_errors { points.len() } else { 0 };
+        assert_eq!(fit.weighted_points, expected);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

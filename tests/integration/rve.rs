@@ -47,6 +47,7 @@ fn test(path: LoadPath, max_strain: f64) -> Test {
         max_strain,
         sample_steps: 500,
         probes: Probes::default(),
+        steady_window: None,
     }
 }
 
@@ -237,6 +238,33 @@ fn true_triaxial_holds_p_and_the_b_value_and_simple_shear_the_normal_stress() {
         "frictional spheres resist simple shear: tau/p {}",
         tau / p0
     );
+    // At constant mean stress: the three normal stresses held at p0, so p = p0 and b = ½.
+    let mut w = base.clone();
+    let record = test(LoadPath::ConstantPShear, 0.08)
+        .run(&mut w, |_, _| {})
+        .unwrap();
+    let late: Vec<_> = record.samples.iter().filter(|s| s.strain > 0.01).collect();
+    let worst_p = late
+        .iter()
+        .map(|s| (s.m.invariants.p_pa / p0 - 1.0).abs())
+        .fold(0.0, f64::max);
+    let mean_b = late
+        .iter()
+        .map(|s| {
+            let [s1, s2, s3] = s.m.invariants.principal_pa;
+            (s2 - s3) / (s1 - s3)
+        })
+        .sum::<f64>()
+        / late.len() as f64;
+    let tau = record.samples.last().unwrap().m.stress_pa.z_axis.x.abs();
+    println!(
+        "simple shear at constant p: worst p error {worst_p:.4}, mean b {mean_b:.3}, final \
+         |tau|/p0 {:.3}",
+        tau / p0
+    );
+    assert!(worst_p < 0.01, "p off by {worst_p}");
+    assert!((mean_b - 0.5).abs() < 0.05, "b {mean_b}");
+    assert!(tau / p0 > 0.2, "tau/p {}", tau / p0);
 }
 
 #[test]
@@ -268,7 +296,7 @@ fn frictionless_spheres_shear_without_dilatancy_and_frictional_ones_dilate() {
         let record = test(LoadPath::Triaxial { extension: false }, 0.15)
             .run(&mut w, |_, _| {})
             .unwrap();
-        let (points, _) = yield_points(&record.samples, 0.5);
+        let (points, _) = yield_points(&record.samples, 0.5, None);
         let crit = points.iter().find(|p| p.kind == "critical").unwrap();
         let angle = friction_angle_deg(crit.s1_pa, crit.s3_pa);
         println!(
@@ -303,7 +331,7 @@ fn halving_the_inertial_number_changes_the_critical_angle_by_under_one_degree() 
         t.inertial_number = i;
         t.sample_steps = (500.0 * 2.5e-4 / i) as u64;
         let record = t.run(&mut w, |_, _| {}).unwrap();
-        let (points, _) = yield_points(&record.samples, 0.5);
+        let (points, _) = yield_points(&record.samples, 0.5, None);
         let crit = points.iter().find(|p| p.kind == "critical").unwrap();
         let angle = friction_angle_deg(crit.s1_pa, crit.s3_pa);
         println!(
@@ -422,4 +450,62 @@ fn an_rve_recording_passes_the_rerun_cli_and_holds_grains_cell_stress_and_scalar
             "rve/path/pq",
         ],
     );
+}
+
+/// A test run until steady that is too short for its critical state ends by its cap and
+/// says so; its critical window is the stated one; a steady window with too few samples, or a
+/// triaxial cap that would flatten the cell, is refused (exit 2, the key named).
+#[test]
+fn a_test_run_until_steady_ends_by_its_cap_and_says_so() {
+    let dir = std::env::temp_dir().join(format!("sandhom-rve-cap-{}", std::process::id()));
+    let run = |sets: &[&str]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_sandhom"));
+        c.args(["rve", "--scene", "scenes/triaxial_spheres.toml"])
+            .args(["--set", "grains=150", "--overwrite", "--out"])
+            .arg(&dir);
+        for s in sets {
+            c.args(["--set", s]);
+        }
+        c.output().unwrap()
+    };
+    let o = run(&[
+        "max_strain=0.03",
+        "test.sample_steps=200",
+        "test.steady_window=0.015",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["ended_by"], "cap", "{s}");
+    assert_eq!(s["steady_window"].as_f64(), Some(0.015));
+    let end = s["end_strain"].as_f64().unwrap();
+    assert!((0.03..0.031).contains(&end), "end strain {end}");
+    let w = &s["critical_window"];
+    assert!(!w["steady"].as_bool().unwrap(), "{w}");
+    // Averaged over the samples of the stated window (MSER's start, in the series' second
+    // half here, would be later).
+    let from = w["strain_from"].as_f64().unwrap();
+    let stated = end - 0.015;
+    assert!(
+        (stated..stated + 1e-3).contains(&from),
+        "window from {from} to {end}"
+    );
+    for (set, names) in [
+        (
+            ["max_strain=0.03", "test.steady_window=0.02"],
+            &["test.steady_window", "samples", "test.sample_steps"][..],
+        ),
+        (
+            ["max_strain=0.6", "test.steady_window=0.1"],
+            &["test.max_strain", "flattens", "simple_shear_constant_p"][..],
+        ),
+    ] {
+        let o = run(&[set[0], set[1], "test.sample_steps=2000"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set:?}: {err}");
+        for n in names {
+            assert!(err.contains(n), "{set:?}: the message misses {n:?}: {err}");
+        }
+    }
+    std::fs::remove_dir_all(dir).unwrap();
 }

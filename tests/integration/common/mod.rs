@@ -34,7 +34,7 @@ pub type Row = (f64, [f64; 3]);
 /// A yield_points.csv of `rows`, and an elastic.csv with a row of each kind, in `dir`.
 pub fn sweep_files(dir: &Path, rows: &[Row]) {
     std::fs::create_dir_all(dir).unwrap();
-    let mut y = sandhom::rve::records::YIELD_COLUMNS.join(",") + "\n";
+    let mut y = sandhom::rve::records::YIELD_REQUIRED.join(",") + "\n";
     for (p, [s1, s2, s3]) in rows {
         // shape, friction, contact_law, pressure_pa, lode_target_deg, kind, s1, s2, s3, then
         // p, q, Lode angle, solid fraction.
