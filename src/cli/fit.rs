@@ -56,7 +56,7 @@ struct YieldData {
 }
 
 fn read_yield_points(path: &Path, kind: &str) -> Result<YieldData> {
-    let rows = records::read(path, &YIELD_REQUIRED, records::yield_row_finite)
+    let rows = records::read(path, YIELD_REQUIRED, records::yield_row_finite)
         .map_err(|e| InputError(e.to_string()))?;
     let mut d = YieldData {
         points: vec![],

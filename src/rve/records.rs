@@ -45,23 +45,9 @@ pub const YIELD_COLUMNS: [&str; 16] = [
     "solid_fraction_standard_error",
 ];
 
-/// The columns a reader of yield_points.csv needs (the last three came later: a file without
-/// them has no seeds and no standard errors).
-pub const YIELD_REQUIRED: [&str; 13] = [
-    "shape",
-    "friction",
-    "contact_law",
-    "pressure_pa",
-    "lode_target_deg",
-    "kind",
-    "s1_pa",
-    "s2_pa",
-    "s3_pa",
-    "p_pa",
-    "q_pa",
-    "lode_deg",
-    "solid_fraction",
-];
+/// The columns a reader of yield_points.csv needs: all but the last three, which came later
+/// (a file without them has no seeds and no standard errors).
+pub const YIELD_REQUIRED: &[&str] = YIELD_COLUMNS.as_slice().split_at(13).0;
 
 /// Columns of elastic.csv, in order (the fields of [`ElasticRow`]).
 pub const ELASTIC_COLUMNS: [&str; 8] = [

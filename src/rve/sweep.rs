@@ -672,6 +672,16 @@ mod tests {
         }
     }
 
+    /// One shape at one pressure, no isotropic test.
+    fn one_test() -> Grid {
+        Grid {
+            bulk: false,
+            shapes: vec!["sphere".into()],
+            pressures_pa: vec![1e5],
+            ..grid()
+        }
+    }
+
     #[test]
     fn a_grid_lists_its_tests_in_order_with_names_a_folder_takes() {
         let ids: Vec<String> = grid().points().into_iter().map(|p| p.id).collect();
@@ -710,10 +720,7 @@ mod tests {
     fn seeds_repeat_the_tests_and_their_spread_is_one_row_a_test() {
         let g = Grid {
             seeds: vec![1, 2, 3],
-            bulk: false,
-            shapes: vec!["sphere".into()],
-            pressures_pa: vec![1e5],
-            ..grid()
+            ..one_test()
         };
         let points = g.points();
         let ids: Vec<&str> = points.iter().map(|p| p.id.as_str()).collect();
@@ -792,10 +799,7 @@ mod tests {
     fn lode_angles_replace_the_scene_path_with_true_triaxial_tests() {
         let g = Grid {
             lode_deg: vec![-30.0, 0.0, 12.5],
-            bulk: false,
-            shapes: vec!["sphere".into()],
-            pressures_pa: vec![1e5],
-            ..grid()
+            ..one_test()
         };
         let points = g.points();
         let ids: Vec<&str> = points.iter().map(|p| p.id.as_str()).collect();
