@@ -55,6 +55,8 @@ struct MpmBench {
 enum BenchShape {
     Sphere,
     Hexapod,
+    Dolos,
+    Dodecafang,
 }
 
 #[derive(Args)]
@@ -232,6 +234,8 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
     let shape = match b.shape {
         BenchShape::Sphere => "sphere",
         BenchShape::Hexapod => "hexapod",
+        BenchShape::Dolos => "dolos",
+        BenchShape::Dodecafang => "dodecafang",
     };
     let rate = 2.5e-4 / (2e-3 * (2650.0f64 / 1e5).sqrt());
     let scene = DemScene {

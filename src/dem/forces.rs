@@ -12,9 +12,9 @@
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
-use super::body::{Body, GrainKind};
+use super::body::{Body, BodyShape, GrainKind};
 use super::broad::PairKey;
-use super::contact::geometry::{Placed, sphere_overlap, touches};
+use super::contact::geometry::{Placed, Rod, rod_touches, sphere_overlap, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::physics::KindPair;
 use super::contact::{ContactModel, Overlap, Touch};
@@ -53,6 +53,9 @@ pub(super) struct PairContext<'a> {
     pub model: &'a ContactModel,
     pub motion: &'a [Motion],
     pub dt: f64,
+    /// Capsule grains' rods this step, by body (empty: the plain narrow phase).
+    pub rods: &'a [Rod],
+    pub rod_start: &'a [u32],
 }
 
 /// The per-body and global sums the pairs feed.
@@ -325,6 +328,8 @@ impl PairContext<'_> {
             model,
             motion,
             dt,
+            rods,
+            rod_start,
         } = *self;
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
         let (mi, mj) = (&motion[i], &motion[j]);
@@ -349,7 +354,13 @@ impl PairContext<'_> {
         found.clear();
         let reach = ki.bounding_radius_m + kj.bounding_radius_m;
         if (xj - xi).length_squared() < reach * reach {
-            touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found);
+            let rods_of = |b: usize| &rods[rod_start[b] as usize..rod_start[b + 1] as usize];
+            match (&ki.shape, &kj.shape) {
+                (BodyShape::Capsules(_), BodyShape::Capsules(_)) if !rod_start.is_empty() => {
+                    rod_touches(xi, rods_of(i), xj, rods_of(j), found);
+                }
+                _ => touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found),
+            }
         }
         next.clear();
         for t in found.iter() {

@@ -33,9 +33,10 @@ use std::time::Instant;
 use glam::{DMat3, DVec3, I64Vec3};
 use rayon::prelude::*;
 
-use super::body::{Body, GrainKind};
+use super::body::{Body, BodyShape, GrainKind};
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
+use super::contact::geometry::{Rod, rods_of};
 use super::contact::physics::KindPair;
 use super::contact::{ContactModel, Overlap};
 use super::forces::{ForceLoop, PairContext, released_energy};
@@ -151,6 +152,15 @@ pub struct World {
     inverses: Vec<Inverse>,
     /// The cell's largest strain since the last state check ([`super::sanity`]).
     pub(super) strain_since_check: f64,
+    /// Capsule grains' rods in the world frame this step, body `b`'s at
+    /// `rods[rod_start[b]..rod_start[b + 1]]` (`contact::geometry`, module doc).
+    rods: Vec<Rod>,
+    rod_start: Vec<u32>,
+    /// Run the plain narrow phase of capsule grains (per pair, as [`touches`] reads), the
+    /// twin the fast one is tested against; the same contacts bit for bit.
+    ///
+    /// [`touches`]: super::contact::geometry::touches
+    pub plain_narrow_phase: bool,
 }
 
 impl World {
@@ -213,6 +223,9 @@ impl World {
             contact_points: 0,
             inverses: Vec::new(),
             strain_since_check: 0.0,
+            rods: Vec::new(),
+            rod_start: Vec::new(),
+            plain_narrow_phase: false,
         };
         w.kind_pairs = KindPair::table(&w.kinds);
         w.inverses = w
@@ -463,7 +476,28 @@ impl World {
             }
         }
         self.motion_stale = false;
+        let capsules = |b: &Body| match &kinds[b.kind as usize].shape {
+            BodyShape::Capsules(c) => Some(c),
+            _ => None,
+        };
+        self.rods.clear();
+        self.rod_start.clear();
+        if !self.plain_narrow_phase
+            && kinds
+                .iter()
+                .any(|k| matches!(k.shape, BodyShape::Capsules(_)))
+        {
+            for b in bodies {
+                self.rod_start.push(self.rods.len() as u32);
+                if let Some(c) = capsules(b) {
+                    rods_of(c, b.orientation, &mut self.rods);
+                }
+            }
+            self.rod_start.push(self.rods.len() as u32);
+        }
         let ctx = PairContext {
+            rods: &self.rods,
+            rod_start: &self.rod_start,
             h: cell.h(),
             lh: l * cell.h(),
             kinds,

@@ -947,3 +947,49 @@ fn a_state_that_leaves_physics_stops_the_run() {
         m.solid_fraction
     );
 }
+
+/// The fast narrow phase of capsule grains (rods turned once a step, pairs of rods skipped by
+/// two lower bounds of their distance) gives the plain one's contacts bit for bit: a dense
+/// periodic packing of hexapods, sheared 400 steps with pairs across the boundary, run both
+/// ways to the same bodies and the same contact points.
+#[test]
+fn the_fast_capsule_narrow_phase_is_the_plain_one() {
+    let hex = GrainKind::from_grain(&Grain::rods(RodShape::Hexapod, 4e-3, 0.2, RHO, 40).unwrap());
+    let (cell, bodies) = sandhom::dem::pack::random_loose(&hex, 60, 0.1, 4).unwrap();
+    let damped = Integrator {
+        local_damping: 0.3,
+        ..Integrator::default()
+    };
+    let mut fast = World::new(cell, vec![hex], bodies, hertz(0.5, 0.5), damped).unwrap();
+    // Squeezed from a solid fraction of 0.1 to about 0.3: a packing whose arms touch.
+    fast.set_velocity_gradient(DMat3::IDENTITY * (-0.37 / (3000.0 * fast.dt)));
+    fast.run(3000).unwrap();
+    let mut plain = fast.clone();
+    plain.plain_narrow_phase = true;
+    let across = fast.pairs().iter().filter(|p| p.key.n.0 != [0; 3]).count();
+    let mut worlds = [fast, plain];
+    for w in &mut worlds {
+        w.set_velocity_gradient(simple_shear(0.02 / (400.0 * w.dt)));
+        w.run(400).unwrap();
+    }
+    let [fast, plain] = worlds;
+    let points = |w: &World| -> Vec<_> {
+        w.pairs()
+            .iter()
+            .flat_map(|p| p.points.iter().map(move |q| (p.key, q.feature, q.force_n)))
+            .collect()
+    };
+    let (pf, pp) = (points(&fast), points(&plain));
+    println!(
+        "{} contact points, {across} of {} pairs across the boundary",
+        pf.len(),
+        fast.pairs().len()
+    );
+    assert!(pf.len() > 60 && across > 0);
+    assert_eq!(pf, pp, "the contact points differ");
+    for (a, b) in fast.bodies.iter().zip(&plain.bodies) {
+        assert_eq!(a.position_m, b.position_m);
+        assert_eq!(a.orientation, b.orientation);
+        assert_eq!(a.angular_momentum, b.angular_momentum);
+    }
+}
