@@ -144,6 +144,13 @@ pub fn run(a: SweepArgs) -> Result<()> {
         outcome.elastic_rows,
         a.out.display()
     );
+    let spread = a.out.join("seed_spread.csv");
+    if spread.exists() {
+        eprintln!(
+            "sweep: the seed-to-seed spread of each test's yield points in {}",
+            spread.display()
+        );
+    }
     if !failed.is_empty() {
         for f in failed {
             eprintln!("  {}: {}", f.id, f.error);
