@@ -30,8 +30,8 @@ def critical(strain, s1, s2, s3, phi, ended_steady):
     sp = list((s1 - s3) / (s1 + s3))
     n = len(strain)
     tail = steady.window_from(list(strain), n - 1, WINDOW)
-    m = [steady.mser_start(sp), steady.mser_start(list(phi))]
-    start = min(max(x[0] if x else 0 for x in m), tail, n - 3)
+    found = steady.steady_start(sp, list(phi))
+    start = min(found[0] if found else 0, tail, n - 3)
     a, b = steady.batch_means(sp[start:]), steady.batch_means(list(phi[start:]))
     m1, m2, m3 = s1[start:].mean(), s2[start:].mean(), s3[start:].mean()
     sin = (m1 - m3) / (m1 + m3)

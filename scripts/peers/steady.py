@@ -46,36 +46,32 @@ def _with(x, b, correlated):
     mean, slope, sxx, res = _line(means)
     var = sum((m - mean) ** 2 for m in means) / (b - 1)
     residual = sum(r * r for r in res) / (b - 2)
-    se_slope = math.sqrt(residual / sxx)
-    if se_slope > 0:
-        t = slope / se_slope
-    else:
-        t = 0.0 if slope == 0 else math.inf
+    t = _t_statistic(slope, math.sqrt(residual / sxx))
     tc = T_CRITICAL[b - 3]
-    ct = _curvature_t(means)
+    ct = _curvature_t(res)
     curvature_ok = b < 4 or abs(ct) < T_CRITICAL[b - 4]
     return dict(mean=mean, standard_error=math.sqrt(var / b), batches=b, trend_t=t,
                 t_critical=tc, curvature_t=ct, steady=abs(t) < tc and curvature_ok,
                 correlated=correlated)
 
 
-def _curvature_t(means):
-    k = len(means)
+def _t_statistic(value, se):
+    if se > 0:
+        return value / se
+    return 0.0 if value == 0 else math.inf
+
+
+def _curvature_t(residuals):
+    k = len(residuals)
     if k < 4:
         return 0.0
     xm = (k - 1) / 2
-    x = [i - xm for i in range(k)]
-    x2m = sum(v * v for v in x) / k
-    q = [v * v - x2m for v in x]
-    mean = sum(means) / k
-    sxx, sqq = sum(v * v for v in x), sum(v * v for v in q)
-    c1 = sum(a * y for a, y in zip(x, means)) / sxx
-    c2 = sum(a * y for a, y in zip(q, means)) / sqq
-    rss = sum((means[i] - mean - c1 * x[i] - c2 * q[i]) ** 2 for i in range(k))
-    se = math.sqrt(rss / (k - 3) / sqq)
-    if se > 0:
-        return c2 / se
-    return 0.0 if c2 == 0 else math.inf
+    x2m = sum((i - xm) ** 2 for i in range(k)) / k
+    q = [(i - xm) ** 2 - x2m for i in range(k)]
+    sqq = sum(v * v for v in q)
+    c2 = sum(a * r for a, r in zip(q, residuals)) / sqq
+    rss = sum((r - c2 * a) ** 2 for a, r in zip(q, residuals))
+    return _t_statistic(c2, math.sqrt(rss / (k - 3) / sqq))
 
 
 def batch_means(x):
@@ -118,13 +114,20 @@ def mser_start(x):
     return best[1] * MSER_BATCH, best[1] <= n // 2
 
 
-def steady_from(sin_phi, phi, strain, window):
+def steady_start(sin_phi, phi):
     a, b = mser_start(sin_phi), mser_start(phi)
     if a is None or b is None:
         return None
-    start = max(a[0], b[0])
+    return max(a[0], b[0]), a[1] and b[1]
+
+
+def steady_from(sin_phi, phi, strain, window):
+    found = steady_start(sin_phi, phi)
+    if found is None:
+        return None
+    start, first_half = found
     long = strain[-1] - strain[start] >= window
-    ok = a[1] and b[1] and long and settled_stats(batch_means(sin_phi[start:])) \
+    ok = first_half and long and settled_stats(batch_means(sin_phi[start:])) \
         and settled_stats(batch_means(phi[start:]))
     return start if ok else None
 

@@ -20,7 +20,8 @@ use super::prepare::PrepReport;
 use super::protocol::{Ending, LoadPath, ProbeResult, Sample, Test, bulk_curve};
 use super::records::{Modulus, StateRecord};
 use super::yield_point::{
-    CriticalWindow, MIN_SAMPLES, YieldPoint, friction_angle_deg, yield_points,
+    CriticalWindow, MIN_SAMPLES, YieldPoint, friction_angle_deg, friction_angle_error_deg,
+    yield_points,
 };
 use crate::dem::{Measurement, World};
 use crate::output::{CsvWriter, write_json};
@@ -284,11 +285,9 @@ pub fn run_test(
     let find = |kind: &str| points.iter().find(|p| p.kind == kind).copied();
     let angle = |p: YieldPoint| friction_angle_deg(p.s1_pa, p.s3_pa);
     let critical = find("critical");
-    // dφ = d(sin φ) / cos φ.
     let angle_error = |p: YieldPoint| {
         let se = p.sin_phi_standard_error?;
-        let sin = (p.s1_pa - p.s3_pa) / (p.s1_pa + p.s3_pa);
-        Some((se / (1.0 - sin * sin).sqrt()).to_degrees())
+        Some(friction_angle_error_deg(p.s1_pa, p.s3_pa, se))
     };
     let report = TestReport {
         scene: setup.scene.clone(),

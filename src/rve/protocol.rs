@@ -142,6 +142,15 @@ impl LoadPath {
         !matches!(self, Self::Isotropic { .. })
     }
 
+    /// The largest loading strain a scene may ask of the path: γ up to 20 for the simple
+    /// shears (Lees–Edwards flips), otherwise under 1 (a stretch of the cell).
+    pub fn strain_limit(&self) -> f64 {
+        match self {
+            Self::SimpleShear | Self::ConstantPShear => 20.0,
+            _ => 1.0,
+        }
+    }
+
     /// Whether the cell flattens along the path (the triaxial family; module doc).
     pub fn flattens(&self) -> bool {
         matches!(self, Self::Triaxial { .. } | Self::TrueTriaxial { .. })
@@ -298,7 +307,7 @@ impl Test {
                 crate::dem::sanity::MAX_STEPS
             )));
         }
-        self.check_cap(world)?;
+        self.check_cap(world, loading.rate)?;
         let e0 = loading.e0;
         let s0 = crate::math::sym(world.stress());
         let mut record = TestRecord {
@@ -349,8 +358,8 @@ impl Test {
     }
 
     /// A triaxial cap must leave the cell [`MIN_CELL_GRAINS`] grain sizes high, and a steady
-    /// window must hold [`MIN_WINDOW_SAMPLES`] samples at the path's rate (module doc).
-    fn check_cap(&self, world: &World) -> Result<(), DemError> {
+    /// window must hold [`MIN_WINDOW_SAMPLES`] samples at the path's `rate` (module doc).
+    fn check_cap(&self, world: &World, rate: f64) -> Result<(), DemError> {
         let grain = 2.0
             * world
                 .kinds
@@ -375,7 +384,6 @@ impl Test {
             }
         }
         if let Some(w) = self.steady_window {
-            let rate = strain_rate_for(world, self.inertial_number, self.pressure_pa);
             let samples = w / (rate * world.dt * self.sample_steps as f64);
             if samples < MIN_WINDOW_SAMPLES as f64 || w >= self.max_strain {
                 return Err(DemError::Invalid(format!(

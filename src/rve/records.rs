@@ -93,11 +93,13 @@ pub struct YieldRow {
 }
 
 impl YieldRow {
-    /// The friction angle's standard error, degrees: sin φ's over cos φ.
+    /// The friction angle's standard error, degrees
+    /// ([`super::yield_point::friction_angle_error_deg`]).
     pub fn friction_angle_standard_error_deg(&self) -> Option<f64> {
         let se = self.sin_phi_standard_error?;
-        let sin = (self.s1_pa - self.s3_pa) / (self.s1_pa + self.s3_pa);
-        Some((se / (1.0 - sin * sin).sqrt()).to_degrees())
+        Some(super::yield_point::friction_angle_error_deg(
+            self.s1_pa, self.s3_pa, se,
+        ))
     }
 }
 

@@ -122,13 +122,17 @@ pub fn steady_from(
     strain: &[f64],
     window: f64,
 ) -> Option<usize> {
+    let (from, first_half) = steady_start(sin_phi, solid_fraction)?;
+    let long = *strain.last()? - strain[from] >= window;
+    (first_half && long && settled(&sin_phi[from..], &solid_fraction[from..])).then_some(from)
+}
+
+/// The later of MSER's starts of sin φ and of the solid fraction (module doc), and whether
+/// both lie in their series' first half; None for series too short for MSER.
+pub fn steady_start(sin_phi: &[f64], solid_fraction: &[f64]) -> Option<(usize, bool)> {
     let (a, first_a) = mser_start(sin_phi)?;
     let (b, first_b) = mser_start(solid_fraction)?;
-    let from = a.max(b);
-    let last = *strain.last()?;
-    let long = last - strain[from] >= window;
-    (first_a && first_b && long && settled(&sin_phi[from..], &solid_fraction[from..]))
-        .then_some(from)
+    Some((a.max(b), first_a && first_b))
 }
 
 /// The batch-means statistics of `series`, None with fewer than 6 samples (three batches of
@@ -215,16 +219,9 @@ fn with(series: &[f64], batches: usize, correlated: bool) -> BatchMeans {
     } = Line::of(&means);
     let var = means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (k - 1.0);
     let residual = residuals.iter().map(|r| r * r).sum::<f64>() / (k - 2.0);
-    let se_slope = (residual / sxx).sqrt();
-    let trend_t = if se_slope > 0.0 {
-        slope / se_slope
-    } else if slope == 0.0 {
-        0.0
-    } else {
-        f64::INFINITY
-    };
+    let trend_t = t_statistic(slope, (residual / sxx).sqrt());
     let t_critical = T_CRITICAL[batches - 3];
-    let curvature_t = curvature_t(&means);
+    let curvature_t = curvature_t(&residuals);
     let curvature_ok = batches < 4 || curvature_t.abs() < T_CRITICAL[batches - 4];
     BatchMeans {
         mean,
@@ -238,31 +235,33 @@ fn with(series: &[f64], batches: usize, correlated: bool) -> BatchMeans {
     }
 }
 
-/// The t statistic of the quadratic term of a least-squares parabola through `means`
-/// against their index (orthogonal polynomials; `k − 3` degrees of freedom); 0 under four.
-fn curvature_t(means: &[f64]) -> f64 {
-    let k = means.len();
+/// The t statistic of the quadratic term of a least-squares parabola through a series of
+/// batch means, from their `residuals` about their line ([`Line`]): the quadratic
+/// `q_i = x_i² − mean(x²)` of the centred index is orthogonal to 1 and x, so its coefficient
+/// is that of the residuals (`k − 3` degrees of freedom); 0 under four.
+fn curvature_t(residuals: &[f64]) -> f64 {
+    let k = residuals.len();
     if k < 4 {
         return 0.0;
     }
     let xm = (k as f64 - 1.0) / 2.0;
-    let x: Vec<f64> = (0..k).map(|i| i as f64 - xm).collect();
-    let x2m = x.iter().map(|v| v * v).sum::<f64>() / k as f64;
-    let q: Vec<f64> = x.iter().map(|v| v * v - x2m).collect();
-    let mean = means.iter().sum::<f64>() / k as f64;
-    let (sxx, sqq) = (
-        x.iter().map(|v| v * v).sum::<f64>(),
-        q.iter().map(|v| v * v).sum::<f64>(),
-    );
-    let c1 = x.iter().zip(means).map(|(a, y)| a * y).sum::<f64>() / sxx;
-    let c2 = q.iter().zip(means).map(|(a, y)| a * y).sum::<f64>() / sqq;
-    let rss: f64 = (0..k)
-        .map(|i| (means[i] - mean - c1 * x[i] - c2 * q[i]).powi(2))
+    let x2m = (0..k).map(|i| (i as f64 - xm).powi(2)).sum::<f64>() / k as f64;
+    let q: Vec<f64> = (0..k).map(|i| (i as f64 - xm).powi(2) - x2m).collect();
+    let sqq = q.iter().map(|v| v * v).sum::<f64>();
+    let c2 = q.iter().zip(residuals).map(|(a, r)| a * r).sum::<f64>() / sqq;
+    let rss: f64 = q
+        .iter()
+        .zip(residuals)
+        .map(|(a, r)| (r - c2 * a).powi(2))
         .sum();
-    let se = (rss / (k as f64 - 3.0) / sqq).sqrt();
+    t_statistic(c2, (rss / (k as f64 - 3.0) / sqq).sqrt())
+}
+
+/// `value / se`, 0 for a zero value with no error and infinite for a non-zero one.
+fn t_statistic(value: f64, se: f64) -> f64 {
     if se > 0.0 {
-        c2 / se
-    } else if c2 == 0.0 {
+        value / se
+    } else if value == 0.0 {
         0.0
     } else {
         f64::INFINITY

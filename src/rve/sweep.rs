@@ -3,9 +3,9 @@
 //! parallel, one test per job, resumable (docs/DESIGN.md stage 2).
 //!
 //! Layout of the output folder:
-//! - `packings/<shape>_p<pressure>_<key>.json`: one packing per shape and pressure (the key is
-//!   [`super::packing::packing_key`] of every setting that shapes the packing), prepared
-//!   first, shared by its tests;
+//! - `packings/<shape>_p<pressure>[_s<seed>]_<key>.json`: one packing per shape, pressure
+//!   and seed (the key is [`super::packing::packing_key`] of every setting that shapes the
+//!   packing), prepared first, shared by its tests;
 //! - `points/<id>/series.csv`, `points/<id>/summary.json`: one folder per test
 //!   ([`super::lab`]); a test whose `summary.json` exists is done and skipped on a rerun (it is
 //!   written last, atomically, so a killed run loses only the tests it was running);
@@ -96,13 +96,13 @@ impl Grid {
     /// shear paths.
     pub fn points(&self) -> Vec<GridPoint> {
         let mut points: Vec<GridPoint> = Vec::new();
+        let seeds: Vec<Option<u64>> = if self.seeds.is_empty() {
+            vec![None]
+        } else {
+            self.seeds.iter().copied().map(Some).collect()
+        };
         for shape in &self.shapes {
             let name = shape_name(shape);
-            let seeds: Vec<Option<u64>> = if self.seeds.is_empty() {
-                vec![None]
-            } else {
-                self.seeds.iter().copied().map(Some).collect()
-            };
             for &friction in &self.frictions {
                 for (&pressure_pa, &seed) in self
                     .pressures_pa

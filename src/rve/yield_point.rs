@@ -25,8 +25,10 @@
 
 use serde::Serialize;
 
+use glam::{DMat3, DVec3};
+
 use super::protocol::Sample;
-use super::stationarity::{BatchMeans, batch_means};
+use super::stationarity::{BatchMeans, batch_means, steady_start};
 use crate::dem::Measurement;
 
 /// One yield point, compression-positive principal stresses s1 >= s2 >= s3.
@@ -52,6 +54,13 @@ pub struct YieldPoint {
 /// Samples on each side of the peak its noise is measured over (module doc).
 pub const PEAK_NEIGHBOURS: usize = 5;
 
+/// The standard error of the friction angle of `s1`, `s3` (degrees) from that of its sin φ:
+/// dφ = d(sin φ) / cos φ.
+pub fn friction_angle_error_deg(s1: f64, s3: f64, sin_phi_se: f64) -> f64 {
+    let sin = (s1 - s3) / (s1 + s3);
+    (sin_phi_se / (1.0 - sin * sin).sqrt()).to_degrees()
+}
+
 /// Mobilized friction angle, degrees.
 pub fn friction_angle_deg(s1: f64, s3: f64) -> f64 {
     ((s1 - s3) / (s1 + s3)).clamp(-1.0, 1.0).asin().to_degrees()
@@ -76,10 +85,6 @@ fn point(kind: &'static str, s: &Sample) -> YieldPoint {
     }
 }
 
-fn sin_phi(m: &Sample) -> f64 {
-    m.sin_phi()
-}
-
 /// The residual standard deviation of `f` about a least-squares parabola in the loading
 /// strain over the samples within [`PEAK_NEIGHBOURS`] of `i` (module doc); None under six.
 fn local_noise(samples: &[Sample], i: usize, f: impl Fn(&Sample) -> f64) -> Option<f64> {
@@ -96,19 +101,18 @@ fn local_noise(samples: &[Sample], i: usize, f: impl Fn(&Sample) -> f64) -> Opti
         .map(|s| (s.strain - xm).abs())
         .fold(0.0, f64::max)
         .max(1e-300);
-    let mut a = [[0.0; 3]; 3];
-    let mut b = [0.0; 3];
+    // The normal equations of the parabola c0 + c1 x + c2 x².
+    let (mut a, mut b) = (DMat3::ZERO, DVec3::ZERO);
     for s in near {
         let x = (s.strain - xm) / scale;
-        let basis = [1.0, x, x * x];
-        for r in 0..3 {
-            b[r] += basis[r] * f(s);
-            for c in 0..3 {
-                a[r][c] += basis[r] * basis[c];
-            }
-        }
+        let basis = DVec3::new(1.0, x, x * x);
+        a += crate::math::outer(basis, basis);
+        b += basis * f(s);
     }
-    let c = solve3(a, b)?;
+    if a.determinant().abs() < 1e-300 {
+        return None;
+    }
+    let c = a.inverse() * b;
     let rss: f64 = near
         .iter()
         .map(|s| {
@@ -117,28 +121,6 @@ fn local_noise(samples: &[Sample], i: usize, f: impl Fn(&Sample) -> f64) -> Opti
         })
         .sum();
     Some((rss / (near.len() - 3) as f64).sqrt())
-}
-
-/// Cramer's rule for a 3 × 3 system; None when singular.
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    if d.abs() < 1e-300 {
-        return None;
-    }
-    let mut x = [0.0; 3];
-    for (k, xk) in x.iter_mut().enumerate() {
-        let mut m = a;
-        for r in 0..3 {
-            m[r][k] = b[r];
-        }
-        *xk = det(m) / d;
-    }
-    Some(x)
 }
 
 /// The critical state's window and spread.
@@ -177,21 +159,20 @@ pub fn yield_points(
     if samples.len() < MIN_SAMPLES {
         return (out, None);
     }
-    let (i_peak, peak) = samples
-        .iter()
-        .enumerate()
-        .max_by(|a, b| sin_phi(a.1).total_cmp(&sin_phi(b.1)))
+    let sin_phi: Vec<f64> = samples.iter().map(Sample::sin_phi).collect();
+    let phi: Vec<f64> = samples.iter().map(|s| s.m.solid_fraction).collect();
+    let i_peak = (0..samples.len())
+        .max_by(|&a, &b| sin_phi[a].total_cmp(&sin_phi[b]))
         .expect("samples");
-    let mut peak_point = point("peak", peak);
-    peak_point.sin_phi_standard_error = local_noise(samples, i_peak, sin_phi);
+    let mut peak_point = point("peak", &samples[i_peak]);
+    peak_point.sin_phi_standard_error = local_noise(samples, i_peak, Sample::sin_phi);
     peak_point.solid_fraction_standard_error = local_noise(samples, i_peak, |s| s.m.solid_fraction);
     out.push(peak_point);
 
     // Critical: grow the tail window while the trend stays within the spread.
     let n = samples.len();
-    let stats = |w: &[Sample]| {
-        let k = w.len() as f64;
-        let ys: Vec<f64> = w.iter().map(sin_phi).collect();
+    let stats = |ys: &[f64]| {
+        let k = ys.len() as f64;
         let mean = ys.iter().sum::<f64>() / k;
         let sd = (ys.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / k).sqrt();
         let xm = (k - 1.0) / 2.0;
@@ -200,7 +181,7 @@ pub fn yield_points(
             .enumerate()
             .map(|(i, y)| (i as f64 - xm) * (y - mean))
             .sum();
-        let sxx: f64 = (0..w.len()).map(|i| (i as f64 - xm).powi(2)).sum();
+        let sxx: f64 = (0..ys.len()).map(|i| (i as f64 - xm).powi(2)).sum();
         let trend = if sxx > 0.0 { sxy / sxx * k } else { 0.0 };
         (sd, trend)
     };
@@ -209,13 +190,11 @@ pub fn yield_points(
     if let Some(w) = steady_window {
         let last = samples[n - 1].strain;
         let tail = samples.partition_point(|s| s.strain < last - w);
-        let ys: Vec<f64> = samples.iter().map(sin_phi).collect();
-        let phis: Vec<f64> = samples.iter().map(|s| s.m.solid_fraction).collect();
-        let mser = |x: &[f64]| super::stationarity::mser_start(x).map_or(0, |m| m.0);
-        start = mser(&ys).max(mser(&phis)).min(tail).min(n - 3);
+        let mser = steady_start(&sin_phi, &phi).map_or(0, |m| m.0);
+        start = mser.min(tail).min(n - 3);
     } else {
         while start > 0 {
-            let (sd, trend) = stats(&samples[start - 1..]);
+            let (sd, trend) = stats(&sin_phi[start - 1..]);
             if trend.abs() > sd.max(1e-12) {
                 break;
             }
@@ -223,7 +202,7 @@ pub fn yield_points(
         }
     }
     let window = &samples[start..];
-    let (sd, trend) = stats(window);
+    let (sd, trend) = stats(&sin_phi[start..]);
     let k = window.len() as f64;
     let mean = |f: &dyn Fn(&Measurement) -> f64| window.iter().map(|s| f(&s.m)).sum::<f64>() / k;
     let mut crit = point("critical", window.last().expect("window"));
@@ -235,13 +214,8 @@ pub fn yield_points(
     crit.lode_deg = mean(&|m| m.invariants.lode_deg);
     crit.solid_fraction = mean(&|m| m.solid_fraction);
     crit.coordination = mean(&|m| m.coordination);
-    let sin_phi_stats = batch_means(&window.iter().map(sin_phi).collect::<Vec<_>>());
-    let phi_stats = batch_means(
-        &window
-            .iter()
-            .map(|s| s.m.solid_fraction)
-            .collect::<Vec<_>>(),
-    );
+    let sin_phi_stats = batch_means(&sin_phi[start..]);
+    let phi_stats = batch_means(&phi[start..]);
     crit.sin_phi_standard_error = sin_phi_stats.map(|b| b.standard_error);
     crit.solid_fraction_standard_error = phi_stats.map(|b| b.standard_error);
     out.push(crit);

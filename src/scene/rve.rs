@@ -163,13 +163,13 @@ impl RveScene {
         )
         .map_err(invalid)?;
         let t = &scene.test;
-        if t.path().is_none() {
+        let Some(path) = t.path() else {
             return Err(invalid(format!(
                 "test.protocol must be one of {}, got {:?}",
                 PROTOCOLS.join(", "),
                 t.protocol
             )));
-        }
+        };
         if !(t.lode_deg >= -30.0 && t.lode_deg <= 30.0) {
             return Err(invalid(format!(
                 "test.lode_deg must be in [-30, 30], got {}",
@@ -223,13 +223,7 @@ impl RveScene {
                 t.inertial_number
             )));
         }
-        // Shear without end (Lees–Edwards) takes γ to 20; the other paths' strain is a
-        // stretch of the cell.
-        let most = if t.protocol.starts_with("simple_shear") {
-            20.0
-        } else {
-            1.0
-        };
+        let most = path.strain_limit();
         if !(t.max_strain > 0.0 && t.max_strain < most) {
             return Err(invalid(format!(
                 "test.max_strain must be in (0, {most}) for {}, got {}",
@@ -244,7 +238,7 @@ impl RveScene {
                 t.max_strain
             )));
         }
-        if t.steady_window.is_some() && t.protocol == "isotropic" {
+        if t.steady_window.is_some() && !path.shears() {
             return Err(invalid(
                 "test.steady_window is for shearing paths; the isotropic path has no critical state"
                     .into(),

@@ -199,17 +199,33 @@ pub fn rod_touches(xi: DVec3, ri: &[Rod], xj: DVec3, rj: &[Rod], out: &mut Vec<T
                 continue;
             }
             let (p2, q2) = (xj + kb.a, xj + kb.b);
-            let (s, t) = segment_closest(p1, q1, p2, q2);
-            let (x1, x2) = (p1.lerp(q1, s), p2.lerp(q2, t));
-            out.extend(sphere_pair(
-                x1,
+            let feature = (a as u16, b as u16);
+            out.extend(segment_pair(
+                p1,
+                q1,
                 ka.radius_m,
-                x2,
+                p2,
+                q2,
                 kb.radius_m,
-                (a as u16, b as u16),
+                feature,
             ));
         }
     }
+}
+
+/// The touch of two capsules, segments p1–q1 and p2–q2 with radii r1 and r2: the spheres
+/// at their closest points ([`touches`] and [`rod_touches`] both call it).
+fn segment_pair(
+    p1: DVec3,
+    q1: DVec3,
+    r1: f64,
+    p2: DVec3,
+    q2: DVec3,
+    r2: f64,
+    feature: (u16, u16),
+) -> Option<Touch> {
+    let (s, t) = segment_closest(p1, q1, p2, q2);
+    sphere_pair(p1.lerp(q1, s), r1, p2.lerp(q2, t), r2, feature)
 }
 
 /// Every touch between `i` and `j`, appended to `out`.
@@ -224,14 +240,15 @@ pub fn touches(i: Placed, j: Placed, out: &mut Vec<Touch>) {
                 let (p1, q1) = capsule_world(ka, i.position, i.orientation);
                 for (b, kb) in cj.iter().enumerate() {
                     let (p2, q2) = capsule_world(kb, j.position, j.orientation);
-                    let (s, t) = segment_closest(p1, q1, p2, q2);
-                    let (x1, x2) = (p1.lerp(q1, s), p2.lerp(q2, t));
-                    out.extend(sphere_pair(
-                        x1,
+                    let feature = (a as u16, b as u16);
+                    out.extend(segment_pair(
+                        p1,
+                        q1,
                         ka.radius_m,
-                        x2,
+                        p2,
+                        q2,
                         kb.radius_m,
-                        (a as u16, b as u16),
+                        feature,
                     ));
                 }
             }
