@@ -325,6 +325,7 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
         "contacts_per_s": points as f64 / wall,
         "mean_contact_points": points as f64 / b.steps as f64,
         "candidate_pairs": world.pairs().len(),
+        "rod_pairs": world.listed_rod_pairs(),
         "solid_fraction": m0.solid_fraction,
         "coordination": m0.coordination,
         "dt_s": world.dt,

@@ -191,10 +191,62 @@ pub fn renormalized(q: DQuat) -> DQuat {
 /// Leimkuhler and McLachlan (1997): rotations about the principal axes 1, 2 (half steps),
 /// 3 (full step), 2, 1. Each sub-rotation is an exact flow of part of the kinetic energy, so
 /// the world angular momentum is conserved exactly and the energy error stays bounded.
+///
+/// A sub-rotation by θ about body axis k is the quaternion r = cos(θ/2) + sin(θ/2) e_k: the
+/// orientation becomes q r, and the body-frame angular momentum π turns by −θ about e_k (its
+/// k component stays, the other two turn in their plane). Written out per axis, that is a
+/// quarter of the general quaternion products; the orientation is brought back to unit length
+/// once, at the end. [`rotate_free_plain`], the general products, is its twin (a test
+/// compares them).
 pub fn rotate_free(orientation: DQuat, angular_momentum: DVec3, inertia: DVec3, dt: f64) -> DQuat {
+    let mut q = orientation.to_array(); // x, y, z, w
+    let mut pi = (orientation.inverse() * angular_momentum).to_array();
+    for (k, h) in SPLITTING {
+        let (u, v) = ((k + 1) % 3, (k + 2) % 3);
+        let (c, s) = half_angle(pi[k] / inertia[k] * dt * h);
+        // q r, r = (s e_k, c): its vector part is c q_v + s (w e_k + q_v × e_k).
+        let [qk, qu, qv, w] = [q[k], q[u], q[v], q[3]];
+        q[3] = c * w - s * qk;
+        q[k] = c * qk + s * w;
+        q[u] = c * qu + s * qv;
+        q[v] = c * qv - s * qu;
+        // π turned by −θ: cos θ = c² − s², sin θ = 2 s c.
+        let (cos, sin) = (c * c - s * s, 2.0 * s * c);
+        let (pu, pv) = (pi[u], pi[v]);
+        pi[u] = cos * pu + sin * pv;
+        pi[v] = cos * pv - sin * pu;
+    }
+    renormalized(DQuat::from_array(q))
+}
+
+/// The splitting's sub-rotations: (principal axis, fraction of the step).
+const SPLITTING: [(usize, f64); 5] = [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)];
+
+/// cos(θ/2) and sin(θ/2), by the series of [`rotation_by`] below 1e-3 rad.
+#[inline(always)]
+fn half_angle(theta: f64) -> (f64, f64) {
+    let t2 = theta * theta;
+    if t2 < 1e-6 {
+        let c = 1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0 - t2 / 46_080.0));
+        let s = 0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3_840.0 - t2 / 645_120.0));
+        (c, theta * s)
+    } else {
+        let (s, c) = (0.5 * theta).sin_cos();
+        (c, s)
+    }
+}
+
+/// [`rotate_free`] by general quaternion products, renormalized after each sub-rotation: the
+/// plain twin its test compares it with.
+pub fn rotate_free_plain(
+    orientation: DQuat,
+    angular_momentum: DVec3,
+    inertia: DVec3,
+    dt: f64,
+) -> DQuat {
     let mut q = orientation;
     let mut pi = q.inverse() * angular_momentum; // body-frame angular momentum
-    for (axis, h) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
+    for (axis, h) in SPLITTING {
         let e = [DVec3::X, DVec3::Y, DVec3::Z][axis];
         let angle = pi[axis] / inertia[axis] * dt * h;
         let r = rotation_by(e * angle);
@@ -221,5 +273,35 @@ mod tests {
         }
         let off = DQuat::from_xyzw(0.1, 0.2, 0.3, 0.9).normalize() * (1.0 + 3e-12);
         assert!((super::renormalized(off).length() - 1.0).abs() < 1e-15);
+    }
+
+    /// The per-axis free rotation is the general products' to round-off, for small turns (the
+    /// series) and large ones, over many steps.
+    #[test]
+    fn the_free_rotation_is_its_plain_twin() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut worst: f64 = 0.0;
+        for case in 0..200 {
+            let q0 = DQuat::from_xyzw(next(), next(), next(), next()).normalize();
+            let l = DVec3::new(next(), next(), next());
+            let inertia = DVec3::new(1.0 + next(), 1.2 + next(), 0.9 + next());
+            // Turns of about 1e-4 rad a step (the series) and of about 0.5 rad.
+            let dt = if case % 2 == 0 { 1e-4 } else { 0.5 };
+            let (mut a, mut b) = (q0, q0);
+            for _ in 0..100 {
+                a = super::rotate_free(a, l, inertia, dt);
+                b = super::rotate_free_plain(b, l, inertia, dt);
+            }
+            worst = worst.max((a - b).length().min((a + b).length()));
+            assert!((a.length() - 1.0).abs() < 1e-14);
+        }
+        println!("largest difference after 100 steps: {worst:.2e}");
+        assert!(worst < 1e-12, "{worst:e}");
     }
 }

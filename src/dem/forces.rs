@@ -4,9 +4,10 @@
 //! its contact dissipated to the sums.
 //!
 //! Sphere pairs go through the law's vector lanes; other shapes one pair at a time. Below
-//! [`PAIR_BLOCK`] pairs one serial pass adds each pair to its bodies as it is done; above, the
+//! a block's worth of pairs ([`block_len`]: [`PAIR_BLOCK`] sphere pairs, fewer pairs of
+//! capsule grains) one serial pass adds each pair to its bodies as it is done; above, the
 //! pair list is cut into fixed blocks run in parallel, each into its own per-body arrays, then
-//! added per body in block order: the blocks depend on the pair count alone, so the result
+//! added per body in block order: the blocks depend on the pair lists alone, so the result
 //! does not depend on the number of threads.
 
 use glam::{DMat3, DVec3};
@@ -14,16 +15,23 @@ use rayon::prelude::*;
 
 use super::body::{Body, BodyShape, GrainKind};
 use super::broad::PairKey;
-use super::contact::geometry::{Placed, Rod, rod_touches, sphere_overlap, touches};
+use super::contact::geometry::{Placed, rod_touches, sphere_overlap, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::physics::KindPair;
 use super::contact::{ContactModel, Overlap, Touch};
 use super::integrate::{Motion, PARALLEL_BODIES, parallel};
 use super::pairs::{Pair, PointState};
+use super::rods::RodList;
 use crate::math::outer;
 
-/// Pairs per block of the blocked force loop, and the pair count from which it is used.
+/// Pairs per block of the blocked force loop, and the pair count from which it is used, for
+/// sphere pairs; [`block_len`] scales it down for capsule grains.
 const PAIR_BLOCK: usize = 8_192;
+/// The work of one listed rod pair in sphere pairs (1,000 hexapods against 1,000 spheres:
+/// about 105 ns a rod pair in the force loop against 23 ns a sphere pair).
+const ROD_PAIR_WEIGHT: usize = 4;
+/// The shortest block, so the per-block arrays and their reduction stay small beside it.
+const MIN_BLOCK: usize = 1_024;
 /// Bodies per task of the per-body reduction.
 const BODY_CHUNK: usize = 2_048;
 
@@ -53,9 +61,9 @@ pub(super) struct PairContext<'a> {
     pub model: &'a ContactModel,
     pub motion: &'a [Motion],
     pub dt: f64,
-    /// Capsule grains' rods this step, by body (empty: the plain narrow phase).
-    pub rods: &'a [Rod],
-    pub rod_start: &'a [u32],
+    /// Capsule grains' rods this step and the rod pairs of each pair (empty: the plain
+    /// narrow phase).
+    pub rods: &'a RodList,
 }
 
 /// The per-body and global sums the pairs feed.
@@ -134,12 +142,13 @@ impl PairContext<'_> {
     ///
     /// The first `within` pairs are within the cell, the rest across its boundary: each part
     /// has a loop of its own ([`PairContext::sphere_pairs`]), with no image arithmetic or
-    /// branch in the first.
+    /// branch in the first. `base` is the index of the run's first pair in the world's list.
     fn run_forces(
         &self,
         scratch: &mut Scratch,
         pairs: &mut [Pair],
         within: usize,
+        base: usize,
         sums: &mut Sums,
     ) -> usize {
         scratch.shaped.clear();
@@ -161,7 +170,7 @@ impl PairContext<'_> {
         for &k in &shaped {
             let k = k as usize;
             let mut out = PairOut::default();
-            self.shaped_pair(scratch, &mut pairs[k], &mut out);
+            self.shaped_pair(scratch, &mut pairs[k], base + k, &mut out);
             sums.add(&pairs[k].key, &out);
             points += pairs[k].points.len();
         }
@@ -316,8 +325,8 @@ impl PairContext<'_> {
     }
 
     /// The force of a pair that is not two spheres: every touching pair of sub-shapes, each
-    /// point with its own history.
-    fn shaped_pair(&self, scratch: &mut Scratch, pair: &mut Pair, out: &mut PairOut) {
+    /// point with its own history. `index` is the pair's place in the world's list.
+    fn shaped_pair(&self, scratch: &mut Scratch, pair: &mut Pair, index: usize, out: &mut PairOut) {
         let PairContext {
             h,
             lh,
@@ -329,7 +338,6 @@ impl PairContext<'_> {
             motion,
             dt,
             rods,
-            rod_start,
         } = *self;
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
         let (mi, mj) = (&motion[i], &motion[j]);
@@ -354,12 +362,13 @@ impl PairContext<'_> {
         found.clear();
         let reach = ki.bounding_radius_m + kj.bounding_radius_m;
         if (xj - xi).length_squared() < reach * reach {
-            let rods_of = |b: usize| &rods[rod_start[b] as usize..rod_start[b + 1] as usize];
-            match (&ki.shape, &kj.shape) {
-                (BodyShape::Capsules(_), BodyShape::Capsules(_)) if !rod_start.is_empty() => {
-                    rod_touches(xi, rods_of(i), xj, rods_of(j), found);
-                }
-                _ => touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found),
+            let listed = match (&ki.shape, &kj.shape) {
+                (BodyShape::Capsules(_), BodyShape::Capsules(_)) => rods.pairs_of(index),
+                _ => None,
+            };
+            match listed {
+                Some(list) => rod_touches(xi, rods.of(i), xj, rods.of(j), list, found),
+                None => touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found),
             }
         }
         next.clear();
@@ -387,6 +396,17 @@ impl PairContext<'_> {
         }
         pair.points.set(next);
     }
+}
+
+/// The pairs per block of the blocked force loop for `pairs` grain pairs holding `rod_pairs`
+/// listed rod pairs: [`PAIR_BLOCK`] pairs' worth of work, each rod pair weighing
+/// [`ROD_PAIR_WEIGHT`] sphere pairs, at least [`MIN_BLOCK`]. It depends on the lists alone,
+/// not on the threads, so neither does the result.
+fn block_len(pairs: usize, rod_pairs: usize) -> usize {
+    if rod_pairs == 0 {
+        return PAIR_BLOCK;
+    }
+    (PAIR_BLOCK * pairs / (pairs + ROD_PAIR_WEIGHT * rod_pairs)).clamp(MIN_BLOCK, PAIR_BLOCK)
 }
 
 /// Where grain j's image `n` of a pair is and how its material moves there: `x_j + H n` and
@@ -501,18 +521,19 @@ impl ForceLoop {
         let mut sums = Sums::new(force, torque);
         let pairs_within = pairs.partition_point(|p| p.key.n.0 == [0; 3]);
         let mut points = 0;
-        if pairs.len() < PAIR_BLOCK {
+        let per_block = block_len(pairs.len(), ctx.rods.rod_pairs.len());
+        if pairs.len() < per_block {
             // Small: one block, no pool hand-offs, each pair added as it is done.
-            points = ctx.run_forces(&mut self.scratch, pairs, pairs_within, &mut sums);
+            points = ctx.run_forces(&mut self.scratch, pairs, pairs_within, 0, &mut sums);
         } else {
             // Fixed blocks of the pair list, each summed in pair order into its own arrays,
             // then added per body in block order: the same bits on any number of threads
-            // (the blocks depend on the pair count alone).
+            // (the blocks depend on the pair lists alone).
             let n = sums.force.len();
             self.blocks
-                .resize_with(pairs.len().div_ceil(PAIR_BLOCK), Block::default);
+                .resize_with(pairs.len().div_ceil(per_block), Block::default);
             let parts: Vec<(usize, DMat3, f64, f64)> = pairs
-                .par_chunks_mut(PAIR_BLOCK)
+                .par_chunks_mut(per_block)
                 .zip(self.blocks.par_iter_mut())
                 .enumerate()
                 .map(|(b, (pairs, block))| {
@@ -530,8 +551,8 @@ impl ForceLoop {
                         torque.resize(n, DVec3::ZERO);
                     }
                     let mut own = Sums::new(force, torque);
-                    let within = pairs_within.saturating_sub(b * PAIR_BLOCK);
-                    let points = ctx.run_forces(scratch, pairs, within, &mut own);
+                    let within = pairs_within.saturating_sub(b * per_block);
+                    let points = ctx.run_forces(scratch, pairs, within, b * per_block, &mut own);
                     (points, own.fabric, own.slip, own.damping)
                 })
                 .collect();

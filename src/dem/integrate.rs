@@ -43,6 +43,10 @@ pub(super) struct Moved {
 /// Below this many bodies a fork–join of the pool costs more than the work it shares (1000
 /// spheres ran slower on 2 threads than on 1 when every loop forked).
 pub(super) const PARALLEL_BODIES: usize = 4_096;
+/// The same for the drift when some grains are not isotropic: their free rotation
+/// ([`super::body::rotate_free`], five sub-rotations) makes a body's drift about eight times a
+/// sphere's (perf, 1,000 hexapods).
+pub(super) const PARALLEL_TURNING: usize = 512;
 /// Bodies per chunk of the kinetic stress sum: one chunk below [`PARALLEL_BODIES`] (the
 /// plain sum in body order), else fixed chunks, summed in parallel when there are threads,
 /// in an order that does not depend on their number.
@@ -73,14 +77,17 @@ pub(super) fn for_each_body(
     }
 }
 
-/// Like [`for_each_body`], each body with its own slots of `a` and `b`.
+/// Like [`for_each_body`], each body with its own slots of `a` and `b`, in parallel from
+/// `threshold` bodies (in tasks of at least a quarter of it): [`PARALLEL_BODIES`], or
+/// [`PARALLEL_TURNING`] for the drift of grains that turn by the splitting.
 pub(super) fn for_each_body_with<A: Send, B: Send>(
     bodies: &mut [Body],
     a: &mut [A],
     b: &mut [B],
+    threshold: usize,
     f: impl Fn(usize, &mut Body, &mut A, &mut B) + Sync,
 ) {
-    if !parallel(bodies.len(), PARALLEL_BODIES) {
+    if !parallel(bodies.len(), threshold) {
         for (i, ((body, a), b)) in bodies.iter_mut().zip(a).zip(b).enumerate() {
             f(i, body, a, b);
         }
@@ -90,7 +97,7 @@ pub(super) fn for_each_body_with<A: Send, B: Send>(
             .zip(a.par_iter_mut())
             .zip(b.par_iter_mut())
             .enumerate()
-            .with_min_len(1024)
+            .with_min_len((threshold / 4).max(1))
             .for_each(|(i, ((body, a), b))| f(i, body, a, b));
     }
 }

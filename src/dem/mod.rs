@@ -8,6 +8,7 @@
 //! | boundary | [`cell`] | lattice H, velocity gradient L, wrapping, images, Lees–Edwards flips |
 //! | broad phase | [`broad`] | Rapier's BVH over grains and their ghost images -> pairs (i, j, n) |
 //! | narrow phase | [`contact::geometry`] | touching sub-shapes: point, normal, overlap |
+//! | rod lists | `rods` | capsule grains' rods per step, the Verlet list of rod pairs |
 //! | pair constants | [`contact::physics`] | per pair of grain kinds: reduced mass, R* of two spheres |
 //! | force law | [`contact::law`] | linear or Hertz–Mindlin, dashpot from restitution, Coulomb spring |
 //! | force loop | `forces` | every pair through geometry and law, summed per grain (blocked, parallel) |
@@ -28,6 +29,7 @@ mod integrate;
 pub mod ledger;
 pub mod pack;
 pub mod pairs;
+mod rods;
 pub mod sanity;
 pub mod stress;
 pub mod world;

@@ -33,19 +33,19 @@ use std::time::Instant;
 use glam::{DMat3, DVec3, I64Vec3};
 use rayon::prelude::*;
 
-use super::body::{Body, BodyShape, GrainKind};
+use super::body::{Body, GrainKind};
 use super::broad::{self, PairKey};
 use super::cell::{self, PeriodicCell};
-use super::contact::geometry::{Rod, rods_of};
 use super::contact::physics::KindPair;
 use super::contact::{ContactModel, Overlap};
 use super::forces::{ForceLoop, PairContext, released_energy};
 use super::integrate::{
-    Drift, Inverse, LinearMap, Motion, Moved, PARALLEL_BODIES, SignumOrZero, blow_up, end_of_step,
-    for_each_body, for_each_body_with, kick_body, motion_of, parallel,
+    Drift, Inverse, LinearMap, Motion, Moved, PARALLEL_BODIES, PARALLEL_TURNING, SignumOrZero,
+    blow_up, end_of_step, for_each_body, for_each_body_with, kick_body, motion_of, parallel,
 };
 use super::ledger::{Ledger, mat_dot};
 use super::pairs::{ContactHistory, Pair, PointState, Points};
+use super::rods::RodList;
 
 /// Why a world cannot be built or stepped.
 #[derive(Debug, thiserror::Error)]
@@ -152,10 +152,8 @@ pub struct World {
     inverses: Vec<Inverse>,
     /// The cell's largest strain since the last state check ([`super::sanity`]).
     pub(super) strain_since_check: f64,
-    /// Capsule grains' rods in the world frame this step, body `b`'s at
-    /// `rods[rod_start[b]..rod_start[b + 1]]` (`contact::geometry`, module doc).
-    rods: Vec<Rod>,
-    rod_start: Vec<u32>,
+    /// Capsule grains' rods this step and the Verlet list of rod pairs ([`super::rods`]).
+    rods: RodList,
     /// Run the plain narrow phase of capsule grains (per pair, as [`touches`] reads), the
     /// twin the fast one is tested against; the same contacts bit for bit.
     ///
@@ -223,8 +221,7 @@ impl World {
             contact_points: 0,
             inverses: Vec::new(),
             strain_since_check: 0.0,
-            rods: Vec::new(),
-            rod_start: Vec::new(),
+            rods: RodList::default(),
             plain_narrow_phase: false,
         };
         w.kind_pairs = KindPair::table(&w.kinds);
@@ -402,6 +399,22 @@ impl World {
             let l = bj.position_m + self.cell.shift(k.n.vec()) - bi.position_m;
             l.length_squared() < reach * reach
         });
+        if self.fast_rods() {
+            // Capsule pairs by their rods (`super::rods`): those with no rod pair within the
+            // margin are dropped, unless they have contacts to release.
+            self.rods.turn(&self.kinds, &self.bodies);
+            let cell = &self.cell;
+            let shift = |k: PairKey| cell.shift(k.n.vec());
+            let mut keep = self
+                .rods
+                .list(&self.kinds, &self.bodies, &keys, shift, self.margin);
+            for (k, key) in keep.iter_mut().zip(&keys) {
+                *k = *k || old.contains_key(key);
+            }
+            self.rods.retain(&keep);
+            let mut keep = keep.into_iter();
+            keys.retain(|_| keep.next().unwrap_or(true));
+        }
         self.pairs = keys
             .into_iter()
             .map(|key| Pair {
@@ -420,6 +433,16 @@ impl World {
         self.h_at_rebuild = self.cell.h();
         self.timers.rebuilds += 1;
         self.timers.broad_s += t0.elapsed().as_secs_f64();
+    }
+
+    /// The rod pairs the Verlet list holds (capsule grains' fast narrow phase; 0 otherwise).
+    pub fn listed_rod_pairs(&self) -> usize {
+        self.rods.rod_pairs.len()
+    }
+
+    /// Whether capsule grains go through the fast narrow phase ([`super::rods`]).
+    fn fast_rods(&self) -> bool {
+        !self.plain_narrow_phase && RodList::wanted(&self.kinds)
     }
 
     fn needs_rebuild(&self) -> bool {
@@ -476,28 +499,20 @@ impl World {
             }
         }
         self.motion_stale = false;
-        let capsules = |b: &Body| match &kinds[b.kind as usize].shape {
-            BodyShape::Capsules(c) => Some(c),
-            _ => None,
-        };
-        self.rods.clear();
-        self.rod_start.clear();
-        if !self.plain_narrow_phase
-            && kinds
-                .iter()
-                .any(|k| matches!(k.shape, BodyShape::Capsules(_)))
-        {
-            for b in bodies {
-                self.rod_start.push(self.rods.len() as u32);
-                if let Some(c) = capsules(b) {
-                    rods_of(c, b.orientation, &mut self.rods);
-                }
+        if self.fast_rods() {
+            self.rods.turn(kinds, bodies);
+            if self.rods.pair_start.len() != self.pairs.len() + 1 {
+                // No list for these pairs (the plain narrow phase ran before): list them all.
+                let keys: Vec<PairKey> = self.pairs.iter().map(|p| p.key).collect();
+                let cell = &self.cell;
+                let shift = |k: PairKey| cell.shift(k.n.vec());
+                self.rods.list(kinds, bodies, &keys, shift, self.margin);
             }
-            self.rod_start.push(self.rods.len() as u32);
+        } else {
+            self.rods.clear();
         }
         let ctx = PairContext {
             rods: &self.rods,
-            rod_start: &self.rod_start,
             h: cell.h(),
             lh: l * cell.h(),
             kinds,
@@ -603,22 +618,39 @@ impl World {
         };
         let (kinds, inverses) = (&self.kinds, &self.inverses);
         self.motion.resize(self.bodies.len(), Motion::default());
+        let threshold = if self.kinds.iter().all(|k| k.isotropic) {
+            PARALLEL_BODIES
+        } else {
+            PARALLEL_TURNING
+        };
         if fused {
             let (force, torque) = (&self.force, &self.torque);
             let (moved, motion) = (&mut self.moved, &mut self.motion);
-            for_each_body_with(&mut self.bodies, moved, motion, |idx, b, moved, motion| {
-                let inverse = &inverses[b.kind as usize];
-                kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
-                drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
-            });
+            for_each_body_with(
+                &mut self.bodies,
+                moved,
+                motion,
+                threshold,
+                |idx, b, moved, motion| {
+                    let inverse = &inverses[b.kind as usize];
+                    kick_body(b, force[idx], torque[idx], inverse.mass, drift.l, 0.5 * dt);
+                    drift.body(b, &kinds[b.kind as usize], inverse, moved, motion);
+                },
+            );
         } else {
             self.kick(0.5 * dt);
             let (kinds, inverses) = (&self.kinds, &self.inverses);
             let (moved, motion) = (&mut self.moved, &mut self.motion);
-            for_each_body_with(&mut self.bodies, moved, motion, |_, b, moved, motion| {
-                let k = b.kind as usize;
-                drift.body(b, &kinds[k], &inverses[k], moved, motion);
-            });
+            for_each_body_with(
+                &mut self.bodies,
+                moved,
+                motion,
+                threshold,
+                |_, b, moved, motion| {
+                    let k = b.kind as usize;
+                    drift.body(b, &kinds[k], &inverses[k], moved, motion);
+                },
+            );
         }
         self.motion_stale = false;
         self.cell.advance(dt);

@@ -948,22 +948,39 @@ fn a_state_that_leaves_physics_stops_the_run() {
     );
 }
 
-/// The fast narrow phase of capsule grains (rods turned once a step, pairs of rods skipped by
-/// two lower bounds of their distance) gives the plain one's contacts bit for bit: a dense
-/// periodic packing of hexapods, sheared 400 steps with pairs across the boundary, run both
-/// ways to the same bodies and the same contact points.
+/// The fast narrow phase of capsule grains (rods turned once a step, a Verlet list of rod
+/// pairs) gives the plain one's contacts bit for bit: dense periodic packings of hexapods,
+/// dolosse and dodecafangs, sheared 400 steps with pairs across the boundary, run both ways to
+/// the same bodies and the same contact points.
 #[test]
 fn the_fast_capsule_narrow_phase_is_the_plain_one() {
-    let hex = GrainKind::from_grain(&Grain::rods(RodShape::Hexapod, 4e-3, 0.2, RHO, 40).unwrap());
-    let (cell, bodies) = sandhom::dem::pack::random_loose(&hex, 60, 0.1, 4).unwrap();
+    // Grains enough that the squeezed cell stays four grain sizes wide.
+    for (shape, grains) in [
+        (RodShape::Hexapod, 60),
+        (RodShape::Dolos, 150),
+        (RodShape::Dodecafang, 150),
+    ] {
+        fast_and_plain_capsules(shape, grains);
+    }
+}
+
+/// A dense periodic packing of `grains` rod grains of `shape`: squeezed from a solid fraction
+/// of 0.1 to about 0.3, so their arms touch.
+fn squeezed_rods(shape: RodShape, grains: usize) -> World {
+    let kind = GrainKind::from_grain(&Grain::rods(shape, 4e-3, 0.2, RHO, 40).unwrap());
+    let (cell, bodies) = sandhom::dem::pack::random_loose(&kind, grains, 0.1, 4).unwrap();
     let damped = Integrator {
         local_damping: 0.3,
         ..Integrator::default()
     };
-    let mut fast = World::new(cell, vec![hex], bodies, hertz(0.5, 0.5), damped).unwrap();
-    // Squeezed from a solid fraction of 0.1 to about 0.3: a packing whose arms touch.
-    fast.set_velocity_gradient(DMat3::IDENTITY * (-0.37 / (3000.0 * fast.dt)));
-    fast.run(3000).unwrap();
+    let mut w = World::new(cell, vec![kind], bodies, hertz(0.5, 0.5), damped).unwrap();
+    w.set_velocity_gradient(DMat3::IDENTITY * (-0.37 / (3000.0 * w.dt)));
+    w.run(3000).unwrap_or_else(|e| panic!("{shape:?}: {e}"));
+    w
+}
+
+fn fast_and_plain_capsules(shape: RodShape, grains: usize) {
+    let fast = squeezed_rods(shape, grains);
     let mut plain = fast.clone();
     plain.plain_narrow_phase = true;
     let across = fast.pairs().iter().filter(|p| p.key.n.0 != [0; 3]).count();
@@ -981,15 +998,53 @@ fn the_fast_capsule_narrow_phase_is_the_plain_one() {
     };
     let (pf, pp) = (points(&fast), points(&plain));
     println!(
-        "{} contact points, {across} of {} pairs across the boundary",
+        "{shape:?}: {} contact points, {across} of {} pairs across the boundary, {} pairs \
+         in the plain list",
         pf.len(),
-        fast.pairs().len()
+        fast.pairs().len(),
+        plain.pairs().len()
     );
-    assert!(pf.len() > 60 && across > 0);
+    assert!(pf.len() > grains && across > 0);
     assert_eq!(pf, pp, "the contact points differ");
     for (a, b) in fast.bodies.iter().zip(&plain.bodies) {
         assert_eq!(a.position_m, b.position_m);
         assert_eq!(a.orientation, b.orientation);
         assert_eq!(a.angular_momentum, b.angular_momentum);
     }
+}
+
+/// Capsule grains' force loop cuts its pair list into blocks of fewer pairs than spheres'
+/// (each pair holds several rod pairs): 300 squeezed hexapods, over a thousand pairs, sheared
+/// on one thread and on two to the same bits.
+#[test]
+fn capsule_grains_on_two_threads_give_the_one_thread_answer() {
+    let start = squeezed_rods(RodShape::Hexapod, 300);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut w = start.clone();
+        pool.install(|| {
+            w.set_velocity_gradient(simple_shear(0.02 / (300.0 * w.dt)));
+            w.run(300).unwrap();
+        });
+        w
+    };
+    let (one, two) = (run(1), run(2));
+    println!(
+        "{} pairs, {} rod pairs, {} contact points",
+        one.pairs().len(),
+        one.listed_rod_pairs(),
+        one.contact_points()
+    );
+    // Enough pairs for two blocks of the parallel loop (at least 1,024 pairs each).
+    assert!(one.pairs().len() > 1024, "{}", one.pairs().len());
+    assert_eq!(one.contact_points(), two.contact_points());
+    for (a, b) in one.bodies.iter().zip(&two.bodies) {
+        assert_eq!(a.position_m, b.position_m);
+        assert_eq!(a.orientation, b.orientation);
+        assert_eq!(a.angular_momentum, b.angular_momentum);
+    }
+    assert_eq!(one.stress(), two.stress());
 }

@@ -10,15 +10,9 @@
 //!
 //! **Capsule grains, fast** ([`rod_touches`]): the world does per step what [`touches`]
 //! does per pair — it turns each grain's capsules into the world frame once ([`Rod`], by
-//! [`rods_of`]) — and a pair of rods is skipped before the closest points when a lower
-//! bound of its segments' distance exceeds `r_i + r_j`: first their bounding spheres
-//! (`|c_i − c_j| − h_i − h_j`, c the segment's centre and h its half length), then the
-//! distance of their two lines, `|(c_j − c_i) · (d_i × d_j)| / |d_i × d_j|` (d the
-//! segments' directions; a segment lies on its line, so it is no nearer). The long thin arms
-//! of rod grains defeat the first bound (their spheres overlap for most neighbouring rods);
-//! the second, a cross and two dot products, skips most of the rest. The touches that remain are computed by the same expressions as [`touches`]', so
-//! the two give the same touches bit for bit (`World::plain_narrow_phase` runs the plain
-//! one; a test compares them on a sheared periodic packing of hexapods).
+//! [`rods_of`]) — and tests only the pairs of rods its Verlet list of rod pairs holds
+//! (`dem::rods`). The touches are computed by the same expressions as [`touches`]', so the
+//! two give the same touches bit for bit.
 
 use glam::{DQuat, DVec3};
 use parry3d_f64::math::Pose;
@@ -153,63 +147,45 @@ fn capsule_world(k: &crate::grain::Capsule, x: DVec3, q: DQuat) -> (DVec3, DVec3
 }
 
 /// A capsule of a grain turned into the world frame, relative to the grain's centroid: the
-/// ends of its segment, its centre and half length (its bounding sphere, less the radius).
+/// ends of its segment and its radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rod {
     pub a: DVec3,
     pub b: DVec3,
-    pub centre: DVec3,
-    /// b − a.
-    pub axis: DVec3,
-    pub half_m: f64,
     pub radius_m: f64,
 }
 
 /// The rods of `capsules` turned by `q`, appended to `out` (module doc).
 pub fn rods_of(capsules: &[crate::grain::Capsule], q: DQuat, out: &mut Vec<Rod>) {
-    out.extend(capsules.iter().map(|k| {
-        let (a, b) = (q * k.a_m, q * k.b_m);
-        Rod {
-            a,
-            b,
-            centre: 0.5 * (a + b),
-            axis: b - a,
-            half_m: 0.5 * (k.b_m - k.a_m).length(),
-            radius_m: k.radius_m,
-        }
+    out.extend(capsules.iter().map(|k| Rod {
+        a: q * k.a_m,
+        b: q * k.b_m,
+        radius_m: k.radius_m,
     }));
 }
 
-/// Every touch between capsule grains at `xi` and `xj` with rods `ri` and `rj` (the fast
-/// twin of [`touches`]; module doc), appended to `out`.
-pub fn rod_touches(xi: DVec3, ri: &[Rod], xj: DVec3, rj: &[Rod], out: &mut Vec<Touch>) {
-    for (a, ka) in ri.iter().enumerate() {
-        let (p1, q1) = (xi + ka.a, xi + ka.b);
-        let c1 = xi + ka.centre;
-        for (b, kb) in rj.iter().enumerate() {
-            let touch = ka.radius_m + kb.radius_m;
-            let reach = ka.half_m + kb.half_m + touch;
-            let w = xj + kb.centre - c1;
-            // Relative margins keep the skips on the safe side of rounding.
-            if w.length_squared() > reach * reach * (1.0 + 1e-9) {
-                continue;
-            }
-            let n = ka.axis.cross(kb.axis);
-            if w.dot(n).powi(2) > touch * touch * n.length_squared() * (1.0 + 1e-9) {
-                continue;
-            }
-            let (p2, q2) = (xj + kb.a, xj + kb.b);
-            let feature = (a as u16, b as u16);
-            out.extend(segment_pair(
-                p1,
-                q1,
-                ka.radius_m,
-                p2,
-                q2,
-                kb.radius_m,
-                feature,
-            ));
-        }
+/// The touches between capsule grains at `xi` and `xj` with rods `ri` and `rj` by the rod
+/// pairs `list` (rod of i, rod of j; the Verlet list of `dem::rods`), appended to `out` in
+/// the list's order: the fast twin of [`touches`] (module doc).
+pub fn rod_touches(
+    xi: DVec3,
+    ri: &[Rod],
+    xj: DVec3,
+    rj: &[Rod],
+    list: &[(u16, u16)],
+    out: &mut Vec<Touch>,
+) {
+    for &(a, b) in list {
+        let (ka, kb) = (&ri[a as usize], &rj[b as usize]);
+        out.extend(segment_pair(
+            xi + ka.a,
+            xi + ka.b,
+            ka.radius_m,
+            xj + kb.a,
+            xj + kb.b,
+            kb.radius_m,
+            (a, b),
+        ));
     }
 }
 
