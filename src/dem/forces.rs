@@ -18,6 +18,7 @@ use super::broad::PairKey;
 use super::contact::geometry::{Placed, rod_touches, sphere_overlap, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::physics::KindPair;
+use super::contact::rod_lanes::RodBatch;
 use super::contact::{ContactModel, Overlap, Touch};
 use super::integrate::{Motion, PARALLEL_BODIES, parallel};
 use super::pairs::{Pair, PointState};
@@ -111,6 +112,10 @@ struct Block {
 #[derive(Default, Clone)]
 struct Scratch {
     found: Vec<Touch>,
+    /// The capsules' narrow phase: its lanes, and the touches of a run's listed pairs, each
+    /// with the pair's place in the run.
+    rod_batch: Box<RodBatch>,
+    rod_found: Vec<(u32, Touch)>,
     next: Vec<PointState>,
     /// Indices into the run of the pairs of other shapes.
     shaped: Vec<u32>,
@@ -167,15 +172,73 @@ impl PairContext<'_> {
             points += self.sphere_pairs::<true>(across, within.len(), shaped, sums, kp);
         }
         let shaped = std::mem::take(&mut scratch.shaped);
+        // The touches of the pairs whose rods are listed, all at once: their rod pairs fill
+        // the lanes across grain pairs (`contact::rod_lanes`).
+        let mut listed = std::mem::take(&mut scratch.rod_found);
+        listed.clear();
         for &k in &shaped {
-            let k = k as usize;
-            let mut out = PairOut::default();
-            self.shaped_pair(scratch, &mut pairs[k], base + k, &mut out);
-            sums.add(&pairs[k].key, &out);
-            points += pairs[k].points.len();
+            let pair = &pairs[k as usize];
+            if let Some(list) = self.rod_list(pair, base + k as usize) {
+                let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+                let xi = self.motion[i].x;
+                let (xj, _) = image_of(&self.motion[j], pair.key, self.h, self.lh);
+                let (ri, rj) = (self.rods.of(i), self.rods.of(j));
+                rod_touches(xi, ri, xj, rj, list, k, &mut scratch.rod_batch, &mut listed);
+            }
         }
+        scratch.rod_batch.flush(&mut listed);
+        let mut cursor = 0;
+        for &k in &shaped {
+            let pair = &mut pairs[k as usize];
+            let mut out = PairOut::default();
+            if self.rod_list(pair, base + k as usize).is_some() {
+                let start = cursor;
+                while cursor < listed.len() && listed[cursor].0 == k {
+                    cursor += 1;
+                }
+                let found = listed[start..cursor].iter().map(|(_, t)| t);
+                self.pair_forces(&mut scratch.next, pair, found, &mut out);
+            } else {
+                let mut found = std::mem::take(&mut scratch.found);
+                self.plain_touches(pair, &mut found);
+                self.pair_forces(&mut scratch.next, pair, found.iter(), &mut out);
+                scratch.found = found;
+            }
+            sums.add(&pair.key, &out);
+            points += pair.points.len();
+        }
+        scratch.rod_found = listed;
         scratch.shaped = shaped;
         points
+    }
+
+    /// The listed rod pairs of capsule pair `pair`, the world's pair `index`, if there is a
+    /// list (`dem::rods`).
+    #[inline(always)]
+    fn rod_list(&self, pair: &Pair, index: usize) -> Option<&[(u16, u16)]> {
+        let kind = |b: u32| &self.kinds[self.motion[b as usize].kind as usize].shape;
+        match (kind(pair.key.i), kind(pair.key.j)) {
+            (BodyShape::Capsules(_), BodyShape::Capsules(_)) => self.rods.pairs_of(index),
+            _ => None,
+        }
+    }
+
+    /// The touches of a pair by the plain narrow phase ([`touches`]), into `found` (cleared).
+    fn plain_touches(&self, pair: &Pair, found: &mut Vec<Touch>) {
+        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+        let (mi, mj) = (&self.motion[i], &self.motion[j]);
+        let (xj, _) = image_of(mj, pair.key, self.h, self.lh);
+        let xi = mi.x;
+        let (ki, kj) = (&self.kinds[mi.kind as usize], &self.kinds[mj.kind as usize]);
+        found.clear();
+        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
+        if (xj - xi).length_squared() < reach * reach {
+            touches(
+                place(ki, &self.bodies[i], xi),
+                place(kj, &self.bodies[j], xj),
+                found,
+            );
+        }
     }
 
     /// The sphere pairs of a run (module doc of [`PairContext::run_forces`]), all within the
@@ -324,20 +387,24 @@ impl PairContext<'_> {
         waiting.len()
     }
 
-    /// The force of a pair that is not two spheres: every touching pair of sub-shapes, each
-    /// point with its own history. `index` is the pair's place in the world's list.
-    fn shaped_pair(&self, scratch: &mut Scratch, pair: &mut Pair, index: usize, out: &mut PairOut) {
+    /// The force of a pair that is not two spheres from its touches `found` (every touching
+    /// pair of sub-shapes), each point with its own history; `next` is scratch.
+    fn pair_forces<'t>(
+        &self,
+        next: &mut Vec<PointState>,
+        pair: &mut Pair,
+        found: impl Iterator<Item = &'t Touch>,
+        out: &mut PairOut,
+    ) {
         let PairContext {
             h,
             lh,
-            kinds,
             kind_pairs,
             n_kinds,
-            bodies,
             model,
             motion,
             dt,
-            rods,
+            ..
         } = *self;
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
         let (mi, mj) = (&motion[i], &motion[j]);
@@ -357,22 +424,8 @@ impl PairContext<'_> {
             out.damping += pf.damping_j;
             f
         };
-        let (ki, kj) = (&kinds[mi.kind as usize], &kinds[mj.kind as usize]);
-        let Scratch { found, next, .. } = scratch;
-        found.clear();
-        let reach = ki.bounding_radius_m + kj.bounding_radius_m;
-        if (xj - xi).length_squared() < reach * reach {
-            let listed = match (&ki.shape, &kj.shape) {
-                (BodyShape::Capsules(_), BodyShape::Capsules(_)) => rods.pairs_of(index),
-                _ => None,
-            };
-            match listed {
-                Some(list) => rod_touches(xi, rods.of(i), xj, rods.of(j), list, found),
-                None => touches(place(ki, &bodies[i], xi), place(kj, &bodies[j], xj), found),
-            }
-        }
         next.clear();
-        for t in found.iter() {
+        for t in found {
             let (mut ft, n_old) = pair
                 .points
                 .iter()

@@ -4,6 +4,7 @@
 pub mod geometry;
 pub mod law;
 pub mod physics;
+pub mod rod_lanes;
 
 pub use geometry::{Overlap, Touch};
 pub use law::{ContactModel, Law, PointForce};
