@@ -3,7 +3,11 @@
 //! force and torques added to its two grains, its part of the fabric Σ f ⊗ l and the energy
 //! its contact dissipated to the sums.
 //!
-//! Sphere pairs go through the law's vector lanes; other shapes one pair at a time. Below
+//! Sphere pairs go through the law's vector lanes; so do the contact points of capsule grains
+//! whose rod pairs are listed (`dem::rods`), after their touches were found four rod pairs at
+//! a time (`contact::rod_lanes`); other shapes go one pair at a time, by the scalar law, each
+//! point added to the sums as the lanes add theirs (so the plain narrow phase of capsules
+//! gives the fast one's bits). Below
 //! a block's worth of pairs ([`block_len`]: [`PAIR_BLOCK`] sphere pairs, fewer pairs of
 //! capsule grains) one serial pass adds each pair to its bodies as it is done; above, the
 //! pair list is cut into fixed blocks run in parallel, each into its own per-body arrays, then
@@ -87,6 +91,34 @@ impl<'a> Sums<'a> {
         }
     }
 
+    /// One contact point's force `f` on j (−f on i) at `ri` from i's centre and `rj` from
+    /// j's image's, with the image shift of a pair across the boundary, and the energy it
+    /// dissipated.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn add_point(
+        &mut self,
+        i: u32,
+        j: u32,
+        ri: DVec3,
+        rj: DVec3,
+        shift: Option<DVec3>,
+        f: DVec3,
+        slip: f64,
+        damping: f64,
+    ) {
+        let (i, j) = (i as usize, j as usize);
+        self.force[i] -= f;
+        self.torque[i] -= ri.cross(f);
+        self.force[j] += f;
+        self.torque[j] += rj.cross(f);
+        if let Some(shift) = shift {
+            self.fabric += outer(f, shift);
+        }
+        self.slip += slip;
+        self.damping += damping;
+    }
+
     #[inline(always)]
     fn add(&mut self, key: &PairKey, o: &PairOut) {
         let (i, j) = (key.i as usize, key.j as usize);
@@ -111,6 +143,8 @@ struct Block {
 /// Per-thread scratch space of the force computation.
 #[derive(Default, Clone)]
 struct Scratch {
+    /// The old normals of a pair's points, beside `next`.
+    n_old: Vec<DVec3>,
     found: Vec<Touch>,
     /// The capsules' narrow phase: its lanes, and the touches of a run's listed pairs, each
     /// with the pair's place in the run.
@@ -131,6 +165,19 @@ struct Waiting<'p> {
     /// Distances of the contact point from the two centres, m.
     ai: f64,
     aj: f64,
+    /// The image shift H n (m) of a pair across the boundary.
+    shift: Option<DVec3>,
+}
+
+/// A touching point of capsule grains in the lanes, waiting for its force: its memory, and
+/// what the sums, the torques and the fabric need of it.
+struct PointWaiting<'p> {
+    point: &'p mut PointState,
+    i: u32,
+    j: u32,
+    /// The contact point from the centres of i and of j's image, m.
+    ri: DVec3,
+    rj: DVec3,
     /// The image shift H n (m) of a pair across the boundary.
     shift: Option<DVec3>,
 }
@@ -187,29 +234,112 @@ impl PairContext<'_> {
             }
         }
         scratch.rod_batch.flush(&mut listed);
+        // Then each pair in order: its points' histories, and their forces through the law's
+        // lanes (the others' at once, by the scalar law, [`PairContext::pair_forces`]).
+        let (mut lanes, mut done) = (Lanes::idle(), LanesOut::zeroed());
+        let mut waiting: [Option<PointWaiting>; LANES] = std::array::from_fn(|_| None);
+        let mut count = 0;
         let mut cursor = 0;
+        let mut run = pairs.iter_mut().enumerate();
+        let Scratch {
+            found: plain_found,
+            next,
+            n_old,
+            ..
+        } = scratch;
         for &k in &shaped {
-            let pair = &mut pairs[k as usize];
-            let mut out = PairOut::default();
-            if self.rod_list(pair, base + k as usize).is_some() {
-                let start = cursor;
-                while cursor < listed.len() && listed[cursor].0 == k {
-                    cursor += 1;
-                }
-                let found = listed[start..cursor].iter().map(|(_, t)| t);
-                self.pair_forces(&mut scratch.next, pair, found, &mut out);
-            } else {
-                let mut found = std::mem::take(&mut scratch.found);
-                self.plain_touches(pair, &mut found);
-                self.pair_forces(&mut scratch.next, pair, found.iter(), &mut out);
-                scratch.found = found;
+            let Some((_, pair)) = run.find(|(index, _)| *index == k as usize) else {
+                break;
+            };
+            if self.rod_list(pair, base + k as usize).is_none() {
+                self.plain_touches(pair, plain_found);
+                self.pair_forces(next, n_old, pair, plain_found.iter(), sums);
+                points += pair.points.len();
+                continue;
             }
-            sums.add(&pair.key, &out);
+            let start = cursor;
+            while cursor < listed.len() && listed[cursor].0 == k {
+                cursor += 1;
+            }
+            let found = &listed[start..cursor];
+            self.carry_histories(next, n_old, pair, found.iter().map(|(_, t)| t), sums);
+            let (i, j) = (pair.key.i as usize, pair.key.j as usize);
+            let (mi, mj) = (&self.motion[i], &self.motion[j]);
+            let kp = self.kind_pairs[mi.kind as usize * self.n_kinds + mj.kind as usize];
+            let (xj, vj0) = image_of(mj, pair.key, self.h, self.lh);
+            let shift = (pair.key.n.0 != [0; 3]).then(|| xj - mj.x);
             points += pair.points.len();
+            for ((point, (_, t)), &n_old) in pair.points.iter_mut().zip(found).zip(n_old.iter()) {
+                let (ri, rj) = (t.point - mi.x, t.point - xj);
+                let v_rel = (vj0 + mj.w.cross(rj)) - (mi.v + mi.w.cross(ri));
+                lanes.set(
+                    count,
+                    t.normal,
+                    n_old,
+                    v_rel,
+                    point.tangential_n,
+                    t.overlap_m,
+                    t.radius_m,
+                    kp.sqrt_m_eff,
+                );
+                waiting[count] = Some(PointWaiting {
+                    point,
+                    i: pair.key.i,
+                    j: pair.key.j,
+                    ri,
+                    rj,
+                    shift,
+                });
+                count += 1;
+                if count == LANES {
+                    self.run_point_lanes(&lanes, &mut done, &mut waiting, sums);
+                    count = 0;
+                }
+            }
+        }
+        if count > 0 {
+            lanes.idle_from(count);
+            self.run_point_lanes(&lanes, &mut done, &mut waiting[..count], sums);
         }
         scratch.rod_found = listed;
         scratch.shaped = shaped;
         points
+    }
+
+    /// The force law on a set of lanes of touching points of capsule grains, each point's
+    /// result stored in its history and added to `sums` as [`PairContext::pair_forces`] adds
+    /// it (the same sums in the same order, so the same bits).
+    #[inline(always)]
+    fn run_point_lanes(
+        &self,
+        lanes: &Lanes,
+        done: &mut LanesOut,
+        waiting: &mut [Option<PointWaiting>],
+        sums: &mut Sums,
+    ) {
+        let (model, dt) = (self.model, self.dt);
+        model.force_lanes(dt, lanes, done);
+        for (l, w) in waiting.iter_mut().enumerate() {
+            // Always set by the caller (an entry is overwritten before it is read again).
+            let Some(w) = w.as_mut() else { continue };
+            let p = &mut *w.point;
+            let (f, slip, damping) = if done.exact[l] {
+                p.tangential_n = done.tangential(l);
+                (done.force(l), done.slip[l], done.damping[l])
+            } else {
+                let pf = model.force(
+                    &p.overlap,
+                    lanes.n_old(l),
+                    lanes.v(l),
+                    lanes.sqrt_m[l],
+                    dt,
+                    &mut p.tangential_n,
+                );
+                (pf.force_n, pf.slip_j, pf.damping_j)
+            };
+            p.force_n = f;
+            sums.add_point(w.i, w.j, w.ri, w.rj, w.shift, f, slip, damping);
+        }
     }
 
     /// The listed rod pairs of capsule pair `pair`, the world's pair `index`, if there is a
@@ -388,13 +518,15 @@ impl PairContext<'_> {
     }
 
     /// The force of a pair that is not two spheres from its touches `found` (every touching
-    /// pair of sub-shapes), each point with its own history; `next` is scratch.
+    /// pair of sub-shapes), each point with its own history, by the scalar law, each point
+    /// added to `sums` as it is done; `next` and `n_old` are scratch.
     fn pair_forces<'t>(
         &self,
         next: &mut Vec<PointState>,
+        n_old: &mut Vec<DVec3>,
         pair: &mut Pair,
-        found: impl Iterator<Item = &'t Touch>,
-        out: &mut PairOut,
+        found: impl Iterator<Item = &'t Touch> + Clone,
+        sums: &mut Sums,
     ) {
         let PairContext {
             h,
@@ -406,45 +538,70 @@ impl PairContext<'_> {
             dt,
             ..
         } = *self;
+        self.carry_histories(next, n_old, pair, found.clone(), sums);
         let (i, j) = (pair.key.i as usize, pair.key.j as usize);
         let (mi, mj) = (&motion[i], &motion[j]);
         let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
         let (xj, vj0) = image_of(mj, pair.key, h, lh);
-        let xi = mi.x;
-        out.shift = xj - mj.x;
-        let apply = |t: &Touch, n_old: DVec3, ft: &mut DVec3, out: &mut PairOut| -> DVec3 {
-            let vi = mi.v + mi.w.cross(t.point - xi);
-            let vj = vj0 + mj.w.cross(t.point - xj);
-            let pf = model.force(&t.overlap(), n_old, vj - vi, kp.sqrt_m_eff, dt, ft);
-            let f = pf.force_n;
-            out.f += f;
-            out.tj += (t.point - xj).cross(f);
-            out.ti -= (t.point - xi).cross(f);
-            out.slip += pf.slip_j;
-            out.damping += pf.damping_j;
-            f
-        };
+        let shift = (pair.key.n.0 != [0; 3]).then(|| xj - mj.x);
+        for ((p, t), &n_old) in pair.points.iter_mut().zip(found).zip(n_old.iter()) {
+            let (ri, rj) = (t.point - mi.x, t.point - xj);
+            let v_rel = (vj0 + mj.w.cross(rj)) - (mi.v + mi.w.cross(ri));
+            let pf = model.force(
+                &p.overlap,
+                n_old,
+                v_rel,
+                kp.sqrt_m_eff,
+                dt,
+                &mut p.tangential_n,
+            );
+            p.force_n = pf.force_n;
+            sums.add_point(
+                pair.key.i,
+                pair.key.j,
+                ri,
+                rj,
+                shift,
+                pf.force_n,
+                pf.slip_j,
+                pf.damping_j,
+            );
+        }
+    }
+
+    /// Make a pair's points its touches `found`, each with the tangential spring of the point
+    /// of the same features if it had one (else none), and its old normal in `n_old` (the
+    /// touch's own for a new point); points that stopped touching release their springs into
+    /// `sums`. The forces are left to the caller; `next` is scratch.
+    fn carry_histories<'t>(
+        &self,
+        next: &mut Vec<PointState>,
+        n_old: &mut Vec<DVec3>,
+        pair: &mut Pair,
+        found: impl Iterator<Item = &'t Touch>,
+        sums: &mut Sums,
+    ) {
         next.clear();
+        n_old.clear();
         for t in found {
-            let (mut ft, n_old) = pair
+            let (ft, normal) = pair
                 .points
                 .iter()
                 .find(|p| p.feature == t.feature)
                 .map_or((DVec3::ZERO, t.normal), |p| {
                     (p.tangential_n, p.overlap.normal)
                 });
-            let f = apply(t, n_old, &mut ft, out);
             next.push(PointState {
                 feature: t.feature,
                 tangential_n: ft,
                 overlap: t.overlap(),
-                force_n: f,
+                force_n: DVec3::ZERO,
             });
+            n_old.push(normal);
         }
-        // Points that stopped touching release their tangential springs.
         for p in &pair.points {
             if !next.iter().any(|q| q.feature == p.feature) {
-                out.slip += released_energy(model, p);
+                sums.slip += released_energy(self.model, p);
             }
         }
         pair.points.set(next);
