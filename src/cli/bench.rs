@@ -334,9 +334,35 @@ fn dem_in_pool(b: DemBench) -> Result<()> {
         "fraction_forces": t.forces_s / wall,
         "fraction_integrate": t.integrate_s / wall,
         "rebuilds": t.rebuilds,
+        "grain": grain_json(&world),
     });
     println!("{line}");
     Ok(())
+}
+
+/// What a peer needs to build the bench's grain itself: mass, principal moments, the linear
+/// normal stiffness, and for capsule grains their capsules in the body frame (principal axes,
+/// centroid at the origin), each `[a, b, radius]` in metres.
+fn grain_json(world: &sandhom::dem::World) -> serde_json::Value {
+    let k = &world.kinds[0];
+    let capsules: Vec<_> = match &k.shape {
+        sandhom::dem::BodyShape::Capsules(c) => c
+            .iter()
+            .map(|c| json!([c.a_m.to_array(), c.b_m.to_array(), c.radius_m]))
+            .collect(),
+        _ => Vec::new(),
+    };
+    let kn = match world.model.law() {
+        sandhom::dem::Law::Linear { kn_npm, .. } => Some(kn_npm),
+        _ => None,
+    };
+    json!({
+        "mass_kg": k.mass_kg,
+        "principal_moments_kgm2": k.inertia_kgm2.to_array(),
+        "equivalent_radius_m": k.equivalent_radius_m,
+        "kn_npm": kn,
+        "body_capsules_m": capsules,
+    })
 }
 
 /// How far apart the pool's first two threads run: the mean round trip (ns) of a value
