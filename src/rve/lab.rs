@@ -74,14 +74,40 @@ pub enum TestError {
     },
     #[error(
         "the {kind} yield point is not a packing's: principal stresses (compression positive) \
-         {s1:e}, {s3:e} Pa; a cohesionless packing carries only compression, so the test lost \
-         its confinement; hint: lower test.inertial_number"
+         {s1:e}, {s3:e} Pa; a packing of convex grains carries only compression, and one of \
+         interlocking grains a tension below its largest compression at a compressive mean \
+         stress, so the test lost its confinement; hint: lower test.inertial_number"
     )]
     Unphysical {
         kind: &'static str,
         s1: f64,
         s3: f64,
     },
+}
+
+/// Whether grains of this kind can interlock: a union of several capsules or convex pieces
+/// (a single capsule, a sphere or one convex piece cannot hook a neighbour).
+pub fn interlocks(kind: &crate::dem::GrainKind) -> bool {
+    match &kind.shape {
+        crate::dem::BodyShape::Sphere { .. } => false,
+        crate::dem::BodyShape::Capsules(c) => c.len() > 1,
+        crate::dem::BodyShape::Convex(p) => p.len() > 1,
+    }
+}
+
+/// Whether a yield point is one a packing can have. Every principal stress of a packing of
+/// convex, cohesionless grains is compressive (compression positive: s3 > 0). Interlocking
+/// grains hook one another, so their packing can carry a tension (the apparent cohesion and
+/// tensile strength T the nonlinear F model holds, supplement E, Fig. 3) — but not a tensile mean
+/// stress, nor a tension beyond its largest compression.
+pub fn physical(p: &YieldPoint, interlocking: bool) -> bool {
+    let ordered = p.s1_pa.is_finite() && p.s3_pa.is_finite() && p.s1_pa >= p.s3_pa;
+    let confined = if interlocking {
+        p.p_pa > 0.0 && p.s3_pa > -p.s1_pa
+    } else {
+        p.s3_pa > 0.0
+    };
+    ordered && confined
 }
 
 /// An observer that watches nothing.
@@ -267,10 +293,8 @@ pub fn run_test(
     } else {
         (Vec::new(), None)
     };
-    if let Some(p) = points
-        .iter()
-        .find(|p| !(p.s1_pa.is_finite() && p.s3_pa > 0.0 && p.s1_pa >= p.s3_pa))
-    {
+    let interlocking = world.kinds.iter().any(interlocks);
+    if let Some(p) = points.iter().find(|p| !physical(p, interlocking)) {
         return Err(TestError::Unphysical {
             kind: p.kind,
             s1: p.s1_pa,
@@ -340,4 +364,47 @@ pub fn run_test(
     };
     report.write(&out.join("summary.json"))?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(s1: f64, s3: f64) -> YieldPoint {
+        let s2 = 0.5 * (s1 + s3);
+        YieldPoint {
+            kind: "peak",
+            s1_pa: s1,
+            s2_pa: s2,
+            s3_pa: s3,
+            p_pa: (s1 + s2 + s3) / 3.0,
+            q_pa: 0.0,
+            lode_deg: 0.0,
+            solid_fraction: 0.5,
+            coordination: 6.0,
+            strain: 0.1,
+            sin_phi_standard_error: None,
+            solid_fraction_standard_error: None,
+        }
+    }
+
+    /// Convex grains carry compression only; interlocking grains also a tension below their
+    /// largest compression at a compressive mean stress; neither a disordered or infinite one.
+    #[test]
+    fn a_tension_is_physical_for_interlocking_grains_only() {
+        let tense = point(6.3e5, -1.5e3);
+        assert!(!physical(&tense, false));
+        assert!(physical(&tense, true));
+        let compressed = point(2e5, 5e4);
+        assert!(physical(&compressed, false) && physical(&compressed, true));
+        // Tension beyond the largest compression, a tensile mean, disorder, no value.
+        for p in [
+            point(1e4, -2e4),
+            point(-1e3, -5e3),
+            point(1e4, 2e4),
+            point(f64::NAN, 1e4),
+        ] {
+            assert!(!physical(&p, true) && !physical(&p, false), "{p:?}");
+        }
+    }
 }
