@@ -322,22 +322,7 @@ impl PairContext<'_> {
         for (l, w) in waiting.iter_mut().enumerate() {
             // Always set by the caller (an entry is overwritten before it is read again).
             let Some(w) = w.as_mut() else { continue };
-            let p = &mut *w.point;
-            let (f, slip, damping) = if done.exact[l] {
-                p.tangential_n = done.tangential(l);
-                (done.force(l), done.slip[l], done.damping[l])
-            } else {
-                let pf = model.force(
-                    &p.overlap,
-                    lanes.n_old(l),
-                    lanes.v(l),
-                    lanes.sqrt_m[l],
-                    dt,
-                    &mut p.tangential_n,
-                );
-                (pf.force_n, pf.slip_j, pf.damping_j)
-            };
-            p.force_n = f;
+            let (f, slip, damping) = lane_result(model, dt, lanes, done, l, w.point);
             sums.add_point(w.i, w.j, w.ri, w.rj, w.shift, f, slip, damping);
         }
     }
@@ -484,22 +469,7 @@ impl PairContext<'_> {
             // Always set by the caller (an entry is overwritten before it is read again).
             let Some(w) = w.as_mut() else { continue };
             let p = &mut *w.point;
-            let (f, slip, damping) = if done.exact[l] {
-                p.tangential_n = done.tangential(l);
-                (done.force(l), done.slip[l], done.damping[l])
-            } else {
-                // The normal turned too far for the vector branch: the scalar law.
-                let pf = model.force(
-                    &p.overlap,
-                    lanes.n_old(l),
-                    lanes.v(l),
-                    lanes.sqrt_m[l],
-                    dt,
-                    &mut p.tangential_n,
-                );
-                (pf.force_n, pf.slip_j, pf.damping_j)
-            };
-            p.force_n = f;
+            let (f, slip, damping) = lane_result(model, dt, lanes, done, l, p);
             // Both torques are along n × f (one cross product for the two grains).
             let nf = p.overlap.normal.cross(f);
             // Sums::add's sums, with the torques' minus signs folded into subtractions.
@@ -606,6 +576,36 @@ impl PairContext<'_> {
         }
         pair.points.set(next);
     }
+}
+
+/// Lane `l`'s force on j, slip and dashpot energy, stored in its point `p` (its tangential
+/// spring and force): the vector branch's where it is exact, else the scalar law's (the
+/// normal turned too far for the vector branch).
+#[inline(always)]
+fn lane_result(
+    model: &ContactModel,
+    dt: f64,
+    lanes: &Lanes,
+    done: &LanesOut,
+    l: usize,
+    p: &mut PointState,
+) -> (DVec3, f64, f64) {
+    let (f, slip, damping) = if done.exact[l] {
+        p.tangential_n = done.tangential(l);
+        (done.force(l), done.slip[l], done.damping[l])
+    } else {
+        let pf = model.force(
+            &p.overlap,
+            lanes.n_old(l),
+            lanes.v(l),
+            lanes.sqrt_m[l],
+            dt,
+            &mut p.tangential_n,
+        );
+        (pf.force_n, pf.slip_j, pf.damping_j)
+    };
+    p.force_n = f;
+    (f, slip, damping)
 }
 
 /// The pairs per block of the blocked force loop for `pairs` grain pairs holding `rod_pairs`
