@@ -19,10 +19,10 @@ use rayon::prelude::*;
 
 use super::body::{Body, BodyShape, GrainKind};
 use super::broad::PairKey;
-use super::contact::geometry::{Placed, rod_touches, sphere_overlap, touches};
+use super::contact::geometry::{Placed, sphere_overlap, touches};
 use super::contact::law::{LANES, Lanes, LanesOut};
 use super::contact::physics::KindPair;
-use super::contact::rod_lanes::RodBatch;
+use super::contact::rod_lanes::{RodBatch, rod_touches};
 use super::contact::{ContactModel, Overlap, Touch};
 use super::integrate::{Motion, PARALLEL_BODIES, parallel};
 use super::pairs::{Pair, PointState};

@@ -8,8 +8,8 @@
 //! Real-Time Collision Detection, 5.1.9); convex pieces go through parry's `contact` query.
 //! A non-convex grain touches a neighbour at as many points as its sub-shapes overlap.
 //!
-//! **Capsule grains, fast** ([`rod_touches`]): the world does per step what [`touches`]
-//! does per pair — it turns each grain's capsules into the world frame once ([`Rod`], by
+//! **Capsule grains, fast** (`rod_lanes::rod_touches`): the world does per step what
+//! [`touches`] does per pair — it turns each grain's capsules into the world frame once ([`Rod`], by
 //! [`rods_of`]) — and tests only the pairs of rods its Verlet list of rod pairs holds
 //! (`dem::rods`), several at once in vector lanes (`contact::rod_lanes`). The touches are
 //! computed by the same operations as [`touches`]', in the same order, so the two give the
@@ -19,7 +19,6 @@ use glam::{DQuat, DVec3};
 use parry3d_f64::math::Pose;
 use parry3d_f64::shape::{Ball, Capsule as ParryCapsule, Shape};
 
-use super::rod_lanes::RodBatch;
 use crate::dem::body::BodyShape;
 
 /// One touching pair of sub-shapes.
@@ -166,35 +165,8 @@ pub fn rods_of(capsules: &[crate::grain::Capsule], q: DQuat, out: &mut Vec<Rod>)
     }));
 }
 
-/// The touches between capsule grains at `xi` and `xj` with rods `ri` and `rj` by the rod
-/// pairs `list` (rod of i, rod of j; the Verlet list of `dem::rods`): the fast twin of
-/// [`touches`] (module doc). The pairs go into `batch`, whose lanes hand each full set's
-/// touches, tagged `tag`, to `found` in the list's order (flush it after the last grain pair).
-#[allow(clippy::too_many_arguments)]
-pub fn rod_touches(
-    xi: DVec3,
-    ri: &[Rod],
-    xj: DVec3,
-    rj: &[Rod],
-    list: &[(u16, u16)],
-    tag: u32,
-    batch: &mut RodBatch,
-    found: &mut Vec<(u32, Touch)>,
-) {
-    for &(a, b) in list {
-        let (ka, kb) = (&ri[a as usize], &rj[b as usize]);
-        batch.push(
-            tag,
-            (a, b),
-            (xi + ka.a, xi + ka.b, ka.radius_m),
-            (xj + kb.a, xj + kb.b, kb.radius_m),
-            found,
-        );
-    }
-}
-
 /// The touch of two capsules, segments p1–q1 and p2–q2 with radii r1 and r2: the spheres
-/// at their closest points ([`touches`] calls it, and [`rod_touches`] for lanes left to it).
+/// at their closest points ([`touches`] calls it, and `rod_lanes` for lanes left to it).
 pub(super) fn segment_pair(
     p1: DVec3,
     q1: DVec3,

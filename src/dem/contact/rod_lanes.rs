@@ -12,7 +12,9 @@
 
 use glam::DVec3;
 
-use super::geometry::{Touch, segment_pair};
+#[cfg(doc)]
+use super::geometry::touches;
+use super::geometry::{Rod, Touch, segment_pair};
 
 /// Rod pairs a set of lanes holds.
 pub const ROD_LANES: usize = 4;
@@ -125,6 +127,33 @@ impl RodBatch {
             }
         }
         self.count = 0;
+    }
+}
+
+/// The touches between capsule grains at `xi` and `xj` with rods `ri` and `rj` by the rod
+/// pairs `list` (rod of i, rod of j; the Verlet list of `dem::rods`): the fast twin of
+/// [`touches`] (`geometry`'s module doc). The pairs go into `batch`, whose lanes hand each full set's
+/// touches, tagged `tag`, to `found` in the list's order (flush it after the last grain pair).
+#[allow(clippy::too_many_arguments)]
+pub fn rod_touches(
+    xi: DVec3,
+    ri: &[Rod],
+    xj: DVec3,
+    rj: &[Rod],
+    list: &[(u16, u16)],
+    tag: u32,
+    batch: &mut RodBatch,
+    found: &mut Vec<(u32, Touch)>,
+) {
+    for &(a, b) in list {
+        let (ka, kb) = (&ri[a as usize], &rj[b as usize]);
+        batch.push(
+            tag,
+            (a, b),
+            (xi + ka.a, xi + ka.b, ka.radius_m),
+            (xj + kb.a, xj + kb.b, kb.radius_m),
+            found,
+        );
     }
 }
 
