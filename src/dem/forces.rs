@@ -40,19 +40,6 @@ const MIN_BLOCK: usize = 1_024;
 /// Bodies per task of the per-body reduction.
 const BODY_CHUNK: usize = 2_048;
 
-/// What one pair contributes to the sums.
-#[derive(Debug, Clone, Copy)]
-struct PairOut {
-    /// Total force on j (−on i), N; torques on i and j, N m; the image shift H n of j, m
-    /// (exactly zero within the cell).
-    f: DVec3,
-    ti: DVec3,
-    tj: DVec3,
-    shift: DVec3,
-    slip: f64,
-    damping: f64,
-}
-
 /// What the per-pair force computation reads.
 pub(super) struct PairContext<'a> {
     /// The lattice H (columns are the cell vectors) and L H, the velocity of its vectors.
@@ -117,18 +104,6 @@ impl<'a> Sums<'a> {
         }
         self.slip += slip;
         self.damping += damping;
-    }
-
-    #[inline(always)]
-    fn add(&mut self, key: &PairKey, o: &PairOut) {
-        let (i, j) = (key.i as usize, key.j as usize);
-        self.force[i] -= o.f;
-        self.torque[i] += o.ti;
-        self.force[j] += o.f;
-        self.torque[j] += o.tj;
-        self.fabric = o.add_image_fabric(self.fabric);
-        self.slip += o.slip;
-        self.damping += o.damping;
     }
 }
 
@@ -396,11 +371,7 @@ impl PairContext<'_> {
             };
             let Some((normal, overlap)) = sphere_overlap(xj - mi.x, ri + rj) else {
                 if let Some(p) = pair.points.pop() {
-                    let out = PairOut {
-                        slip: released_energy(model, &p),
-                        ..PairOut::default()
-                    };
-                    sums.add(&pair.key, &out);
+                    sums.slip += released_energy(model, &p);
                 }
                 continue;
             };
@@ -472,7 +443,7 @@ impl PairContext<'_> {
             let (f, slip, damping) = lane_result(model, dt, lanes, done, l, p);
             // Both torques are along n × f (one cross product for the two grains).
             let nf = p.overlap.normal.cross(f);
-            // Sums::add's sums, with the torques' minus signs folded into subtractions.
+            // Sums::add_point's sums, with the torques along n × f.
             let (i, j) = (w.i as usize, w.j as usize);
             sums.force[i] -= f;
             sums.torque[i] -= w.ai * nf;
@@ -644,33 +615,6 @@ fn place<'a>(k: &'a GrainKind, b: &Body, x: DVec3) -> Placed<'a> {
         position: x,
         orientation: b.orientation,
         curvature_radius_m: k.equivalent_radius_m,
-    }
-}
-
-impl PairOut {
-    /// `m` plus this pair's part of the fabric that is not summed over bodies
-    /// ([`body_fabric`] takes the part within the cell): f ⊗ H n, skipped within the cell.
-    #[inline(always)]
-    fn add_image_fabric(&self, m: DMat3) -> DMat3 {
-        if self.shift == DVec3::ZERO {
-            m
-        } else {
-            m + outer(self.f, self.shift)
-        }
-    }
-}
-
-impl Default for PairOut {
-    // Not derived: glam's `DMat3::default()` is the identity.
-    fn default() -> Self {
-        Self {
-            f: DVec3::ZERO,
-            ti: DVec3::ZERO,
-            tj: DVec3::ZERO,
-            shift: DVec3::ZERO,
-            slip: 0.0,
-            damping: 0.0,
-        }
     }
 }
 
