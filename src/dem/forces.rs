@@ -157,6 +157,29 @@ struct PointWaiting<'p> {
     shift: Option<DVec3>,
 }
 
+/// A pair of grains as its contact points see them: grain i, j's image (its centre `xj` and
+/// the velocity of its material there, `vj`), the image shift of a pair across the boundary
+/// and the law's √m_eff of their kinds.
+struct Frame<'a> {
+    mi: &'a Motion,
+    mj: &'a Motion,
+    xj: DVec3,
+    vj: DVec3,
+    shift: Option<DVec3>,
+    sqrt_m_eff: f64,
+}
+
+impl Frame<'_> {
+    /// A contact point `c`'s lever arms from i's centre and from j's image's, and the
+    /// velocity of j's material there relative to i's.
+    #[inline(always)]
+    fn at(&self, c: DVec3) -> (DVec3, DVec3, DVec3) {
+        let (ri, rj) = (c - self.mi.x, c - self.xj);
+        let v_rel = (self.vj + self.mj.w.cross(rj)) - (self.mi.v + self.mi.w.cross(ri));
+        (ri, rj, v_rel)
+    }
+}
+
 impl PairContext<'_> {
     /// Narrow phase and force laws for a run of pairs, each pair's result added to `sums`
     /// (at most once per pair). Returns the number of contact points.
@@ -238,15 +261,10 @@ impl PairContext<'_> {
             }
             let found = &listed[start..cursor];
             self.carry_histories(next, n_old, pair, found.iter().map(|(_, t)| t), sums);
-            let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-            let (mi, mj) = (&self.motion[i], &self.motion[j]);
-            let kp = self.kind_pairs[mi.kind as usize * self.n_kinds + mj.kind as usize];
-            let (xj, vj0) = image_of(mj, pair.key, self.h, self.lh);
-            let shift = (pair.key.n.0 != [0; 3]).then(|| xj - mj.x);
+            let frame = self.frame(pair.key);
             points += pair.points.len();
             for ((point, (_, t)), &n_old) in pair.points.iter_mut().zip(found).zip(n_old.iter()) {
-                let (ri, rj) = (t.point - mi.x, t.point - xj);
-                let v_rel = (vj0 + mj.w.cross(rj)) - (mi.v + mi.w.cross(ri));
+                let (ri, rj, v_rel) = frame.at(t.point);
                 lanes.set(
                     count,
                     t.normal,
@@ -255,7 +273,7 @@ impl PairContext<'_> {
                     point.tangential_n,
                     t.overlap_m,
                     t.radius_m,
-                    kp.sqrt_m_eff,
+                    frame.sqrt_m_eff,
                 );
                 waiting[count] = Some(PointWaiting {
                     point,
@@ -263,7 +281,7 @@ impl PairContext<'_> {
                     j: pair.key.j,
                     ri,
                     rj,
-                    shift,
+                    shift: frame.shift,
                 });
                 count += 1;
                 if count == LANES {
@@ -299,6 +317,22 @@ impl PairContext<'_> {
             let Some(w) = w.as_mut() else { continue };
             let (f, slip, damping) = lane_result(model, dt, lanes, done, l, w.point);
             sums.add_point(w.i, w.j, w.ri, w.rj, w.shift, f, slip, damping);
+        }
+    }
+
+    /// What every contact point of pair `key` needs of its two grains ([`Frame`]).
+    #[inline(always)]
+    fn frame(&self, key: PairKey) -> Frame<'_> {
+        let (mi, mj) = (&self.motion[key.i as usize], &self.motion[key.j as usize]);
+        let (xj, vj) = image_of(mj, key, self.h, self.lh);
+        Frame {
+            mi,
+            mj,
+            xj,
+            vj,
+            shift: (key.n.0 != [0; 3]).then(|| xj - mj.x),
+            sqrt_m_eff: self.kind_pairs[mi.kind as usize * self.n_kinds + mj.kind as usize]
+                .sqrt_m_eff,
         }
     }
 
@@ -469,30 +503,16 @@ impl PairContext<'_> {
         found: impl Iterator<Item = &'t Touch> + Clone,
         sums: &mut Sums,
     ) {
-        let PairContext {
-            h,
-            lh,
-            kind_pairs,
-            n_kinds,
-            model,
-            motion,
-            dt,
-            ..
-        } = *self;
+        let (model, dt) = (self.model, self.dt);
         self.carry_histories(next, n_old, pair, found.clone(), sums);
-        let (i, j) = (pair.key.i as usize, pair.key.j as usize);
-        let (mi, mj) = (&motion[i], &motion[j]);
-        let kp = kind_pairs[mi.kind as usize * n_kinds + mj.kind as usize];
-        let (xj, vj0) = image_of(mj, pair.key, h, lh);
-        let shift = (pair.key.n.0 != [0; 3]).then(|| xj - mj.x);
+        let frame = self.frame(pair.key);
         for ((p, t), &n_old) in pair.points.iter_mut().zip(found).zip(n_old.iter()) {
-            let (ri, rj) = (t.point - mi.x, t.point - xj);
-            let v_rel = (vj0 + mj.w.cross(rj)) - (mi.v + mi.w.cross(ri));
+            let (ri, rj, v_rel) = frame.at(t.point);
             let pf = model.force(
                 &p.overlap,
                 n_old,
                 v_rel,
-                kp.sqrt_m_eff,
+                frame.sqrt_m_eff,
                 dt,
                 &mut p.tangential_n,
             );
@@ -502,7 +522,7 @@ impl PairContext<'_> {
                 pair.key.j,
                 ri,
                 rj,
-                shift,
+                frame.shift,
                 pf.force_n,
                 pf.slip_j,
                 pf.damping_j,
