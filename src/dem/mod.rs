@@ -34,6 +34,13 @@ pub mod sanity;
 pub mod stress;
 pub mod world;
 
+/// The revision of the grains' physics (contact geometry, laws, integration): raised when a
+/// change moves the result of the same settings, and written into every packing's provenance
+/// and every sweep test's identity, so no cached packing or finished test made before it is
+/// reused after it. 2: nearly parallel rods' contact point is continuous in their angle
+/// ([`contact::geometry::PARALLEL_BLEND_SIN2`]).
+pub const PHYSICS_REVISION: u32 = 2;
+
 pub use body::{Body, BodyShape, GrainKind};
 pub use cell::PeriodicCell;
 pub use contact::{ContactModel, Law};

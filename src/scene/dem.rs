@@ -439,6 +439,7 @@ pub fn packing_provenance(
         "packing": packing,
         "contact": contact,
         "integrator": integrator,
+        "physics_revision": crate::dem::PHYSICS_REVISION,
     })
 }
 

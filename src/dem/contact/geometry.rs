@@ -70,7 +70,23 @@ pub struct Placed<'a> {
     pub curvature_radius_m: f64,
 }
 
-/// Closest points between segments p1-q1 and p2-q2: parameters (s, t) in [0, 1].
+/// Below this sin²θ between two segments, the contact point of [`segment_closest`] is blended
+/// towards the middle of their overlapping stretch (about 5.7°, sin θ = 0.1).
+///
+/// Two nearly parallel segments side by side touch along a line. The closest points of their
+/// lines lie where the lines cross, far along them, so the clamped point sits at one end of
+/// the stretch, and as θ passes through zero it jumps to the other end: the force keeps its
+/// size but its point moves by a rod's length in one step, a jump of torque that does work
+/// no spring stored. A packing of rods compacted without friction has many such pairs; 500
+/// hexapods at rest gained 1.6e-8 J per step that way (their kinetic energy was 6e-8 J),
+/// which the dashpots then booked as dissipation, and the energy ledger stopped the test.
+/// Blending by `w = min(1, sin²θ / PARALLEL_BLEND_SIN2)` between the crossing's point and
+/// the stretch's middle (where a line contact's resultant acts) makes the point continuous in θ.
+pub const PARALLEL_BLEND_SIN2: f64 = 0.01;
+
+/// Closest points between segments p1-q1 and p2-q2: parameters (s, t) in [0, 1], the first
+/// blended towards the middle of the overlapping stretch when the two are nearly parallel
+/// ([`PARALLEL_BLEND_SIN2`]), so that it moves continuously as their angle does.
 pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64) {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
@@ -91,14 +107,14 @@ pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64)
     }
     let b = d1.dot(d2);
     let denom = a * e - b * b;
+    // The middle of the overlapping stretch, where a line contact's resultant acts.
+    let s_parallel = 0.5 * ((-c / a).clamp(0.0, 1.0) + ((b - c) / a).clamp(0.0, 1.0));
     let mut s = if denom > 1e-12 * a * e {
-        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+        let s_crossing = ((b * f - c * e) / denom).clamp(0.0, 1.0);
+        let w = (denom / (a * e * PARALLEL_BLEND_SIN2)).min(1.0);
+        s_parallel + w * (s_crossing - s_parallel)
     } else {
-        // Parallel: take the middle of the overlapping stretch, so the contact point sits
-        // where the line contact's resultant does.
-        let t0 = (-c / a).clamp(0.0, 1.0);
-        let t1 = ((b - c) / a).clamp(0.0, 1.0);
-        0.5 * (t0 + t1)
+        s_parallel
     };
     let mut t = (b * s + f) / e;
     if t < 0.0 {
@@ -307,6 +323,40 @@ mod tests {
         );
         assert!((s - 0.75).abs() < 1e-12, "{s}");
         assert!((t - 0.25).abs() < 1e-12, "{t}");
+    }
+
+    /// Two rods side by side, one turned through ±1° about the normal between them: the
+    /// contact point moves continuously with the angle ([`PARALLEL_BLEND_SIN2`]). Without the
+    /// blend it jumped from one end of the stretch to the other as the angle changed sign.
+    #[test]
+    fn nearly_parallel_rods_move_their_contact_point_continuously() {
+        let (p1, q1) = (DVec3::new(-1.0, 0.0, 0.0), DVec3::new(1.0, 0.0, 0.0));
+        let steps = 2000;
+        let mut last: Option<DVec3> = None;
+        let mut largest = 0.0f64;
+        for k in 0..=steps {
+            let angle = (-1.0 + 2.0 * k as f64 / steps as f64).to_radians();
+            let axis = DVec3::new(angle.cos(), angle.sin(), 0.0);
+            // The second rod lies 0.3 above the first, its middle shifted along it.
+            let centre = DVec3::new(0.2, 0.0, 0.3);
+            let (p2, q2) = (centre - axis, centre + axis);
+            let t = segment_pair(p1, q1, 0.2, p2, q2, 0.2, (0, 0)).expect("they touch");
+            if let Some(before) = last {
+                largest = largest.max((t.point - before).length());
+            }
+            last = Some(t.point);
+        }
+        // 0.001° per step; the stretch is 1.8 long: a jump would be about 1.8.
+        assert!(largest < 0.01, "the contact point jumped by {largest}");
+        // Past the blend the point is the crossing's again (crossed rods, 20°).
+        let axis = DVec3::new(20f64.to_radians().cos(), 20f64.to_radians().sin(), 0.0);
+        let (s, _) = segment_closest(
+            p1,
+            q1,
+            DVec3::new(0.0, 0.0, 0.3) - axis,
+            DVec3::new(0.0, 0.0, 0.3) + axis,
+        );
+        assert!((s - 0.5).abs() < 1e-12, "{s}");
     }
 
     #[test]

@@ -14,7 +14,7 @@ use glam::DVec3;
 
 #[cfg(doc)]
 use super::geometry::touches;
-use super::geometry::{Rod, Touch, segment_pair};
+use super::geometry::{PARALLEL_BLEND_SIN2, Rod, Touch, segment_pair};
 
 /// Rod pairs a set of lanes holds.
 pub const ROD_LANES: usize = 4;
@@ -206,10 +206,12 @@ fn lane_loop(a: &RodLanes, o: &mut RodLanesOut) {
         let denom = aa * e - b * b;
         let s_lo = clamp01(-c / aa);
         let s_hi = clamp01((b - c) / aa);
-        let s_general = clamp01((b * f - c * e) / denom);
+        let s_crossing = clamp01((b * f - c * e) / denom);
         let s_parallel = 0.5 * (s_lo + s_hi);
+        let w = denom / (aa * e * PARALLEL_BLEND_SIN2);
+        let w = if w < 1.0 { w } else { 1.0 };
         let s0 = if denom > 1e-12 * aa * e {
-            s_general
+            s_parallel + w * (s_crossing - s_parallel)
         } else {
             s_parallel
         };
