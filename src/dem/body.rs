@@ -46,6 +46,16 @@ pub struct GrainKind {
 }
 
 impl GrainKind {
+    /// Whether grains of this kind can interlock: a union of several capsules or convex
+    /// pieces (a single capsule, a sphere or one convex piece cannot hook a neighbour).
+    pub fn interlocks(&self) -> bool {
+        match &self.shape {
+            BodyShape::Sphere { .. } => false,
+            BodyShape::Capsules(c) => c.len() > 1,
+            BodyShape::Convex(p) => p.len() > 1,
+        }
+    }
+
     /// The body-frame version of `grain` (module doc). Mesh grains are decomposed into convex
     /// pieces here (parry's VHACD).
     pub fn from_grain(grain: &Grain) -> Self {

@@ -85,16 +85,6 @@ pub enum TestError {
     },
 }
 
-/// Whether grains of this kind can interlock: a union of several capsules or convex pieces
-/// (a single capsule, a sphere or one convex piece cannot hook a neighbour).
-pub fn interlocks(kind: &crate::dem::GrainKind) -> bool {
-    match &kind.shape {
-        crate::dem::BodyShape::Sphere { .. } => false,
-        crate::dem::BodyShape::Capsules(c) => c.len() > 1,
-        crate::dem::BodyShape::Convex(p) => p.len() > 1,
-    }
-}
-
 /// Whether a yield point is one a packing can have. Every principal stress of a packing of
 /// convex, cohesionless grains is compressive (compression positive: s3 > 0). Interlocking
 /// grains hook one another, so their packing can carry a tension (the apparent cohesion and
@@ -293,7 +283,7 @@ pub fn run_test(
     } else {
         (Vec::new(), None)
     };
-    let interlocking = world.kinds.iter().any(interlocks);
+    let interlocking = world.kinds.iter().any(crate::dem::GrainKind::interlocks);
     if let Some(p) = points.iter().find(|p| !physical(p, interlocking)) {
         return Err(TestError::Unphysical {
             kind: p.kind,
@@ -318,7 +308,7 @@ pub fn run_test(
         sets: setup.sets.clone(),
         protocol: test.path.name(),
         lode_target_deg: match test.path {
-            LoadPath::TrueTriaxial { lode_deg } => Some(lode_deg),
+            LoadPath::TrueTriaxial { lode_deg, .. } => Some(lode_deg),
             _ => None,
         },
         seed: setup.plan.seed,

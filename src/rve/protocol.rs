@@ -7,6 +7,7 @@
 //! | isotropic | ε̇ = ∓rate on every axis (compress to `max_factor` p0, unload to `min_factor` p0) | — | −tr ε (volumetric, compression +) |
 //! | triaxial compression / extension | ε̇_zz = ∓rate | σ_xx = σ_yy = −p0, shear stresses 0 | \|ε_zz\| |
 //! | true triaxial | ε̇_zz = −rate (b ≤ ½) or +rate (b > ½) | σ_xx, σ_yy so that p = p0 and b = (s2−s3)/(s1−s3) is fixed, shear stresses 0 | \|ε_zz\| |
+//! | true triaxial, confined | as true triaxial | σ_xx, σ_yy so that the least principal stress (b ≤ ½; the largest for b > ½) is p0 and b is fixed, shear stresses 0 | \|ε_zz\| |
 //! | simple shear | ∂v_x/∂z = rate, ε̇_xx = ε̇_yy = 0 | σ_zz = −p0 | γ = ∫ ∂v_x/∂z dt |
 //! | simple shear at constant p | ∂v_x/∂z = rate | σ_xx = σ_yy = σ_zz = −p0 | γ |
 //!
@@ -15,10 +16,27 @@
 //! angle θ (−30° compression, +30° extension, as [`crate::dem::invariants`]):
 //! `b = (1 + √3 tan θ) / 2`. For b ≤ ½ the axis z is compressed and is the major one, s1 =
 //! −σ_zz, and the servo's targets are `s3 = (3 p0 − (1 + b) s1) / (2 − b)`, `s2 = 3 p0 − s1 −
-//! s3` (kept at or above 2% of p0: a cohesionless packing cannot be pulled). For b > ½, z is
+//! s3`. For grains that cannot interlock both are kept at or above [`LATERAL_FLOOR`] of p0: a
+//! cohesionless packing cannot be pulled. Interlocking grains ([`crate::dem::GrainKind::interlocks`])
+//! can carry a tension, and the servo pulls them as far as the targets ask: clamped, a
+//! hooked packing would take the axial load at a lateral stress near zero, an unconfined
+//! compression whose p runs far above p0 (150 hexapods at p0 = 50 kPa: s1 = 1.4 MPa, s3 =
+//! 1 kPa, p = 470 kPa at 5% strain), not the constant-p path. Where the packing cannot
+//! carry the tension asked, the servo's check stops the test (below); the confined path is
+//! the one for such grains. For b > ½, z is
 //! extended and is the minor one, s3 = −σ_zz, with `d = 3 (p0 − s3) / (1 + b)`, `s1 = s3 + d`,
 //! `s2 = s3 + b d`. Either way the two servoed stresses are equal at the ends (b = 0, b = 1),
 //! so triaxial compression and extension are reached exactly.
+//!
+//! **Confined true triaxial** (`true_triaxial_confined`) holds a confining stress instead of
+//! p, as a cubical cell does (Lade & Duncan, J. Geotech. Eng. Div. 101, 1975: σ3 constant, b
+//! fixed): for b ≤ ½, `s3 = p0` and `s2 = p0 + b (s1 − p0)`; for b > ½ (z extended), `s1 = p0`
+//! and `s2 = s3 + b (p0 − s3)`. p then moves with the deviator. It is the path for grains that
+//! interlock: at constant p their packing must be pulled once q/p passes the ratio a
+//! cohesionless one can hold (3 in compression), and a servo that pulls tears the cell open
+//! where the packing is weakest (the stress does not follow the stretch), while the confined
+//! path asks for no tension — a tensile s3 comes only from the strain-driven axis, which
+//! follows softening stably.
 //!
 //! **Simple shear at constant mean stress** is the path without end: the cell's
 //! Lees–Edwards flips ([`crate::dem::cell`]) let γ grow without the cell flattening, where a
@@ -70,6 +88,16 @@ pub const MAX_SERVO_ERROR: f64 = 0.5;
 /// sample, 0.35 at the second, 0.03 from the fourth on).
 pub const SERVO_PATIENCE_SAMPLES: u32 = 3;
 
+/// The revision of what a lab test does with its settings, in every sweep test's identity
+/// (rve::sweep): raised when a change moves the results of the same scene, so a resumed sweep
+/// never mixes tests run before and after it. 2: the true-triaxial servo pulls interlocking
+/// grains ([`LATERAL_FLOOR`]).
+pub const LAB_REVISION: u32 = 2;
+
+/// The least servoed principal stress of a true-triaxial test of grains that cannot
+/// interlock, over p0 (module doc): a cohesionless packing cannot be pulled.
+pub const LATERAL_FLOOR: f64 = 0.02;
+
 /// The fewest grain sizes (the largest bounding diameter) a triaxial cell's heights keep at
 /// a test's cap (module doc).
 pub const MIN_CELL_GRAINS: f64 = 4.0;
@@ -91,8 +119,11 @@ pub enum LoadPath {
     Triaxial {
         extension: bool,
     },
+    /// At constant p, or `confined`: at a constant least (or, extended, largest) principal
+    /// stress p0 (module doc).
     TrueTriaxial {
         lode_deg: f64,
+        confined: bool,
     },
     SimpleShear,
     /// Simple shear with the three normal stresses held at −p0 (module doc).
@@ -100,11 +131,12 @@ pub enum LoadPath {
 }
 
 /// The protocol names scenes use.
-pub const PROTOCOLS: [&str; 6] = [
+pub const PROTOCOLS: [&str; 7] = [
     "isotropic",
     "triaxial_compression",
     "triaxial_extension",
     "true_triaxial",
+    "true_triaxial_confined",
     "simple_shear",
     "simple_shear_constant_p",
 ];
@@ -119,7 +151,14 @@ impl LoadPath {
             },
             "triaxial_compression" => Self::Triaxial { extension: false },
             "triaxial_extension" => Self::Triaxial { extension: true },
-            "true_triaxial" => Self::TrueTriaxial { lode_deg },
+            "true_triaxial" => Self::TrueTriaxial {
+                lode_deg,
+                confined: false,
+            },
+            "true_triaxial_confined" => Self::TrueTriaxial {
+                lode_deg,
+                confined: true,
+            },
             "simple_shear" => Self::SimpleShear,
             "simple_shear_constant_p" => Self::ConstantPShear,
             _ => return None,
@@ -131,7 +170,10 @@ impl LoadPath {
             Self::Isotropic { .. } => "isotropic",
             Self::Triaxial { extension: false } => "triaxial_compression",
             Self::Triaxial { extension: true } => "triaxial_extension",
-            Self::TrueTriaxial { .. } => "true_triaxial",
+            Self::TrueTriaxial {
+                confined: false, ..
+            } => "true_triaxial",
+            Self::TrueTriaxial { confined: true, .. } => "true_triaxial_confined",
             Self::SimpleShear => "simple_shear",
             Self::ConstantPShear => "simple_shear_constant_p",
         }
@@ -149,6 +191,11 @@ impl LoadPath {
             Self::SimpleShear | Self::ConstantPShear => 20.0,
             _ => 1.0,
         }
+    }
+
+    /// Whether the path is the confined true triaxial (module doc).
+    pub fn confined(&self) -> bool {
+        matches!(self, Self::TrueTriaxial { confined: true, .. })
     }
 
     /// Whether the cell flattens along the path (the triaxial family; module doc).
@@ -497,6 +544,8 @@ pub struct Loading {
     done: bool,
     /// Samples in a row with the servo's error above [`MAX_SERVO_ERROR`].
     servo_misses: u32,
+    /// Whether the grains can interlock, so the true-triaxial servo may pull (module doc).
+    can_pull: bool,
 }
 
 impl Loading {
@@ -517,12 +566,13 @@ impl Loading {
                 200.0 * world.dt,
             ),
             b: match test.path {
-                LoadPath::TrueTriaxial { lode_deg } => b_value(lode_deg),
+                LoadPath::TrueTriaxial { lode_deg, .. } => b_value(lode_deg),
                 _ => 0.0,
             },
             unloading: false,
             done: false,
             servo_misses: 0,
+            can_pull: world.kinds.iter().any(crate::dem::GrainKind::interlocks),
         };
         loading.configure(world);
         loading
@@ -597,9 +647,16 @@ impl Loading {
                      (now {error:.3})",
                     self.pressure_pa
                 ),
-                hint: "the packing cannot carry the path at this rate: lower the inertial \
-                       number (test.inertial_number), or use more grains (packing.grains)"
-                    .into(),
+                hint: if self.can_pull && !self.path.confined() {
+                    "the packing cannot carry the path at this rate, or (interlocking grains) \
+                     the tension it asks for: run protocol = \"true_triaxial_confined\", \
+                     lower the inertial number (test.inertial_number), or use more grains \
+                     (packing.grains)"
+                } else {
+                    "the packing cannot carry the path at this rate: lower the inertial \
+                     number (test.inertial_number), or use more grains (packing.grains)"
+                }
+                .into(),
             });
         }
         Ok(())
@@ -636,12 +693,24 @@ impl Loading {
                         -self.rate
                     }
             }
-            LoadPath::TrueTriaxial { .. } => {
+            LoadPath::TrueTriaxial { confined, .. } => {
                 let sz = -world.stress().z_axis.z;
-                let floor = 0.02 * p0;
                 let b = self.b;
-                let (sx, sy) = if b <= 0.5 {
+                let (sx, sy) = if confined {
+                    if b <= 0.5 {
+                        // z is the major axis, y the minor one, held at p0.
+                        (p0 + b * (sz - p0), p0)
+                    } else {
+                        // z is the minor axis, x the major one, held at p0.
+                        (p0, sz + b * (p0 - sz))
+                    }
+                } else if b <= 0.5 {
                     // z is the major axis: s1 = sz.
+                    let floor = if self.can_pull {
+                        f64::NEG_INFINITY
+                    } else {
+                        LATERAL_FLOOR * p0
+                    };
                     let s3 = ((3.0 * p0 - (1.0 + b) * sz) / (2.0 - b)).max(floor);
                     ((3.0 * p0 - sz - s3).max(floor), s3)
                 } else {

@@ -53,7 +53,8 @@ pub struct Grid {
     pub shapes: Vec<String>,
     pub frictions: Vec<f64>,
     pub pressures_pa: Vec<f64>,
-    /// Lode angles of true-triaxial tests, degrees; empty: the scene's own path.
+    /// Lode angles of true-triaxial tests (at constant p, or confined if the scene's path is
+    /// `true_triaxial_confined`), degrees; empty: the scene's own path.
     pub lode_deg: Vec<f64>,
     /// Packing seeds; empty: the scene's own (and the tests' names carry none).
     pub seeds: Vec<u64>,
@@ -131,9 +132,15 @@ impl Grid {
                         let p = &self.protocol;
                         points.push(point(p, self.scene_lode_deg, p, false));
                     }
+                    // The Lode angles' path: the scene's if it is a true-triaxial one (at
+                    // constant p, or confined), else at constant p.
+                    let true_triaxial = match self.protocol.as_str() {
+                        "true_triaxial_confined" => "true_triaxial_confined",
+                        _ => "true_triaxial",
+                    };
                     for &lode in &self.lode_deg {
-                        let what = format!("true_triaxial_lode{}", tag(lode));
-                        points.push(point("true_triaxial", lode, &what, false));
+                        let what = format!("{true_triaxial}_lode{}", tag(lode));
+                        points.push(point(true_triaxial, lode, &what, false));
                     }
                 }
             }
@@ -158,7 +165,8 @@ pub fn packing_path(out: &Path, point: &GridPoint, key: &str) -> PathBuf {
 
 /// One row of seed_spread.csv (module doc): a test of the grid without its seed, a yield
 /// point kind, and over the seeds' tests the friction angle's (degrees) and solid
-/// fraction's mean, seed-to-seed standard deviation, and mean standard error.
+/// fraction's mean, seed-to-seed standard deviation, and mean standard error, and the stress
+/// ratio's mean and spread.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SpreadRow {
     pub shape: String,
@@ -174,10 +182,14 @@ pub struct SpreadRow {
     pub solid_fraction_mean: f64,
     pub solid_fraction_seed_sd: f64,
     pub solid_fraction_standard_error_mean: Option<f64>,
+    /// The stress ratio q/p's mean and seed-to-seed standard deviation: defined for every
+    /// point, where the friction angle is not (a tensile s3, [`super::yield_point::friction_angle_deg`]).
+    pub stress_ratio_mean: f64,
+    pub stress_ratio_seed_sd: f64,
 }
 
 /// Columns of seed_spread.csv, in order (the fields of [`SpreadRow`]).
-pub const SPREAD_COLUMNS: [&str; 13] = [
+pub const SPREAD_COLUMNS: [&str; 15] = [
     "shape",
     "friction",
     "contact_law",
@@ -191,6 +203,8 @@ pub const SPREAD_COLUMNS: [&str; 13] = [
     "solid_fraction_mean",
     "solid_fraction_seed_sd",
     "solid_fraction_standard_error_mean",
+    "stress_ratio_mean",
+    "stress_ratio_seed_sd",
 ];
 
 /// The seed spread of `rows` (yield_points.csv's, in grid order): one row per test and kind
@@ -234,7 +248,9 @@ pub fn seed_spread(rows: &[records::YieldRow]) -> Vec<SpreadRow> {
                 .map(|r| super::yield_point::friction_angle_deg(r.s1_pa, r.s3_pa))
                 .collect();
             let phis: Vec<f64> = m.iter().map(|r| r.solid_fraction).collect();
+            let ratios: Vec<f64> = m.iter().map(|r| r.q_pa / r.p_pa).collect();
             let (angle_mean, angle_sd) = stats(&angles);
+            let (ratio_mean, ratio_sd) = stats(&ratios);
             let (phi_mean, phi_sd) = stats(&phis);
             SpreadRow {
                 shape: first.shape.clone(),
@@ -256,6 +272,8 @@ pub fn seed_spread(rows: &[records::YieldRow]) -> Vec<SpreadRow> {
                 solid_fraction_standard_error_mean: mean_of(
                     m.iter().map(|r| r.solid_fraction_standard_error).collect(),
                 ),
+                stress_ratio_mean: ratio_mean,
+                stress_ratio_seed_sd: ratio_sd,
             }
         })
         .collect()
@@ -777,6 +795,21 @@ mod tests {
         assert_eq!(c.solid_fraction_standard_error_mean, None);
         assert_eq!((spread[1].kind.as_str(), spread[1].seeds), ("peak", 1));
         assert_eq!(spread[1].friction_angle_seed_sd_deg, 0.0);
+        let ratios: Vec<f64> = [2e5, 2.2e5, 2.4e5]
+            .iter()
+            .map(|s1| (s1 - 1e5) / ((s1 + 2e5) / 3.0))
+            .collect();
+        assert!((c.stress_ratio_mean - ratios.iter().sum::<f64>() / 3.0).abs() < 1e-12);
+        assert!(c.stress_ratio_seed_sd > 0.0);
+        // A tension (interlocking grains): no friction angle, a stress ratio all the same.
+        let tensile = records::YieldRow {
+            s3_pa: -1e4,
+            p_pa: (3e5 + 1e5 - 1e4) / 3.0,
+            ..row(4, 3e5, 0.4, "peak")
+        };
+        let t = &seed_spread(&[tensile])[0];
+        assert!(t.friction_angle_mean_deg.is_nan());
+        assert!((t.stress_ratio_mean - (3e5 - 1e5) / ((3e5 + 1e5 - 1e4) / 3.0)).abs() < 1e-12);
     }
 
     #[test]
@@ -817,6 +850,21 @@ mod tests {
                 .all(|p| p.protocol == "true_triaxial" && !p.bulk)
         );
         assert_eq!(points[2].lode_deg, 12.5);
+        // A scene on the confined true triaxial gives its Lode angles that path.
+        let confined = Grid {
+            protocol: "true_triaxial_confined".into(),
+            ..g.clone()
+        };
+        let points_c = confined.points();
+        assert_eq!(
+            points_c[0].id,
+            "sphere_mu0_3_p100000_true_triaxial_confined_lodem30"
+        );
+        assert!(
+            points_c
+                .iter()
+                .all(|p| p.protocol == "true_triaxial_confined")
+        );
         let path = packing_path(Path::new("out"), &points[0], "00ff");
         assert_eq!(path, Path::new("out/packings/sphere_p100000_00ff.json"));
     }

@@ -402,6 +402,8 @@ impl Recipe for SceneTest {
             "scene": scene,
             "mesh_fnv1a": mesh,
             "sandhom": env!("CARGO_PKG_VERSION"),
+            "physics_revision": crate::dem::PHYSICS_REVISION,
+            "lab_revision": crate::rve::protocol::LAB_REVISION,
         })
     }
 }

@@ -4,7 +4,7 @@ use crate::common;
 
 use sandhom::dem::pack::dense_packing;
 use sandhom::dem::{ContactModel, GrainKind, Integrator, Law, World};
-use sandhom::grain::Grain;
+use sandhom::grain::{Grain, RodShape};
 use sandhom::rve::packing::PackingFile;
 use sandhom::rve::prepare::{Compaction, QuasiStatic, compact};
 use sandhom::rve::protocol::b_value;
@@ -176,9 +176,15 @@ fn true_triaxial_holds_p_and_the_b_value_and_simple_shear_the_normal_stress() {
     let base = dense_spheres(300, p0, 0.5);
     for lode in [-30.0, 0.0, 30.0] {
         let mut w = base.clone();
-        let record = test(LoadPath::TrueTriaxial { lode_deg: lode }, 0.04)
-            .run(&mut w, |_, _| {})
-            .unwrap();
+        let record = test(
+            LoadPath::TrueTriaxial {
+                lode_deg: lode,
+                confined: false,
+            },
+            0.04,
+        )
+        .run(&mut w, |_, _| {})
+        .unwrap();
         let b = b_value(lode);
         let (mut worst_p, mut worst_axis, mut sum_axis, mut sum_b, mut n) =
             (0.0f64, 0.0f64, 0.0, 0.0, 0.0);
@@ -265,6 +271,118 @@ fn true_triaxial_holds_p_and_the_b_value_and_simple_shear_the_normal_stress() {
     assert!(worst_p < 0.01, "p off by {worst_p}");
     assert!((mean_b - 0.5).abs() < 0.05, "b {mean_b}");
     assert!(tau / p0 > 0.2, "tau/p {}", tau / p0);
+}
+
+/// The confined true triaxial (rve::protocol, module doc) holds the least principal stress at
+/// p0 (the largest, extended), and the b-value, while p follows the deviator.
+#[test]
+fn confined_true_triaxial_holds_the_confining_stress_and_the_b_value() {
+    let p0 = 1e5;
+    let base = dense_spheres(300, p0, 0.5);
+    for lode in [-30.0, 0.0, 30.0] {
+        let mut w = base.clone();
+        let path = LoadPath::TrueTriaxial {
+            lode_deg: lode,
+            confined: true,
+        };
+        let record = test(path, 0.04).run(&mut w, |_, _| {}).unwrap();
+        let b = b_value(lode);
+        let late: Vec<_> = record.samples.iter().filter(|s| s.strain > 0.01).collect();
+        let n = late.len() as f64;
+        let (mut held, mut sum_b, mut p_off) = (0.0, 0.0, 0.0f64);
+        for s in &late {
+            let sg = s.m.stress_pa;
+            let (sx, sy, sz) = (-sg.x_axis.x, -sg.y_axis.y, -sg.z_axis.z);
+            // For b ≤ ½ y is the minor axis; for b > ½ x is the major one.
+            let (held_axis, b_here) = if b <= 0.5 {
+                (sy, (sx - sy) / (sz - sy))
+            } else {
+                (sx, (sy - sz) / (sx - sz))
+            };
+            held += (held_axis / p0 - 1.0).abs() / n;
+            sum_b += b_here / n;
+            p_off = p_off.max((s.m.invariants.p_pa / p0 - 1.0).abs());
+        }
+        println!(
+            "confined lode {lode}: held axis off by {held:.4} p0 on average, mean b {sum_b:.3} \
+             (target {b:.3}), p moved by up to {p_off:.3} p0"
+        );
+        assert!(
+            held < 0.01,
+            "lode {lode}: confining stress off by {held} p0"
+        );
+        assert!((sum_b - b).abs() < 0.05, "lode {lode}: b {sum_b} for {b}");
+        assert!(
+            p_off > 0.1,
+            "lode {lode}: p held at p0 ({p_off}): not the confined path"
+        );
+    }
+}
+
+/// Hooked hexapods take the axial load of a compression with next to no lateral stress, so
+/// the constant-p path asks for a lateral tension: the servo pulls them (rve::protocol, module
+/// doc) and p stays p0. Clamped at a compressive floor, p ran to 9 p0 at 5% strain.
+#[test]
+fn true_triaxial_holds_p_for_interlocking_grains_by_pulling_them() {
+    let p0 = 5e4;
+    let hexapod =
+        GrainKind::from_grain(&Grain::rods(RodShape::Hexapod, 4e-3, 0.2, 2650.0, 40).unwrap());
+    assert!(hexapod.interlocks() && !sphere_kind().interlocks());
+    let (cell, bodies) = sandhom::dem::pack::random_loose(&hexapod, 120, 0.08, 3).unwrap();
+    let mut w = World::new(
+        cell,
+        vec![hexapod],
+        bodies,
+        linear(0.0),
+        Integrator {
+            local_damping: 0.3,
+            ..Integrator::default()
+        },
+    )
+    .unwrap();
+    let c = Compaction {
+        pressure_pa: p0,
+        max_rate_per_s: 20.0,
+        response_steps: 200.0,
+        criteria: QuasiStatic::default(),
+        max_steps: 2_000_000,
+    };
+    compact(&mut w, &c, |_| {}).unwrap();
+    w.set_friction(0.8);
+    w.integrator = Integrator::default();
+    w.ledger.start(w.kinetic_energy(), w.elastic_energy());
+    let record = Test {
+        pressure_pa: p0,
+        ..test(
+            LoadPath::TrueTriaxial {
+                lode_deg: -30.0,
+                confined: false,
+            },
+            0.04,
+        )
+    }
+    .run(&mut w, |_, _| {})
+    .unwrap();
+    let late: Vec<_> = record.samples.iter().filter(|s| s.strain > 0.01).collect();
+    let mean_p = late.iter().map(|s| s.m.invariants.p_pa).sum::<f64>() / late.len() as f64;
+    let least = late
+        .iter()
+        .map(|s| s.m.invariants.principal_pa[2])
+        .fold(f64::INFINITY, f64::min);
+    let most = late
+        .iter()
+        .map(|s| s.m.invariants.principal_pa[0])
+        .fold(0.0, f64::max);
+    println!(
+        "120 hexapods, p0 {p0}: mean p {mean_p:.0} Pa, largest s1 {most:.0} Pa, least s3 \
+         {least:.0} Pa"
+    );
+    assert!(
+        (mean_p / p0 - 1.0).abs() < 0.02,
+        "mean p {mean_p} Pa for p0 {p0} Pa"
+    );
+    assert!(most > 3.0 * p0, "s1 {most} Pa: the hexapods did not lock");
+    assert!(least < 0.0, "least s3 {least} Pa: the servo never pulled");
 }
 
 #[test]
