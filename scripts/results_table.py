@@ -9,7 +9,8 @@ Per case: the grains, the tests, wall time of the sweep; the fitted linear Mohr-
 nonlinear F and Drucker-Prager with their 95% intervals, RMS, R2, AIC and the best by AIC;
 whether a tensile strength (F's T) or a cohesion is shown by the data (likelihood-ratio test
 of the fit); the peak and critical friction angles and the critical solid fraction and
-coordination (means over the sheared tests, with their spread), the bulk and shear power
+coordination (means over the sheared tests, with their spread), the stress ratio q/p at the
+critical state and the least s3/p (a tension is negative), the bulk and shear power
 laws B = B_ref (p / p_ref)^n; the card's path. Every figure is read from the files: nothing
 is typed in."""
 import csv
@@ -72,10 +73,12 @@ def main():
     lines += [
         "Made by `scripts/reproduce_results.sh%s`; every figure below is read from its output "
         "(`%s/CASE/`) by `scripts/results_table.py`. Yield points are the critical states of "
-        "true-triaxial tests at constant p; intervals are the fit's 95%% bootstrap intervals." % (
+        "true-triaxial tests at constant p; intervals are the fit's 95%% bootstrap intervals. The "
+        "friction angles are means over the tests where they are defined (s3 ≥ 0): interlocking "
+        "grains can carry a tensile s3, and there the stress ratio q/p is the measure." % (
             " --quick" if quick else "", out_dir), ""]
     head = ("| case | grains | tests | MC | F | DP | best by AIC | φ_peak (°) | φ_cs (°) | "
-            "φ_c solid fraction | coordination |")
+            "q/p at cs | least s3/p at cs | φ_c solid fraction | coordination |")
     lines += [head, "|" + "---|" * (head.count("|") - 1)]
     detail = []
     for c in cases:
@@ -88,10 +91,14 @@ def main():
         for m in ("mohr_coulomb", "nonlinear_mc", "drucker_prager"):
             cells.append("AIC %.1f" % aic[m] if m in aic else "—")
         best = short.get(card["fit"]["best_by_aic"], card["fit"]["best_by_aic"])
-        lines.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+        crit = [next((y for y in t["yield_points"] if y["kind"] == "critical"), None) for t in ts]
+        crit = [y for y in crit if y]
+        lines.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             c, ",".join(str(g) for g in grains), len(ts), cells[0], cells[1], cells[2], best,
             mean_spread([t.get("peak_friction_angle_deg") for t in ts], "%.2f"),
             mean_spread([t.get("critical_friction_angle_deg") for t in ts], "%.2f"),
+            mean_spread([y["q_pa"] / y["p_pa"] for y in crit], "%.3f"),
+            "%.3f" % min(y["s3_pa"] / y["p_pa"] for y in crit) if crit else "—",
             mean_spread([t.get("critical_solid_fraction") for t in ts], "%.4f"),
             mean_spread([t.get("critical_coordination") for t in ts], "%.2f")))
         detail += ["", "## %s" % c, "",

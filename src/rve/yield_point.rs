@@ -61,8 +61,14 @@ pub fn friction_angle_error_deg(s1: f64, s3: f64, sin_phi_se: f64) -> f64 {
     (sin_phi_se / (1.0 - sin * sin).sqrt()).to_degrees()
 }
 
-/// Mobilized friction angle, degrees.
+/// Mobilized friction angle, degrees, of compression-positive principal stresses s1 >= s3;
+/// NaN where s3 < 0: a state with a tension (interlocking grains, rve::lab::physical) has no
+/// friction angle of its own (the stress ratio q/p is its measure, and the fit's cohesion or
+/// tension says what carries it).
 pub fn friction_angle_deg(s1: f64, s3: f64) -> f64 {
+    if s3 < 0.0 {
+        return f64::NAN;
+    }
     ((s1 - s3) / (s1 + s3)).clamp(-1.0, 1.0).asin().to_degrees()
 }
 
