@@ -33,10 +33,26 @@ def main():
     if not sizes:
         sys.exit("rve_size_table.py: no n<N> folder in %s" % out)
     head = ("| grains | seeds | strain | q/p peak | q/p critical | φ peak (°) | φ critical (°) | "
-            "s3/p peak | s3/p critical | critical solid fraction | critical coordination | "
-            "wall per test (s) |")
+            "s3/p peak | s3/p critical | p critical (kPa) | critical solid fraction | "
+            "critical coordination | "
+            "steady critical windows | wall per test (s) |")
+    first = None
+    for _, d in sizes:
+        points = os.path.join(out, d, "points")
+        for name in sorted(os.listdir(points)) if os.path.isdir(points) else []:
+            path = os.path.join(points, name, "summary.json")
+            if os.path.exists(path):
+                first = json.load(open(path))
+                break
+        if first:
+            break
+    what = ""
+    if first:
+        what = ("%s, μ = %g, %s contacts, %s at p0 = %g kPa, Lode %g°. " % (
+            first["shape"], first["friction"], first["contact_law"], first["protocol"],
+            first["pressure_pa"] / 1e3, first.get("lode_target_deg") or 0.0))
     lines = ["# RVE size (scripts/rve_size.sh)", "",
-             "Mean ± seed-to-seed standard deviation; φ only where s3 ≥ 0 at the point. "
+             what + "Mean ± seed-to-seed standard deviation; φ only where s3 ≥ 0 at the point. "
              "Read from `%s/n*/points/*/summary.json`." % out, "", head,
              "|" + "---|" * (head.count("|") - 1)]
     for n, d in sizes:
@@ -60,7 +76,8 @@ def main():
                 return None
             return math.degrees(math.asin((y["s1_pa"] - y["s3_pa"]) / (y["s1_pa"] + y["s3_pa"])))
 
-        lines.append("| %d | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+        steady = sum(1 for t in tests if (t.get("critical_window") or {}).get("steady"))
+        lines.append("| %d | %d | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %d of %d | %s |" % (
             n, len(tests), spread([t["end_strain"] for t in tests], "%.3f"),
             spread(ratio("peak", lambda y: y["q_pa"] / y["p_pa"]), "%.3f"),
             spread(ratio("critical", lambda y: y["q_pa"] / y["p_pa"]), "%.3f"),
@@ -68,9 +85,17 @@ def main():
             spread(ratio("critical", angle), "%.1f"),
             spread(ratio("peak", lambda y: y["s3_pa"] / y["p_pa"]), "%.3f"),
             spread(ratio("critical", lambda y: y["s3_pa"] / y["p_pa"]), "%.3f"),
+            spread(ratio("critical", lambda y: y["p_pa"] / 1e3), "%.0f"),
             spread([t.get("critical_solid_fraction") for t in tests], "%.4f"),
             spread([t.get("critical_coordination") for t in tests], "%.2f"),
+            steady, len(tests),
             spread([t["wall_s"] for t in tests], "%.0f")))
+    for n, d in sizes:
+        path = os.path.join(out, d, "sweep.json")
+        if os.path.exists(path):
+            for f in json.load(open(path)).get("failed", []):
+                error = f.get("error", "")
+                lines.append("- %d grains, %s: %s" % (n, f.get("id", "?"), error.split("; hint")[0]))
     open(output, "w").write("\n".join(lines) + "\n")
     print("wrote %s" % output)
 
