@@ -53,12 +53,10 @@ impl GrainSpec {
                 grain::DEFAULT_MASS_CELLS,
             )
         };
-        match self.shape.as_str() {
-            "sphere" => Grain::sphere(self.radius_m.unwrap_or(grain::DEFAULT_RADIUS_M), rho),
-            "hexapod" => rods(RodShape::Hexapod),
-            "dolos" => rods(RodShape::Dolos),
-            "dodecafang" => rods(RodShape::Dodecafang),
-            path => Grain::from_obj(&base.join(path), rho, self.size_m),
+        match (self.shape.as_str(), RodShape::from_name(&self.shape)) {
+            ("sphere", _) => Grain::sphere(self.radius_m.unwrap_or(grain::DEFAULT_RADIUS_M), rho),
+            (_, Some(k)) => rods(k),
+            (path, None) => Grain::from_obj(&base.join(path), rho, self.size_m),
         }
     }
 }

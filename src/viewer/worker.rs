@@ -84,7 +84,11 @@ impl Settings {
         let was_sphere = s.grain.shape == "sphere";
         let is_sphere = self.shape == "sphere";
         if was_sphere != is_sphere {
-            s.packing.initial_solid_fraction = if is_sphere { 0.3 } else { 0.08 };
+            s.packing.initial_solid_fraction = if is_sphere {
+                0.3
+            } else {
+                crate::scene::ROD_INSERTION_FRACTION
+            };
         }
         s.grain.shape = self.shape.clone();
         s.packing.grains = self.grains;
