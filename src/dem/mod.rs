@@ -37,9 +37,10 @@ pub mod world;
 /// The revision of the grains' physics (contact geometry, laws, integration): raised when a
 /// change moves the result of the same settings, and written into every packing's provenance
 /// and every sweep test's identity, so no cached packing or finished test made before it is
-/// reused after it. 2: nearly parallel rods' contact point is continuous in their angle
-/// ([`contact::geometry::PARALLEL_BLEND_SIN2`]).
-pub const PHYSICS_REVISION: u32 = 2;
+/// reused after it. 2: nearly parallel rods' contact point is continuous in their angle.
+/// 3: that point comes from the rods' closest points pulled towards their middles, so the
+/// rod contact is a potential's gradient again ([`contact::geometry::ROD_MIDDLE_PULL`]).
+pub const PHYSICS_REVISION: u32 = 3;
 
 pub use body::{Body, BodyShape, GrainKind};
 pub use cell::PeriodicCell;

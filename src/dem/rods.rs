@@ -111,8 +111,10 @@ impl RodList {
                 let (p1, q1) = (xi + ra.a, xi + ra.b);
                 for (b, rb) in of(j).iter().enumerate() {
                     let (p2, q2) = (xj + rb.a, xj + rb.b);
-                    let (s, t) = segment_closest(p1, q1, p2, q2);
-                    let gap = (p2.lerp(q2, t) - p1.lerp(q1, s)).length();
+                    // The rods' distance D_ε, 1-Lipschitz in the points' motion as the
+                    // distance is.
+                    let (s, t, pull2) = segment_closest(p1, q1, p2, q2);
+                    let gap = ((p2.lerp(q2, t) - p1.lerp(q1, s)).length_squared() + pull2).sqrt();
                     // A relative margin keeps the list on the safe side of rounding.
                     if gap < (ra.radius_m + rb.radius_m + margin) * (1.0 + 1e-9) {
                         rod_pairs.push((a as u16, b as u16));

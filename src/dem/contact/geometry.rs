@@ -5,7 +5,9 @@
 //! (m, positive when interpenetrating), the radius of curvature R* that Hertz contact needs,
 //! and the ids of the two sub-shapes (capsule or convex piece), which key the contact's
 //! history. Spheres and capsules are analytic (closest points between segments, Ericson,
-//! Real-Time Collision Detection, 5.1.9); convex pieces go through parry's `contact` query.
+//! Real-Time Collision Detection, 5.1.9; between two rods, pulled towards their middles so
+//! that the contact force is the gradient of a potential, [`ROD_MIDDLE_PULL`]); convex pieces
+//! go through parry's `contact` query.
 //! A non-convex grain touches a neighbour at as many points as its sub-shapes overlap.
 //!
 //! **Capsule grains, fast** (`rod_lanes::rod_touches`): the world does per step what
@@ -70,24 +72,36 @@ pub struct Placed<'a> {
     pub curvature_radius_m: f64,
 }
 
-/// Below this sin²θ between two segments, the contact point of [`segment_closest`] is blended
-/// towards the middle of their overlapping stretch (about 5.7°, sin θ = 0.1).
+/// The pull of two rods' closest points towards their middles, as a fraction of each rod's
+/// squared length (the `ε` of [`segment_closest`]).
 ///
-/// Two nearly parallel segments side by side touch along a line. The closest points of their
-/// lines lie where the lines cross, far along them, so the clamped point sits at one end of
-/// the stretch, and as θ passes through zero it jumps to the other end: the force keeps its
-/// size but its point moves by a rod's length in one step, a jump of torque that does work
-/// no spring stored. A packing of rods compacted without friction has many such pairs; 500
-/// hexapods at rest gained 1.6e-8 J per step that way (their kinetic energy was 6e-8 J),
-/// which the dashpots then booked as dissipation, and the energy ledger stopped the test.
-/// Blending by `w = min(1, sin²θ / PARALLEL_BLEND_SIN2)` between the crossing's point and
-/// the stretch's middle (where a line contact's resultant acts) makes the point continuous in θ.
-pub const PARALLEL_BLEND_SIN2: f64 = 0.01;
+/// Two nearly parallel segments side by side touch along a line, and the distance between
+/// them is the same anywhere along the stretch where they overlap: the closest points are
+/// not unique there, and as the angle between the rods passes through zero they jump from
+/// one end of the stretch to the other. A force at the closest points is then the gradient
+/// of a potential with a kink (a V-shaped well in the angle), whose rocking grows faster as
+/// it grows smaller until no time step resolves it: 500 hexapods compacted at μ = 0 and held
+/// still gained 1.6e-8 J per step that way (their kinetic energy was 6e-8 J). Moving the
+/// point by hand towards the middle of the stretch made it continuous but took the force off
+/// any potential: 500 dolosse at 63 kPa (seed 1) then created 8.5e-7 J in 296 steps.
+///
+/// Adding `ε (|d₁|²(s − ½)² + |d₂|²(t − ½)²)` to the squared distance that is minimised makes
+/// the problem strictly convex, so its minimiser is unique and moves smoothly, and makes the
+/// rods' "distance" `D_ε = √min(...)` a potential's argument again: since the pull depends
+/// only on the material points' parameters, the envelope theorem gives ∇D_ε as the force
+/// along the line between the two material points found, which is what the contact law
+/// applies. The kink becomes a rounded well about `ε L / (2 D)` rad wide. The price is a
+/// shape change: a point `u` from a rod's middle sits `ε u² / (2 D)` further off, at most
+/// `ε L² / (8 D)` at a tip (6e-4 of the radius for a rod ten radii long), and the force is
+/// `|p − q| / D_ε` of the potential's gradient, that much again off unity.
+pub const ROD_MIDDLE_PULL: f64 = 1e-4;
 
-/// Closest points between segments p1-q1 and p2-q2: parameters (s, t) in [0, 1], the first
-/// blended towards the middle of the overlapping stretch when the two are nearly parallel
-/// ([`PARALLEL_BLEND_SIN2`]), so that it moves continuously as their angle does.
-pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64) {
+/// Closest points between segments p1-q1 and p2-q2 under the pull towards their middles
+/// ([`ROD_MIDDLE_PULL`]): `(s, t, pull²)`, the parameters in [0, 1] and the squared length the
+/// pull adds to the distance (the rods' `D_ε² = |p(s) − q(t)|² + pull²`). With a segment of
+/// no length (a sphere's centre) nothing is pulled and the closest point is exact. The clamps
+/// are Ericson's (Real-Time Collision Detection, 5.1.9), exact for this convex quadratic too.
+pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64, f64) {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let r = p1 - p2;
@@ -96,35 +110,34 @@ pub fn segment_closest(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3) -> (f64, f64)
     let f = d2.dot(r);
     let eps = 1e-30;
     if a <= eps && e <= eps {
-        return (0.0, 0.0);
+        return (0.0, 0.0, 0.0);
     }
     if a <= eps {
-        return (0.0, (f / e).clamp(0.0, 1.0));
+        return (0.0, (f / e).clamp(0.0, 1.0), 0.0);
     }
     let c = d1.dot(r);
     if e <= eps {
-        return ((-c / a).clamp(0.0, 1.0), 0.0);
+        return ((-c / a).clamp(0.0, 1.0), 0.0, 0.0);
     }
     let b = d1.dot(d2);
-    let denom = a * e - b * b;
-    // The middle of the overlapping stretch, where a line contact's resultant acts.
-    let s_parallel = 0.5 * ((-c / a).clamp(0.0, 1.0) + ((b - c) / a).clamp(0.0, 1.0));
-    let mut s = if denom > 1e-12 * a * e {
-        let s_crossing = ((b * f - c * e) / denom).clamp(0.0, 1.0);
-        let w = (denom / (a * e * PARALLEL_BLEND_SIN2)).min(1.0);
-        s_parallel + w * (s_crossing - s_parallel)
-    } else {
-        s_parallel
-    };
-    let mut t = (b * s + f) / e;
+    // |r + s d1 − t d2|² + ε a (s − ½)² + ε e (t − ½)²: the distance's quadratic with
+    // a, e, c, f pulled.
+    let ap = a * (1.0 + ROD_MIDDLE_PULL);
+    let ep = e * (1.0 + ROD_MIDDLE_PULL);
+    let cp = c - 0.5 * ROD_MIDDLE_PULL * a;
+    let fp = f + 0.5 * ROD_MIDDLE_PULL * e;
+    let denom = ap * ep - b * b;
+    let mut s = ((b * fp - cp * ep) / denom).clamp(0.0, 1.0);
+    let mut t = (b * s + fp) / ep;
     if t < 0.0 {
         t = 0.0;
-        s = (-c / a).clamp(0.0, 1.0);
+        s = (-cp / ap).clamp(0.0, 1.0);
     } else if t > 1.0 {
         t = 1.0;
-        s = ((b - c) / a).clamp(0.0, 1.0);
+        s = ((b - cp) / ap).clamp(0.0, 1.0);
     }
-    (s, t)
+    let (us, ut) = (s - 0.5, t - 0.5);
+    (s, t, ROD_MIDDLE_PULL * (a * us * us + e * ut * ut))
 }
 
 /// Two spheres (segments of zero length are spheres too): centres, radii.
@@ -182,7 +195,9 @@ pub fn rods_of(capsules: &[crate::grain::Capsule], q: DQuat, out: &mut Vec<Rod>)
 }
 
 /// The touch of two capsules, segments p1–q1 and p2–q2 with radii r1 and r2: the spheres
-/// at their closest points ([`touches`] calls it, and `rod_lanes` for lanes left to it).
+/// at their closest points, at the rods' distance `D_ε` ([`segment_closest`]; [`touches`]
+/// calls it, and `rod_lanes` for lanes left to it). The normal is the line between the two
+/// points, the overlap `r1 + r2 − D_ε`.
 pub(super) fn segment_pair(
     p1: DVec3,
     q1: DVec3,
@@ -192,8 +207,29 @@ pub(super) fn segment_pair(
     r2: f64,
     feature: (u16, u16),
 ) -> Option<Touch> {
-    let (s, t) = segment_closest(p1, q1, p2, q2);
-    sphere_pair(p1.lerp(q1, s), r1, p2.lerp(q2, t), r2, feature)
+    let (s, t, pull2) = segment_closest(p1, q1, p2, q2);
+    let ci = p1.lerp(q1, s);
+    let reach = r1 + r2;
+    let d = p2.lerp(q2, t) - ci;
+    let dist2 = d.length_squared();
+    let far2 = dist2 + pull2;
+    if far2 >= reach * reach {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let normal = if dist > 1e-300 {
+        d * dist.recip()
+    } else {
+        DVec3::Z
+    };
+    let overlap = reach - far2.sqrt();
+    Some(Touch {
+        point: ci + normal * (r1 - 0.5 * overlap),
+        normal,
+        overlap_m: overlap,
+        radius_m: r1 * r2 / reach,
+        feature,
+    })
 }
 
 /// Every touch between `i` and `j`, appended to `out`.
@@ -224,7 +260,7 @@ pub fn touches(i: Placed, j: Placed, out: &mut Vec<Touch>) {
         (Sphere { radius_m }, Capsules(cj)) => {
             for (b, kb) in cj.iter().enumerate() {
                 let (p2, q2) = capsule_world(kb, j.position, j.orientation);
-                let (_, t) = segment_closest(i.position, i.position, p2, q2);
+                let (_, t, _) = segment_closest(i.position, i.position, p2, q2);
                 out.extend(sphere_pair(
                     i.position,
                     *radius_m,
@@ -302,61 +338,151 @@ fn convex_touches(i: Placed, j: Placed, out: &mut Vec<Touch>) {
 mod tests {
     use super::*;
 
-    #[test]
-    fn crossing_segments() {
-        let (s, t) = segment_closest(
-            DVec3::new(-1.0, 0.0, 0.0),
-            DVec3::new(1.0, 0.0, 0.0),
-            DVec3::new(0.5, -1.0, 0.3),
-            DVec3::new(0.5, 1.0, 0.3),
-        );
-        assert!((s - 0.75).abs() < 1e-12 && (t - 0.5).abs() < 1e-12);
+    /// `|p(s) − q(t)|² + pull²`, the quantity [`segment_closest`] minimises.
+    fn pulled(p1: DVec3, q1: DVec3, p2: DVec3, q2: DVec3, s: f64, t: f64) -> f64 {
+        let (a, e) = ((q1 - p1).length_squared(), (q2 - p2).length_squared());
+        p1.lerp(q1, s).distance_squared(p2.lerp(q2, t))
+            + ROD_MIDDLE_PULL * (a * (s - 0.5).powi(2) + e * (t - 0.5).powi(2))
     }
 
     #[test]
-    fn parallel_segments_meet_in_the_middle_of_the_overlap() {
-        let (s, t) = segment_closest(
+    fn crossing_segments_meet_where_their_lines_cross() {
+        let (p1, q1) = (DVec3::new(-1.0, 0.0, 0.0), DVec3::new(1.0, 0.0, 0.0));
+        let (p2, q2) = (DVec3::new(0.5, -1.0, 0.3), DVec3::new(0.5, 1.0, 0.3));
+        let (s, t, pull2) = segment_closest(p1, q1, p2, q2);
+        // The pull moves the crossing's point by about ε of the way to the middle.
+        assert!((s - 0.75).abs() < 2.0 * ROD_MIDDLE_PULL, "{s}");
+        assert!((t - 0.5).abs() < 1e-12, "{t}");
+        let want = ROD_MIDDLE_PULL * (4.0 * (s - 0.5).powi(2) + 4.0 * (t - 0.5).powi(2));
+        assert!((pull2 - want).abs() < 1e-15, "{pull2} {want}");
+    }
+
+    #[test]
+    fn parallel_segments_meet_at_the_point_of_the_overlap_nearest_both_middles() {
+        let (s, t, _) = segment_closest(
             DVec3::new(0.0, 0.0, 0.0),
             DVec3::new(2.0, 0.0, 0.0),
             DVec3::new(1.0, 0.1, 0.0),
             DVec3::new(3.0, 0.1, 0.0),
         );
-        assert!((s - 0.75).abs() < 1e-12, "{s}");
-        assert!((t - 0.25).abs() < 1e-12, "{t}");
+        assert!((s - 0.75).abs() < 1e-3, "{s}");
+        assert!((t - 0.25).abs() < 1e-3, "{t}");
     }
 
-    /// Two rods side by side, one turned through ±1° about the normal between them: the
-    /// contact point moves continuously with the angle ([`PARALLEL_BLEND_SIN2`]). Without the
-    /// blend it jumped from one end of the stretch to the other as the angle changed sign.
+    /// The clamped closed form is the minimum of the pulled distance over the square of
+    /// parameters: no point of a fine grid, nor of a small neighbourhood, is lower (random
+    /// pairs, and pairs within a degree of parallel, where the pull decides).
     #[test]
-    fn nearly_parallel_rods_move_their_contact_point_continuously() {
-        let (p1, q1) = (DVec3::new(-1.0, 0.0, 0.0), DVec3::new(1.0, 0.0, 0.0));
-        let steps = 2000;
-        let mut last: Option<DVec3> = None;
-        let mut largest = 0.0f64;
-        for k in 0..=steps {
-            let angle = (-1.0 + 2.0 * k as f64 / steps as f64).to_radians();
-            let axis = DVec3::new(angle.cos(), angle.sin(), 0.0);
-            // The second rod lies 0.3 above the first, its middle shifted along it.
-            let centre = DVec3::new(0.2, 0.0, 0.3);
-            let (p2, q2) = (centre - axis, centre + axis);
-            let t = segment_pair(p1, q1, 0.2, p2, q2, 0.2, (0, 0)).expect("they touch");
-            if let Some(before) = last {
-                largest = largest.max((t.point - before).length());
+    fn the_closest_points_minimise_the_pulled_distance() {
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for k in 0..400 {
+            let v = |n: &mut dyn FnMut() -> f64| DVec3::new(n(), n(), n());
+            let p1 = v(&mut next);
+            let q1 = p1 + v(&mut next);
+            let (p2, q2) = if k % 2 == 0 {
+                let p2 = p1 + v(&mut next) * 0.6;
+                (p2, p2 + v(&mut next))
+            } else {
+                let shift = v(&mut next) * 0.4;
+                let tilt = v(&mut next) * 0.02 * (q1 - p1).length();
+                (p1 + shift, q1 + shift + tilt + (q1 - p1) * next())
+            };
+            let (s, t, pull2) = segment_closest(p1, q1, p2, q2);
+            let best = pulled(p1, q1, p2, q2, s, t);
+            assert!(
+                (best - (p1.lerp(q1, s).distance_squared(p2.lerp(q2, t)) + pull2)).abs() < 1e-14
+            );
+            let n = 200;
+            for i in 0..=n {
+                for j in 0..=n {
+                    let (si, tj) = (i as f64 / n as f64, j as f64 / n as f64);
+                    let other = pulled(p1, q1, p2, q2, si, tj);
+                    assert!(
+                        best <= other + 1e-13,
+                        "case {k}: ({s}, {t}) {best} > ({si}, {tj}) {other}"
+                    );
+                }
             }
-            last = Some(t.point);
+            for (ds, dt) in [
+                (1e-6, 0.0),
+                (-1e-6, 0.0),
+                (0.0, 1e-6),
+                (0.0, -1e-6),
+                (1e-6, -1e-6),
+            ] {
+                let (si, tj) = ((s + ds).clamp(0.0, 1.0), (t + dt).clamp(0.0, 1.0));
+                assert!(best <= pulled(p1, q1, p2, q2, si, tj) + 1e-15, "case {k}");
+            }
         }
-        // 0.001° per step; the stretch is 1.8 long: a jump would be about 1.8.
-        assert!(largest < 0.01, "the contact point jumped by {largest}");
-        // Past the blend the point is the crossing's again (crossed rods, 20°).
-        let axis = DVec3::new(20f64.to_radians().cos(), 20f64.to_radians().sin(), 0.0);
-        let (s, _) = segment_closest(
-            p1,
-            q1,
-            DVec3::new(0.0, 0.0, 0.3) - axis,
-            DVec3::new(0.0, 0.0, 0.3) + axis,
+    }
+
+    /// The work of the contact force and torque on one rod carried round a closed path by the
+    /// other — rocking it through parallel, pressing and lifting it, sliding it along — is
+    /// zero, as a potential's gradient's is; and the torque is continuous through parallel.
+    /// The force is `|p − q| / D_ε` of the gradient (the pull's doc), so the loop may miss
+    /// zero by that much of the energy that went round; the old contact point, blended by
+    /// hand towards the middle of the stretch, missed it by some tenths.
+    #[test]
+    fn the_contact_of_two_rods_does_no_work_round_a_closed_path() {
+        let (p1, q1, r) = (DVec3::new(-1.0, 0.0, 0.0), DVec3::new(1.0, 0.0, 0.0), 0.2);
+        let k = 1.0e4;
+        let place = |tau: f64| {
+            let w = std::f64::consts::TAU * tau;
+            let angle = 2f64.to_radians() * w.sin();
+            let centre = DVec3::new(0.3 + 0.2 * (2.0 * w).sin(), 0.0, 0.392 - 0.006 * w.cos());
+            (centre, DQuat::from_rotation_y(-angle))
+        };
+        let touch = |(centre, q): (DVec3, DQuat)| {
+            let half = q * DVec3::X;
+            segment_pair(p1, q1, r, centre - half, centre + half, r, (0, 0))
+        };
+        let steps = 40_000;
+        let (mut work, mut flow, mut most) = (0.0, 0.0, 0.0f64);
+        let (mut torque_step, mut torque_most) = (0.0f64, 0.0f64);
+        let mut last_torque: Option<DVec3> = None;
+        for n in 0..steps {
+            let (a, b) = (
+                place(n as f64 / steps as f64),
+                place((n + 1) as f64 / steps as f64),
+            );
+            let mid = place((n as f64 + 0.5) / steps as f64);
+            let Some(t) = touch(mid) else { continue };
+            // On the second rod: k δ along the normal from the first to it, at the point.
+            let force = t.normal * (k * t.overlap_m);
+            let torque = (t.point - mid.0).cross(force);
+            let turn = (b.1 * a.1.inverse()).to_scaled_axis();
+            let dw = force.dot(b.0 - a.0) + torque.dot(turn);
+            work += dw;
+            flow += dw.abs();
+            most = most.max(0.5 * k * t.overlap_m * t.overlap_m);
+            if let Some(before) = last_torque {
+                torque_step = torque_step.max((torque - before).length());
+            }
+            torque_most = torque_most.max(torque.length());
+            last_torque = Some(torque);
+        }
+        assert!(
+            most > 0.0 && flow > most,
+            "the path must press the rods: {most} {flow}"
         );
-        assert!((s - 0.5).abs() < 1e-12, "{s}");
+        // 1 − |p − q| / D_ε ≤ ε (u₁² + u₂²) / (2 D²) ≤ ε (1 + 1) / (2 · 0.38²) here.
+        let bound = ROD_MIDDLE_PULL * 2.0 / (2.0 * 0.38 * 0.38);
+        assert!(
+            work.abs() <= bound * flow,
+            "work round the loop {work:.3e} J of {flow:.3e} J"
+        );
+        // 2° of rocking in 10,000 steps: a jump between the ends of the stretch would move
+        // the torque by about its largest value in one step.
+        assert!(
+            torque_step < 0.05 * torque_most,
+            "{torque_step} of {torque_most}"
+        );
     }
 
     #[test]
@@ -387,9 +513,21 @@ mod tests {
         convex_touches(pi, pj, &mut b);
         assert_eq!(a.len(), 1);
         assert_eq!(b.len(), 1);
-        assert!((a[0].overlap_m - 0.05).abs() < 1e-12);
-        assert!((a[0].overlap_m - b[0].overlap_m).abs() < 1e-9);
-        assert!((a[0].normal - b[0].normal).length() < 1e-9);
-        assert!((a[0].point - b[0].point).length() < 1e-9);
+        // Parry finds the exact closest points; the analytic path pulls them towards the rods'
+        // middles (by about ε of the way: 1.5e-5 here) and measures the pulled distance.
+        let (_, _, pull2) = segment_closest(
+            -DVec3::X,
+            DVec3::X,
+            pj.position - DVec3::Y,
+            pj.position + DVec3::Y,
+        );
+        assert!((b[0].overlap_m - 0.05).abs() < 1e-9);
+        let shift = b[0].overlap_m - a[0].overlap_m;
+        assert!(
+            shift > 0.0 && shift < pull2 / (2.0 * 0.35) + 1e-8,
+            "{shift} {pull2}"
+        );
+        assert!((a[0].normal - b[0].normal).length() < 1e-4);
+        assert!((a[0].point - b[0].point).length() < 1e-4);
     }
 }

@@ -14,7 +14,7 @@ use glam::DVec3;
 
 #[cfg(doc)]
 use super::geometry::touches;
-use super::geometry::{PARALLEL_BLEND_SIN2, Rod, Touch, segment_pair};
+use super::geometry::{ROD_MIDDLE_PULL, Rod, Touch, segment_pair};
 
 /// Rod pairs a set of lanes holds.
 pub const ROD_LANES: usize = 4;
@@ -203,41 +203,38 @@ fn lane_loop(a: &RodLanes, o: &mut RodLanesOut) {
         o.exact[l] = aa > eps && e > eps;
         let c = d1.dot(r);
         let b = d1.dot(d2);
-        let denom = aa * e - b * b;
-        let s_lo = clamp01(-c / aa);
-        let s_hi = clamp01((b - c) / aa);
-        let s_crossing = clamp01((b * f - c * e) / denom);
-        let s_parallel = 0.5 * (s_lo + s_hi);
-        let w = denom / (aa * e * PARALLEL_BLEND_SIN2);
-        let w = if w < 1.0 { w } else { 1.0 };
-        let s0 = if denom > 1e-12 * aa * e {
-            s_parallel + w * (s_crossing - s_parallel)
-        } else {
-            s_parallel
-        };
-        let t0 = (b * s0 + f) / e;
+        let ap = aa * (1.0 + ROD_MIDDLE_PULL);
+        let ep = e * (1.0 + ROD_MIDDLE_PULL);
+        let cp = c - 0.5 * ROD_MIDDLE_PULL * aa;
+        let fp = f + 0.5 * ROD_MIDDLE_PULL * e;
+        let denom = ap * ep - b * b;
+        let s0 = clamp01((b * fp - cp * ep) / denom);
+        let t0 = (b * s0 + fp) / ep;
         let (s, t) = if t0 < 0.0 {
-            (s_lo, 0.0)
+            (clamp01(-cp / ap), 0.0)
         } else if t0 > 1.0 {
-            (s_hi, 1.0)
+            (clamp01((b - cp) / ap), 1.0)
         } else {
             (s0, t0)
         };
-        // segment_pair's spheres at the closest points (sphere_pair, sphere_overlap).
+        let (us, ut) = (s - 0.5, t - 0.5);
+        let pull2 = ROD_MIDDLE_PULL * (aa * us * us + e * ut * ut);
+        // segment_pair's spheres at the closest points, at the distance D_ε.
         let (r1, r2) = (a.r1[l], a.r2[l]);
         let ci = p1.lerp(q1, s);
         let cj = p2.lerp(q2, t);
         let reach = r1 + r2;
         let d = cj - ci;
         let dist2 = d.length_squared();
-        o.touch[l] = dist2 < reach * reach;
+        let far2 = dist2 + pull2;
+        o.touch[l] = far2 < reach * reach;
         let dist = dist2.sqrt();
         let normal = if dist > 1e-300 {
             d * dist.recip()
         } else {
             DVec3::Z
         };
-        let overlap = reach - dist;
+        let overlap = reach - far2.sqrt();
         let point = ci + normal * (r1 - 0.5 * overlap);
         for k in 0..3 {
             o.point[k][l] = point[k];
